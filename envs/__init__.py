@@ -1,0 +1,30 @@
+"""Robot environments: the 12-legged robot in PyBullet (ground truth) and its posture-transition model.
+
+- :class:`LeggedRobotEnv`: full physics, a TorchRL ``EnvBase`` (``batch_size=()``).
+- :class:`PostureTransitionModel`: every posture transition measured once in PyBullet, cached.
+- :class:`PostureModelEnv`: ``B`` robots stepped by composing measured motions (``batch_size=[B]``).
+"""
+
+from .gaits import forward_cycle, gait_sequence, turn_left_cycle, turn_right_cycle
+from .posture import bits_to_genes, genes_to_bits, posture_from_index, posture_index, validate_genes
+from .robot import LeggedRobot, RobotConfig
+from .task import TaskConfig
+
+__all__ = [
+    "LeggedRobotEnv", "PostureModelEnv", "PostureTransitionModel", "LeggedRobot", "RobotConfig", "TaskConfig",
+    "forward_cycle", "turn_left_cycle", "turn_right_cycle", "gait_sequence",
+    "genes_to_bits", "bits_to_genes", "posture_index", "posture_from_index", "validate_genes",
+]
+
+
+def __getattr__(name):  # lazy: importing envs must not import torchrl or start PyBullet
+    if name == "LeggedRobotEnv":
+        from .physics_env import LeggedRobotEnv
+        return LeggedRobotEnv
+    if name == "PostureModelEnv":
+        from .model_env import PostureModelEnv
+        return PostureModelEnv
+    if name == "PostureTransitionModel":
+        from .transition_model import PostureTransitionModel
+        return PostureTransitionModel
+    raise AttributeError(f"module 'envs' has no attribute {name!r}")

@@ -1,0 +1,145 @@
+"""What the physics env and the model env share: options, specs, and the task step.
+
+Both envs expose the same keys and specs, and both call :func:`task_outcome` after the
+robot has moved, so targets, rewards and episode ends have one implementation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, MultiCategorical, Unbounded
+from torchrl.envs import EnvBase
+
+from .posture import NUM_GENE_VALUES, NUM_LEGS, validate_genes
+from .robot import RobotConfig
+from .task import REWARDS, TARGETS, TaskConfig, check_choice, is_stuck, is_terminated, observe_target, reward_function
+from .task import target_position
+
+
+@dataclass(frozen=True)
+class EnvOptions:
+    """Options common to :class:`LeggedRobotEnv` and :class:`PostureModelEnv` (validated on creation)."""
+
+    target: str = "fixed"
+    reward: str = "progress"
+    max_steps: int = 100
+    start_posture: tuple[int, ...] = (0,) * NUM_LEGS
+
+    def validate(self) -> None:
+        check_choice("target", self.target, TARGETS)
+        check_choice("reward", self.reward, REWARDS)
+        if not isinstance(self.max_steps, int) or isinstance(self.max_steps, bool) or self.max_steps <= 0:
+            raise ValueError(f"max_steps must be a positive int, got {self.max_steps!r}")
+        validate_genes(torch.as_tensor(self.start_posture), what="start_posture")
+
+
+def make_options(target, reward, max_steps, start_posture) -> EnvOptions:
+    if start_posture is None:
+        start_posture = (0,) * NUM_LEGS
+    posture = validate_genes(torch.as_tensor(start_posture), what="start_posture")
+    options = EnvOptions(target, reward, max_steps, tuple(int(g) for g in posture.reshape(-1).tolist()))
+    options.validate()
+    return options
+
+
+def build_specs(env: EnvBase) -> None:
+    """Set the specs of a robot env with batch size ``env.batch_size``."""
+    b = env.batch_size
+    genes = MultiCategorical(nvec=[NUM_GENE_VALUES] * NUM_LEGS, shape=(*b, NUM_LEGS), dtype=torch.int64)
+    env.action_spec = genes.clone()
+    env.observation_spec = Composite(
+        posture=genes.clone(),
+        pose=Unbounded(shape=(*b, 3), dtype=torch.float32),
+        target_position=Unbounded(shape=(*b, 2), dtype=torch.float32),
+        target_distance=Unbounded(shape=(*b, 1), dtype=torch.float32),
+        target_bearing=Bounded(low=-180.0, high=180.0, shape=(*b, 1), dtype=torch.float32),
+        target_side=Bounded(low=-1, high=1, shape=(*b, 1), dtype=torch.int64),
+        stuck=Categorical(2, shape=(*b, 1), dtype=torch.bool),
+        step_index=Bounded(low=0, high=env.options.max_steps, shape=(*b, 1), dtype=torch.int64),
+        shape=b,
+    )
+    env.reward_spec = Unbounded(shape=(*b, 1), dtype=torch.float32)
+    env.done_spec = Composite(
+        done=Categorical(2, shape=(*b, 1), dtype=torch.bool),
+        terminated=Categorical(2, shape=(*b, 1), dtype=torch.bool),
+        truncated=Categorical(2, shape=(*b, 1), dtype=torch.bool),
+        shape=b,
+    )
+
+
+def check_action(action: torch.Tensor, batch_size: torch.Size) -> torch.Tensor:
+    """Validate an action tensor of genes; raise a ValueError naming the shape or the leg."""
+    expected = (*batch_size, NUM_LEGS)
+    if tuple(action.shape) != expected:
+        raise ValueError(f"action must have shape {expected} (one gene in 0..3 per leg), got {tuple(action.shape)}")
+    return validate_genes(action, what="action")
+
+
+def initial_observation(
+    pose: torch.Tensor, posture: torch.Tensor, side: torch.Tensor, *, options: EnvOptions, task: TaskConfig,
+    head_offset_m: float,
+) -> dict[str, torch.Tensor]:
+    """Observation entries at step 0 (the target as it is at the start)."""
+    step = torch.zeros(side.shape, dtype=torch.int64, device=pose.device)
+    target_xy = target_position(step, side, head_offset_m, task, kind=options.target).to(pose)
+    distance, bearing = observe_target(pose, target_xy, head_offset_m, task)
+    return {
+        "posture": posture,
+        "pose": pose.to(torch.float32),
+        "target_position": target_xy.to(torch.float32),
+        "target_distance": distance.unsqueeze(-1).to(torch.float32),
+        "target_bearing": bearing.unsqueeze(-1).to(torch.float32),
+        "target_side": side.unsqueeze(-1),
+        "stuck": torch.zeros((*side.shape, 1), dtype=torch.bool, device=pose.device),
+        "step_index": step.unsqueeze(-1),
+        "_distance": distance,
+    }
+
+
+def task_outcome(
+    new_pose: torch.Tensor, posture: torch.Tensor, prev_distance: torch.Tensor, step_index: torch.Tensor,
+    side: torch.Tensor, belly_contact: torch.Tensor, fallen: torch.Tensor, *, options: EnvOptions,
+    task: TaskConfig, head_offset_m: float,
+) -> dict[str, torch.Tensor]:
+    """Everything an env step returns once the robot has moved to ``new_pose`` (batched, ``[...]`` inputs).
+
+    ``step_index`` counts the steps taken before this one, so the target is observed where it is
+    after this step (``step_index + 1``).
+    """
+    step = step_index + 1
+    target_xy = target_position(step, side, head_offset_m, task, kind=options.target).to(new_pose)
+    distance, bearing = observe_target(new_pose, target_xy, head_offset_m, task)
+    stuck = is_stuck(belly_contact, fallen)
+    reward = reward_function(options.reward)(prev_distance, distance, bearing, stuck, task)
+    terminated = is_terminated(distance, fallen, task)
+    truncated = (step >= options.max_steps) & ~terminated
+    return {
+        "posture": posture,
+        "pose": new_pose.to(torch.float32),
+        "target_position": target_xy.to(torch.float32),
+        "target_distance": distance.unsqueeze(-1).to(torch.float32),
+        "target_bearing": bearing.unsqueeze(-1).to(torch.float32),
+        "target_side": side.unsqueeze(-1),
+        "stuck": stuck.unsqueeze(-1),
+        "step_index": step.unsqueeze(-1),
+        "reward": reward.unsqueeze(-1).to(torch.float32),
+        "terminated": terminated.unsqueeze(-1),
+        "truncated": truncated.unsqueeze(-1),
+        "done": (terminated | truncated).unsqueeze(-1),
+        "_distance": distance,  # full precision, for the next step's reward; popped by the env
+    }
+
+
+def as_tensordict(entries: dict[str, torch.Tensor], batch_size, device) -> TensorDictBase:
+    return TensorDict(entries, batch_size=batch_size, device=device)
+
+
+def default_configs(robot: RobotConfig | None, task: TaskConfig | None) -> tuple[RobotConfig, TaskConfig]:
+    robot = robot or RobotConfig()
+    task = task or TaskConfig()
+    robot.validate()
+    task.validate()
+    return robot, task

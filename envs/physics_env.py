@@ -1,0 +1,113 @@
+"""``LeggedRobotEnv``: the 12-legged robot in full PyBullet physics as a TorchRL ``EnvBase``."""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs import EnvBase
+
+from .base import (
+    as_tensordict, build_specs, check_action, default_configs, initial_observation, make_options, task_outcome,
+)
+from .posture import NUM_LEGS
+from .robot import LeggedRobot, RobotConfig
+from .task import TaskConfig, sample_target_side
+
+
+class LeggedRobotEnv(EnvBase):
+    """One robot in its own PyBullet client (headless ``DIRECT`` unless ``gui=True``).
+
+    One step commands the posture in ``"action"`` (12 genes in 0..3, see :mod:`envs.posture`) to
+    all legs and simulates until the robot is at rest or ``RobotConfig.substeps`` ran out.
+
+    Keys: action ``"action"``; observations ``"posture"``, ``"pose"`` (x, y, yaw of the body
+    centre), ``"target_position"``, ``"target_distance"`` (paper units), ``"target_bearing"``
+    (degrees, + = left), ``"target_side"`` (+1 left / -1 right for the moving target),
+    ``"stuck"``, ``"step_index"``; ``"reward"``; ``"done"``, ``"terminated"`` (target reached or
+    fallen), ``"truncated"`` (``max_steps``).
+
+    Example::
+
+        env = LeggedRobotEnv(target="moving", reward="adjusted", seed=0)
+        rollout = env.rollout(100, policy)
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    batch_locked = True
+
+    def __init__(
+        self,
+        *,
+        target: str = "fixed",
+        reward: str = "progress",
+        max_steps: int = 100,
+        start_posture=None,
+        robot_config: RobotConfig | None = None,
+        task_config: TaskConfig | None = None,
+        seed: int | None = None,
+        device: torch.device | str | None = None,
+        gui: bool = False,
+        render_mode: str | None = None,
+    ):
+        self.options = make_options(target, reward, max_steps, start_posture)
+        self.robot_config, self.task_config = default_configs(robot_config, task_config)
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        super().__init__(device=device or "cpu", batch_size=torch.Size([]))
+        self.render_mode = render_mode
+        self.robot = LeggedRobot(self.robot_config, gui=gui)
+        self.head_offset_m = self.robot_config.head_offset
+        self._start = torch.tensor(self.options.start_posture, dtype=torch.int64)
+        build_specs(self)
+        self._state: dict[str, torch.Tensor] = {}
+        self.set_seed(0 if seed is None else seed)
+
+    # ------------------------------------------------------------------ TorchRL hooks
+    def _set_seed(self, seed: int | None) -> None:
+        self.rng = torch.Generator().manual_seed(int(seed) if seed is not None else 0)
+
+    def _pose_tensor(self) -> torch.Tensor:
+        return torch.tensor(self.robot.pose(), dtype=torch.float64)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        start = self._start
+        if tensordict is not None and "start_posture" in tensordict.keys():
+            start = check_action(tensordict["start_posture"].cpu(), torch.Size([]))
+        self.robot.reset(start.tolist())
+        side = sample_target_side((), self.rng) if self.options.target == "moving" else torch.tensor(1)
+        pose = self._pose_tensor()
+        obs = initial_observation(
+            pose, start.clone(), side, options=self.options, task=self.task_config, head_offset_m=self.head_offset_m
+        )
+        self._state = {"distance": obs.pop("_distance"), "side": side, "step": torch.tensor(0)}
+        return as_tensordict(obs, (), self.device)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = check_action(tensordict["action"].cpu(), self.batch_size)
+        info = self.robot.step_posture(action.tolist())
+        pose = torch.tensor(info.pose_after, dtype=torch.float64)
+        out = task_outcome(
+            pose, action, self._state["distance"], self._state["step"], self._state["side"],
+            torch.tensor(info.belly_contact), torch.tensor(info.fallen),
+            options=self.options, task=self.task_config, head_offset_m=self.head_offset_m,
+        )
+        self._state["distance"] = out.pop("_distance")
+        self._state["step"] = self._state["step"] + 1
+        return as_tensordict(out, (), self.device)
+
+    # ------------------------------------------------------------------ extras
+    def render(self, width: int = 320, height: int = 240):
+        """An ``HxWx3`` uint8 frame (TinyRenderer; works headless)."""
+        return self.robot.render(width, height)
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        robot = getattr(self, "robot", None)
+        if robot is not None:
+            robot.close()
+        try:
+            super().close(raise_if_closed=raise_if_closed)
+        except TypeError:  # older signature
+            super().close()
+
+
+__all__ = ["LeggedRobotEnv", "NUM_LEGS"]

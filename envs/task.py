@@ -1,0 +1,164 @@
+"""The task: where the target is, what the robot observes of it, and the reward.
+
+One implementation serves both the physics env (:class:`envs.LeggedRobotEnv`) and the
+model env (:class:`envs.PostureModelEnv`), and QDSEGA's tensor Q-learning: every function
+here is batched tensor math over leading dims.
+
+Distances are in *paper units*: one unit is ``D0 / 40``, so the fixed target starts
+40 units ahead of the robot's head, the paper's "maximum gain". ``D0`` is calibrated so
+that the canonical forward gait closes the distance in about 80 of 100 steps
+(``recipes/calibrate_target.py``).
+
+Bearing ``L_z`` (degrees) is the direction of the target seen from the robot's head:
+0 straight ahead, positive to the robot's left (counter-clockwise), negative to its right.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from .frames import point_ahead
+
+TARGETS = ("fixed", "moving")
+REWARDS = ("progress", "adjusted")
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Target and reward settings (paper units unless noted)."""
+
+    target_distance_m: float = 0.99
+    """D0: initial distance from the robot's head to the target (m); 40 paper units.
+    Calibrated: the canonical forward gait closes it in about 80 of 100 steps."""
+    hold_steps: int = 20
+    """Moving target: steps it stays at its start before it moves."""
+    target_speed: float = 0.25
+    """Moving target: speed along its path (paper units per step; the forward gait walks ~0.5)."""
+    reach_radius: float = 1.0
+    """The episode terminates when the head is this close to the target (paper units)."""
+    stuck_penalty: float = -100.0
+    """Reward when stuck (paper eq. 6)."""
+
+    @property
+    def unit_m(self) -> float:
+        """One paper unit in metres."""
+        return self.target_distance_m / 40.0
+
+    def validate(self) -> None:
+        if self.target_distance_m <= 0:
+            raise ValueError(f"TaskConfig.target_distance_m must be > 0, got {self.target_distance_m}")
+        if self.hold_steps < 0:
+            raise ValueError(f"TaskConfig.hold_steps must be >= 0, got {self.hold_steps}")
+        if self.target_speed < 0:
+            raise ValueError(f"TaskConfig.target_speed must be >= 0, got {self.target_speed}")
+        if self.reach_radius < 0:
+            raise ValueError(f"TaskConfig.reach_radius must be >= 0, got {self.reach_radius}")
+
+
+def check_choice(name: str, value: str, choices: tuple[str, ...]) -> str:
+    if value not in choices:
+        raise ValueError(f"unknown {name} {value!r}; valid choices: {', '.join(choices)}")
+    return value
+
+
+# ---------------------------------------------------------------- target
+def target_position(
+    step: torch.Tensor, side: torch.Tensor, head_offset_m: float, config: TaskConfig, *, kind: str
+) -> torch.Tensor:
+    """World position ``[..., 2]`` (m) of the target at ``step`` (int, ``[...]``).
+
+    The robot starts at the origin facing +x, its head ``head_offset_m`` ahead. ``fixed``: the
+    target stays ``D0`` ahead of the head. ``moving``: it starts there, waits ``hold_steps``,
+    then moves at ``target_speed`` along the circle of radius ``head_offset_m + D0`` around the
+    robot's start, to the left (``side`` = +1) or to the right (``side`` = -1)::
+
+              side +1  .-'''-.
+                     /   ^    \\       the target slides along the arc,
+        robot start  o   |     * <- target at step 0 (D0 ahead of the head)
+                     \\         /
+              side -1  '-...-'
+    """
+    check_choice("target", kind, TARGETS)
+    radius = head_offset_m + config.target_distance_m
+    step = step.to(torch.get_default_dtype())
+    if kind == "fixed":
+        angle = torch.zeros_like(step)
+    else:
+        moved = (step - config.hold_steps).clamp_min(0.0) * (config.target_speed * config.unit_m)
+        angle = side.to(step.dtype) * moved / radius
+    return torch.stack((radius * torch.cos(angle), radius * torch.sin(angle)), dim=-1)
+
+
+def sample_target_side(shape: tuple[int, ...], generator: torch.Generator | None, device=None) -> torch.Tensor:
+    """+1 (left) or -1 (right), uniformly, int64."""
+    draw = torch.randint(0, 2, shape, generator=generator, device=device)
+    return draw * 2 - 1
+
+
+def observe_target(
+    pose: torch.Tensor, target_xy: torch.Tensor, head_offset_m: float, config: TaskConfig
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Distance from the head (paper units) and bearing ``L_z`` (degrees), each ``[...]``."""
+    head = point_ahead(pose, head_offset_m)
+    to_target = target_xy - head
+    distance = torch.linalg.vector_norm(to_target, dim=-1) / config.unit_m
+    world_angle = torch.atan2(to_target[..., 1], to_target[..., 0])
+    bearing = torch.remainder(world_angle - pose[..., 2] + math.pi, 2 * math.pi) - math.pi
+    return distance, torch.rad2deg(bearing)
+
+
+# ---------------------------------------------------------------- reward
+def progress_reward(
+    prev_distance: torch.Tensor, distance: torch.Tensor, bearing_deg: torch.Tensor, stuck: torch.Tensor,
+    config: TaskConfig = TaskConfig(),
+) -> torch.Tensor:
+    """The paper's reward "without adjustment": ``100 (d(t-1) - d(t))`` at every bearing, the stuck
+    penalty when stuck."""
+    gain = prev_distance - distance
+    return torch.where(stuck, torch.full_like(gain, config.stuck_penalty), 100.0 * gain)
+
+
+def adjusted_reward(
+    prev_distance: torch.Tensor, distance: torch.Tensor, bearing_deg: torch.Tensor, stuck: torch.Tensor,
+    config: TaskConfig = TaskConfig(),
+) -> torch.Tensor:
+    """The paper's modified reward, equations (1)-(6), at their exact boundary inequalities::
+
+        -45 <= L_z < -15  or  15 < L_z <= 45:  50 g if g >= 0,  200 g if g < 0    (1)-(4)
+        -15 <= L_z <= 15:                     100 g                               (5)
+        L_z < -45  or  45 < L_z  or stuck:     -100                               (6)
+
+    with ``g = d(t-1) - d(t)`` in paper units.
+    """
+    gain = prev_distance - distance
+    side = ((bearing_deg >= -45) & (bearing_deg < -15)) | ((bearing_deg > 15) & (bearing_deg <= 45))
+    ahead = (bearing_deg >= -15) & (bearing_deg <= 15)
+    side_reward = torch.where(gain >= 0, 50.0 * gain, 200.0 * gain)
+    penalty = torch.full_like(gain, config.stuck_penalty)
+    reward = torch.where(ahead, 100.0 * gain, torch.where(side, side_reward, penalty))
+    return torch.where(stuck, penalty, reward)
+
+
+REWARD_FUNCTIONS = {"progress": progress_reward, "adjusted": adjusted_reward}
+
+
+def reward_function(name: str):
+    """The reward function called ``name`` (``progress`` or ``adjusted``)."""
+    return REWARD_FUNCTIONS[check_choice("reward", name, REWARDS)]
+
+
+# ---------------------------------------------------------------- episode end
+def is_stuck(belly_contact: torch.Tensor, fallen: torch.Tensor) -> torch.Tensor:
+    """Stuck (our definition; the paper does not give one): after the step the body itself touches
+    the ground (the legs no longer carry it) or the robot has fallen (tilt past
+    ``RobotConfig.fall_tilt_deg``). A step that merely does not move the robot is *not* stuck: it
+    earns ``100 * 0 = 0``, so it is already worse than any step that approaches the target."""
+    return belly_contact | fallen
+
+
+def is_terminated(distance: torch.Tensor, fallen: torch.Tensor, config: TaskConfig) -> torch.Tensor:
+    """Target reached (head within ``reach_radius``) or robot fallen."""
+    return (distance <= config.reach_radius) | fallen
