@@ -30,7 +30,7 @@ REWARDS = ("progress", "adjusted")
 class TaskConfig:
     """Target and reward settings (paper units unless noted)."""
 
-    target_distance_m: float = 0.99
+    target_distance_m: float = 0.435
     """D0: initial distance from the robot's head to the target (m); 40 paper units.
     Calibrated: the canonical forward gait closes it in about 80 of 100 steps."""
     hold_steps: int = 20
