@@ -1,0 +1,124 @@
+"""``PostureModelEnv``: B robots stepped by composing posture transitions measured in PyBullet.
+
+Each step looks up the body-frame motion of (current posture -> commanded posture) in a
+:class:`~envs.transition_model.PostureTransitionModel` (measuring it in physics on first use) and
+composes it onto the robot's pose: tensor math, no physics on the hot path. Keys, specs, targets
+and rewards are those of :class:`~envs.physics_env.LeggedRobotEnv` (both call
+:func:`envs.base.task_outcome`).
+
+The env is stateless in the TorchRL sense: a step reads the robot's posture, pose, step index,
+target side and distance from the input tensordict, so partial resets and ``set_state`` work.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs import EnvBase
+
+from .base import (
+    as_tensordict, build_specs, check_action, default_configs, initial_observation, make_options, task_outcome,
+)
+from .frames import compose
+from .robot import RobotConfig
+from .task import TaskConfig, observe_target, sample_target_side, target_position
+
+_STATE_KEYS = ("posture", "pose", "target_side", "step_index")
+
+
+class PostureModelEnv(EnvBase):
+    """``batch_size=[B]`` robots on the posture-transition model; CPU or CUDA (``device=``).
+
+    Args:
+        batch_size: B, the number of robots (an int or a 1-element sequence).
+        model: the transition model (shared cache); default: a new one for ``robot_config``.
+        target, reward, max_steps, start_posture, task_config, seed: as in ``LeggedRobotEnv``.
+
+    The start pose is the origin facing +x (the physics env starts from its settled pose, within
+    about a millimetre of it).
+    """
+
+    batch_locked = True
+
+    def __init__(
+        self,
+        batch_size: int | Sequence[int] = 1,
+        *,
+        model=None,
+        target: str = "fixed",
+        reward: str = "progress",
+        max_steps: int = 100,
+        start_posture=None,
+        robot_config: RobotConfig | None = None,
+        task_config: TaskConfig | None = None,
+        seed: int | None = None,
+        device: torch.device | str | None = None,
+        workers: int | None = None,
+        cache_dir=None,
+    ):
+        batch = torch.Size([batch_size] if isinstance(batch_size, int) else list(batch_size))
+        if len(batch) != 1 or batch[0] < 1:
+            raise ValueError(f"batch_size must be a positive int B (robots), got {batch_size!r}")
+        self.options = make_options(target, reward, max_steps, start_posture)
+        if model is not None and robot_config is not None and model.config != robot_config:
+            raise ValueError("robot_config differs from the model's robot_config; pass one of them")
+        if model is None:
+            from .transition_model import PostureTransitionModel
+
+            model = PostureTransitionModel(robot_config, workers=workers, cache_dir=cache_dir)
+        self.model = model
+        self.robot_config, self.task_config = default_configs(model.config, task_config)
+        super().__init__(device=device or "cpu", batch_size=batch)
+        self.head_offset_m = self.robot_config.head_offset
+        self._start = torch.tensor(self.options.start_posture, dtype=torch.int64, device=self.device)
+        build_specs(self)
+        self.set_seed(0 if seed is None else seed)
+
+    def _set_seed(self, seed: int | None) -> None:
+        self.rng = torch.Generator().manual_seed(int(seed) if seed is not None else 0)
+
+    def _fresh_state(self) -> dict[str, torch.Tensor]:
+        (b,) = self.batch_size
+        if self.options.target == "moving":
+            side = sample_target_side((b,), self.rng).to(self.device)
+        else:
+            side = torch.ones(b, dtype=torch.int64, device=self.device)
+        pose = torch.zeros(b, 3, dtype=torch.float32, device=self.device)
+        posture = self._start.expand(b, -1).clone()
+        return initial_observation(
+            pose, posture, side, options=self.options, task=self.task_config, head_offset_m=self.head_offset_m
+        )
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        fresh = self._fresh_state()
+        fresh.pop("_distance")
+        if tensordict is not None and "_reset" in tensordict.keys() and all(
+            k in tensordict.keys() for k in fresh
+        ):
+            # partial reset: keep the rows that are not reset
+            mask = tensordict["_reset"].reshape(-1)
+            for key, value in fresh.items():
+                old = tensordict[key].to(value.dtype)
+                fresh[key] = torch.where(mask.view(-1, *([1] * (value.ndim - 1))), value, old)
+        return as_tensordict(fresh, self.batch_size, self.device)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = check_action(tensordict["action"], self.batch_size)
+        src = tensordict["posture"]
+        motion = self.model(src, action)
+        pose = tensordict["pose"].to(torch.float64)
+        new_pose = compose(pose, motion["delta"].to(self.device, torch.float64))
+        side = tensordict["target_side"].reshape(-1)
+        step_index = tensordict["step_index"].reshape(-1)
+        # the previous distance, recomputed at full precision from the previous pose
+        prev_target = target_position(step_index, side, self.head_offset_m, self.task_config, kind=self.options.target)
+        prev_distance, _ = observe_target(pose, prev_target.to(pose), self.head_offset_m, self.task_config)
+        out = task_outcome(
+            new_pose, action, prev_distance, step_index, side,
+            motion["belly_contact"].to(self.device), motion["fallen"].to(self.device),
+            options=self.options, task=self.task_config, head_offset_m=self.head_offset_m,
+        )
+        out.pop("_distance")
+        return as_tensordict(out, self.batch_size, self.device)

@@ -1,0 +1,261 @@
+"""QDSEGA: the generation loop that composes population, transition tables, Q-learning, fitness
+and the GA, for ``B`` independent experiments at once.
+
+One generation (``QDSEGA.step``)::
+
+    population [B, n, 12] --measure once in PyBullet--> transition tables [B, n, n]
+        -> Q-learning (trials x steps, Boltzmann)         Q [B, n, n]
+        -> greedy trial (argmax Q) from the start          gain [B], usage u [B, n]
+        -> fitness F(a) from Q and u                       [B, n]
+        -> GA (elites, selection, crossover, mutation)     new population
+        -> restructure Q (survivors keep their values)     Q [B, n, n]
+
+Each experiment ``b`` owns one ``torch.Generator``; everything random it does draws from it, so
+its result does not depend on the batch it runs in.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Callable
+
+import torch
+
+from envs.posture import NUM_LEGS, NUM_POSTURES, validate_genes
+from envs.robot import RobotConfig
+from envs.task import REWARDS, TARGETS, TaskConfig, check_choice
+
+from .fitness import FitnessConfig, qdsega_fitness
+from .ga import GAConfig, diversity, ga_step
+from .operators import random_population, similarity
+from .qlearning import GreedyResult, QLearningConfig, greedy_trial, learn
+
+
+@dataclass
+class QDSEGAConfig:
+    """Everything that defines a QDSEGA run (defaults: the paper's parameters)."""
+
+    ga: GAConfig = field(default_factory=GAConfig)
+    """GA settings: population size n, pc, pm, k_sim, the crossover method, elites, selection."""
+    qlearning: QLearningConfig = field(default_factory=QLearningConfig)
+    """Q-learning settings: trials per generation, steps per trial, alpha, gamma, temperature."""
+    fitness: FitnessConfig = field(default_factory=FitnessConfig)
+    """Fitness settings (k_f, p, w_1, w_Ns; our reconstruction of the paper's fitness)."""
+    target: str = "fixed"
+    """Target task: ``"fixed"`` or ``"moving"``."""
+    reward: str = "progress"
+    """``"progress"`` (the paper's "without adjustment") or ``"adjusted"`` (eqs. 1-6)."""
+    generations: int = 200
+    """Generations per experiment (the paper: 200)."""
+    start_posture: tuple[int, ...] = (0,) * NUM_LEGS
+    """The env's start posture; trials start at the individual most similar to it."""
+
+    def validate(self) -> "QDSEGAConfig":
+        self.ga.validate()
+        self.qlearning.validate()
+        self.fitness.validate()
+        check_choice("target", self.target, TARGETS)
+        check_choice("reward", self.reward, REWARDS)
+        if isinstance(self.generations, bool) or not isinstance(self.generations, int) or self.generations < 1:
+            raise ValueError(f"generations must be an integer >= 1, got {self.generations!r}")
+        if self.ga.population_size > NUM_POSTURES:
+            raise ValueError(f"population_size must be <= {NUM_POSTURES} distinct postures")
+        validate_genes(torch.as_tensor(self.start_posture), what="start_posture")
+        return self
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def start_individual(population: torch.Tensor, start_posture: torch.Tensor) -> torch.Tensor:
+    """``[...]`` index of the individual sharing the most genes with ``start_posture``.
+
+    Ties go to the lowest index (the GA puts elites first, so the fittest of the tied ones).
+    """
+    same = (population == start_posture.to(population.device)).sum(-1)  # [..., n]
+    return same.argmax(-1)  # argmax returns the first maximum
+
+
+def experiment_generators(seed: int, experiments: int | list[int]) -> list[torch.Generator]:
+    """One generator per experiment; experiment ``b``'s stream depends on (seed, b) only."""
+    ids = range(experiments) if isinstance(experiments, int) else experiments
+    return [torch.Generator().manual_seed(int(seed) * 1_000_003 + int(b) * 7_919 + 1) for b in ids]
+
+
+@dataclass
+class GenerationRecord:
+    """Per-generation statistics (per experiment unless noted), for logging and results."""
+
+    generation: int
+    gain: torch.Tensor                 # [B] greedy-trial gain on the model (paper units)
+    fitness: torch.Tensor              # [B, n] fitness of the population that learned
+    mean_hamming: torch.Tensor         # [B]
+    unique: torch.Tensor               # [B]
+    crossover_attempted: torch.Tensor  # [B] individuals that drew a crossover
+    crossover_crossed: torch.Tensor    # [B] of those, the ones that found an eligible mate
+    bearing_shares: torch.Tensor       # [B, 3] left / ahead / right shares of the training steps
+    mean_return: torch.Tensor          # [B] mean training-trial return
+    temperature_last: float            # temperature of the last trial
+    pairs_measured: int                # transitions measured in physics this generation (all B)
+    pairs_looked_up: int               # transition lookups this generation (all B)
+    learn_steps_per_s: float
+    elapsed_s: float
+    q_values: torch.Tensor             # [B, n, n] the learned table (before restructuring)
+
+
+class QDSEGA:
+    """``B`` independent QDSEGA experiments as one tensor program.
+
+    Args:
+        config: the run's :class:`QDSEGAConfig`.
+        model: the :class:`envs.PostureTransitionModel` that supplies (and caches) transitions.
+        experiments: B, or a list of experiment ids (their seeds; ``[3]`` reproduces experiment 3
+            of a batch alone).
+        seed: the base seed.
+        task_config: the task (default ``TaskConfig()``).
+        backend: Q-learning backend (``"auto"``, ``"fast"``, ``"reference"``).
+        device: where populations and Q-tables live (transitions are measured on the CPU).
+    """
+
+    def __init__(
+        self,
+        config: QDSEGAConfig,
+        model,
+        *,
+        experiments: int | list[int] = 1,
+        seed: int = 0,
+        task_config: TaskConfig | None = None,
+        backend: str = "auto",
+        device: torch.device | str = "cpu",
+        fitness_fn: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
+    ):
+        self.config = config.validate()
+        self.model = model
+        self.task = task_config or TaskConfig()
+        self.task.validate()
+        self.robot_config: RobotConfig = model.config
+        self.head_offset_m = self.robot_config.head_offset
+        self.backend = backend
+        self.device = torch.device(device)
+        self.experiment_ids = list(range(experiments)) if isinstance(experiments, int) else list(experiments)
+        if not self.experiment_ids:
+            raise ValueError("experiments must be >= 1")
+        self.generators = experiment_generators(seed, self.experiment_ids)
+        n = config.ga.population_size
+        self.population = torch.stack(
+            [random_population((), n, generator=g) for g in self.generators]
+        ).to(self.device)
+        self.q_table = torch.zeros(len(self.generators), n, n, dtype=torch.float32, device=self.device)
+        self.generation = 0
+        self._start_genes = torch.tensor(config.start_posture, dtype=torch.int64, device=self.device)
+        if fitness_fn is None:
+            fitness_cfg = config.fitness
+            fitness_fn = lambda q, u: qdsega_fitness(q, u, fitness_cfg)  # noqa: E731
+        self.fitness_fn = fitness_fn
+
+    @property
+    def experiments(self) -> int:
+        return len(self.generators)
+
+    # ------------------------------------------------------------------ pieces
+    def start_index(self) -> torch.Tensor:
+        return start_individual(self.population, self._start_genes)
+
+    def transition_tables(self):
+        """The measured tables of the current population: TensorDict ``[B, n, n]``."""
+        return self.model.table(self.population.cpu()).to(self.device)
+
+    def greedy(self, tables, side: int = 1) -> GreedyResult:
+        return greedy_trial(
+            self.q_table, tables["delta"], tables["stuck"], tables["fallen"], self.start_index(),
+            steps=self.config.qlearning.steps, task=self.task, target=self.config.target,
+            reward=self.config.reward, head_offset_m=self.head_offset_m, side=side,
+        )
+
+    def evaluate_greedy(self, tables) -> tuple[torch.Tensor, torch.Tensor]:
+        """(gain [B], usage [B, n]) of the greedy controller; for the moving target the mean of a
+        left-moving and a right-moving trial."""
+        if self.config.target == "fixed":
+            result = self.greedy(tables)
+            return result.gain, result.usage
+        left, right = self.greedy(tables, side=1), self.greedy(tables, side=-1)
+        return (left.gain + right.gain) / 2, (left.usage + right.usage) / 2
+
+    # ------------------------------------------------------------------ one generation
+    def step(self, *, evolve: bool = True) -> GenerationRecord:
+        """Run one generation; with ``evolve=False`` (the last generation) keep the population."""
+        t0 = time.perf_counter()
+        hits0, misses0 = self.model.hits, self.model.misses
+        tables = self.transition_tables()
+        result = learn(
+            self.q_table, tables["delta"], tables["stuck"], tables["fallen"], self.start_index(),
+            config=self.config.qlearning, task=self.task, target=self.config.target, reward=self.config.reward,
+            head_offset_m=self.head_offset_m, generators=self.generators, backend=self.backend,
+        )
+        gain, usage = self.evaluate_greedy(tables)
+        learned_q = self.q_table.clone()
+        fitness = self.fitness_fn(self.q_table, usage.to(self.q_table.dtype))
+        div = diversity(self.population)
+        attempted = torch.zeros(self.experiments, dtype=torch.int64)
+        crossed = torch.zeros(self.experiments, dtype=torch.int64)
+        if evolve:
+            new_pop, new_q = [], []
+            for b, g in enumerate(self.generators):  # per experiment: its own generator
+                out = ga_step(
+                    self.population[b], self.q_table[b], usage[b].to(self.q_table.dtype), self.config.ga,
+                    fitness_fn=lambda q, u, b=b: fitness[b], generator=g,
+                )
+                new_pop.append(out.population)
+                new_q.append(out.q_table)
+                attempted[b] = int(out.info.crossover.attempted.sum())
+                crossed[b] = int(out.info.crossover.crossed.sum())
+            self.population = torch.stack(new_pop)
+            self.q_table = torch.stack(new_q).contiguous()
+        self.generation += 1
+        looked_up = (self.model.hits - hits0) + (self.model.misses - misses0)
+        return GenerationRecord(
+            generation=self.generation,
+            gain=gain.cpu(),
+            fitness=fitness.cpu(),
+            mean_hamming=div.mean_hamming.cpu(),
+            unique=div.unique.cpu(),
+            crossover_attempted=attempted,
+            crossover_crossed=crossed,
+            bearing_shares=result.bearing_shares.cpu(),
+            mean_return=result.mean_return.cpu(),
+            temperature_last=self.config.qlearning.temperature(self.config.qlearning.trials - 1),
+            pairs_measured=self.model.misses - misses0,
+            pairs_looked_up=looked_up,
+            learn_steps_per_s=result.steps_per_s,
+            elapsed_s=time.perf_counter() - t0,
+            q_values=learned_q.cpu(),
+        )
+
+    # ------------------------------------------------------------------ state (checkpoints)
+    def state_dict(self) -> dict:
+        return {
+            "population": self.population.cpu(),
+            "q_table": self.q_table.cpu(),
+            "generation": self.generation,
+            "generators": [g.get_state() for g in self.generators],
+            "experiment_ids": list(self.experiment_ids),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        if list(state["experiment_ids"]) != self.experiment_ids:
+            raise ValueError(
+                f"checkpoint holds experiments {state['experiment_ids']}, this run has {self.experiment_ids}"
+            )
+        self.population = state["population"].to(self.device)
+        self.q_table = state["q_table"].to(self.device)
+        self.generation = int(state["generation"])
+        for g, s in zip(self.generators, state["generators"]):
+            g.set_state(s)
+
+    def best_controller(self) -> dict:
+        """The population, Q-table and start index, for :class:`qdsega_torch.policy.QTablePolicy`."""
+        return {"population": self.population.clone(), "q_table": self.q_table.clone(), "start": self.start_index()}
+
+
+__all__ = ["QDSEGA", "QDSEGAConfig", "GenerationRecord", "start_individual", "experiment_generators", "similarity"]
