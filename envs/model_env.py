@@ -22,6 +22,7 @@ from .base import (
     as_tensordict, build_specs, check_action, default_configs, initial_observation, make_options, task_outcome,
 )
 from .frames import compose
+from .physics_env import _check_side
 from .robot import RobotConfig
 from .task import TaskConfig, observe_target, sample_target_side, target_position
 
@@ -36,6 +37,7 @@ class PostureModelEnv(EnvBase):
         model: the transition model (shared cache); default: a new one for ``robot_config``.
         target, reward, max_steps, start_posture, task_config, seed: as in ``LeggedRobotEnv``.
 
+    ``reset`` takes an optional ``"target_side"`` ``[B, 1]`` (+1 / -1) like the physics env.
     The start pose is the origin facing +x (the physics env starts from its settled pose, within
     about a millimetre of it).
     """
@@ -79,9 +81,11 @@ class PostureModelEnv(EnvBase):
     def _set_seed(self, seed: int | None) -> None:
         self.rng = torch.Generator().manual_seed(int(seed) if seed is not None else 0)
 
-    def _fresh_state(self) -> dict[str, torch.Tensor]:
+    def _fresh_state(self, side: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         (b,) = self.batch_size
-        if self.options.target == "moving":
+        if side is not None:
+            side = _check_side(side.reshape(b).to(self.device))
+        elif self.options.target == "moving":
             side = sample_target_side((b,), self.rng).to(self.device)
         else:
             side = torch.ones(b, dtype=torch.int64, device=self.device)
@@ -92,7 +96,10 @@ class PostureModelEnv(EnvBase):
         )
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        fresh = self._fresh_state()
+        side = None
+        if tensordict is not None and "target_side" in tensordict.keys() and "_reset" not in tensordict.keys():
+            side = tensordict["target_side"]  # a chosen side per robot (evaluation)
+        fresh = self._fresh_state(side)
         fresh.pop("_distance")
         if tensordict is not None and "_reset" in tensordict.keys() and all(
             k in tensordict.keys() for k in fresh

@@ -14,6 +14,12 @@ from .robot import LeggedRobot, RobotConfig
 from .task import TaskConfig, sample_target_side
 
 
+def _check_side(side: torch.Tensor) -> torch.Tensor:
+    if not bool(((side == 1) | (side == -1)).all()):
+        raise ValueError(f"target_side must be +1 (left) or -1 (right), got {side.tolist()}")
+    return side.to(torch.int64)
+
+
 class LeggedRobotEnv(EnvBase):
     """One robot in its own PyBullet client (headless ``DIRECT`` unless ``gui=True``).
 
@@ -25,6 +31,10 @@ class LeggedRobotEnv(EnvBase):
     (degrees, + = left), ``"target_side"`` (+1 left / -1 right for the moving target),
     ``"stuck"``, ``"step_index"``; ``"reward"``; ``"done"``, ``"terminated"`` (target reached or
     fallen), ``"truncated"`` (``max_steps``).
+
+    ``reset`` draws the moving target's side from the env's generator (``seed``), unless the
+    reset tensordict holds a ``"target_side"`` (+1 / -1), and takes an optional
+    ``"start_posture"``.
 
     Example::
 
@@ -74,7 +84,12 @@ class LeggedRobotEnv(EnvBase):
         if tensordict is not None and "start_posture" in tensordict.keys():
             start = check_action(tensordict["start_posture"].cpu(), torch.Size([]))
         self.robot.reset(start.tolist())
-        side = sample_target_side((), self.rng) if self.options.target == "moving" else torch.tensor(1)
+        if tensordict is not None and "target_side" in tensordict.keys():  # a chosen side (evaluation)
+            side = _check_side(tensordict["target_side"].reshape(()).cpu())
+        elif self.options.target == "moving":
+            side = sample_target_side((), self.rng)
+        else:
+            side = torch.tensor(1)
         pose = self._pose_tensor()
         obs = initial_observation(
             pose, start.clone(), side, options=self.options, task=self.task_config, head_offset_m=self.head_offset_m

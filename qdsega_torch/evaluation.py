@@ -1,0 +1,178 @@
+"""Evaluation of learned controllers: the paper's Tables 1-2 measures, in physics and on the model.
+
+Over the steps after the moving target starts to move, the target's bearing ``L_z`` is
+counted as Left (``L_z > 15``), Ahead (``-15 <= L_z <= 15``) or Right (``L_z < -15``), in
+percent; and the *max gain* is the largest distance closed toward the target after it starts
+to move: ``max_t (d(t_move) - d(t))`` in paper units, ``t >= t_move``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+AHEAD_DEG = 15.0
+LABELS = ("left", "ahead", "right")
+
+
+def bearing_classes(bearing_deg: torch.Tensor) -> torch.Tensor:
+    """``[..., 3]`` bool one-hot of (left, ahead, right) for bearings in degrees."""
+    left = bearing_deg > AHEAD_DEG
+    right = bearing_deg < -AHEAD_DEG
+    return torch.stack((left, ~left & ~right, right), dim=-1)
+
+
+def position_counts(bearing_deg: torch.Tensor, valid: torch.Tensor | None = None) -> torch.Tensor:
+    """Counts ``[..., 3]`` of left / ahead / right over the last dim (time) of ``bearing_deg``,
+    counting only where ``valid`` (same shape) is True."""
+    classes = bearing_classes(bearing_deg)
+    if valid is not None:
+        classes = classes & valid.unsqueeze(-1)
+    return classes.sum(-2)
+
+
+def percentages(counts: torch.Tensor) -> torch.Tensor:
+    """Counts ``[..., 3]`` -> percentages summing to 100 (zeros where there are no counts)."""
+    counts = counts.to(torch.float64)
+    total = counts.sum(-1, keepdim=True)
+    return torch.where(total > 0, 100.0 * counts / total.clamp_min(1e-12), torch.zeros_like(counts))
+
+
+def max_gain_after(distances: torch.Tensor, start_step: int, valid: torch.Tensor | None = None) -> torch.Tensor:
+    """``max_{t >= start_step} d(start_step) - d(t)`` over the last dim of ``distances`` [..., T+1].
+
+    ``valid[..., t]`` masks time steps after an episode ended (their distance is not used).
+    """
+    ref = distances[..., start_step : start_step + 1]
+    closed = ref - distances[..., start_step:]
+    if valid is not None:
+        closed = torch.where(valid[..., start_step:], closed, torch.full_like(closed, -math.inf))
+    return closed.max(-1).values.clamp_min(0.0)
+
+
+@dataclass
+class EpisodeLog:
+    """One evaluation episode's trajectory (time along dim 0; index 0 = after reset)."""
+
+    poses: torch.Tensor        # [T+1, 3]
+    targets: torch.Tensor      # [T+1, 2]
+    distances: torch.Tensor    # [T+1]
+    bearings: torch.Tensor     # [T+1]
+    rewards: torch.Tensor      # [T]
+    side: int
+
+    @classmethod
+    def from_rollout(cls, td) -> "EpisodeLog":
+        """From a TorchRL rollout (``[T]`` tensordict of ``LeggedRobotEnv`` or one row of ``PostureModelEnv``)."""
+        first = td[0]
+        nxt = td["next"]
+        cat = lambda a, b: torch.cat((a.unsqueeze(0), b), 0)  # noqa: E731
+        return cls(
+            poses=cat(first["pose"], nxt["pose"]).double(),
+            targets=cat(first["target_position"], nxt["target_position"]).double(),
+            distances=cat(first["target_distance"], nxt["target_distance"]).squeeze(-1).double(),
+            bearings=cat(first["target_bearing"], nxt["target_bearing"]).squeeze(-1).double(),
+            rewards=nxt["reward"].squeeze(-1).double(),
+            side=int(first["target_side"].reshape(-1)[0]),
+        )
+
+
+def episode_measures(log: EpisodeLog, hold_steps: int) -> dict:
+    """Left / ahead / right counts over the steps after the target starts moving, and the max gain."""
+    after = log.bearings[hold_steps + 1 :] if log.bearings.shape[0] > hold_steps + 1 else log.bearings[-1:]
+    counts = position_counts(after)
+    start = min(hold_steps, log.distances.shape[0] - 1)
+    return {
+        "counts": counts,
+        "max_gain": float(max_gain_after(log.distances, start)),
+        "final_distance": float(log.distances[-1]),
+        "steps": int(log.rewards.shape[0]),
+        "return": float(log.rewards.sum()),
+    }
+
+
+def summarize(measures: list[dict]) -> dict:
+    """Aggregate episode measures: percentages of the pooled counts, max gain mean / std / min / max."""
+    if not measures:
+        raise ValueError("no episodes to summarize")
+    counts = torch.stack([m["counts"] for m in measures]).sum(0)
+    pct = percentages(counts)
+    gains = torch.tensor([m["max_gain"] for m in measures], dtype=torch.float64)
+    out = {label: round(float(p), 2) for label, p in zip(LABELS, pct)}
+    out.update(
+        max_gain=round(float(gains.mean()), 3),
+        max_gain_std=round(float(gains.std(unbiased=False)), 3),
+        max_gain_min=round(float(gains.min()), 3),
+        max_gain_max=round(float(gains.max()), 3),
+        episodes=len(measures),
+    )
+    return out
+
+
+# ------------------------------------------------------------------------------------ controllers
+def alternating_sides(episodes: int) -> list[int]:
+    """Evaluation target sides: left, right, left, ... (balanced and the same in physics and model)."""
+    return [1 if i % 2 == 0 else -1 for i in range(episodes)]
+
+
+def _first_done_cut(td):
+    """Keep a single-robot rollout up to and including its first done step."""
+    done = td["next", "done"].reshape(-1)
+    if bool(done.any()):
+        end = int(done.nonzero()[0]) + 1
+        td = td[:end]
+    return td
+
+
+def rollout_physics(env, policy, start_posture: torch.Tensor, side: int, *, frames: list | None = None):
+    """One episode of ``policy`` in a physics env from ``start_posture``; returns the rollout
+    tensordict. With ``frames``, appends an RGB frame after the reset and after every step."""
+    from tensordict import TensorDict
+
+    td = env.reset(TensorDict({"start_posture": start_posture, "target_side": torch.tensor([side])}, []))
+    if frames is None:
+        return env.rollout(env.options.max_steps, policy, auto_reset=False, tensordict=td, break_when_any_done=True)
+    steps = []
+    frames.append(env.render())
+    for _ in range(env.options.max_steps):
+        td = policy(td)
+        td = env.step(td)
+        frames.append(env.render())
+        steps.append(td.clone())
+        if bool(td["next", "done"]):
+            break
+        td = td["next"]
+    return torch.stack(steps)
+
+
+def evaluate_controller(
+    population: torch.Tensor, q_table: torch.Tensor, start: int, *, physics_env, model_env_factory,
+    episodes: int, hold_steps: int, video_frames: list | None = None,
+) -> tuple[dict, dict, list, list]:
+    """Evaluate one experiment's greedy controller on the moving target.
+
+    Returns (physics measures list, model measures list, physics episode logs, model episode logs).
+    """
+    from tensordict import TensorDict
+
+    from .policy import qtable_policy
+
+    policy = qtable_policy(population, q_table)
+    start_genes = population[start]
+    sides = alternating_sides(episodes)
+    phys_logs, model_logs = [], []
+    for i, side in enumerate(sides):
+        frames = video_frames if (video_frames is not None and i == 0) else None
+        td = rollout_physics(physics_env, policy, start_genes, side, frames=frames)
+        phys_logs.append(EpisodeLog.from_rollout(td))
+    env = model_env_factory(episodes, start_genes)
+    reset = env.reset(TensorDict({"target_side": torch.tensor(sides).reshape(-1, 1)}, [episodes]))
+    td = env.rollout(env.options.max_steps, policy, auto_reset=False, tensordict=reset, break_when_any_done=False,
+                     break_when_all_done=True)
+    for i in range(episodes):
+        model_logs.append(EpisodeLog.from_rollout(_first_done_cut(td[i])))
+    phys = [episode_measures(log, hold_steps) for log in phys_logs]
+    model = [episode_measures(log, hold_steps) for log in model_logs]
+    return phys, model, phys_logs, model_logs
