@@ -67,6 +67,19 @@ class QDSEGAConfig:
     def to_dict(self) -> dict:
         return asdict(self)
 
+    @classmethod
+    def from_dict(cls, data: dict) -> "QDSEGAConfig":
+        """Inverse of :meth:`to_dict` (e.g. from a saved ``config.json``)."""
+        fitness = dict(data.get("fitness", {}))
+        if fitness.get("full_weights") is not None:
+            fitness["full_weights"] = tuple(fitness["full_weights"])
+        return cls(
+            ga=GAConfig(**data.get("ga", {})), qlearning=QLearningConfig(**data.get("qlearning", {})),
+            fitness=FitnessConfig(**fitness), target=data.get("target", "fixed"),
+            reward=data.get("reward", "progress"), generations=data.get("generations", 200),
+            start_posture=tuple(data.get("start_posture", (0,) * NUM_LEGS)),
+        )
+
 
 def start_individual(population: torch.Tensor, start_posture: torch.Tensor) -> torch.Tensor:
     """``[...]`` index of the individual sharing the most genes with ``start_posture``.

@@ -37,6 +37,7 @@ from envs.robot import RobotConfig  # noqa: E402
 from envs.task import TaskConfig  # noqa: E402
 from qdsega_torch.checkpoint import CheckpointError, fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.evaluation import LABELS, evaluate_controller, summarize  # noqa: E402
+from qdsega_torch.experiment import run_generations  # noqa: E402
 from qdsega_torch.ga import GAConfig  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
 from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
@@ -184,35 +185,14 @@ def estimated_cost(config: dict, pairs_per_s: float = 100.0, agent_steps_per_s: 
 def train_configuration(name: str, cfg_dict: dict, config: dict, model, out: Path, state: dict, args: Args,
                         bar, save) -> dict:
     """Train one (method, reward) configuration, checkpointing after every generation."""
-    cfg = QDSEGAConfig(
-        ga=GAConfig(**cfg_dict["ga"]), qlearning=QLearningConfig(**cfg_dict["qlearning"]),
-        target=cfg_dict["target"], reward=cfg_dict["reward"], generations=cfg_dict["generations"],
-    )
+    cfg = QDSEGAConfig.from_dict(cfg_dict)
     runner = QDSEGA(cfg, model, experiments=config["experiments"], seed=config["seed"],
                     backend=args.qlearning_backend, device=args.device)
     progress = state["configs"].setdefault(name, {"history": [], "qdsega": None, "done": False})
     if progress["qdsega"] is not None:
         runner.load_state_dict(progress["qdsega"])
-    writer = tb.open_writer(out / "tb" / name.replace("/", "-"), resume_step=runner.generation + 1)
-    while runner.generation < cfg.generations:
-        bar.set_description(f"train {name} gen {runner.generation + 1}/{cfg.generations}")
-        record = runner.step(evolve=runner.generation + 1 < cfg.generations)
-        tb.log_generation(writer, record, cache_hit_rate=model.hit_rate)
-        progress["history"].append({
-            "generation": record.generation,
-            "gain_mean": round(float(record.gain.mean()), 4),
-            "gain": [round(float(x), 4) for x in record.gain],
-            "training_shares": [round(float(x), 4) for x in record.bearing_shares.double().mean(0)],
-            "fitness_mean": round(float(record.fitness.double().mean()), 3),
-            "unique_postures": float(record.unique.double().mean()),
-            "pairs_measured": record.pairs_measured,
-        })
-        progress["qdsega"] = runner.state_dict()
-        writer.flush()
-        save()
-        bar.update(1)
-    progress["writer_dir"] = str(out / "tb" / name.replace("/", "-"))
-    writer.close()
+    writer_dir = out / "tb" / name.replace("/", "-")
+    run_generations(runner, name=name, progress=progress, writer_dir=writer_dir, bar=bar, save=save)
     return progress
 
 

@@ -1,0 +1,236 @@
+"""Fig. 2 of the paper: conventional vs neighboring crossover on the fixed target.
+
+Experiment b of both methods starts from the same initial population and seed (common random
+numbers: a sharper comparison, and the first generation's transitions are measured once).
+Reports the per-generation mean gain (model), the generations each method needs to reach a
+mean gain above 38 of 40 (the paper: 108.5 conventional vs 56.2 proposed), per-experiment
+generations-to-38 with mean, std, 95% CI and a two-sample permutation test, and the final
+controllers' gains replayed in full physics.
+
+    python recipes/fixed_target.py --preset smoke      # < 2 min
+    python recipes/fixed_target.py                     # default preset (< 20 min here)
+    python recipes/fixed_target.py --preset paper      # the paper's protocol (prints its cost)
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from envs import LeggedRobotEnv, PostureTransitionModel  # noqa: E402
+from envs.robot import RobotConfig  # noqa: E402
+from envs.task import TaskConfig  # noqa: E402
+from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
+from qdsega_torch.evaluation import rollout_physics  # noqa: E402
+from qdsega_torch.experiment import run_generations  # noqa: E402
+from qdsega_torch.ga import GAConfig  # noqa: E402
+from qdsega_torch.policy import qtable_policy  # noqa: E402
+from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, start_individual  # noqa: E402
+from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
+from qdsega_torch.runs import Interrupted, atomic_write_json, handle_signals, host_info, prepare_out_dir, progress_bar  # noqa: E402
+from qdsega_torch.stats import generations_to_reach, mean_ci, permutation_test  # noqa: E402
+
+METHODS = {"conventional": "uniform", "proposed": "neighboring"}
+PAPER = {"conventional": {"generations_to_38": 108.5}, "proposed": {"generations_to_38": 56.2}}
+THRESHOLD = 38.0
+PRESETS = {
+    "smoke": dict(experiments=2, generations=3, population=8, trials=100),
+    "default": dict(experiments=4, generations=15, population=20, trials=1000),
+    "paper": dict(experiments=100, generations=200, population=50, trials=3000),
+}
+
+
+@dataclass
+class Args:
+    """Options of the fixed-target experiment (``None`` = the preset's value)."""
+
+    preset: str = "default"
+    """``smoke`` (tests), ``default`` (< 20 min here) or ``paper`` (the paper's protocol)."""
+    experiments: int | None = None
+    """Experiments per method (the paper: 100)."""
+    generations: int | None = None
+    """GA generations (the paper: 200)."""
+    population: int | None = None
+    """Individuals n (the paper: 50)."""
+    trials: int | None = None
+    """Q-learning trials per generation (the paper: 3000)."""
+    seed: int = 0
+    """Base seed (experiment b of both methods shares it)."""
+    out: str | None = None
+    """Output folder (default ``runs/fixed_target-<timestamp>``)."""
+    device: str = "cpu"
+    """Where populations and Q-tables live."""
+    workers: int | None = None
+    """Processes measuring transitions (default: the machine's cores)."""
+    cache_dir: str | None = "runs/transition-cache"
+    """Persistent transition cache ('' to disable)."""
+    resume: str | None = None
+    """Continue the stopped run in this folder."""
+    overwrite: bool = False
+    """Replace a run in ``--out``."""
+    qlearning_backend: str = "auto"
+    """Q-learning kernel: ``auto``, ``fast`` or ``reference``."""
+
+
+def parse_args(argv=None) -> Args:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    for f in dataclasses.fields(Args):
+        flag = "--" + f.name.replace("_", "-")
+        if f.type in ("bool", bool):
+            parser.add_argument(flag, action="store_true")
+        else:
+            parser.add_argument(flag, type=int if "int" in str(f.type) else str, default=f.default)
+    return Args(**vars(parser.parse_args(argv)))
+
+
+def effective_config(args: Args) -> dict:
+    if args.preset not in PRESETS:
+        raise ValueError(f"--preset {args.preset!r} is unknown; choose one of {', '.join(PRESETS)}")
+    values = {k: (getattr(args, k) if getattr(args, k) is not None else v) for k, v in PRESETS[args.preset].items()}
+    for name, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"--{name} must be an integer >= 1, got {value!r}")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    qdsega = {}
+    for method, crossover in METHODS.items():
+        cfg = QDSEGAConfig(ga=GAConfig(population_size=values["population"], crossover=crossover),
+                           qlearning=QLearningConfig(trials=values["trials"]), target="fixed", reward="progress",
+                           generations=values["generations"])
+        qdsega[method] = cfg.validate().to_dict()
+    return {"preset": args.preset, **values, "seed": args.seed, "threshold": THRESHOLD, "qdsega": qdsega,
+            "robot": RobotConfig().to_dict(), "task": dataclasses.asdict(TaskConfig())}
+
+
+def physics_gains(population: torch.Tensor, q_table: torch.Tensor) -> list[float]:
+    """Each experiment's final greedy controller replayed in full physics: gain d(0) - d(end)."""
+    env = LeggedRobotEnv(target="fixed", reward="progress")
+    starts = start_individual(population, torch.zeros(12, dtype=torch.int64))
+    gains = []
+    for b in range(population.shape[0]):
+        td = rollout_physics(env, qtable_policy(population[b], q_table[b]), population[b][starts[b]], 1)
+        d0, d1 = float(td[0]["target_distance"]), float(td[-1]["next", "target_distance"])
+        gains.append(round(d0 - d1, 4))
+    env.close()
+    return gains
+
+
+def fig2(curves: dict, path: Path, threshold: float) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=110)
+    for method, curve in curves.items():
+        ax.plot(range(1, len(curve) + 1), curve, marker="o", ms=3, label=method)
+    ax.axhline(threshold, color="grey", ls="--", lw=1, label=f"gain {threshold:g}")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("average gain (paper units, max 40)")
+    ax.set_ylim(0, 42)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title("Average gain over the generations (cf. the paper's Fig. 2)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def main(argv=None) -> dict:
+    args = parse_args(argv)
+    config = effective_config(args)
+    if args.preset == "paper":
+        n, g, e = config["population"], config["generations"], config["experiments"]
+        pairs = 2 * e * (n * n + (g - 1) * 2 * n * 0.6 * n)
+        print(f"paper preset: about {pairs / 100 / 3600:.0f} core-hours of transition measurement "
+              f"(at ~100 pairs/s per core) plus {2 * e * g * config['trials'] * 100 / 2e6 / 3600:.1f} h of Q-learning",
+              flush=True)
+    out = prepare_out_dir(args.resume or args.out, default_prefix="runs/fixed_target",
+                          resume=args.resume is not None, overwrite=args.overwrite)
+    fp = fingerprint(config)
+    ckpt = out / "checkpoint.pt"
+    state = load_checkpoint(ckpt, config_fingerprint=fp) if args.resume else {"configs": {}, "results": {}}
+    atomic_write_json(out / "config.json", config)
+    model = PostureTransitionModel(workers=args.workers, cache_dir=args.cache_dir or None)
+    t0 = time.time()
+    with handle_signals() as stop, progress_bar(len(METHODS) * (config["generations"] + 1)) as bar:
+        def save():
+            save_checkpoint(ckpt, state, config_fingerprint=fp)
+            stop.check()
+
+        bar.update(sum(len(c["history"]) for c in state["configs"].values()) + len(state["results"]))
+        try:
+            for method in METHODS:
+                if method in state["results"]:
+                    continue
+                runner = QDSEGA(QDSEGAConfig.from_dict(config["qdsega"][method]), model,
+                                experiments=config["experiments"], seed=config["seed"],
+                                backend=args.qlearning_backend, device=args.device)
+                progress = state["configs"].setdefault(method, {"history": [], "qdsega": None})
+                if progress["qdsega"] is not None:
+                    runner.load_state_dict(progress["qdsega"])
+                run_generations(runner, name=method, progress=progress, writer_dir=out / "tb" / method,
+                                bar=bar, save=save)
+                bar.set_description(f"physics replay {method}")
+                state["results"][method] = {"physics_gain": physics_gains(runner.population.cpu(),
+                                                                          runner.q_table.cpu())}
+                save()
+                bar.update(1)
+        except Interrupted as exc:
+            model.close()
+            print(f"\n{exc}: stopped; resume with: python recipes/fixed_target.py --resume {out}", file=sys.stderr)
+            raise SystemExit(130)
+
+    methods, curves, per_exp = {}, {}, {}
+    for method in METHODS:
+        hist = state["configs"][method]["history"]
+        gains = torch.tensor([h["gain"] for h in hist], dtype=torch.float64)  # [G, B]
+        curve = gains.mean(1)
+        curves[method] = [round(float(x), 4) for x in curve]
+        reach = generations_to_reach(gains.T, THRESHOLD)  # per experiment, None if never
+        per_exp[method] = reach
+        reached = [r for r in reach if r is not None]
+        mean_gen = generations_to_reach(curve[None], THRESHOLD)[0]
+        methods[method] = {
+            "gain_curve": curves[method],
+            "generations_to_mean_gain_38": mean_gen,
+            "per_experiment_generations_to_38": reach,
+            "reached": len(reached),
+            "experiments": len(reach),
+            "generations_to_38_stats": mean_ci(reached),
+            "final_model_gain": [round(float(x), 4) for x in gains[-1]],
+            "final_physics_gain": state["results"][method]["physics_gain"],
+            "paper_generations_to_38": PAPER[method]["generations_to_38"],
+        }
+    censored = {m: [r if r is not None else config["generations"] + 1 for r in per_exp[m]] for m in METHODS}
+    test = permutation_test(censored["conventional"], censored["proposed"], seed=config["seed"])
+    results = {"preset": args.preset, "config": config, "methods": methods,
+               "comparison": {"test": "two-sided permutation test on per-experiment generations to gain > 38 "
+                                      "(unreached counted as generations + 1)", **test},
+               "run": {"elapsed_s": round(time.time() - t0, 1), "host": host_info(), "transitions": model.stats()}}
+    model.close()
+    atomic_write_json(out / "results.json", results)
+    fig2(curves, out / "fig2.png", THRESHOLD)
+    for method, m in methods.items():
+        print(f"{method:13s} final mean gain {m['gain_curve'][-1]:6.2f} (physics replay "
+              f"{sum(m['final_physics_gain']) / len(m['final_physics_gain']):6.2f}); generations to mean gain > 38: "
+              f"{m['generations_to_mean_gain_38']} (paper {m['paper_generations_to_38']}); "
+              f"reached by {m['reached']}/{m['experiments']} experiments")
+    print(f"permutation test p = {test['p_value']:.3f}; results: {out / 'results.json'}; figure: {out / 'fig2.png'}")
+    return results
+
+
+if __name__ == "__main__":
+    main()
