@@ -1,0 +1,127 @@
+"""recipes/fidelity.py: the error computations (synthetic poses) and model-vs-physics agreement (slow)."""
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from envs.frames import compose
+from envs.gaits import gait_sequence
+from envs.robot import RobotConfig
+
+def _load_recipe():
+    # recipes/ is not an installed package: load the file (as `python recipes/fidelity.py` does)
+    if "recipes.fidelity" in sys.modules:
+        return sys.modules["recipes.fidelity"]
+    path = Path(__file__).resolve().parents[1] / "recipes" / "fidelity.py"
+    spec = importlib.util.spec_from_file_location("recipes.fidelity", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+fidelity = _load_recipe()
+CANONICAL_GAITS, HEADING_TARGET_DEG, POSITION_TARGET_PCT = (
+    fidelity.CANONICAL_GAITS, fidelity.HEADING_TARGET_DEG, fidelity.POSITION_TARGET_PCT)
+default_denominator, measure_fidelity, parse_variants = (
+    fidelity.default_denominator, fidelity.measure_fidelity, fidelity.parse_variants)
+sequence_metrics, walking_requirements = fidelity.sequence_metrics, fidelity.walking_requirements
+
+
+def compose_all(start, deltas):
+    pose = torch.tensor(start, dtype=torch.float64)
+    out = [pose]
+    for d in torch.tensor(deltas, dtype=torch.float64):
+        pose = compose(pose, d)
+        out.append(pose)
+    return torch.stack(out).numpy()
+
+
+def test_straight_line_metrics():
+    # physics: 10 steps of 0.1 m along x; model: 10 steps of 0.11 m
+    phys = compose_all([1.0, 2.0, 0.0], [[0.1, 0.0, 0.0]] * 10)
+    model = compose_all([1.0, 2.0, 0.0], [[0.11, 0.0, 0.0]] * 10)
+    m = sequence_metrics(phys, model, head_offset=0.25, denominator="centre_distance")
+    assert m["steps"] == 10
+    assert m["centre_distance_m"] == pytest.approx(1.0)
+    assert m["head_path_m"] == pytest.approx(1.0)  # no rotation: the head moves with the centre
+    assert m["forward_m"] == pytest.approx(1.0)
+    assert m["position_error_m"] == pytest.approx(0.1)
+    assert m["position_error_pct"] == pytest.approx(10.0)
+    assert m["position_error_pct_of_head_path"] == pytest.approx(10.0)
+    assert m["heading_physics_deg"] == pytest.approx(0.0, abs=1e-9)
+    assert m["heading_error_deg"] == pytest.approx(0.0, abs=1e-9)
+    assert m["step_delta_rmse"]["dx_m"] == pytest.approx(0.01)
+    assert m["step_delta_rmse"]["dy_m"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_turn_on_the_spot_unwraps_and_uses_head_path():
+    # physics turns 400 deg on the spot in 40 steps of 10 deg; the model turns 9.5 deg a step
+    # and drifts 1 cm sideways in total
+    step = math.radians(10.0)
+    phys = compose_all([0.0, 0.0, 3.0], [[0.0, 0.0, step]] * 40)  # starts near +pi: crosses the wrap
+    model = compose_all([0.0, 0.0, 3.0], [[0.0, 0.0, math.radians(9.5)]] * 40)
+    model[-1, :2] += [0.01, 0.0]
+    r = 0.25
+    m = sequence_metrics(phys, model, head_offset=r, denominator="head_path")
+    assert m["centre_distance_m"] == pytest.approx(0.0, abs=1e-9)
+    assert m["heading_physics_deg"] == pytest.approx(400.0)
+    assert m["heading_model_deg"] == pytest.approx(380.0)
+    assert m["heading_error_deg"] == pytest.approx(20.0)
+    chord = 2 * r * math.sin(step / 2)  # the head moves along a circle of radius r
+    assert m["head_path_m"] == pytest.approx(40 * chord)
+    assert m["position_error_m"] == pytest.approx(0.01)
+    assert m["position_error_pct"] == pytest.approx(100 * 0.01 / (40 * chord))
+    assert m["position_error_pct_of_centre_distance"] == math.inf  # why turning needs the head path
+    assert m["step_delta_rmse"]["dyaw_deg"] == pytest.approx(0.5, abs=0.05)
+    assert not m["targets_met"]  # 20 deg heading error
+
+
+def test_targets_and_validation():
+    phys = compose_all([0, 0, 0], [[0.1, 0.0, 0.01]] * 10)
+    model = compose_all([0, 0, 0], [[0.1, 0.0, 0.01]] * 10)
+    m = sequence_metrics(phys, model, head_offset=0.25)
+    assert m["position_error_m"] == pytest.approx(0.0, abs=1e-12) and m["targets_met"]
+    # a heading error just over the target fails it
+    over = compose_all([0, 0, 0], [[0.1, 0.0, 0.01 + math.radians(HEADING_TARGET_DEG + 0.5) / 10]] * 10)
+    assert not sequence_metrics(phys, over, head_offset=0.25)["targets_met"]
+    with pytest.raises(ValueError):
+        sequence_metrics(phys, model, head_offset=0.25, denominator="bogus")
+    with pytest.raises(ValueError):
+        sequence_metrics(phys, model[:-1], head_offset=0.25)
+    assert default_denominator("forward") == "centre_distance"
+    assert default_denominator("turn_left") == default_denominator("random_walk_3") == "head_path"
+
+
+def test_parse_variants_and_walking_requirements():
+    variants = dict(parse_variants("default; substeps=30; global_cfm=8e-3,solver_iterations=30"))
+    assert variants["default"] == RobotConfig()
+    assert variants["substeps=30"].substeps == variants["substeps=30"].min_substeps == 30
+    assert variants["global_cfm=8e-3,solver_iterations=30"].solver_iterations == 30
+    assert variants["global_cfm=8e-3,solver_iterations=30"].digest() != RobotConfig().digest()
+    with pytest.raises(ValueError):
+        parse_variants("nonsense=3")
+    base = {"forward_m": 0.6, "heading_physics_deg": 2.0, "belly_steps_physics": 0}
+    gaits = {"forward": base, "turn_left": {**base, "heading_physics_deg": 100.0},
+             "turn_right": {**base, "heading_physics_deg": -95.0}}
+    assert walking_requirements(gaits, RobotConfig())["all"]
+    gaits["turn_right"] = {**base, "heading_physics_deg": -80.0}
+    checks = walking_requirements(gaits, RobotConfig())
+    assert not checks["all"] and not checks["turn_right_ge_90deg"] and checks["turn_left_ge_90deg"]
+
+
+@pytest.mark.slow
+def test_model_matches_physics_on_canonical_gaits():
+    results = measure_fidelity({g: gait_sequence(g, 100) for g in CANONICAL_GAITS}, RobotConfig(), workers=1)
+    for g in CANONICAL_GAITS:
+        m = results[g]
+        assert m["headline_denominator"] == ("centre_distance" if g == "forward" else "head_path")
+        assert m["position_error_pct"] <= POSITION_TARGET_PCT, (g, m["position_error_pct"], m["position_error_m"])
+        assert m["heading_error_deg"] <= HEADING_TARGET_DEG, (g, m["heading_physics_deg"], m["heading_model_deg"])
+    # the gaits do what they are named for (sanity of the fixture, not a fidelity claim)
+    assert results["forward"]["forward_m"] > 0.3
+    assert results["turn_left"]["heading_physics_deg"] > 45 and results["turn_right"]["heading_physics_deg"] < -45
