@@ -1,0 +1,641 @@
+"""QDSEGA's tabular Q-learning on measured posture-transition tables, batched over experiments.
+
+In QDSEGA the ``n`` individuals (postures) are both the states and the actions of the Q-table
+``Q [n, n]``: taking action ``a`` moves the robot into posture ``a``, which is then the state.
+The robot's motion is not simulated here; it is read from measured transition tables (one per
+experiment)::
+
+    delta  [B, n, n, 3] float32   body-frame (dx, dy [m], dyaw [rad]) of going s -> a
+    stuck  [B, n, n]    bool      the step s -> a gets stuck (reward: the stuck penalty)
+    fallen [B, n, n]    bool      the robot falls (the trial terminates)
+
+One trial (paper: 3000 trials of 100 steps, alpha = gamma = 0.7)::
+
+    s = start, pose = (0, 0, 0), d = distance to target_position(0)
+    for t in 0 .. steps-1:
+        a       ~ Boltzmann(Q[s, :] / T),  T = T0 * exp(1 - decay * trial)
+        pose    = compose(pose, delta[s, a])
+        d', L_z = observe_target(pose, target_position(t + 1))
+        r       = reward_fn(d, d', L_z, stuck[s, a])
+        done    = is_terminated(d', fallen[s, a])
+        Q[s, a] += alpha * (r + gamma * (0 if done else max Q[a, :]) - Q[s, a])
+        s, d    = a, d'
+        if done: break
+
+Two backends run exactly this:
+
+* ``"reference"``: plain batched torch (one step of all ``B`` experiments at a time, a Python
+  loop over steps), calling :mod:`envs.task` and :mod:`envs.frames`; works on any device. The
+  target positions ``target_position(t, side)`` are computed once per call for ``t = 0..steps``
+  and both sides, and shared with the fast backend. Slow on the CPU (about 1 ms per step of the
+  batch; torch's intra-op threads make it much slower on a busy machine): meant for checks and
+  for GPUs.
+* ``"fast"``: a C kernel (``_kernels/qlearning.c``, compiled at first use, see
+  :mod:`qdsega_torch._kernels`) that runs a whole block of trials, parallel over experiments.
+  It mirrors the reference operation by operation (poses, distances, rewards and Boltzmann
+  weights in float64; Q in float32, each update computed in float64 and rounded once).
+
+Randomness: experiment ``b`` draws only from ``generators[b]``, in fixed-size chunks per block of
+``config.block_trials`` trials: first ``torch.rand(trials_in_block, steps, dtype=float64)`` (one
+uniform per step, used by inverse CDF; drawn even for steps a trial does not reach), then, for the
+moving target, ``sample_target_side((trials_in_block,))``. So an experiment gives the same result
+alone or inside any batch, and both backends consume the same numbers and agree up to the
+last-ulp differences of ``exp``/``sin``/``cos``/``atan2`` between torch and libm (a sampled
+action could only differ if a uniform fell within ~1e-16 of a CDF boundary).
+
+Action sampling by inverse CDF: ``w_a = exp((Q[s, a] - max_a Q[s, a]) / T)``, ``c = cumsum(w)``,
+``a = #{a : c_a <= u * c_{n-1}}`` clamped to ``n - 1`` (``torch.searchsorted(c, u c_{n-1},
+right=True)``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import threading
+import time
+import warnings
+from dataclasses import dataclass
+from typing import Sequence
+
+import torch
+
+from envs.frames import compose
+from envs.task import (
+    REWARDS,
+    TARGETS,
+    TaskConfig,
+    check_choice,
+    is_terminated,
+    observe_target,
+    reward_function,
+    sample_target_side,
+    target_position,
+)
+
+__all__ = [
+    "BACKENDS",
+    "BEARING_LABELS",
+    "GreedyResult",
+    "LearnResult",
+    "QLearningConfig",
+    "fast_backend_available",
+    "greedy_trial",
+    "learn",
+]
+
+BACKENDS = ("auto", "fast", "reference")
+BEARING_LABELS = ("left", "ahead", "right")
+"""Bearing classes of :attr:`LearnResult.bearing_counts`: ``L_z > 15``, ``-15 <= L_z <= 15``,
+``L_z < -15`` (degrees, after each step), the paper's Tables 1-2."""
+AHEAD_DEG = 15.0
+
+
+# ------------------------------------------------------------------------------------ config
+@dataclass
+class QLearningConfig:
+    """Q-learning parameters (defaults: the paper's values)."""
+
+    trials: int = 3000
+    """Trials per call of :func:`learn` (the paper: 3000 per Q-table), ``>= 1``."""
+    steps: int = 100
+    """Maximum steps per trial (the paper: 100), ``>= 1``."""
+    alpha: float = 0.7
+    """Learning rate, in ``(0, 1]``."""
+    gamma: float = 0.7
+    """Discount rate, in ``[0, 1]``."""
+    temperature0: float = 150.0
+    """Boltzmann temperature scale ``T0`` in ``T = T0 * exp(1 - decay * trial)``, ``> 0``."""
+    temperature_decay: float = 0.002
+    """``decay`` in ``T = T0 * exp(1 - decay * trial)``, ``>= 0`` (the paper: 0.002, so ``T``
+    falls from ``150 e ~ 408`` to ``~1.0`` at trial 3000)."""
+    block_trials: int = 50
+    """Trials per block of random draws (see the module docstring), ``>= 1``. Part of the random
+    stream's definition: changing it changes the results (not their distribution)."""
+
+    def validate(self) -> "QLearningConfig":
+        """Raise a ValueError naming the bad option, its value and what is allowed."""
+        for name, low in (("trials", 1), ("steps", 1), ("block_trials", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"QLearningConfig.{name} must be an integer >= {low}, got {value!r}")
+        checks = (
+            ("alpha", lambda v: 0.0 < v <= 1.0, "in (0, 1]"),
+            ("gamma", lambda v: 0.0 <= v <= 1.0, "in [0, 1]"),
+            ("temperature0", lambda v: 0.0 < v < math.inf, "> 0 and finite"),
+            ("temperature_decay", lambda v: 0.0 <= v < math.inf, ">= 0 and finite"),
+        )
+        for name, ok, allowed in checks:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value or not ok(value):
+                raise ValueError(f"QLearningConfig.{name} must be a real number {allowed}, got {value!r}")
+        return self
+
+    def temperature(self, trial: int) -> float:
+        """Boltzmann temperature of ``trial`` (0-based): ``T0 * exp(1 - decay * trial)``."""
+        return self.temperature0 * math.exp(1.0 - self.temperature_decay * trial)
+
+
+# ------------------------------------------------------------------------------------ results
+@dataclass
+class LearnResult:
+    """What :func:`learn` returns. ``B`` experiments, ``n`` individuals, ``N`` trials."""
+
+    q_table: torch.Tensor
+    """``[B, n, n]`` float32: the learned Q-table (the same tensor as the input, updated in place)."""
+    trial_return: torch.Tensor
+    """``[B, N]`` float64: undiscounted sum of rewards of each trial."""
+    trial_steps: torch.Tensor
+    """``[B, N]`` int64: steps taken in each trial (``< steps`` if it terminated early)."""
+    trial_gain: torch.Tensor
+    """``[B, N]`` float64: ``d(0) - d(end)`` of each trial (paper units)."""
+    trial_terminated: torch.Tensor
+    """``[B, N]`` bool: the trial ended by termination (target reached or fallen)."""
+    action_counts: torch.Tensor
+    """``[B, n, n]`` int64: how often action ``a`` was taken in state ``s``, over all trials."""
+    bearing_counts: torch.Tensor
+    """``[B, 3]`` int64: steps whose bearing after the step was left / ahead / right
+    (:data:`BEARING_LABELS`)."""
+    backend: str
+    """``"fast"`` or ``"reference"``: the backend that ran."""
+    elapsed_s: float
+    """Wall time of the call (s)."""
+
+    @property
+    def state_visits(self) -> torch.Tensor:
+        """``[B, n]`` int64: steps taken from each state."""
+        return self.action_counts.sum(-1)
+
+    @property
+    def action_usage(self) -> torch.Tensor:
+        """``[B, n]`` int64: times each individual was chosen as the action."""
+        return self.action_counts.sum(-2)
+
+    @property
+    def bearing_shares(self) -> torch.Tensor:
+        """``[B, 3]`` float64: shares of steps with the target left / ahead / right."""
+        counts = self.bearing_counts.to(torch.float64)
+        return counts / counts.sum(-1, keepdim=True).clamp_min(1.0)
+
+    @property
+    def mean_return(self) -> torch.Tensor:
+        """``[B]`` float64: mean trial return."""
+        return self.trial_return.mean(-1)
+
+    @property
+    def agent_steps(self) -> int:
+        """Total steps taken by all experiments."""
+        return int(self.trial_steps.sum())
+
+    @property
+    def steps_per_s(self) -> float:
+        """Agent-steps per second of wall time."""
+        return self.agent_steps / max(self.elapsed_s, 1e-12)
+
+    def block_mean(self, values: torch.Tensor | None = None, block: int = 100) -> torch.Tensor:
+        """``[B, ceil(N / block)]``: mean of ``values`` (default :attr:`trial_return`) over
+        consecutive blocks of ``block`` trials (the last block may be shorter)."""
+        values = self.trial_return if values is None else values
+        values = values.to(torch.float64)
+        out = [chunk.mean(-1) for chunk in values.split(block, dim=-1)]
+        return torch.stack(out, dim=-1)
+
+
+@dataclass
+class GreedyResult:
+    """What :func:`greedy_trial` returns. Per-time arrays are padded after the trial's end with
+    their last value (actions with -1, rewards with 0)."""
+
+    gain: torch.Tensor
+    """``[B]`` float64: ``d(0) - d(end)``, paper units (40 = the fixed target's distance)."""
+    usage: torch.Tensor
+    """``[B, n]`` float64: fraction of the trial's steps that chose each action (sums to 1)."""
+    poses: torch.Tensor
+    """``[B, steps+1, 3]`` float64: world poses (x, y [m], yaw [rad]), ``poses[:, 0] = 0``."""
+    states: torch.Tensor
+    """``[B, steps+1]`` int64: state before step ``t`` (``states[:, 0] = start``)."""
+    actions: torch.Tensor
+    """``[B, steps]`` int64: action of step ``t`` (``-1`` after the end)."""
+    targets: torch.Tensor
+    """``[B, steps+1, 2]``: target position used at time ``t``."""
+    distances: torch.Tensor
+    """``[B, steps+1]`` float64: head-target distance at time ``t`` (paper units)."""
+    bearings: torch.Tensor
+    """``[B, steps+1]`` float64: bearing ``L_z`` at time ``t`` (degrees)."""
+    rewards: torch.Tensor
+    """``[B, steps]`` float64: reward of step ``t`` (0 after the end)."""
+    episode_return: torch.Tensor
+    """``[B]`` float64: sum of the rewards."""
+    steps_taken: torch.Tensor
+    """``[B]`` int64: number of steps before the trial ended."""
+    terminated: torch.Tensor
+    """``[B]`` bool: ended by termination (reached or fallen) rather than by the step limit."""
+    side: torch.Tensor
+    """``[B]`` int64: the target side used (+1 left, -1 right; irrelevant for ``fixed``)."""
+
+    @property
+    def bearing_shares(self) -> torch.Tensor:
+        """``[B, 3]`` float64: shares of the steps taken with the target left / ahead / right
+        (bearing after each step)."""
+        t = torch.arange(1, self.bearings.shape[-1], device=self.bearings.device)
+        taken = t <= self.steps_taken[:, None]
+        b = self.bearings[:, 1:]
+        cls = torch.stack((b > AHEAD_DEG, (b >= -AHEAD_DEG) & (b <= AHEAD_DEG), b < -AHEAD_DEG), -1)
+        counts = (cls & taken[..., None]).sum(1).to(torch.float64)
+        return counts / counts.sum(-1, keepdim=True).clamp_min(1.0)
+
+
+# ------------------------------------------------------------------------------------ checks
+def _check_tables(q_table, delta, stuck, fallen, start) -> tuple[int, int]:
+    if not isinstance(q_table, torch.Tensor) or q_table.ndim != 3 or q_table.shape[1] != q_table.shape[2]:
+        raise ValueError(f"q_table must be a [B, n, n] tensor, got {getattr(q_table, 'shape', type(q_table))}")
+    if q_table.dtype != torch.float32:
+        raise ValueError(f"q_table must be float32, got {q_table.dtype}")
+    B, n = q_table.shape[0], q_table.shape[1]
+    if B < 1 or n < 1:
+        raise ValueError(f"q_table must have B >= 1 and n >= 1, got shape {tuple(q_table.shape)}")
+    if tuple(delta.shape) != (B, n, n, 3) or not delta.dtype.is_floating_point:
+        raise ValueError(
+            f"delta must be a floating [B, n, n, 3] = {[B, n, n, 3]} tensor, got {delta.dtype} {tuple(delta.shape)}"
+        )
+    for name, t in (("stuck", stuck), ("fallen", fallen)):
+        if tuple(t.shape) != (B, n, n) or t.dtype != torch.bool:
+            raise ValueError(f"{name} must be a bool [B, n, n] = {[B, n, n]} tensor, got {t.dtype} {tuple(t.shape)}")
+    if tuple(start.shape) != (B,) or start.dtype not in (torch.int64, torch.int32):
+        raise ValueError(f"start must be an int64 [B] = [{B}] tensor, got {start.dtype} {tuple(start.shape)}")
+    for name, t in (("delta", delta), ("stuck", stuck), ("fallen", fallen), ("start", start)):
+        if t.device != q_table.device:
+            raise ValueError(f"{name} is on {t.device} but q_table on {q_table.device}")
+    if B and (int(start.min()) < 0 or int(start.max()) >= n):
+        raise ValueError(f"start must be in 0..{n - 1}, got values in {int(start.min())}..{int(start.max())}")
+    return B, n
+
+
+# ------------------------------------------------------------------------------------ randomness
+def _draw_block(
+    generators: Sequence[torch.Generator], trials: int, steps: int, moving: bool,
+    u_out: torch.Tensor, side_out: torch.Tensor,
+) -> None:
+    """Fill ``u_out [B, >=trials, steps]`` and ``side_out [B, >=trials]`` from each experiment's
+    generator: ``rand(trials, steps, float64)``, then (moving) ``sample_target_side((trials,))``."""
+    for b, g in enumerate(generators):
+        u = torch.rand(trials, steps, generator=g, dtype=torch.float64, device=g.device)
+        u_out[b, :trials].copy_(u)
+        if moving:
+            side_out[b, :trials].copy_(sample_target_side((trials,), g, device=g.device))
+        else:
+            side_out[b, :trials].fill_(1)
+
+
+# ------------------------------------------------------------------------------------ fast backend
+_KERNEL = None
+_KERNEL_ERROR: str | None = None
+_KERNEL_LOCK = threading.Lock()
+_WARNED = False
+
+
+def _kernel():
+    """The loaded C kernel (compiled on first use); raises ``KernelUnavailable``."""
+    global _KERNEL, _KERNEL_ERROR
+    from ._kernels import KernelUnavailable, load_library
+
+    with _KERNEL_LOCK:
+        if _KERNEL is not None:
+            return _KERNEL
+        if _KERNEL_ERROR is not None:
+            raise KernelUnavailable(_KERNEL_ERROR)
+        try:
+            lib = load_library("qlearning")
+            if lib.qdsega_qlearn_abi_version() != 1:
+                raise KernelUnavailable("qlearning kernel ABI mismatch")
+        except KernelUnavailable as exc:
+            _KERNEL_ERROR = str(exc)
+            raise
+        P, I64, D, INT = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double, ctypes.c_int
+        fn = lib.qdsega_qlearn_block
+        fn.restype = INT
+        fn.argtypes = [I64, I64, I64, I64] + [P] * 9 + [D] * 6 + [INT] + [P] * 4 + [I64] + [P] * 2 + [INT]
+        _KERNEL = fn
+        return fn
+
+
+def fast_backend_available() -> bool:
+    """Whether the C kernel compiles and loads on this machine (compiles it if needed)."""
+    from ._kernels import KernelUnavailable
+
+    try:
+        _kernel()
+        return True
+    except KernelUnavailable:
+        return False
+
+
+def _default_threads(B: int) -> int:
+    return max(1, min(B, torch.get_num_threads()))
+
+
+def _target_table(steps: int, task: TaskConfig, target: str, head_offset_m: float) -> torch.Tensor:
+    """``[2, steps+1, 2]`` float64: ``target_position(t, side)`` for side -1, +1 and t = 0..steps."""
+    t = torch.arange(steps + 1)
+    rows = [target_position(t, torch.full_like(t, side), head_offset_m, task, kind=target) for side in (-1, 1)]
+    return torch.stack(rows).to(torch.float64).contiguous()
+
+
+def _learn_fast(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out, num_threads):
+    fn = _kernel()
+    B, n = q.shape[0], q.shape[1]
+    steps, K = cfg.steps, cfg.block_trials
+    # the kernel works on contiguous CPU buffers; q is copied back at the end if it is not one
+    qc = q if (q.device.type == "cpu" and q.is_contiguous()) else q.detach().to("cpu").contiguous()
+    cpu = lambda t, dt: t.detach().to(device="cpu", dtype=dt).contiguous()  # noqa: E731
+    delta_c = cpu(delta, torch.float32)
+    stuck_c = cpu(stuck, torch.bool)
+    fallen_c = cpu(fallen, torch.bool)
+    start_c = cpu(start, torch.int64)
+    targets = _target_table(steps, task, target, head)
+    u = torch.empty(B, K, steps, dtype=torch.float64)
+    side = torch.empty(B, K, dtype=torch.int64)
+    ret, length, gain, term, counts, bearings = out
+    threads = _default_threads(B) if num_threads is None else max(1, int(num_threads))
+    moving = target == "moving"
+    rk = REWARDS.index(reward)
+    for k0 in range(0, cfg.trials, K):
+        kb = min(K, cfg.trials - k0)
+        if kb != K:
+            u = torch.empty(B, kb, steps, dtype=torch.float64)
+            side = torch.empty(B, kb, dtype=torch.int64)
+        _draw_block(generators, kb, steps, moving, u, side)
+        temps = torch.tensor([cfg.temperature(k0 + j) for j in range(kb)], dtype=torch.float64)
+        rc = fn(
+            B, n, kb, steps,
+            qc.data_ptr(), delta_c.data_ptr(), stuck_c.data_ptr(), fallen_c.data_ptr(), start_c.data_ptr(),
+            u.data_ptr(), side.data_ptr(), targets.data_ptr(), temps.data_ptr(),
+            float(cfg.alpha), float(cfg.gamma), float(head), float(task.unit_m),
+            float(task.reach_radius), float(task.stuck_penalty), rk,
+            ret[:, k0:].data_ptr(), length[:, k0:].data_ptr(), gain[:, k0:].data_ptr(), term[:, k0:].data_ptr(),
+            cfg.trials, counts.data_ptr(), bearings.data_ptr(), threads,
+        )
+        if rc != 0:
+            raise MemoryError("qlearning kernel could not allocate its scratch memory")
+    if qc is not q:
+        q.copy_(qc)
+
+
+# ------------------------------------------------------------------------------------ reference
+def _learn_reference(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out):
+    B, n = q.shape[0], q.shape[1]
+    dev = q.device
+    steps, K = cfg.steps, cfg.block_trials
+    reward_fn = reward_function(reward)
+    moving = target == "moving"
+    alpha, gamma = float(cfg.alpha), float(cfg.gamma)
+    bidx = torch.arange(B, device=dev)
+    start = start.to(torch.int64)
+    ret_all, len_all, gain_all, term_all, counts, bearings = out
+    u = torch.empty(B, K, steps, dtype=torch.float64, device=dev)
+    side = torch.empty(B, K, dtype=torch.int64, device=dev)
+    zero_pose = torch.zeros(B, 3, dtype=torch.float64, device=dev)
+    # target_position(t, side) for every step and side, shared with the fast backend so both see
+    # bit-identical targets (torch's vectorised and scalar cos/sin may differ in the last ulp)
+    target_table = _target_table(steps, task, target, head).to(dev)
+    for k0 in range(0, cfg.trials, K):
+        kb = min(K, cfg.trials - k0)
+        _draw_block(generators, kb, steps, moving, u, side)
+        for j in range(kb):
+            T = cfg.temperature(k0 + j)
+            targets = target_table[(side[:, j] > 0).to(torch.int64)]  # [B, steps+1, 2]
+            s = start
+            pose = zero_pose
+            d_prev, _ = observe_target(pose, targets[:, 0], head, task)
+            d0 = d_prev
+            active = torch.ones(B, dtype=torch.bool, device=dev)
+            ret = torch.zeros(B, dtype=torch.float64, device=dev)
+            length = torch.zeros(B, dtype=torch.int64, device=dev)
+            for t in range(steps):
+                # Boltzmann action by inverse CDF
+                q_row = q[bidx, s]
+                logits = (q_row.double() - q_row.amax(-1, keepdim=True).double()) / T
+                cdf = torch.cumsum(torch.exp(logits), dim=-1)
+                x = u[:, j, t : t + 1] * cdf[:, -1:]
+                a = torch.searchsorted(cdf, x, right=True).squeeze(-1).clamp_max(n - 1)
+                # motion, observation, reward
+                new_pose = compose(pose, delta[bidx, s, a].double())
+                d, bearing = observe_target(new_pose, targets[:, t + 1], head, task)
+                r = reward_fn(d_prev, d, bearing, stuck[bidx, s, a], task)
+                done = is_terminated(d, fallen[bidx, s, a], task)
+                # one-step Q-learning
+                q_next = q[bidx, a].amax(-1).double()
+                q_sa = q[bidx, s, a]
+                q_sa_d = q_sa.double()
+                boot = torch.where(done, torch.zeros_like(q_next), q_next)
+                new_q = q_sa_d + alpha * (r + gamma * boot - q_sa_d)
+                q[bidx, s, a] = torch.where(active, new_q.to(q.dtype), q_sa)
+                # statistics
+                act = active.to(torch.int64)
+                counts[bidx, s, a] += act
+                left, right = bearing > AHEAD_DEG, bearing < -AHEAD_DEG
+                bearings += torch.stack((left, ~left & ~right, right), -1).to(torch.int64) * act[:, None]
+                ret = ret + torch.where(active, r, torch.zeros_like(r))
+                length = length + act
+                pose = torch.where(active[:, None], new_pose, pose)
+                s = torch.where(active, a, s)
+                d_prev = torch.where(active, d, d_prev)
+                active = active & ~done
+                if not bool(active.any()):
+                    break
+            ret_all[:, k0 + j] = ret
+            len_all[:, k0 + j] = length
+            gain_all[:, k0 + j] = d0 - d_prev
+            term_all[:, k0 + j] = ~active
+
+
+# ------------------------------------------------------------------------------------ learn
+def learn(
+    q_table: torch.Tensor,
+    delta: torch.Tensor,
+    stuck: torch.Tensor,
+    fallen: torch.Tensor,
+    start: torch.Tensor,
+    *,
+    config: QLearningConfig,
+    task: TaskConfig,
+    target: str,
+    reward: str,
+    head_offset_m: float,
+    generators: Sequence[torch.Generator],
+    backend: str = "auto",
+    num_threads: int | None = None,
+) -> LearnResult:
+    """Run ``config.trials`` Q-learning trials in each of ``B`` experiments (module docstring).
+
+    Args:
+        q_table: ``[B, n, n]`` float32, **updated in place** (also returned as ``result.q_table``).
+        delta, stuck, fallen: the measured transition tables (module docstring), same device;
+            ``delta`` is used as float32 (converted if needed) by both backends.
+        start: ``[B]`` int64 start state of every trial.
+        config: :class:`QLearningConfig` (validated here).
+        task: target / reward settings. ``target``: ``"fixed"`` | ``"moving"``; ``reward``:
+            ``"progress"`` | ``"adjusted"``.
+        head_offset_m: head position ahead of the body centre (m).
+        generators: one ``torch.Generator`` per experiment; experiment ``b`` draws only from
+            ``generators[b]`` (on that generator's device), so the results of ``b`` do not
+            depend on the batch it is in.
+        backend: ``"fast"`` (C kernel, CPU; tensors elsewhere are copied to the CPU and back),
+            ``"reference"`` (torch, any device) or ``"auto"`` (fast for CPU tensors when the
+            kernel compiles, else reference; a failed compile warns once).
+        num_threads: fast backend threads (default ``torch.get_num_threads()``, at most ``B``);
+            results do not depend on it.
+
+    Returns:
+        :class:`LearnResult`; statistics are on ``q_table``'s device.
+    """
+    global _WARNED
+    config.validate()
+    task.validate()
+    check_choice("target", target, TARGETS)
+    check_choice("reward", reward, REWARDS)
+    check_choice("backend", backend, BACKENDS)
+    B, n = _check_tables(q_table, delta, stuck, fallen, start)
+    generators = list(generators)
+    if len(generators) != B:
+        raise ValueError(f"generators must hold one torch.Generator per experiment ({B}), got {len(generators)}")
+    if not all(isinstance(g, torch.Generator) for g in generators):
+        raise ValueError("generators must be torch.Generator objects")
+    if not (isinstance(head_offset_m, (int, float)) and math.isfinite(head_offset_m)):
+        raise ValueError(f"head_offset_m must be a finite number, got {head_offset_m!r}")
+
+    if backend == "auto":
+        if q_table.device.type == "cpu":
+            from ._kernels import KernelUnavailable
+
+            try:
+                _kernel()
+                backend = "fast"
+            except KernelUnavailable as exc:
+                if not _WARNED:
+                    _WARNED = True
+                    warnings.warn(
+                        f"qdsega_torch.qlearning: fast backend unavailable, using the reference ({exc})",
+                        RuntimeWarning, stacklevel=2,
+                    )
+                backend = "reference"
+        else:
+            backend = "reference"
+
+    delta = delta.to(torch.float32)  # both backends use the float32 table (the kernel's layout)
+    t0 = time.perf_counter()
+    N = config.trials
+    if backend == "fast":
+        odev = torch.device("cpu")
+    else:
+        odev = q_table.device
+    out = (
+        torch.zeros(B, N, dtype=torch.float64, device=odev),
+        torch.zeros(B, N, dtype=torch.int64, device=odev),
+        torch.zeros(B, N, dtype=torch.float64, device=odev),
+        torch.zeros(B, N, dtype=torch.bool, device=odev),
+        torch.zeros(B, n, n, dtype=torch.int64, device=odev),
+        torch.zeros(B, 3, dtype=torch.int64, device=odev),
+    )
+    with torch.no_grad():
+        if backend == "fast":
+            _learn_fast(q_table, delta, stuck, fallen, start, config, task, target, reward,
+                        float(head_offset_m), generators, out, num_threads)
+        else:
+            _learn_reference(q_table, delta, stuck, fallen, start, config, task, target, reward,
+                             float(head_offset_m), generators, out)
+    out = tuple(o.to(q_table.device) for o in out)
+    return LearnResult(q_table, *out, backend=backend, elapsed_s=time.perf_counter() - t0)
+
+
+# ------------------------------------------------------------------------------------ greedy
+def greedy_trial(
+    q_table: torch.Tensor,
+    delta: torch.Tensor,
+    stuck: torch.Tensor,
+    fallen: torch.Tensor,
+    start: torch.Tensor,
+    *,
+    steps: int,
+    task: TaskConfig,
+    target: str,
+    reward: str,
+    head_offset_m: float,
+    side: int | torch.Tensor | None = None,
+) -> GreedyResult:
+    """One greedy trial per experiment: ``a = argmax Q[s, :]`` (ties: the lowest index).
+
+    Same dynamics, observation, reward and termination as :func:`learn`, no learning. ``side``:
+    the moving target's side (+1 left, -1 right), an int or a ``[B]`` tensor; ``None`` means +1.
+    Batched torch on ``q_table``'s device; the terminated experiments keep their last values.
+    """
+    task.validate()
+    check_choice("target", target, TARGETS)
+    reward_fn = reward_function(reward)
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
+    B, n = _check_tables(q_table, delta, stuck, fallen, start)
+    delta = delta.to(torch.float32)  # as in learn()
+    dev = q_table.device
+    if side is None:
+        side = 1
+    side_t = torch.as_tensor(side, dtype=torch.int64, device=dev).expand(B).clone()
+    if not bool(((side_t == 1) | (side_t == -1)).all()):
+        raise ValueError(f"side must be +1 or -1, got {side!r}")
+    head = float(head_offset_m)
+    bidx = torch.arange(B, device=dev)
+    f64 = torch.float64
+    step0 = torch.zeros(B, dtype=torch.int64, device=dev)
+
+    with torch.no_grad():
+        pose = torch.zeros(B, 3, dtype=f64, device=dev)
+        s = start.to(torch.int64)
+        tgt = target_position(step0, side_t, head, task, kind=target)
+        d, bearing = observe_target(pose, tgt, head, task)
+        d0 = d
+        poses, states, targets_, dists, bears = [pose], [s], [tgt], [d], [bearing]
+        actions, rewards = [], []
+        active = torch.ones(B, dtype=torch.bool, device=dev)
+        counts = torch.zeros(B, n, dtype=f64, device=dev)
+        taken = torch.zeros(B, dtype=torch.int64, device=dev)
+        ret = torch.zeros(B, dtype=f64, device=dev)
+        for t in range(steps):
+            a = q_table[bidx, s].argmax(-1)
+            new_pose = compose(pose, delta[bidx, s, a].double())
+            new_tgt = target_position(step0 + (t + 1), side_t, head, task, kind=target)
+            new_d, new_bearing = observe_target(new_pose, new_tgt, head, task)
+            r = reward_fn(d, new_d, new_bearing, stuck[bidx, s, a], task)
+            done = is_terminated(new_d, fallen[bidx, s, a], task)
+            counts[bidx, a] += active.to(f64)
+            taken = taken + active.to(torch.int64)
+            r = torch.where(active, r, torch.zeros_like(r))
+            ret = ret + r
+            actions.append(torch.where(active, a, torch.full_like(a, -1)))
+            rewards.append(r)
+            pose = torch.where(active[:, None], new_pose, pose)
+            s = torch.where(active, a, s)
+            tgt = torch.where(active[:, None], new_tgt, tgt)
+            d = torch.where(active, new_d, d)
+            bearing = torch.where(active, new_bearing, bearing)
+            active = active & ~done
+            poses.append(pose)
+            states.append(s)
+            targets_.append(tgt)
+            dists.append(d)
+            bears.append(bearing)
+    return GreedyResult(
+        gain=(d0 - d).to(f64),
+        usage=counts / taken.clamp_min(1).to(f64)[:, None],
+        poses=torch.stack(poses, 1),
+        states=torch.stack(states, 1),
+        actions=torch.stack(actions, 1),
+        targets=torch.stack(targets_, 1),
+        distances=torch.stack(dists, 1).to(f64),
+        bearings=torch.stack(bears, 1).to(f64),
+        rewards=torch.stack(rewards, 1),
+        episode_return=ret,
+        steps_taken=taken,
+        terminated=~active,
+        side=side_t,
+    )
