@@ -1,0 +1,59 @@
+"""Speed figures of qdsega-torch, measured in one run (ratios are what to compare: the machines
+these run on are shared and noisy).
+
+    python recipes/benchmark.py                       # all sections, printed
+    python recipes/benchmark.py --json bench.json     # and written as JSON
+    python recipes/benchmark.py --only env,qlearning  # some sections
+
+Sections (JSON keys):
+  env          physics_substeps_per_s, env_steps_per_s, outside_pybullet_share, parallel2_speedup
+  transitions  naive_pairs_per_s, reuse_pairs_per_s, workers2_pairs_per_s   (PostureTransitionModel)
+  model_env    "1", "64", "1024": PostureModelEnv robot-steps/s at B robots (cached transitions)
+  qlearning    fast / reference agent-steps/s at 1, 64, 1024 experiments (n = 50), compile_s
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+SECTIONS = {"env": "bench_env", "transitions": "bench_transitions", "model_env": "bench_model_env",
+            "qlearning": "bench_qlearning"}
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, HERE / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--json", help="also write the figures to this JSON file")
+    parser.add_argument("--only", default=",".join(SECTIONS), help="comma-separated sections to run")
+    args = parser.parse_args(argv)
+    wanted = [s.strip() for s in args.only.split(",") if s.strip()]
+    unknown = [s for s in wanted if s not in SECTIONS]
+    if unknown:
+        parser.error(f"unknown section(s) {unknown}; choose from {', '.join(SECTIONS)}")
+    results = {}
+    for section in wanted:
+        t0 = time.perf_counter()
+        print(f"[benchmark] {section} ...", file=sys.stderr, flush=True)
+        results[section] = _load(SECTIONS[section]).run()
+        print(f"[benchmark] {section}: {json.dumps(results[section])} ({time.perf_counter() - t0:.0f} s)",
+              file=sys.stderr, flush=True)
+    print(json.dumps(results, indent=2))
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
+    return results
+
+
+if __name__ == "__main__":
+    main()
