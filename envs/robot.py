@@ -36,6 +36,11 @@ except ImportError as exc:  # pragma: no cover - exercised only on broken instal
     _IMPORT_ERROR = exc
 
 
+PHYSICS_VERSION = 1
+"""Bump when the robot's construction or stepping code changes: it is part of the cache key, so
+transitions measured by older code are never reused."""
+
+
 @dataclass(frozen=True)
 class RobotConfig:
     """Geometry, masses, motors and simulation settings of the robot (SI units, degrees for angles).
@@ -128,7 +133,7 @@ class RobotConfig:
 
     def digest(self) -> str:
         """Stable hash of every setting (keys the transition cache)."""
-        blob = json.dumps(self.to_dict(), sort_keys=True).encode()
+        blob = json.dumps({"physics_version": PHYSICS_VERSION, **self.to_dict()}, sort_keys=True).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 
     def validate(self) -> None:

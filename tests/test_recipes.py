@@ -1,0 +1,161 @@
+"""The recipes end to end: outputs, determinism, interrupt-and-resume, refusals, validation."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+RECIPES = ROOT / "recipes"
+FAST = ["--experiments", "1", "--generations", "3", "--population", "6", "--trials", "60", "--episodes", "1"]
+
+
+def run_recipe(name, *args, check=True, timeout=400, env=None):
+    proc = subprocess.run([sys.executable, str(RECIPES / name), *map(str, args)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout, env=env)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"{name} failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+    return proc
+
+
+def without_run(path):
+    data = json.loads(Path(path).read_text())
+    data.pop("run")
+    return data
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("transition-cache")
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory, cache):
+    out = tmp_path_factory.mktemp("smoke") / "run"
+    proc = run_recipe("moving_target.py", "--preset", "smoke", "--out", out, "--cache-dir", cache, "--video")
+    return out, proc
+
+
+@pytest.mark.slow
+def test_moving_target_smoke_outputs(smoke_run):
+    out, proc = smoke_run
+    results = json.loads((out / "results.json").read_text())
+    assert set(results) >= {"preset", "config", "paper", "configs", "run"}
+    assert results["preset"] == "smoke"
+    for method in ("conventional", "proposed"):
+        for column in ("without_adjustment", "with_adjustment"):
+            r = results["configs"][method][column]
+            for where in (r, r["model"]):
+                assert abs(where["left"] + where["ahead"] + where["right"] - 100.0) < 0.1
+                assert 0.0 <= where["max_gain"] <= 60.0
+    assert "Table 1" in (out / "results.md").read_text() and "Table 1" in proc.stdout
+    assert (out / "trajectories-proposed-with_adjustment.png").stat().st_size > 1000
+    assert (out / "episode-proposed-with_adjustment.gif").exists()
+
+
+@pytest.mark.slow
+def test_moving_target_tensorboard_tags(smoke_run):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    out, _ = smoke_run
+    acc = EventAccumulator(str(out / "tb" / "proposed-with_adjustment"), size_guidance={"images": 0})
+    acc.Reload()
+    tags = acc.Tags()
+    for tag in ("gain/mean", "fitness/mean", "diversity/unique_postures", "training/ahead_share",
+                "qlearning/temperature_last_trial", "transitions/cache_hit_rate", "eval/physics/ahead",
+                "eval/model/ahead", "eval/physics/max_gain"):
+        assert tag in tags["scalars"], tag
+    assert "fitness" in tags["histograms"] and "q_values" in tags["histograms"]
+    assert "eval/trajectories_physics" in tags["images"]
+    steps = [e.step for e in acc.Scalars("gain/mean")]
+    assert steps == sorted(set(steps)) == [1, 2]
+
+
+@pytest.mark.slow
+def test_same_seed_same_results_and_resume_after_sigterm_and_kill(tmp_path, cache):
+    ref = tmp_path / "ref"
+    run_recipe("moving_target.py", "--preset", "smoke", *FAST, "--out", ref, "--cache-dir", cache)
+    again = tmp_path / "again"
+    run_recipe("moving_target.py", "--preset", "smoke", *FAST, "--out", again, "--cache-dir", cache)
+    assert without_run(ref / "results.json") == without_run(again / "results.json")
+
+    for sig, name in ((signal.SIGTERM, "term"), (signal.SIGKILL, "kill")):
+        out = tmp_path / name
+        proc = subprocess.Popen([sys.executable, str(RECIPES / "moving_target.py"), "--preset", "smoke", *FAST,
+                                 "--out", str(out), "--cache-dir", str(cache)], cwd=ROOT,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.time() + 300
+        while not (out / "checkpoint.pt").exists() and time.time() < deadline and proc.poll() is None:
+            time.sleep(0.05)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode in (130, -signal.SIGKILL), (proc.returncode, err[-2000:])
+        if sig == signal.SIGTERM:
+            assert "--resume" in err
+        assert not (out / "results.json").exists()
+        run_recipe("moving_target.py", "--preset", "smoke", *FAST, "--resume", out, "--cache-dir", cache)
+        assert without_run(out / "results.json") == without_run(ref / "results.json"), name
+
+
+@pytest.mark.slow
+def test_corrupt_checkpoint_and_existing_run_are_refused(tmp_path, cache):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, str(RECIPES / "moving_target.py"), "--preset", "smoke", *FAST,
+                             "--out", str(out), "--cache-dir", str(cache)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    while not (out / "checkpoint.pt").exists() and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate()
+    # a second run into the same folder is refused
+    refused = run_recipe("moving_target.py", "--preset", "smoke", *FAST, "--out", out, check=False)
+    assert refused.returncode != 0 and "--resume" in refused.stderr and "--overwrite" in refused.stderr
+    # other options than the checkpoint's: refused, naming the file
+    other = run_recipe("moving_target.py", "--preset", "smoke", *FAST[:-2], "--episodes", "2", "--resume", out,
+                       check=False)
+    assert other.returncode != 0 and "another config" in other.stderr and "checkpoint.pt" in other.stderr
+    # a truncated checkpoint: refused and left alone
+    ckpt = out / "checkpoint.pt"
+    blob = ckpt.read_bytes()
+    ckpt.write_bytes(blob[: len(blob) // 2])
+    bad = run_recipe("moving_target.py", "--preset", "smoke", *FAST, "--resume", out, check=False)
+    assert bad.returncode != 0 and "truncated or corrupt" in bad.stderr and str(ckpt) in bad.stderr
+    assert ckpt.read_bytes() == blob[: len(blob) // 2]
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--preset", "huge"], "--preset 'huge' is unknown"),
+    (["--generations", "0"], "--generations must be an integer >= 1, got 0"),
+    (["--workers", "0"], "--workers must be >= 1"),
+    (["--backend", "mpi"], "--backend 'mpi' is unknown"),
+    (["--device", "tpu"], "--device must be cpu or cuda"),
+])
+def test_moving_target_validates_options_before_work(args, message, tmp_path):
+    proc = run_recipe("moving_target.py", *args, "--out", tmp_path / "x", check=False, timeout=120)
+    assert proc.returncode != 0 and message in proc.stderr
+    assert not (tmp_path / "x" / "checkpoint.pt").exists()
+
+
+def test_unwritable_out_is_refused(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    proc = run_recipe("moving_target.py", "--preset", "smoke", "--out", blocker / "sub", check=False, timeout=120)
+    assert proc.returncode != 0 and "not writable" in proc.stderr
+
+
+@pytest.mark.slow
+def test_fixed_target_smoke(tmp_path, cache):
+    out = tmp_path / "fixed"
+    run_recipe("fixed_target.py", "--preset", "smoke", "--out", out, "--cache-dir", cache)
+    results = json.loads((out / "results.json").read_text())
+    assert set(results) >= {"preset", "config", "methods", "comparison", "run"}
+    for method in ("conventional", "proposed"):
+        m = results["methods"][method]
+        assert len(m["gain_curve"]) == 3 and len(m["final_physics_gain"]) == 2
+        assert m["paper_generations_to_38"] in (108.5, 56.2)
+    assert (out / "fig2.png").stat().st_size > 1000
