@@ -37,7 +37,7 @@ from envs.robot import RobotConfig  # noqa: E402
 from envs.task import TaskConfig  # noqa: E402
 from qdsega_torch.checkpoint import CheckpointError, fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.evaluation import LABELS, evaluate_controller, summarize  # noqa: E402
-from qdsega_torch.experiment import run_generations  # noqa: E402
+from qdsega_torch.experiment import history_entry, run_generations  # noqa: E402
 from qdsega_torch.ga import GAConfig  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
 from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
@@ -196,6 +196,53 @@ def train_configuration(name: str, cfg_dict: dict, config: dict, model, out: Pat
     return progress
 
 
+def train_configuration_ray(name: str, cfg_dict: dict, config: dict, out: Path, state: dict, args: Args,
+                            bar, save) -> dict:
+    """Train one configuration with ``--backend ray``: its experiments are split into contiguous
+    shards (one per Ray CPU, at most one per experiment), each shard trains to the last generation
+    in its own Ray task (its own transition model, ``workers=1``), and the driver merges the
+    shards' records in experiment order and logs them through the same TensorBoard / history code
+    as the local backend, so the results are the same. The checkpoint is written once the whole
+    configuration is trained (with Ray the checkpoint granularity is one configuration)."""
+    from qdsega_torch.distributed import (
+        available_cpus, map_shards, merge_records, merge_states, shard_experiments, slice_state,
+        train_shard_task,
+    )
+
+    progress = state["configs"].setdefault(name, {"history": [], "qdsega": None, "done": False})
+    writer_dir = out / "tb" / name.replace("/", "-")
+    progress["writer_dir"] = str(writer_dir)
+    done = progress["qdsega"]["generation"] if progress["qdsega"] is not None else 0
+    if done >= cfg_dict["generations"]:
+        return progress
+    shards = shard_experiments(config["experiments"], available_cpus())
+    positions = iter(range(config["experiments"]))
+    starts = [None if progress["qdsega"] is None else slice_state(progress["qdsega"], [next(positions) for _ in ids])
+              for ids in shards]
+    bar.set_description(f"train {name} gens {done + 1}-{cfg_dict['generations']} "
+                        f"on Ray ({len(shards)} shards)")
+    t0 = time.perf_counter()
+    outs = map_shards(train_shard_task, list(zip(shards, starts)), config=cfg_dict, seed=config["seed"],
+                      cache_dir=str(Path(args.cache_dir).resolve()) if args.cache_dir else None,
+                      qlearning_backend=args.qlearning_backend,
+                      device=args.device)
+    progress.setdefault("ray", []).append({"shards": [len(ids) for ids in shards],
+                                           "elapsed_s": round(time.perf_counter() - t0, 2)})
+    writer = tb.open_writer(writer_dir, resume_step=done + 1)
+    try:
+        for i in range(len(outs[0]["records"])):
+            record = merge_records([o["records"][i] for o in outs])
+            hits, misses = sum(o["hits"][i] for o in outs), sum(o["misses"][i] for o in outs)
+            tb.log_generation(writer, record, cache_hit_rate=hits / (hits + misses) if hits + misses else 0.0)
+            progress["history"].append(history_entry(record))
+            bar.update(1)
+    finally:
+        writer.close()
+    progress["qdsega"] = merge_states([o["state"] for o in outs])
+    save()
+    return progress
+
+
 def evaluate_configuration(name: str, progress: dict, config: dict, model, out: Path, args: Args, bar) -> dict:
     """Evaluate every experiment's final greedy controller in physics and on the model."""
     cfg_dict = config["qdsega"][name]
@@ -315,11 +362,15 @@ def main(argv: list[str] | None = None) -> dict:
             for name in names:
                 if name in state["results"]:
                     continue
-                progress = train_configuration(name, config["qdsega"][name], config, model, out, state, args, bar, save)
+                progress = (train_configuration_ray(name, config["qdsega"][name], config, out, state, args, bar, save)
+                            if args.backend == "ray" else
+                            train_configuration(name, config["qdsega"][name], config, model, out, state, args, bar,
+                                                save))
                 state["results"][name] = evaluate_configuration(name, progress, config, model, out, args, bar)
                 save()
         except Interrupted as exc:
             model.close()
+            _ray_shutdown(args)
             print(f"\n{exc}: stopped; the last checkpoint is {ckpt_path}.\n"
                   f"Resume with: python recipes/moving_target.py --resume {out}", file=sys.stderr)
             raise SystemExit(130)
@@ -335,7 +386,11 @@ def main(argv: list[str] | None = None) -> dict:
         "run": {"elapsed_s": round(time.time() - t_start, 1), "host": host_info(), "transitions": model.stats(),
                 "out": str(out), "argv": sys.argv[1:] if argv is None else argv},
     }
+    if args.backend == "ray":
+        results["run"]["backend"] = "ray"
+        results["run"]["ray"] = {n: state["configs"][n].get("ray", []) for n in names}
     model.close()
+    _ray_shutdown(args)
     table = format_tables(configs)
     atomic_write_json(out / "results.json", results)
     (out / "results.md").write_text(table + "\n")
@@ -344,6 +399,13 @@ def main(argv: list[str] | None = None) -> dict:
     print(table)
     print(f"results: {out / 'results.json'}   TensorBoard: tensorboard --logdir {out / 'tb'}")
     return results
+
+
+def _ray_shutdown(args: Args) -> None:
+    if args.backend == "ray":
+        from qdsega_torch.distributed import ray_shutdown
+
+        ray_shutdown()
 
 
 if __name__ == "__main__":

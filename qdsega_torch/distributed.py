@@ -1,0 +1,180 @@
+"""Run QDSEGA experiments as Ray tasks (``--backend ray``); Ray is an optional extra.
+
+Experiments are independent (experiment ``b`` draws only from its own generator, seeded from
+``(seed, b)``; transition measurements are deterministic), so a configuration's experiments can
+be split into shards that train in separate processes or machines and then be merged back in
+experiment order: the merged records equal those of one batched run. Each shard task builds its
+own :class:`envs.PostureTransitionModel` (``workers=1``), so a cluster measures and learns in
+parallel.
+
+Nothing here imports Ray at module import time: the local backend never needs it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from typing import Any, Callable, Sequence
+
+import torch
+
+from .qdsega import GenerationRecord
+
+RAY_MISSING = "--backend ray needs Ray: pip install .[ray]"
+
+
+def _import_ray():
+    try:
+        import ray
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError(RAY_MISSING) from exc
+    return ray
+
+
+def ray_init(address: str | None = None, **kwargs):
+    """Connect to the Ray cluster at ``address`` (``"auto"``, ``"ray://host:10001"``, ...) or,
+    with ``None``, start (or join, if ``RAY_ADDRESS`` is set) a local instance using all cores.
+    Does nothing when Ray is already initialised. Returns the ``ray`` module."""
+    ray = _import_ray()
+    if ray.is_initialized():
+        return ray
+    if address is None and not os.environ.get("RAY_ADDRESS"):
+        kwargs.setdefault("num_cpus", os.cpu_count() or 1)
+    kwargs.setdefault("include_dashboard", False)
+    kwargs.setdefault("log_to_driver", True)
+    ray.init(address=address, **kwargs)
+    global _STARTED
+    _STARTED = True
+    return ray
+
+
+_STARTED = False
+
+
+def ray_shutdown() -> None:
+    """Disconnect from Ray if :func:`ray_init` connected (a local instance it started stops)."""
+    global _STARTED
+    if _STARTED:
+        _import_ray().shutdown()
+        _STARTED = False
+
+
+def available_cpus() -> int:
+    """CPUs of the connected Ray cluster (at least 1)."""
+    ray = _import_ray()
+    return max(1, int(ray.cluster_resources().get("CPU", 1)))
+
+
+def shard_experiments(experiments: int, shards: int) -> list[list[int]]:
+    """Split experiment ids ``0..experiments-1`` into at most ``shards`` contiguous, balanced,
+    non-empty shards (the first ones get the extra experiment): ``(5, 2) -> [[0, 1, 2], [3, 4]]``."""
+    if experiments < 1 or shards < 1:
+        raise ValueError(f"experiments and shards must be >= 1, got {experiments}, {shards}")
+    shards = min(shards, experiments)
+    size, extra = divmod(experiments, shards)
+    out, start = [], 0
+    for i in range(shards):
+        stop = start + size + (1 if i < extra else 0)
+        out.append(list(range(start, stop)))
+        start = stop
+    return out
+
+
+def map_shards(fn: Callable, shards: Sequence[Any], *, num_cpus: float = 1, **kwargs) -> list:
+    """``[fn(shard, **kwargs) for shard in shards]``, each call one Ray task (``fn`` and its
+    arguments must be picklable); results come back in the order of ``shards``."""
+    ray = _import_ray()
+    if not ray.is_initialized():
+        ray_init(None)
+    remote = ray.remote(num_cpus=num_cpus)(fn)
+    refs = [remote.remote(shard, **kwargs) for shard in shards]
+    return ray.get(refs)
+
+
+# ----------------------------------------------------------------------------- QDSEGA shards
+def slice_state(state: dict, positions: Sequence[int]) -> dict:
+    """The part of a :meth:`QDSEGA.state_dict` for the experiments at ``positions`` (batch indices)."""
+    idx = torch.as_tensor(list(positions), dtype=torch.int64)
+    return {
+        "population": state["population"][idx].clone(),
+        "q_table": state["q_table"][idx].clone(),
+        "generation": state["generation"],
+        "generators": [state["generators"][i] for i in positions],
+        "experiment_ids": [state["experiment_ids"][i] for i in positions],
+    }
+
+
+def merge_states(states: Sequence[dict]) -> dict:
+    """Inverse of :func:`slice_state` for shards given in experiment order."""
+    generations = {s["generation"] for s in states}
+    if len(generations) != 1:
+        raise ValueError(f"shards are at different generations: {sorted(generations)}")
+    return {
+        "population": torch.cat([s["population"] for s in states]),
+        "q_table": torch.cat([s["q_table"] for s in states]),
+        "generation": states[0]["generation"],
+        "generators": [g for s in states for g in s["generators"]],
+        "experiment_ids": [b for s in states for b in s["experiment_ids"]],
+    }
+
+
+_PER_EXPERIMENT = ("gain", "fitness", "mean_hamming", "unique", "crossover_attempted", "crossover_crossed",
+                   "bearing_shares", "mean_return", "q_values")
+
+
+def merge_records(records: Sequence[GenerationRecord]) -> GenerationRecord:
+    """One generation's records of several shards (in experiment order) as one record: the
+    per-experiment tensors are concatenated along the experiment dim (so means over experiments
+    equal a batched run's); counts are summed, throughput summed, elapsed time is the slowest shard's."""
+    first = records[0]
+    if any(r.generation != first.generation for r in records):
+        raise ValueError("records of different generations")
+    merged = {name: torch.cat([getattr(r, name) for r in records]) for name in _PER_EXPERIMENT}
+    return dataclasses.replace(
+        first, **merged,
+        pairs_measured=sum(r.pairs_measured for r in records),
+        pairs_looked_up=sum(r.pairs_looked_up for r in records),
+        learn_steps_per_s=sum(r.learn_steps_per_s for r in records),
+        elapsed_s=max(r.elapsed_s for r in records),
+    )
+
+
+def train_shard(experiment_ids: list[int], *, config: dict, seed: int, state: dict | None = None,
+                cache_dir: str | None = None, qlearning_backend: str = "auto", device: str = "cpu") -> dict:
+    """Train the experiments ``experiment_ids`` of one QDSEGA configuration (``config``: a
+    ``QDSEGAConfig.to_dict()``) to its last generation, in this process (a Ray task).
+
+    ``state``: this shard's slice of a checkpointed state to continue from. Returns
+    ``{"records": [GenerationRecord per generation run], "hits": [...], "misses": [...]
+    (the model's cumulative counts after each generation), "state": the final state_dict,
+    "transitions": the model's stats()}``. No TensorBoard, no checkpoint: the driver does both."""
+    from envs import PostureTransitionModel
+
+    from .qdsega import QDSEGA, QDSEGAConfig
+
+    torch.set_num_threads(1)
+    cfg = QDSEGAConfig.from_dict(config)
+    with PostureTransitionModel(workers=1, cache_dir=cache_dir) as model:
+        runner = QDSEGA(cfg, model, experiments=list(experiment_ids), seed=seed,
+                        backend=qlearning_backend, device=device)
+        if state is not None:
+            runner.load_state_dict(state)
+        records, hits, misses = [], [], []
+        while runner.generation < cfg.generations:
+            records.append(runner.step(evolve=runner.generation + 1 < cfg.generations))
+            hits.append(model.hits)
+            misses.append(model.misses)
+        if cache_dir is not None:
+            model.flush()
+        return {"records": records, "hits": hits, "misses": misses, "state": runner.state_dict(),
+                "transitions": model.stats()}
+
+
+def train_shard_task(shard: tuple[list[int], dict | None], **kwargs) -> dict:
+    """:func:`train_shard` for :func:`map_shards`: ``shard`` is ``(experiment_ids, state or None)``."""
+    ids, state = shard
+    return train_shard(ids, state=state, **kwargs)
+
+
+__all__ = ["ray_init", "ray_shutdown", "available_cpus", "shard_experiments", "map_shards", "slice_state", "merge_states",
+           "merge_records", "train_shard", "train_shard_task", "RAY_MISSING"]

@@ -1,0 +1,94 @@
+"""``--backend ray``: sharding helpers, shard merging, and local vs Ray giving the same results."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from qdsega_torch.distributed import (
+    RAY_MISSING, merge_records, merge_states, ray_init, shard_experiments, slice_state, train_shard,
+)
+from qdsega_torch.experiment import history_entry
+
+ROOT = Path(__file__).resolve().parents[1]
+RAY_REASON = "Ray is not installed (pip install .[ray])"
+TINY = ["--experiments", "2", "--generations", "2", "--population", "6", "--trials", "60", "--episodes", "1"]
+
+
+def test_shard_experiments_contiguous_balanced():
+    assert shard_experiments(5, 2) == [[0, 1, 2], [3, 4]]
+    assert shard_experiments(2, 8) == [[0], [1]]
+    assert shard_experiments(100, 3) == [list(range(34)), list(range(34, 67)), list(range(67, 100))]
+    assert shard_experiments(1, 1) == [[0]]
+    with pytest.raises(ValueError):
+        shard_experiments(0, 2)
+
+
+def test_ray_init_without_ray_says_how_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # makes `import ray` fail
+    with pytest.raises(ImportError, match=r"pip install \.\[ray\]"):
+        ray_init(None)
+    assert "pip install .[ray]" in RAY_MISSING
+
+
+@pytest.mark.slow
+def test_shards_merge_to_the_batched_run():
+    """Training experiments [0] and [1] apart and merging equals training [0, 1] together (no Ray needed)."""
+    from qdsega_torch.ga import GAConfig
+    from qdsega_torch.qdsega import QDSEGAConfig
+    from qdsega_torch.qlearning import QLearningConfig
+
+    cfg = QDSEGAConfig(ga=GAConfig(population_size=6), qlearning=QLearningConfig(trials=40),
+                       target="moving", reward="adjusted", generations=2).to_dict()
+    together = train_shard([0, 1], config=cfg, seed=3)
+    apart = [train_shard([b], config=cfg, seed=3) for b in (0, 1)]
+    for i, rec in enumerate(together["records"]):
+        merged = merge_records([a["records"][i] for a in apart])
+        entry, expected = history_entry(merged), history_entry(rec)
+        entry.pop("pairs_measured"), expected.pop("pairs_measured")  # depends on what the cache held
+        assert entry == expected
+        assert torch.equal(merged.q_values, rec.q_values)
+    state = merge_states([a["state"] for a in apart])
+    assert torch.equal(state["population"], together["state"]["population"])
+    assert torch.equal(state["q_table"], together["state"]["q_table"])
+    assert state["experiment_ids"] == [0, 1]
+    again = slice_state(state, [1])
+    assert torch.equal(again["population"], apart[1]["state"]["population"])
+
+
+def _run(out, *extra):
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}  # always a fresh local instance
+    cmd = [sys.executable, str(ROOT / "recipes" / "moving_target.py"), "--preset", "smoke", *TINY,
+           "--out", str(out), "--cache-dir", "", "--workers", "1", *extra]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900, env=env)
+    assert proc.returncode == 0, f"{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    return json.loads((Path(out) / "results.json").read_text())
+
+
+@pytest.mark.slow
+def test_ray_backend_gives_the_local_results(tmp_path):
+    pytest.importorskip("ray", reason=RAY_REASON)
+    local = _run(tmp_path / "local")
+    # the recipe starts a local Ray instance (all cores) and shuts it down when it ends
+    remote = _run(tmp_path / "ray", "--backend", "ray")
+    assert remote["run"]["backend"] == "ray"
+    assert all(r for r in remote["run"]["ray"].values())  # every configuration trained on Ray
+    local.pop("run"), remote.pop("run")
+    assert remote == local
+
+
+@pytest.mark.slow
+def test_map_shards_keeps_order():
+    ray = pytest.importorskip("ray", reason=RAY_REASON)
+    from qdsega_torch.distributed import map_shards, ray_shutdown
+
+    ray_init(None, num_cpus=2)
+    try:
+        assert map_shards(lambda shard, k: k * sum(shard), [[1, 2], [3], [4, 5, 6]], k=1) == [3, 3, 15]
+    finally:
+        ray_shutdown()
+        assert not ray.is_initialized()
