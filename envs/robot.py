@@ -22,6 +22,7 @@ import dataclasses
 import hashlib
 import json
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -201,6 +202,8 @@ class LeggedRobot:
         self.client = _bullet_client.BulletClient(connection_mode=mode)
         self._build_world()
         self._genes = np.zeros(NUM_LEGS, dtype=np.int64)
+        self._pristine = self.client.saveState()  # the world before any contact: what reset restores
+        self._settled: OrderedDict[bytes, tuple[int, tuple[float, float, float]]] = OrderedDict()
 
     # ------------------------------------------------------------------ world
     def _build_world(self) -> None:
@@ -301,10 +304,10 @@ class LeggedRobot:
         c, cfg = self.client, self.config
         x, y, yaw = pose
         targets = joint_targets(genes, cfg).reshape(-1)
-        # A fresh body drops every contact manifold and solver warm start of the last episode,
-        # so a reset is canonical: its outcome depends on (genes, pose) alone.
-        c.removeBody(self.body)
-        self.body = self._build_robot()
+        # Restoring the world as it was built (no contact yet) drops every contact manifold and
+        # solver warm start of the last episode, so a reset is canonical: its outcome depends on
+        # (genes, pose) alone (bit-identical to a fresh robot; tests/test_robot.py).
+        c.restoreState(stateId=self._pristine)
         c.resetBasePositionAndOrientation(
             self.body, [x, y, cfg.standing_height() + 0.002], c.getQuaternionFromEuler([0, 0, yaw])
         )
@@ -314,6 +317,29 @@ class LeggedRobot:
         self._command(self._genes)
         for _ in range(cfg.settle_substeps):
             c.stepSimulation()
+
+    def settled_state(self, genes, *, capacity: int = 256) -> tuple[int, tuple[float, float, float]]:
+        """``(state id, pose)`` of the canonical settle in ``genes`` at the origin, kept in an LRU of
+        ``capacity`` saved states: a source settled once serves every later measurement from it
+        (restoring it is bit-identical to settling again). Do not remove the returned state."""
+        key = np.asarray(genes, dtype=np.int64).tobytes()
+        hit = self._settled.get(key)
+        if hit is not None:
+            self._settled.move_to_end(key)
+            return hit
+        self.reset(genes)
+        entry = (self.save_state(), self.pose())
+        self._settled[key] = entry
+        while len(self._settled) > capacity:
+            old_state, _ = self._settled.popitem(last=False)[1]
+            self.remove_state(old_state)
+        return entry
+
+    def clear_settled(self) -> None:
+        """Forget the cached settled states (see :meth:`settled_state`)."""
+        for state, _ in self._settled.values():
+            self.remove_state(state)
+        self._settled.clear()
 
     def step_posture(self, genes) -> StepInfo:
         """Command a new posture and simulate until the robot is at rest (or ``substeps`` ran out)."""

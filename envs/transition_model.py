@@ -102,22 +102,18 @@ def _measure_group(robot: LeggedRobot, src: np.ndarray, dsts: np.ndarray):
 
     Returns ``(settled pose [3], pose after each step [k, 3], flags [k] uint8, substeps [k] int16)``.
     """
-    robot.reset(src)
-    settled = np.asarray(robot.pose(), dtype=np.float64)
-    state = robot.save_state()
+    state, settled_pose = robot.settled_state(src)  # settles src once per process (LRU)
+    settled = np.asarray(settled_pose, dtype=np.float64)
     k = len(dsts)
     after = np.empty((k, 3), dtype=np.float64)
     flags = np.zeros(k, dtype=np.uint8)
     substeps = np.zeros(k, dtype=np.int16)
-    try:
-        for i in range(k):
-            robot.restore_state(state, src)
-            info = robot.step_posture(dsts[i])
-            after[i] = info.pose_after
-            flags[i] = (_BELLY if info.belly_contact else 0) | (_FALLEN if info.fallen else 0)
-            substeps[i] = info.substeps
-    finally:
-        robot.remove_state(state)
+    for i in range(k):
+        robot.restore_state(state, src)
+        info = robot.step_posture(dsts[i])
+        after[i] = info.pose_after
+        flags[i] = (_BELLY if info.belly_contact else 0) | (_FALLEN if info.fallen else 0)
+        substeps[i] = info.substeps
     return settled, after, flags, substeps
 
 

@@ -60,6 +60,7 @@ def run(pairs: int = 200, seed: int = 0) -> dict:
     s_np, d_np = src.numpy(), dst.numpy()
     w0, c0 = time.perf_counter(), time.process_time()
     for i in range(naive_n):
+        robot.clear_settled()  # no settled state survives: settle afresh
         _measure_group(robot, s_np[i], d_np[i : i + 1])
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     robot.close()

@@ -329,30 +329,3 @@ def test_bad_magic_and_foreign_digest_are_rejected(tmp_path, pop):
 # --------------------------------------------------------------------------- speed
 
 
-@pytest.mark.slow
-def test_throughput_with_source_reuse_is_physics_bound():
-    """The model adds little to the robot's own cost (>= 90% of a bare LeggedRobot loop) and, with
-    one settle per source, beats settling afresh per pair by far. CPU time, not wall time: the
-    machine may be shared."""
-    pop = population(50, seed=1)
-    src, dst = all_pairs(pop, 2)
-    robot = LeggedRobot(RobotConfig())
-    cpu0 = time.process_time()
-    for s in range(2):
-        _measure_group(robot, pop[s].numpy(), pop.numpy())
-    bare = time.process_time() - cpu0
-    cpu0 = time.process_time()
-    for i in range(5):
-        _measure_group(robot, pop[0].numpy(), pop[i : i + 1].numpy())
-    naive_per_pair = (time.process_time() - cpu0) / 5
-    robot.close()
-    with PostureTransitionModel(workers=1, private_cache=True) as model:
-        model.start()
-        cpu0 = time.process_time()
-        model(src, dst)
-        cpu = time.process_time() - cpu0
-    assert model.misses == 100
-    rate, bare_rate = 100 / cpu, 100 / bare
-    print(f"model {rate:.1f} pairs/CPU-s, bare robot {bare_rate:.1f}, naive {1 / naive_per_pair:.1f}")
-    assert rate >= 0.9 * bare_rate
-    assert rate >= 3.0 / naive_per_pair

@@ -1,0 +1,43 @@
+"""The robot's resets are canonical and cached settles are exact."""
+
+import numpy as np
+
+from envs.gaits import gait_sequence
+from envs.robot import LeggedRobot, RobotConfig
+
+
+def walk(robot, steps=6):
+    robot.reset(np.zeros(12, dtype=np.int64))
+    for genes in gait_sequence("turn_left", steps).tolist():
+        robot.step_posture(genes)
+    return robot.pose()
+
+
+def test_reset_is_canonical_after_any_history():
+    fresh = walk(LeggedRobot())
+    used = LeggedRobot()
+    for genes in gait_sequence("forward", 8).tolist():
+        used.step_posture(genes)
+    assert walk(used) == fresh  # bit-identical: no contact or solver state survives a reset
+
+
+def test_cached_settled_state_equals_a_fresh_settle():
+    robot = LeggedRobot()
+    src = gait_sequence("forward", 2)[1].numpy()
+    dst = gait_sequence("forward", 3)[2].numpy()
+    state, pose = robot.settled_state(src)
+    walk(robot)  # unrelated work in between
+    again, pose_again = robot.settled_state(src)
+    assert again == state and pose_again == pose
+    robot.restore_state(state, src)
+    cached = robot.step_posture(dst).pose_after
+    other = LeggedRobot()
+    other.reset(src)
+    other.restore_state(other.save_state(), src)
+    assert other.step_posture(dst).pose_after == cached
+
+
+def test_settled_state_lru_evicts():
+    robot = LeggedRobot(RobotConfig(settle_substeps=10))
+    ids = [robot.settled_state(np.full(12, g), capacity=2)[0] for g in range(3)]
+    assert len(robot._settled) == 2 and len(set(ids)) == 3
