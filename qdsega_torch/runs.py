@@ -16,6 +16,42 @@ from .checkpoint import atomic_write_bytes
 RUN_MARKERS = ("checkpoint.pt", "results.json", "config.json")
 
 
+def field_docs(cls) -> dict[str, str]:
+    """The docstrings written under a dataclass's fields (CleanRL-style option docs)."""
+    import ast
+    import inspect
+    import textwrap
+
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    body = tree.body[0].body
+    docs = {}
+    for node, nxt in zip(body, body[1:]):
+        if (isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr)
+                and isinstance(getattr(nxt, "value", None), ast.Constant) and isinstance(nxt.value.value, str)):
+            docs[node.target.id] = " ".join(nxt.value.value.split())
+    return docs
+
+
+def parse_dataclass_args(cls, argv=None, *, description: str = ""):
+    """Parse ``--option value`` flags into the dataclass ``cls`` (bools are switches; the help text of
+    each flag is its field's docstring)."""
+    import argparse
+    import dataclasses
+
+    parser = argparse.ArgumentParser(description=description)
+    docs = field_docs(cls)
+    for f in dataclasses.fields(cls):
+        flag = "--" + f.name.replace("_", "-")
+        default = f.default if f.default is not dataclasses.MISSING else None
+        helptext = docs.get(f.name, "") + (f" (default: {default!r})" if default not in (None, False) else "")
+        if f.type in ("bool", bool):
+            parser.add_argument(flag, action="store_true", help=helptext)
+        else:
+            kind = int if "int" in str(f.type) else float if "float" in str(f.type) else str
+            parser.add_argument(flag, type=kind, default=default, help=helptext)
+    return cls(**vars(parser.parse_args(argv)))
+
+
 class Interrupted(RuntimeError):
     """Raised at a safe point (after a checkpoint) once SIGINT or SIGTERM arrived."""
 

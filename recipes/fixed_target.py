@@ -14,10 +14,7 @@ controllers' gains replayed in full physics.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
-import math
 import sys
 import time
 from dataclasses import dataclass
@@ -32,14 +29,16 @@ if str(ROOT) not in sys.path:
 from envs import LeggedRobotEnv, PostureTransitionModel  # noqa: E402
 from envs.robot import RobotConfig  # noqa: E402
 from envs.task import TaskConfig  # noqa: E402
-from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
+from qdsega_torch.checkpoint import CheckpointError, fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.evaluation import rollout_physics  # noqa: E402
 from qdsega_torch.experiment import run_generations  # noqa: E402
 from qdsega_torch.ga import GAConfig  # noqa: E402
 from qdsega_torch.policy import qtable_policy  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, start_individual  # noqa: E402
 from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
-from qdsega_torch.runs import Interrupted, atomic_write_json, handle_signals, host_info, prepare_out_dir, progress_bar  # noqa: E402
+from qdsega_torch.runs import (  # noqa: E402
+    Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
+)
 from qdsega_torch.stats import generations_to_reach, mean_ci, permutation_test  # noqa: E402
 
 METHODS = {"conventional": "uniform", "proposed": "neighboring"}
@@ -85,14 +84,7 @@ class Args:
 
 
 def parse_args(argv=None) -> Args:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    for f in dataclasses.fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        if f.type in ("bool", bool):
-            parser.add_argument(flag, action="store_true")
-        else:
-            parser.add_argument(flag, type=int if "int" in str(f.type) else str, default=f.default)
-    return Args(**vars(parser.parse_args(argv)))
+    return parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0])
 
 
 def effective_config(args: Args) -> dict:
@@ -104,6 +96,10 @@ def effective_config(args: Args) -> dict:
             raise ValueError(f"--{name} must be an integer >= 1, got {value!r}")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    if args.device != "cpu" and not args.device.startswith("cuda"):
+        raise ValueError(f"--device must be cpu or cuda[:i], got {args.device!r}")
+    if args.qlearning_backend not in ("auto", "fast", "reference"):
+        raise ValueError(f"--qlearning-backend {args.qlearning_backend!r} is unknown; choose auto, fast or reference")
     qdsega = {}
     for method, crossover in METHODS.items():
         cfg = QDSEGAConfig(ga=GAConfig(population_size=values["population"], crossover=crossover),
@@ -233,4 +229,7 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except (ValueError, FileExistsError, FileNotFoundError, CheckpointError, ImportError) as exc:
+        sys.exit(f"fixed_target.py: error: {exc}")  # a clear one-line error, no traceback

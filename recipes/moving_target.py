@@ -18,7 +18,6 @@ images, and ``checkpoint.pt`` (written after every generation; ``--resume DIR`` 
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import sys
@@ -42,7 +41,7 @@ from qdsega_torch.ga import GAConfig  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
 from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
 from qdsega_torch.runs import (  # noqa: E402
-    Interrupted, atomic_write_json, handle_signals, host_info, prepare_out_dir, progress_bar,
+    Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
 )
 from qdsega_torch import tensorboard as tb  # noqa: E402
 
@@ -107,28 +106,7 @@ class Args:
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
-    for f in dataclasses.fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        helptext = _field_doc(f.name)
-        if f.type in ("bool", bool):
-            parser.add_argument(flag, action="store_true", help=helptext)
-        else:
-            kind = int if "int" in str(f.type) else str
-            parser.add_argument(flag, type=kind, default=f.default, help=helptext)
-    return Args(**vars(parser.parse_args(argv)))
-
-
-def _field_doc(name: str) -> str:
-    import ast
-    import inspect
-
-    tree = ast.parse(inspect.getsource(Args))
-    body = tree.body[0].body
-    for node, nxt in zip(body, body[1:]):
-        if isinstance(node, ast.AnnAssign) and node.target.id == name and isinstance(nxt, ast.Expr):
-            return nxt.value.value
-    return ""
+    return parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0])
 
 
 # ----------------------------------------------------------------------------- configuration
@@ -145,6 +123,8 @@ def effective_config(args: Args) -> dict:
         raise ValueError(f"--backend {args.backend!r} is unknown; choose local or ray")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    if args.qlearning_backend not in ("auto", "fast", "reference"):
+        raise ValueError(f"--qlearning-backend {args.qlearning_backend!r} is unknown; choose auto, fast or reference")
     if args.device != "cpu" and not args.device.startswith("cuda"):
         raise ValueError(f"--device must be cpu or cuda[:i], got {args.device!r}")
     if args.device.startswith("cuda") and not torch.cuda.is_available():
@@ -409,4 +389,7 @@ def _ray_shutdown(args: Args) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except (ValueError, FileExistsError, FileNotFoundError, CheckpointError, ImportError) as exc:
+        sys.exit(f"moving_target.py: error: {exc}")  # a clear one-line error, no traceback
