@@ -1,0 +1,86 @@
+"""The QDSEGA driver: per-experiment determinism, restructuring across generations, the policy."""
+
+import pytest
+import torch
+
+from envs import LeggedRobotEnv, PostureModelEnv, PostureTransitionModel
+from qdsega_torch.ga import GAConfig
+from qdsega_torch.policy import qtable_policy
+from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, start_individual
+from qdsega_torch.qlearning import QLearningConfig
+
+
+def small_config(**kw):
+    return QDSEGAConfig(ga=GAConfig(population_size=5), qlearning=QLearningConfig(trials=30, steps=20),
+                        generations=2, **kw)
+
+
+@pytest.fixture(scope="module")
+def model():
+    m = PostureTransitionModel(workers=1)
+    yield m
+    m.close()
+
+
+def run(model, experiments, seed=0, **kw):
+    q = QDSEGA(small_config(**kw), model, experiments=experiments, seed=seed)
+    records = [q.step(evolve=True), q.step(evolve=False)]
+    return q, records
+
+
+@pytest.mark.slow
+def test_experiment_alone_equals_inside_a_batch(model):
+    batch, batch_records = run(model, 6, target="moving", reward="adjusted")
+    alone, alone_records = run(model, [4], target="moving", reward="adjusted")
+    assert torch.equal(batch.population[4], alone.population[0])
+    assert torch.equal(batch.q_table[4], alone.q_table[0])
+    for rb, ra in zip(batch_records, alone_records):
+        assert rb.gain[4].item() == ra.gain[0].item()
+        assert torch.equal(rb.fitness[4], ra.fitness[0])
+
+
+def test_same_seed_same_run_and_other_seed_differs(model):
+    a, ra = run(model, 2, seed=1)
+    b, rb = run(model, 2, seed=1)
+    assert torch.equal(a.population, b.population) and torch.equal(a.q_table, b.q_table)
+    c, _ = run(model, 2, seed=2)
+    assert not torch.equal(a.population, c.population)
+
+
+def test_generation_keeps_population_distinct_and_restructures(model):
+    q = QDSEGA(small_config(), model, experiments=2, seed=3)
+    old = q.population.clone()
+    q.step(evolve=True)
+    learned = q.q_table
+    for b in range(2):
+        ids = {tuple(p) for p in q.population[b].tolist()}
+        assert len(ids) == 5
+        # elites survive in front, and their Q-values moved with them
+        old_rows = [old[b].tolist().index(p) if p in old[b].tolist() else -1 for p in q.population[b].tolist()]
+        assert old_rows[0] >= 0 and old_rows[1] >= 0
+        for i, oi in enumerate(old_rows):
+            if oi < 0:
+                assert (learned[b, i] == 0).all() and (learned[b, :, i] == 0).all()
+
+
+def test_start_individual_ties_to_lowest_index():
+    pop = torch.tensor([[1] * 12, [0] * 6 + [1] * 6, [1] * 6 + [0] * 6])
+    assert start_individual(pop, torch.zeros(12, dtype=torch.int64)).item() == 1
+    assert start_individual(pop[None], torch.zeros(12, dtype=torch.int64)).tolist() == [1]
+
+
+def test_policy_replays_in_physics_and_on_the_model(model):
+    q, _ = run(model, 1)
+    pop, table = q.population[0], q.q_table[0]
+    start = int(start_individual(pop, torch.zeros(12, dtype=torch.int64)))
+    policy = qtable_policy(pop, table)
+    phys = LeggedRobotEnv(start_posture=pop[start].tolist(), max_steps=5).rollout(5, policy)
+    modl = PostureModelEnv(1, model=model, start_posture=pop[start].tolist(), max_steps=5).rollout(5, policy)
+    expected = pop[table[start].argmax()]
+    assert torch.equal(phys["action"][0], expected) and torch.equal(modl["action"][0, 0], expected)
+    assert torch.equal(phys["action"], modl["action"][0])  # the same greedy decisions
+    boltzmann = qtable_policy(pop, table, temperature=50.0, generator=torch.Generator().manual_seed(0))
+    td = PostureModelEnv(3, model=model, max_steps=5).rollout(5, boltzmann)
+    assert td["action"].shape == (3, 5, 12)
+    with pytest.raises(ValueError, match="temperature"):
+        qtable_policy(pop, table, temperature=0.0)
