@@ -1,0 +1,429 @@
+"""PPO on the moving-target task with TorchRL's own PPO, in one readable file (CleanRL style).
+
+The policy picks the next posture: 12 independent 4-way categoricals (one per leg), so an action is
+12 int64 genes, exactly the envs' ``MultiCategorical`` action. It sees a flat float vector built by
+a small TorchRL transform (:class:`TaskFeatures`): the posture one-hot (48), the target distance / 40,
+sin / cos of the target bearing and the step index / max_steps. Training uses ``ClipPPOLoss``,
+``GAE`` and ``torchrl.collectors.Collector`` on either
+
+- ``--env model`` (default): a batched ``PostureModelEnv``: B robots on the posture-transition
+  model; pairs not measured yet are measured in PyBullet on demand (and cached, on disk with
+  ``--cache-dir``, so reruns only look them up), or
+- ``--env physics``: a ``ParallelEnv`` of full-physics ``LeggedRobotEnv``.
+
+After training, the greedy (mode) policy is evaluated for ``--episodes`` episodes in full physics
+and on the model with :mod:`qdsega_torch.evaluation` (Left / Ahead / Right % after the target
+starts moving, and the max gain), as in the QDSEGA recipe.
+
+Outputs in ``--out`` (default ``runs/torchrl_ppo-<timestamp>``): TensorBoard events
+(``train/*``, ``eval/physics/*``, ``eval/model/*``) and ``results.json``. Everything in
+``results.json`` outside ``"run"`` (timings, host, output paths, worker counts) is a function of
+the seed and options alone: a rerun gives an identical file outside ``"run"``.
+
+Run::
+
+    .venv/bin/python recipes/torchrl_ppo.py --preset smoke            # < 1 min
+    .venv/bin/python recipes/torchrl_ppo.py --reward adjusted          # default preset (minutes, see --preset)
+    .venv/bin/python recipes/torchrl_ppo.py --env physics --num-envs 2 --total-frames 4000
+    .venv/bin/tensorboard --logdir runs
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import inspect
+import json
+import math
+import os
+import platform
+import socket
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+import torch.distributions as D
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule
+from torch import nn
+
+from torchrl.collectors import Collector
+from torchrl.data import Composite, Unbounded
+from torchrl.envs import Compose, EnvCreator, ExplorationType, ParallelEnv, RewardSum, TransformedEnv
+from torchrl.envs import set_exploration_type
+from torchrl.envs.transforms import Transform
+from torchrl.modules import MLP, ProbabilisticActor, ValueOperator
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:  # run from a checkout without installing
+    sys.path.insert(0, str(REPO))
+
+from envs import LeggedRobotEnv, PostureModelEnv, PostureTransitionModel, TaskConfig  # noqa: E402
+from envs.posture import NUM_GENE_VALUES, NUM_LEGS  # noqa: E402
+from envs.task import REWARDS  # noqa: E402
+from qdsega_torch.evaluation import EpisodeLog, episode_measures, summarize  # noqa: E402
+
+
+# ============================================================================ options
+@dataclass
+class Args:
+    """Options of the recipe (the defaults are the ``default`` preset)."""
+
+    preset: str = "default"
+    """``smoke`` (128 frames, < 1 min) or ``default`` (3072 frames: ~8-11 min on 2 busy cores with a cold transition
+    cache, ~1 min warm; new pairs cost ~0.1-0.2 s each); explicit options override it."""
+    env: str = "model"
+    """Training env: ``model`` (batched PostureModelEnv) or ``physics`` (ParallelEnv of LeggedRobotEnv)."""
+    reward: str = "progress"
+    """Reward: ``progress`` (the paper's "without adjustment") or ``adjusted`` (its eqs. 1-6)."""
+    total_frames: int = 3072
+    """Env steps to collect for training (all robots together)."""
+    frames_per_batch: int = 256
+    """Env steps per collector batch (one PPO update per batch); a multiple of num_envs."""
+    num_envs: int = 16
+    """Robots stepped together: B of the PostureModelEnv, or ParallelEnv processes for --env physics."""
+    max_steps: int = 100
+    """Episode length, in training and in evaluation."""
+    episodes: int = 10
+    """Evaluation episodes of the greedy policy, in physics and on the model (each)."""
+    seed: int = 0
+    """Seeds torch, the envs' target sides and the minibatch order."""
+    lr: float = 1e-3
+    """Adam learning rate."""
+    gamma: float = 0.95
+    """Discount."""
+    lmbda: float = 0.95
+    """GAE lambda."""
+    clip_epsilon: float = 0.2
+    """PPO clipping."""
+    entropy_coeff: float = 0.001
+    """Entropy bonus weight (the entropy is the sum over the 12 legs, at most 12 ln 4 = 16.6)."""
+    critic_coeff: float = 0.5
+    """Value loss weight."""
+    ppo_epochs: int = 8
+    """Passes over each batch."""
+    minibatch_size: int = 64
+    """PPO minibatch size."""
+    max_grad_norm: float = 0.5
+    """Gradient clipping (global norm)."""
+    hidden: int = 128
+    """Width of the two hidden layers of the policy and value MLPs."""
+    reward_scale: float = 0.01
+    """Rewards are multiplied by this for GAE and the value loss (they are about +-100 per step)."""
+    device: str = "cpu"
+    """Device of the PPO update; the envs and the collector stay on CPU (determinism)."""
+    workers: int = 2
+    """Processes that measure new posture transitions (1 = in this process)."""
+    cache_dir: str = str(REPO / ".cache" / "transitions")
+    """Persistent transition cache shared by runs ('' = in memory only); results do not depend on it."""
+    out: str = ""
+    """Output folder (default ``runs/torchrl_ppo-<timestamp>``)."""
+
+
+PRESETS = {
+    "default": {},
+    "smoke": dict(
+        total_frames=128, frames_per_batch=64, num_envs=4, max_steps=32, episodes=4,
+        ppo_epochs=2, minibatch_size=32, hidden=64, workers=1,
+    ),
+}
+CHOICES = {"preset": tuple(PRESETS), "env": ("model", "physics"), "reward": REWARDS}
+# Options that say where and how a run is done, not what it computes: in results.json under "run".
+RUN_ONLY = ("device", "workers", "cache_dir", "out")
+
+
+def _field_docs(cls) -> dict[str, str]:
+    """The docstring written under each dataclass field."""
+    docs, body = {}, ast.parse(inspect.getsource(cls)).body[0].body
+    for node, nxt in zip(body, body[1:]):
+        if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
+            docs[node.target.id] = " ".join(str(nxt.value.value).split())
+    return docs
+
+
+def parse_args(argv=None) -> Args:
+    docs = _field_docs(Args)
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    for f in dataclasses.fields(Args):
+        smoke = f" smoke: {PRESETS['smoke'][f.name]!r}" if f.name in PRESETS["smoke"] else ""
+        parser.add_argument(
+            "--" + f.name.replace("_", "-"), type=type(f.default), default=None, choices=CHOICES.get(f.name),
+            help=f"{docs.get(f.name, '')} [default: {f.default!r}{smoke}]",
+        )
+    given = {k: v for k, v in vars(parser.parse_args(argv)).items() if v is not None}
+    preset = given.get("preset", Args.preset)
+    args = Args(**{**PRESETS[preset], **given, "preset": preset})
+    if not args.out:
+        args.out = str(Path("runs") / f"torchrl_ppo-{time.strftime('%Y%m%d-%H%M%S')}")
+    if args.frames_per_batch % args.num_envs:
+        parser.error(f"--frames-per-batch ({args.frames_per_batch}) must be a multiple of --num-envs ({args.num_envs})")
+    if args.env == "physics" and args.device != "cpu":
+        parser.error("--env physics trains on cpu only in this recipe")
+    return args
+
+
+# ============================================================================ observation features
+class TaskFeatures(Transform):
+    """Writes ``"observation"``: posture one-hot (48), target_distance / 40, sin and cos of the
+    target bearing, step_index / max_steps: a float32 vector of 52."""
+
+    SIZE = NUM_LEGS * NUM_GENE_VALUES + 4
+
+    def __init__(self, max_steps: int):
+        super().__init__(in_keys=["posture", "target_distance", "target_bearing", "step_index"],
+                         out_keys=["observation"])
+        self.max_steps = max_steps
+
+    def features(self, td: TensorDictBase) -> torch.Tensor:
+        onehot = nn.functional.one_hot(td["posture"], NUM_GENE_VALUES).flatten(-2).float()
+        bearing = torch.deg2rad(td["target_bearing"].float())
+        return torch.cat((
+            onehot, td["target_distance"].float() / 40.0, torch.sin(bearing), torch.cos(bearing),
+            td["step_index"].float() / self.max_steps,
+        ), dim=-1)
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        next_tensordict.set("observation", self.features(next_tensordict))
+        return next_tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        observation_spec["observation"] = Unbounded(
+            shape=(*observation_spec.shape, self.SIZE), dtype=torch.float32, device=observation_spec.device)
+        return observation_spec
+
+
+# ============================================================================ envs
+def make_model_env(batch: int, model, args: Args, seed: int) -> TransformedEnv:
+    env = PostureModelEnv(batch, model=model, target="moving", reward=args.reward, max_steps=args.max_steps, seed=seed)
+    return TransformedEnv(env, Compose(TaskFeatures(args.max_steps), RewardSum()))
+
+
+def _physics_env(reward: str, max_steps: int) -> LeggedRobotEnv:
+    return LeggedRobotEnv(target="moving", reward=reward, max_steps=max_steps)
+
+
+def make_physics_env(args: Args, seed: int, *, parallel: int = 0) -> TransformedEnv:
+    if parallel:
+        creator = EnvCreator(lambda: _physics_env(args.reward, args.max_steps))
+        env = ParallelEnv(parallel, creator, mp_start_method="spawn" if os.name == "nt" else "fork")
+    else:
+        env = _physics_env(args.reward, args.max_steps)
+    env.set_seed(seed)
+    return TransformedEnv(env, Compose(TaskFeatures(args.max_steps), RewardSum()))
+
+
+# ============================================================================ policy and value
+class PerLegCategorical(D.Independent):
+    """12 independent 4-way categoricals from logits ``[..., 12, 4]``: samples are int64 genes ``[..., 12]``,
+    ``log_prob`` and ``entropy`` sum over the legs, the mode is the most likely gene of every leg."""
+
+    def __init__(self, logits: torch.Tensor):
+        super().__init__(D.Categorical(logits=logits), 1)
+
+    @property
+    def deterministic_sample(self) -> torch.Tensor:
+        return self.mode
+
+
+def _init(mlp: nn.Module, last_std: float) -> nn.Module:
+    linears = [m for m in mlp.modules() if isinstance(m, nn.Linear)]
+    for i, layer in enumerate(linears):
+        nn.init.orthogonal_(layer.weight, last_std if i == len(linears) - 1 else math.sqrt(2))
+        nn.init.zeros_(layer.bias)
+    return mlp
+
+
+def make_actor_critic(args: Args, action_spec, device) -> tuple[ProbabilisticActor, ValueOperator]:
+    body = MLP(in_features=TaskFeatures.SIZE, out_features=NUM_LEGS * NUM_GENE_VALUES, num_cells=[args.hidden] * 2,
+               activation_class=nn.Tanh, device=device)
+    logits = nn.Sequential(_init(body, 0.01), nn.Unflatten(-1, (NUM_LEGS, NUM_GENE_VALUES)))
+    actor = ProbabilisticActor(
+        TensorDictModule(logits, in_keys=["observation"], out_keys=["logits"]),
+        in_keys=["logits"], distribution_class=PerLegCategorical, spec=action_spec.to(device),
+        return_log_prob=True, default_interaction_type=ExplorationType.RANDOM,
+    )
+    value = MLP(in_features=TaskFeatures.SIZE, out_features=1, num_cells=[args.hidden] * 2,
+                activation_class=nn.Tanh, device=device)
+    critic = ValueOperator(_init(value, 1.0), in_keys=["observation"])
+    return actor, critic
+
+
+# ============================================================================ evaluation
+def _measures(rollout: TensorDictBase, hold_steps: int) -> dict:
+    return episode_measures(EpisodeLog.from_rollout(rollout.cpu()), hold_steps=hold_steps)
+
+
+def evaluate_physics(actor, args: Args, seed: int) -> dict:
+    """``args.episodes`` greedy episodes of one full-physics robot, one after the other."""
+    env = make_physics_env(args, seed)
+    hold = TaskConfig().hold_steps
+    measures = []
+    with torch.no_grad(), set_exploration_type(ExplorationType.MODE):
+        for _ in range(args.episodes):
+            rollout = env.rollout(args.max_steps, actor, break_when_any_done=True)
+            measures.append(_measures(rollout, hold))
+    env.close()
+    return summarize(measures)
+
+
+def evaluate_model(actor, model, args: Args, seed: int) -> dict:
+    """``args.episodes`` greedy episodes on the model: that many robots in one batched env, each row cut at
+    its first episode end."""
+    env = make_model_env(args.episodes, model, args, seed)
+    hold = TaskConfig().hold_steps
+    with torch.no_grad(), set_exploration_type(ExplorationType.MODE):
+        rollout = env.rollout(args.max_steps, actor, break_when_any_done=False)
+    measures = []
+    for row in rollout.unbind(0):
+        done = row["next", "done"].reshape(-1)
+        end = int(done.nonzero()[0, 0]) + 1 if done.any() else done.shape[0]
+        measures.append(_measures(row[:end], hold))
+    env.close()
+    return summarize(measures)
+
+
+# ============================================================================ main
+def main(argv=None) -> dict:
+    args = parse_args(argv)
+    t_start = time.perf_counter()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(1)  # same reduction order every run: a rerun gives the same numbers
+    device = torch.device(args.device)
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(log_dir=str(out))
+    model = PostureTransitionModel(workers=args.workers, cache_dir=args.cache_dir or None)
+
+    # ---- env, networks, loss, collector
+    if args.env == "model":
+        train_env = make_model_env(args.num_envs, model, args, seed=args.seed)
+    else:
+        train_env = make_physics_env(args, seed=args.seed, parallel=args.num_envs)
+    actor, critic = make_actor_critic(args, train_env.action_spec_unbatched, device)
+    advantage = GAE(gamma=args.gamma, lmbda=args.lmbda, value_network=critic, average_gae=False, device=device)
+    loss_module = ClipPPOLoss(
+        actor, critic, clip_epsilon=args.clip_epsilon, entropy_coeff=args.entropy_coeff,
+        critic_coeff=args.critic_coeff, loss_critic_type="smooth_l1", normalize_advantage=True,
+    )
+    optim = torch.optim.Adam(loss_module.parameters(), lr=args.lr)
+    collector = Collector(
+        train_env, actor, frames_per_batch=args.frames_per_batch, total_frames=args.total_frames,
+        device="cpu", policy_device=device, auto_register_policy_transforms=False,
+    )
+
+    # ---- training
+    frames, update, t_collect, t_train, last = 0, 0, 0.0, 0.0, {}
+    episode_rewards: list[float] = []
+    t0 = time.perf_counter()
+    for batch in collector:
+        t_collect += time.perf_counter() - t0
+        t1 = time.perf_counter()
+        frames += batch.numel()
+        done = batch["next", "done"].squeeze(-1)
+        finished = batch["next", "episode_reward"].squeeze(-1)[done]
+        episode_rewards += finished.tolist()
+        reward_per_step = batch["next", "reward"].mean().item()
+        writer.add_scalar("train/reward", reward_per_step, frames)
+        if finished.numel():
+            writer.add_scalar("train/episode_reward", finished.mean().item(), frames)
+            writer.add_scalar("train/episodes", float(finished.numel()), frames)
+
+        data = batch.to(device)
+        data.set(("next", "reward"), data["next", "reward"] * args.reward_scale)  # a new tensor: batch keeps its own
+        with torch.no_grad():
+            advantage(data)
+        flat = data.reshape(-1)
+        sums: dict[str, float] = {}
+        steps = 0
+        for _ in range(args.ppo_epochs):
+            for idx in torch.randperm(flat.shape[0]).split(args.minibatch_size):
+                loss = loss_module(flat[idx.to(device)])
+                total = loss["loss_objective"] + loss["loss_critic"] + loss["loss_entropy"]
+                optim.zero_grad()
+                total.backward()
+                grad_norm = nn.utils.clip_grad_norm_(loss_module.parameters(), args.max_grad_norm)
+                optim.step()
+                steps += 1
+                for key in ("loss_objective", "loss_critic", "loss_entropy", "entropy", "kl_approx", "clip_fraction"):
+                    sums[key] = sums.get(key, 0.0) + loss[key].item()
+                sums["grad_norm"] = sums.get("grad_norm", 0.0) + float(grad_norm)
+        last = {k: v / steps for k, v in sums.items()}
+        for key, value in last.items():
+            writer.add_scalar(f"train/{key}", value, frames)
+        collector.update_policy_weights_()
+        update += 1
+        t_train += time.perf_counter() - t1
+        if args.env == "model":
+            writer.add_scalar("transitions/measured", model.misses, frames)
+        recent = episode_rewards[-args.num_envs:]
+        print(f"[{update}] frames {frames:>7}  reward/step {reward_per_step:7.2f}  "
+              f"episode reward {(sum(recent) / len(recent)) if recent else float('nan'):8.1f}  "
+              f"entropy {last['entropy']:.2f}  {time.perf_counter() - t_start:6.1f} s", flush=True)
+        t0 = time.perf_counter()
+    collector.shutdown()
+    train_env.close(raise_if_closed=False)
+    torch.save(loss_module.state_dict(), out / "ppo.pt")
+
+    # ---- evaluation of the greedy policy
+    actor = actor.to("cpu").eval()  # the envs are on cpu
+    t2 = time.perf_counter()
+    physics = evaluate_physics(actor, args, seed=args.seed + 1)
+    t_physics = time.perf_counter() - t2
+    t3 = time.perf_counter()
+    on_model = evaluate_model(actor, model, args, seed=args.seed + 2)
+    t_model = time.perf_counter() - t3
+    for name, summary in (("physics", physics), ("model", on_model)):
+        for key in ("left", "ahead", "right", "max_gain"):
+            writer.add_scalar(f"eval/{name}/{key}", summary[key], frames)
+    writer.flush()
+    writer.close()
+
+    n_last = min(len(episode_rewards), args.num_envs)
+    results = {
+        "preset": args.preset,
+        "config": {k: v for k, v in dataclasses.asdict(args).items() if k not in RUN_ONLY},
+        "env_steps": frames,
+        "train": {
+            "updates": update,
+            "episodes": len(episode_rewards),
+            "last_episode_reward": round(sum(episode_rewards[-n_last:]) / n_last, 3) if n_last else None,
+            **{k: round(v, 5) for k, v in last.items() if k in ("entropy", "loss_objective", "loss_critic")},
+        },
+        "physics": physics,
+        "model": on_model,
+        "run": {
+            **{k: getattr(args, k) for k in RUN_ONLY},
+            "seconds": {
+                "total": round(time.perf_counter() - t_start, 2), "collect": round(t_collect, 2),
+                "train": round(t_train, 2), "eval_physics": round(t_physics, 2), "eval_model": round(t_model, 2),
+            },
+            "transitions_measured": model.misses, "transition_measure_seconds": round(model.measure_seconds, 2),
+            "host": socket.gethostname(), "platform": platform.platform(), "python": platform.python_version(),
+            "torch": torch.__version__, "threads": torch.get_num_threads(),
+        },
+    }
+    model.close()
+    (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
+
+    print(f"\nPPO ({args.preset}, env={args.env}, reward={args.reward}, seed={args.seed}): {frames} env steps, "
+          f"{results['run']['seconds']['total']:.1f} s")
+    print(f"{'greedy policy':<14}{'left %':>8}{'ahead %':>9}{'right %':>9}{'max gain':>10}{'± std':>8}{'episodes':>10}")
+    for name, s in (("physics", physics), ("model", on_model)):
+        print(f"{name:<14}{s['left']:>8.1f}{s['ahead']:>9.1f}{s['right']:>9.1f}{s['max_gain']:>10.2f}"
+              f"{s['max_gain_std']:>8.2f}{s['episodes']:>10}")
+    print(f"results: {out / 'results.json'}")
+    return results
+
+
+if __name__ == "__main__":
+    main()
