@@ -73,7 +73,7 @@ class Args:
     """Where populations and Q-tables live."""
     workers: int | None = None
     """Processes measuring transitions (default: the machine's cores)."""
-    cache_dir: str | None = "runs/transition-cache"
+    cache_dir: str | None = str(ROOT / ".cache" / "transitions")
     """Persistent transition cache ('' to disable)."""
     resume: str | None = None
     """Continue the stopped run in this folder."""

@@ -89,7 +89,7 @@ class Args:
     """Where populations and Q-tables live (``cpu`` or ``cuda``); transitions are measured on CPUs."""
     workers: int | None = None
     """Processes measuring transitions in PyBullet (default: the machine's cores)."""
-    cache_dir: str | None = "runs/transition-cache"
+    cache_dir: str | None = str(ROOT / ".cache" / "transitions")
     """Persistent transition cache shared by runs with the same robot settings ('' to disable)."""
     video: bool = False
     """Record one physics evaluation episode per configuration (TensorBoard and GIF)."""
