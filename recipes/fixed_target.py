@@ -15,6 +15,7 @@ controllers' gains replayed in full physics.
 from __future__ import annotations
 
 import dataclasses
+import json
 import sys
 import time
 from dataclasses import dataclass
@@ -81,6 +82,8 @@ class Args:
     """Replace a run in ``--out``."""
     qlearning_backend: str = "auto"
     """Q-learning kernel: ``auto``, ``fast`` or ``reference``."""
+    replot: str | None = None
+    """Only redraw ``fig2.png`` of the finished run in this folder (from its results.json)."""
 
 
 def parse_args(argv=None) -> Args:
@@ -135,7 +138,8 @@ def fig2(curves: dict, path: Path, threshold: float) -> None:
     ax.axhline(threshold, color="grey", ls="--", lw=1, label=f"gain {threshold:g}")
     ax.set_xlabel("generation")
     ax.set_ylabel("average gain (paper units, max 40)")
-    ax.set_ylim(0, 42)
+    lowest = min(min(c) for c in curves.values())
+    ax.set_ylim(min(0.0, lowest - 2.0), 42)
     ax.grid(alpha=0.3)
     ax.legend()
     ax.set_title("Average gain over the generations (cf. the paper's Fig. 2)", fontsize=9)
@@ -146,6 +150,12 @@ def fig2(curves: dict, path: Path, threshold: float) -> None:
 
 def main(argv=None) -> dict:
     args = parse_args(argv)
+    if args.replot:
+        done = json.loads((Path(args.replot) / "results.json").read_text())
+        curves = {m: v["gain_curve"] for m, v in done["methods"].items()}
+        fig2(curves, Path(args.replot) / "fig2.png", done["config"]["threshold"])
+        print(f"wrote {Path(args.replot) / 'fig2.png'}")
+        return done
     config = effective_config(args)
     if args.preset == "paper":
         n, g, e = config["population"], config["generations"], config["experiments"]

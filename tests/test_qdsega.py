@@ -84,3 +84,19 @@ def test_policy_replays_in_physics_and_on_the_model(model):
     assert td["action"].shape == (3, 5, 12)
     with pytest.raises(ValueError, match="temperature"):
         qtable_policy(pop, table, temperature=0.0)
+
+
+@pytest.mark.slow
+def test_qlearning_finds_the_gait_when_the_population_holds_it(model):
+    """With the canonical forward cycle among 8 individuals, one generation of Q-learning on the
+    measured transitions yields a greedy controller that reaches the fixed target (gain > 38)."""
+    from envs import forward_cycle
+
+    cfg = QDSEGAConfig(ga=GAConfig(population_size=8), qlearning=QLearningConfig(trials=300), generations=1)
+    q = QDSEGA(cfg, model, experiments=1, seed=0)
+    pop = q.population.clone()
+    pop[0, 0] = 0
+    pop[0, 1:5] = forward_cycle()
+    q.population = pop
+    record = q.step(evolve=False)
+    assert record.gain.item() > 38.0
