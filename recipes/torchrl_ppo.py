@@ -16,15 +16,34 @@ and on the model with :mod:`qdsega_torch.evaluation` (Left / Ahead / Right % aft
 starts moving, and the max gain), as in the QDSEGA recipe.
 
 Outputs in ``--out`` (default ``runs/torchrl_ppo-<timestamp>``): TensorBoard events
-(``train/*``, ``eval/physics/*``, ``eval/model/*``) and ``results.json``. Everything in
-``results.json`` outside ``"run"`` (timings, host, output paths, worker counts) is a function of
-the seed and options alone: a rerun gives an identical file outside ``"run"``.
+(``train/*``, ``eval/physics/*``, ``eval/model/*``), ``config.json``, ``checkpoint.pt`` and
+``results.json``. Everything in ``results.json`` outside ``"run"`` (timings, host, output paths,
+worker counts, backend) is a function of the seed and options alone: a rerun gives an identical
+file outside ``"run"``.
+
+Checkpoint / resume: ``checkpoint.pt`` is written (atomically) after every PPO iteration (one
+collector batch + its updates): networks, optimizer, torch RNG, the env's generator and the
+collector's carrier (the envs' current state: with ``--env model`` the env is stateless, so episodes
+continue across the checkpoint exactly), frames, metric history. ``--resume DIR`` continues it
+(options default to ``DIR/config.json``; different ones are refused) and gives the same
+``results.json`` outside ``"run"`` as an uninterrupted run. SIGINT / SIGTERM stop after the next
+checkpoint (exit code 130). ``--env physics`` cannot snapshot PyBullet, so there every iteration
+starts from fresh episodes (``set_seed(seed + 1000 * (iteration + 1))`` + reset): its episodes never
+span two iterations, in an uninterrupted run too.
+
+``--seeds K`` trains K independent runs (seeds ``seed .. seed+K-1``, each in ``DIR/seed-<s>/``;
+``results.json`` has each seed's results and their mean), one after the other (``--backend local``)
+or as Ray tasks (``--backend ray [--address ...]``; each task builds its own env and model and
+checkpoints into its folder, which must be on a shared file system to resume). Both backends give
+the same ``results.json`` outside ``"run"``. With K=1 the layout is that of a single run.
 
 Run::
 
     .venv/bin/python recipes/torchrl_ppo.py --preset smoke            # < 1 min
     .venv/bin/python recipes/torchrl_ppo.py --reward adjusted          # default preset (minutes, see --preset)
     .venv/bin/python recipes/torchrl_ppo.py --env physics --num-envs 2 --total-frames 4000
+    .venv/bin/python recipes/torchrl_ppo.py --resume runs/torchrl_ppo-...       # continue a stopped run
+    .venv/bin/python recipes/torchrl_ppo.py --preset smoke --seeds 4 --backend ray
     .venv/bin/tensorboard --logdir runs
 """
 
@@ -38,6 +57,7 @@ import json
 import math
 import os
 import platform
+import signal
 import socket
 import sys
 import time
@@ -66,7 +86,9 @@ if str(REPO) not in sys.path:  # run from a checkout without installing
 from envs import LeggedRobotEnv, PostureModelEnv, PostureTransitionModel, TaskConfig  # noqa: E402
 from envs.posture import NUM_GENE_VALUES, NUM_LEGS  # noqa: E402
 from envs.task import REWARDS  # noqa: E402
+from qdsega_torch.checkpoint import CheckpointError, fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.evaluation import EpisodeLog, episode_measures, summarize  # noqa: E402
+from qdsega_torch.runs import Interrupted, atomic_write_json, handle_signals, prepare_out_dir  # noqa: E402
 
 
 # ============================================================================ options
@@ -123,6 +145,16 @@ class Args:
     """Persistent transition cache shared by runs ('' = in memory only); results do not depend on it."""
     out: str = ""
     """Output folder (default ``runs/torchrl_ppo-<timestamp>``)."""
+    seeds: int = 1
+    """Independent runs, with seeds seed .. seed+K-1 (results.json reports each and their mean)."""
+    backend: str = "local"
+    """Where the seeds run: ``local`` (one after the other, here) or ``ray`` (one Ray task each)."""
+    address: str = ""
+    """Ray cluster address for ``--backend ray`` (default: start or join a local instance)."""
+    resume: str = ""
+    """Continue the stopped run in this folder (its options come from its config.json)."""
+    overwrite: bool = False
+    """Replace a finished or stopped run in ``--out``."""
 
 
 PRESETS = {
@@ -132,9 +164,19 @@ PRESETS = {
         ppo_epochs=2, minibatch_size=32, hidden=64, workers=1,
     ),
 }
-CHOICES = {"preset": tuple(PRESETS), "env": ("model", "physics"), "reward": REWARDS}
+CHOICES = {"preset": tuple(PRESETS), "env": ("model", "physics"), "reward": tuple(REWARDS),
+           "backend": ("local", "ray")}
 # Options that say where and how a run is done, not what it computes: in results.json under "run".
-RUN_ONLY = ("device", "workers", "cache_dir", "out")
+RUN_ONLY = ("device", "workers", "cache_dir", "out", "backend", "address", "resume", "overwrite")
+POSITIVE_INTS = ("total_frames", "frames_per_batch", "num_envs", "max_steps", "episodes", "ppo_epochs",
+                 "minibatch_size", "hidden", "workers", "seeds")
+# float options: (lowest, highest, lowest allowed?, what is allowed)
+FLOAT_RANGES = {
+    "lr": (0.0, math.inf, False, "> 0"), "gamma": (0.0, 1.0, False, "in (0, 1]"),
+    "lmbda": (0.0, 1.0, True, "in [0, 1]"), "clip_epsilon": (0.0, math.inf, False, "> 0"),
+    "entropy_coeff": (0.0, math.inf, True, ">= 0"), "critic_coeff": (0.0, math.inf, True, ">= 0"),
+    "max_grad_norm": (0.0, math.inf, False, "> 0"), "reward_scale": (0.0, math.inf, False, "> 0"),
+}
 
 
 def _field_docs(cls) -> dict[str, str]:
@@ -146,25 +188,78 @@ def _field_docs(cls) -> dict[str, str]:
     return docs
 
 
+def validate(args: Args) -> None:
+    """Raise ``ValueError`` naming the option, its bad value and what is allowed (before any work)."""
+    def bad(name, value, allowed):
+        raise ValueError(f"--{name.replace('_', '-')} {value!r} is invalid; allowed: {allowed}")
+
+    for name, choices in CHOICES.items():
+        if getattr(args, name) not in choices:
+            bad(name, getattr(args, name), ", ".join(choices))
+    for name in POSITIVE_INTS:
+        value = getattr(args, name)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            bad(name, value, "an integer >= 1")
+    if isinstance(args.seed, bool) or not isinstance(args.seed, int) or args.seed < 0:
+        bad("seed", args.seed, "an integer >= 0")
+    for name, (low, high, closed, allowed) in FLOAT_RANGES.items():
+        value = getattr(args, name)
+        if not isinstance(value, (int, float)) or not math.isfinite(value) or value > high or value < low or (
+                value == low and not closed):
+            bad(name, value, allowed)
+    if args.frames_per_batch % args.num_envs:
+        bad("frames_per_batch", args.frames_per_batch, f"a multiple of --num-envs ({args.num_envs})")
+    if args.device != "cpu" and not (args.device == "cuda" or (
+            args.device.startswith("cuda:") and args.device[5:].isdigit())):
+        bad("device", args.device, "cpu, cuda or cuda:<index>")
+    if args.device != "cpu" and not torch.cuda.is_available():
+        bad("device", args.device, "cpu (CUDA is not available on this machine)")
+    if args.env == "physics" and args.device != "cpu":
+        bad("device", args.device, "cpu with --env physics (this recipe trains physics on cpu only)")
+    if args.address and args.backend != "ray":
+        bad("address", args.address, "only with --backend ray")
+
+
 def parse_args(argv=None) -> Args:
     docs = _field_docs(Args)
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     for f in dataclasses.fields(Args):
         smoke = f" smoke: {PRESETS['smoke'][f.name]!r}" if f.name in PRESETS["smoke"] else ""
+        help_text = f"{docs.get(f.name, '')} [default: {f.default!r}{smoke}]"
+        if isinstance(f.default, bool):
+            parser.add_argument("--" + f.name.replace("_", "-"), action="store_true", default=None, help=help_text)
+            continue
         parser.add_argument(
             "--" + f.name.replace("_", "-"), type=type(f.default), default=None, choices=CHOICES.get(f.name),
-            help=f"{docs.get(f.name, '')} [default: {f.default!r}{smoke}]",
+            help=help_text,
         )
     given = {k: v for k, v in vars(parser.parse_args(argv)).items() if v is not None}
-    preset = given.get("preset", Args.preset)
-    args = Args(**{**PRESETS[preset], **given, "preset": preset})
+    saved = {}
+    if given.get("resume"):  # the stopped run's options; explicit ones must match (else its checkpoint is refused)
+        path = Path(given["resume"]) / "config.json"
+        if path.is_file():
+            try:
+                saved = json.loads(path.read_text())["config"]
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                parser.error(f"--resume {given['resume']}: cannot read {path} ({exc})")
+            saved = {k: v for k, v in saved.items() if k in {f.name for f in dataclasses.fields(Args)}}
+        given["out"] = given["resume"]
+    preset = given.get("preset", saved.get("preset", Args.preset))
+    if preset not in PRESETS:
+        parser.error(f"--preset {preset!r} is invalid; allowed: {', '.join(PRESETS)}")
+    args = Args(**{**PRESETS[preset], **saved, **given, "preset": preset})
     if not args.out:
         args.out = str(Path("runs") / f"torchrl_ppo-{time.strftime('%Y%m%d-%H%M%S')}")
-    if args.frames_per_batch % args.num_envs:
-        parser.error(f"--frames-per-batch ({args.frames_per_batch}) must be a multiple of --num-envs ({args.num_envs})")
-    if args.env == "physics" and args.device != "cpu":
-        parser.error("--env physics trains on cpu only in this recipe")
+    try:
+        validate(args)
+    except ValueError as exc:
+        parser.error(str(exc))
     return args
+
+
+def effective_config(args: Args) -> dict:
+    """What the run computes (saved with the results; its fingerprint guards the checkpoints)."""
+    return {k: v for k, v in dataclasses.asdict(args).items() if k not in RUN_ONLY}
 
 
 # ============================================================================ observation features
@@ -290,25 +385,46 @@ def evaluate_model(actor, model, args: Args, seed: int) -> dict:
     return summarize(measures)
 
 
-# ============================================================================ main
-def main(argv=None) -> dict:
-    args = parse_args(argv)
+# ============================================================================ one seed
+class _NoStop:
+    """The stop flag of a run that handles no signals (a Ray task: the driver handles them)."""
+
+    def check(self) -> None:
+        pass
+
+
+def iteration_seed(seed: int, iteration: int) -> int:
+    """The physics envs' seed at the start of ``iteration`` (``--env physics`` only)."""
+    return seed + 1000 * (iteration + 1)
+
+
+def train_seed(args: Args, seed: int, run_dir: str, stop=None) -> dict:
+    """Train and evaluate one seed in ``run_dir`` (TensorBoard events, ``checkpoint.pt``, ``ppo.pt``),
+    checkpointing after every iteration and resuming from ``run_dir/checkpoint.pt`` when it exists.
+    Returns ``{"result": what results.json reports for it, "run": its timings and counts}``; raises
+    :class:`Interrupted` after a checkpoint once ``stop`` saw SIGINT / SIGTERM."""
+    stop = stop or _NoStop()
     t_start = time.perf_counter()
-    out = Path(args.out)
+    out = Path(run_dir)
     out.mkdir(parents=True, exist_ok=True)
-    torch.manual_seed(args.seed)
+    ckpt_path = out / "checkpoint.pt"
+    fp = fingerprint({**effective_config(args), "run_seed": seed})
+    state = load_checkpoint(ckpt_path, config_fingerprint=fp) if ckpt_path.exists() else None
+    torch.manual_seed(seed)
     torch.set_num_threads(1)  # same reduction order every run: a rerun gives the same numbers
     device = torch.device(args.device)
     from torch.utils.tensorboard import SummaryWriter
 
-    writer = SummaryWriter(log_dir=str(out))
     model = PostureTransitionModel(workers=args.workers, cache_dir=args.cache_dir or None)
+    iterations = -(-args.total_frames // args.frames_per_batch)
+    start = state["iteration"] if state else 0
+    physics = args.env == "physics"
 
-    # ---- env, networks, loss, collector
-    if args.env == "model":
-        train_env = make_model_env(args.num_envs, model, args, seed=args.seed)
+    # ---- env, networks, loss
+    if physics:
+        train_env = make_physics_env(args, seed=iteration_seed(seed, start), parallel=args.num_envs)
     else:
-        train_env = make_physics_env(args, seed=args.seed, parallel=args.num_envs)
+        train_env = make_model_env(args.num_envs, model, args, seed=seed)
     actor, critic = make_actor_critic(args, train_env.action_spec_unbatched, device)
     advantage = GAE(gamma=args.gamma, lmbda=args.lmbda, value_network=critic, average_gae=False, device=device)
     loss_module = ClipPPOLoss(
@@ -316,114 +432,248 @@ def main(argv=None) -> dict:
         critic_coeff=args.critic_coeff, loss_critic_type="smooth_l1", normalize_advantage=True,
     )
     optim = torch.optim.Adam(loss_module.parameters(), lr=args.lr)
-    collector = Collector(
-        train_env, actor, frames_per_batch=args.frames_per_batch, total_frames=args.total_frames,
-        device="cpu", policy_device=device, auto_register_policy_transforms=False,
-    )
+    if state:
+        actor.load_state_dict(state["actor"])
+        critic.load_state_dict(state["critic"])
+        loss_module.load_state_dict(state["loss"])
+        optim.load_state_dict(state["optim"])
+        history = state["history"]
+        print(f"resuming {out} at iteration {start} of {iterations} ({history['frames']} frames)", flush=True)
+    else:
+        history = {"frames": 0, "updates": 0, "episode_rewards": [], "last": {},
+                   "seconds": {"collect": 0.0, "train": 0.0}}
+    writer = SummaryWriter(log_dir=str(out), purge_step=history["frames"] + 1 if state else None)
+
+    def save(iteration: int, collector) -> None:
+        writer.flush()
+        save_checkpoint(ckpt_path, {
+            "iteration": iteration, "history": history, "actor": actor.state_dict(), "critic": critic.state_dict(),
+            "loss": loss_module.state_dict(), "optim": optim.state_dict(), "torch_rng": torch.get_rng_state(),
+            "cuda_rng": torch.cuda.get_rng_state_all() if device.type == "cuda" else None,
+            # model env: its generator and the collector's carrier (the robots' current state)
+            "env_rng": None if physics else train_env.base_env.rng.get_state(),
+            "carrier": None if physics or collector is None else collector._carrier.clone(),
+        }, config_fingerprint=fp)
+        stop.check()
 
     # ---- training
-    frames, update, t_collect, t_train, last = 0, 0, 0.0, 0.0, {}
-    episode_rewards: list[float] = []
-    t0 = time.perf_counter()
-    for batch in collector:
-        t_collect += time.perf_counter() - t0
-        t1 = time.perf_counter()
-        frames += batch.numel()
-        done = batch["next", "done"].squeeze(-1)
-        finished = batch["next", "episode_reward"].squeeze(-1)[done]
-        episode_rewards += finished.tolist()
-        reward_per_step = batch["next", "reward"].mean().item()
-        writer.add_scalar("train/reward", reward_per_step, frames)
-        if finished.numel():
-            writer.add_scalar("train/episode_reward", finished.mean().item(), frames)
-            writer.add_scalar("train/episodes", float(finished.numel()), frames)
+    if start < iterations:
+        collector = Collector(
+            train_env, actor, frames_per_batch=args.frames_per_batch,
+            total_frames=(iterations - start) * args.frames_per_batch, device="cpu", policy_device=device,
+            auto_register_policy_transforms=False, reset_at_each_iter=physics,
+        )
+        if state and not physics:
+            collector._carrier = state["carrier"]
+            train_env.base_env.rng.set_state(state["env_rng"])
+        if state:
+            torch.set_rng_state(state["torch_rng"])
+            if state["cuda_rng"] is not None:
+                torch.cuda.set_rng_state_all(state["cuda_rng"])
+        batches = iter(collector)
+        try:
+            for iteration in range(start, iterations):
+                t0 = time.perf_counter()
+                if physics:
+                    train_env.set_seed(iteration_seed(seed, iteration))  # the rollout resets every env
+                batch = next(batches)
+                history["seconds"]["collect"] += time.perf_counter() - t0
+                t1 = time.perf_counter()
+                history["frames"] += batch.numel()
+                frames = history["frames"]
+                done = batch["next", "done"].squeeze(-1)
+                finished = batch["next", "episode_reward"].squeeze(-1)[done]
+                history["episode_rewards"] += finished.tolist()
+                reward_per_step = batch["next", "reward"].mean().item()
+                writer.add_scalar("train/reward", reward_per_step, frames)
+                if finished.numel():
+                    writer.add_scalar("train/episode_reward", finished.mean().item(), frames)
+                    writer.add_scalar("train/episodes", float(finished.numel()), frames)
 
-        data = batch.to(device)
-        data.set(("next", "reward"), data["next", "reward"] * args.reward_scale)  # a new tensor: batch keeps its own
-        with torch.no_grad():
-            advantage(data)
-        flat = data.reshape(-1)
-        sums: dict[str, float] = {}
-        steps = 0
-        for _ in range(args.ppo_epochs):
-            for idx in torch.randperm(flat.shape[0]).split(args.minibatch_size):
-                loss = loss_module(flat[idx.to(device)])
-                total = loss["loss_objective"] + loss["loss_critic"] + loss["loss_entropy"]
-                optim.zero_grad()
-                total.backward()
-                grad_norm = nn.utils.clip_grad_norm_(loss_module.parameters(), args.max_grad_norm)
-                optim.step()
-                steps += 1
-                for key in ("loss_objective", "loss_critic", "loss_entropy", "entropy", "kl_approx", "clip_fraction"):
-                    sums[key] = sums.get(key, 0.0) + loss[key].item()
-                sums["grad_norm"] = sums.get("grad_norm", 0.0) + float(grad_norm)
-        last = {k: v / steps for k, v in sums.items()}
-        for key, value in last.items():
-            writer.add_scalar(f"train/{key}", value, frames)
-        collector.update_policy_weights_()
-        update += 1
-        t_train += time.perf_counter() - t1
-        if args.env == "model":
-            writer.add_scalar("transitions/measured", model.misses, frames)
-        recent = episode_rewards[-args.num_envs:]
-        print(f"[{update}] frames {frames:>7}  reward/step {reward_per_step:7.2f}  "
-              f"episode reward {(sum(recent) / len(recent)) if recent else float('nan'):8.1f}  "
-              f"entropy {last['entropy']:.2f}  {time.perf_counter() - t_start:6.1f} s", flush=True)
-        t0 = time.perf_counter()
-    collector.shutdown()
+                data = batch.to(device)
+                data.set(("next", "reward"), data["next", "reward"] * args.reward_scale)  # batch keeps its own
+                with torch.no_grad():
+                    advantage(data)
+                flat = data.reshape(-1)
+                sums: dict[str, float] = {}
+                steps = 0
+                for _ in range(args.ppo_epochs):
+                    for idx in torch.randperm(flat.shape[0]).split(args.minibatch_size):
+                        loss = loss_module(flat[idx.to(device)])
+                        total = loss["loss_objective"] + loss["loss_critic"] + loss["loss_entropy"]
+                        optim.zero_grad()
+                        total.backward()
+                        grad_norm = nn.utils.clip_grad_norm_(loss_module.parameters(), args.max_grad_norm)
+                        optim.step()
+                        steps += 1
+                        for key in ("loss_objective", "loss_critic", "loss_entropy", "entropy", "kl_approx",
+                                    "clip_fraction"):
+                            sums[key] = sums.get(key, 0.0) + loss[key].item()
+                        sums["grad_norm"] = sums.get("grad_norm", 0.0) + float(grad_norm)
+                last = history["last"] = {k: v / steps for k, v in sums.items()}
+                for key, value in last.items():
+                    writer.add_scalar(f"train/{key}", value, frames)
+                collector.update_policy_weights_()
+                history["updates"] += 1
+                history["seconds"]["train"] += time.perf_counter() - t1
+                if not physics:
+                    writer.add_scalar("transitions/measured", model.misses, frames)
+                recent = history["episode_rewards"][-args.num_envs:]
+                print(f"[{history['updates']}] frames {frames:>7}  reward/step {reward_per_step:7.2f}  "
+                      f"episode reward {(sum(recent) / len(recent)) if recent else float('nan'):8.1f}  "
+                      f"entropy {last['entropy']:.2f}  {time.perf_counter() - t_start:6.1f} s", flush=True)
+                save(iteration + 1, collector)
+        except BaseException:
+            writer.close()
+            collector.shutdown()
+            train_env.close(raise_if_closed=False)
+            model.close()
+            raise
+        collector.shutdown()
     train_env.close(raise_if_closed=False)
     torch.save(loss_module.state_dict(), out / "ppo.pt")
+    frames, last, episode_rewards = history["frames"], history["last"], history["episode_rewards"]
 
     # ---- evaluation of the greedy policy
     actor = actor.to("cpu").eval()  # the envs are on cpu
     t2 = time.perf_counter()
-    physics = evaluate_physics(actor, args, seed=args.seed + 1)
+    on_physics = evaluate_physics(actor, args, seed=seed + 1)
     t_physics = time.perf_counter() - t2
     t3 = time.perf_counter()
-    on_model = evaluate_model(actor, model, args, seed=args.seed + 2)
+    on_model = evaluate_model(actor, model, args, seed=seed + 2)
     t_model = time.perf_counter() - t3
-    for name, summary in (("physics", physics), ("model", on_model)):
+    for name, summary in (("physics", on_physics), ("model", on_model)):
         for key in ("left", "ahead", "right", "max_gain"):
             writer.add_scalar(f"eval/{name}/{key}", summary[key], frames)
     writer.flush()
     writer.close()
 
     n_last = min(len(episode_rewards), args.num_envs)
-    results = {
-        "preset": args.preset,
-        "config": {k: v for k, v in dataclasses.asdict(args).items() if k not in RUN_ONLY},
+    result = {
         "env_steps": frames,
         "train": {
-            "updates": update,
+            "updates": history["updates"],
             "episodes": len(episode_rewards),
             "last_episode_reward": round(sum(episode_rewards[-n_last:]) / n_last, 3) if n_last else None,
             **{k: round(v, 5) for k, v in last.items() if k in ("entropy", "loss_objective", "loss_critic")},
         },
-        "physics": physics,
+        "physics": on_physics,
         "model": on_model,
-        "run": {
-            **{k: getattr(args, k) for k in RUN_ONLY},
-            "seconds": {
-                "total": round(time.perf_counter() - t_start, 2), "collect": round(t_collect, 2),
-                "train": round(t_train, 2), "eval_physics": round(t_physics, 2), "eval_model": round(t_model, 2),
-            },
-            "transitions_measured": model.misses, "transition_measure_seconds": round(model.measure_seconds, 2),
-            "host": socket.gethostname(), "platform": platform.platform(), "python": platform.python_version(),
-            "torch": torch.__version__, "threads": torch.get_num_threads(),
+    }
+    run = {
+        "seconds": {
+            "total": round(time.perf_counter() - t_start, 2), "collect": round(history["seconds"]["collect"], 2),
+            "train": round(history["seconds"]["train"], 2), "eval_physics": round(t_physics, 2),
+            "eval_model": round(t_model, 2),
         },
+        "resumed_at_iteration": start if state else None,
+        "transitions_measured": model.misses, "transition_measure_seconds": round(model.measure_seconds, 2),
+        "host": socket.gethostname(), "platform": platform.platform(), "python": platform.python_version(),
+        "torch": torch.__version__, "threads": torch.get_num_threads(),
     }
     model.close()
-    (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
+    return {"result": result, "run": run}
 
-    print(f"\nPPO ({args.preset}, env={args.env}, reward={args.reward}, seed={args.seed}): {frames} env steps, "
-          f"{results['run']['seconds']['total']:.1f} s")
-    print(f"{'greedy policy':<14}{'left %':>8}{'ahead %':>9}{'right %':>9}{'max gain':>10}{'± std':>8}{'episodes':>10}")
-    for name, s in (("physics", physics), ("model", on_model)):
-        print(f"{name:<14}{s['left']:>8.1f}{s['ahead']:>9.1f}{s['right']:>9.1f}{s['max_gain']:>10.2f}"
-              f"{s['max_gain_std']:>8.2f}{s['episodes']:>10}")
+
+def train_seed_task(seed: int, *, args: Args, out: str) -> dict:
+    """:func:`train_seed` as a Ray task (for :func:`qdsega_torch.distributed.map_shards`)."""
+    return train_seed(args, seed, seed_dir(args, out, seed))
+
+
+def seed_dir(args: Args, out, seed: int) -> str:
+    """Where seed ``seed`` runs: ``out`` itself with one seed, else ``out/seed-<seed>``."""
+    return str(out) if args.seeds == 1 else str(Path(out) / f"seed-{seed}")
+
+
+def mean_of(results: list[dict]) -> dict:
+    """Mean over seeds of every number in the per-seed results (same nesting; None where any is None)."""
+    first = results[0]
+    if isinstance(first, dict):
+        return {k: mean_of([r[k] for r in results]) for k in first}
+    if any(r is None or isinstance(r, bool) or not isinstance(r, (int, float)) for r in results):
+        return None
+    return round(sum(results) / len(results), 5)
+
+
+# ============================================================================ main
+def main(argv=None) -> dict:
+    args = parse_args(argv)
+    t_start = time.perf_counter()
+    config = effective_config(args)
+    out = prepare_out_dir(args.out, default_prefix="runs/torchrl_ppo", resume=bool(args.resume),
+                          overwrite=bool(args.overwrite))
+    atomic_write_json(out / "config.json", {"preset": args.preset, "config": config})
+    seeds = list(range(args.seed, args.seed + args.seeds))
+    fp = fingerprint(config)
+    driver_ckpt = out / "checkpoint.pt"  # with several seeds: which seeds are finished (each has its own)
+    done: dict[int, dict] = {}
+    if args.seeds > 1:
+        if args.resume:
+            done = load_checkpoint(driver_ckpt, config_fingerprint=fp)["finished"]
+        else:
+            save_checkpoint(driver_ckpt, {"finished": done}, config_fingerprint=fp)
+    resume_hint = f"Resume with: python recipes/torchrl_ppo.py --resume {out}"
+
+    if args.backend == "ray":
+        from qdsega_torch.distributed import map_shards, ray_init, ray_shutdown
+
+        todo = [s for s in seeds if s not in done]
+        paths = os.pathsep.join([str(REPO), str(REPO / "recipes"), os.environ.get("PYTHONPATH", "")])
+        previous = signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM like Ctrl-C
+        try:
+            ray_init(args.address or None, runtime_env={"env_vars": {"PYTHONPATH": paths}})
+            outs = map_shards(train_seed_task, todo, args=args, out=str(out)) if todo else []
+        except KeyboardInterrupt:
+            ray_shutdown()
+            print(f"\ninterrupted: stopped; each seed's last checkpoint is in {out}.\n{resume_hint}", file=sys.stderr)
+            raise SystemExit(130)
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+        ray_shutdown()
+        done.update(zip(todo, outs))
+    else:
+        with handle_signals() as stop:
+            try:
+                for s in seeds:
+                    if s in done:
+                        continue
+                    done[s] = train_seed(args, s, seed_dir(args, out, s), stop)
+                    if args.seeds > 1:
+                        save_checkpoint(driver_ckpt, {"finished": done}, config_fingerprint=fp)
+                        stop.check()
+            except Interrupted as exc:
+                print(f"\n{exc}: stopped; the last checkpoint is in {out}.\n{resume_hint}", file=sys.stderr)
+                raise SystemExit(130)
+
+    run = {**{k: getattr(args, k) for k in RUN_ONLY}, "out": str(out)}
+    if args.seeds == 1:
+        (only,) = done.values()
+        only["run"]["seconds"]["total"] = round(time.perf_counter() - t_start, 2)
+        results = {"preset": args.preset, "config": config, **only["result"], "run": {**run, **only["run"]}}
+    else:
+        per_seed = {str(s): done[s]["result"] for s in seeds}
+        results = {"preset": args.preset, "config": config, "seeds": per_seed,
+                   "mean": mean_of(list(per_seed.values())),
+                   "run": {**run, "seconds_total": round(time.perf_counter() - t_start, 2),
+                           "seeds": {str(s): done[s]["run"] for s in seeds}}}
+    atomic_write_json(out / "results.json", results)
+
+    rows = [(str(s), done[s]["result"]) for s in seeds] + ([("mean", results["mean"])] if args.seeds > 1 else [])
+    print(f"\nPPO ({args.preset}, env={args.env}, reward={args.reward}, seeds={seeds}): "
+          f"{sum(done[s]['result']['env_steps'] for s in seeds)} env steps, {time.perf_counter() - t_start:.1f} s")
+    print(f"{'greedy policy':<14}{'seed':>6}{'left %':>8}{'ahead %':>9}{'right %':>9}{'max gain':>10}{'± std':>8}"
+          f"{'episodes':>10}")
+    for label, r in rows:
+        for name in ("physics", "model"):
+            s = r[name]
+            print(f"{name:<14}{label:>6}{s['left']:>8.1f}{s['ahead']:>9.1f}{s['right']:>9.1f}{s['max_gain']:>10.2f}"
+                  f"{s['max_gain_std']:>8.2f}{s['episodes']:>10.0f}")
     print(f"results: {out / 'results.json'}")
     return results
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except (CheckpointError, ValueError, FileExistsError, FileNotFoundError, ImportError) as exc:
+        sys.exit(f"torchrl_ppo.py: error: {exc}")  # a clear one-line error, no traceback

@@ -114,3 +114,166 @@ def test_per_leg_policy_matches_action_spec():
     with set_exploration_type(ExplorationType.MODE):
         a, b = actor(td.clone())["action"], actor(td.clone())["action"]
     assert torch.equal(a, b) and torch.equal(a, out["logits"].argmax(-1))
+
+
+# ============================================================================ config validation, refusals
+def _recipe():
+    sys.path.insert(0, str(REPO / "recipes"))
+    try:
+        import torchrl_ppo
+    finally:
+        sys.path.remove(str(REPO / "recipes"))
+    return torchrl_ppo
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--reward", "nope"], ["--reward", "nope", "progress"]),
+    (["--env", "mujoco"], ["--env", "mujoco", "physics"]),
+    (["--preset", "huge"], ["--preset", "huge", "smoke"]),
+    (["--total-frames", "0"], ["--total-frames", "0", ">= 1"]),
+    (["--num-envs", "-2"], ["--num-envs", "-2", ">= 1"]),
+    (["--seeds", "0"], ["--seeds", "0", ">= 1"]),
+    (["--workers", "0"], ["--workers", "0", ">= 1"]),
+    (["--lr", "0"], ["--lr", "0.0", "> 0"]),
+    (["--gamma", "1.5"], ["--gamma", "1.5", "(0, 1]"]),
+    (["--device", "tpu"], ["--device", "tpu", "cuda"]),
+    (["--backend", "spark"], ["--backend", "spark", "ray"]),
+    (["--address", "auto"], ["--address", "auto", "--backend ray"]),
+    (["--num-envs", "3", "--frames-per-batch", "64"], ["--frames-per-batch", "64", "multiple of --num-envs"]),
+])
+def test_invalid_options_are_named(argv, words, capsys):
+    with pytest.raises(SystemExit) as exc:
+        _recipe().parse_args(["--out", "x", *argv])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert all(w in err for w in words), err
+
+
+def test_refusals_before_any_work(tmp_path):
+    from qdsega_torch.checkpoint import CheckpointError, save_checkpoint
+
+    ppo = _recipe()
+    with pytest.raises(ValueError, match="--out .* is not writable"):
+        ppo.main(["--preset", "smoke", "--out", "/proc/no/such/run"])
+    done = tmp_path / "done"
+    done.mkdir()
+    (done / "results.json").write_text("{}")
+    with pytest.raises(FileExistsError, match="--resume"):
+        ppo.main(["--preset", "smoke", "--out", str(done)])
+    with pytest.raises(FileNotFoundError, match="no checkpoint.pt"):
+        ppo.main(["--resume", str(tmp_path / "nothing")])
+    # a truncated checkpoint, then one of another config
+    run = tmp_path / "run"
+    run.mkdir()
+    config = ppo.effective_config(ppo.parse_args(["--preset", "smoke", "--out", str(run)]))
+    (run / "config.json").write_text(json.dumps({"preset": "smoke", "config": config}))
+    save_checkpoint(run / "checkpoint.pt", {"iteration": 1}, config_fingerprint="someone-else")
+    blob = (run / "checkpoint.pt").read_bytes()
+    (run / "checkpoint.pt").write_bytes(blob[:-10])
+    with pytest.raises(CheckpointError, match="truncated or corrupt"):
+        ppo.main(["--resume", str(run), "--cache-dir", ""])
+    (run / "checkpoint.pt").write_bytes(blob)
+    with pytest.raises(CheckpointError, match="another config"):
+        ppo.main(["--resume", str(run), "--cache-dir", ""])
+
+
+def test_resume_takes_saved_options(tmp_path):
+    ppo = _recipe()
+    config = ppo.effective_config(ppo.parse_args(["--preset", "smoke", "--reward", "adjusted", "--out", "x"]))
+    (tmp_path / "config.json").write_text(json.dumps({"preset": "smoke", "config": config}))
+    args = ppo.parse_args(["--resume", str(tmp_path)])
+    assert ppo.effective_config(args) == config and args.out == str(tmp_path)
+
+
+def test_mean_of_seeds():
+    ppo = _recipe()
+    assert ppo.mean_of([{"a": 1, "b": {"c": 2.0, "d": None}}, {"a": 2, "b": {"c": 4.0, "d": 1}}]) == {
+        "a": 1.5, "b": {"c": 3.0, "d": None}}
+
+
+def test_cli_error_is_one_line():
+    proc = subprocess.run([sys.executable, str(RECIPE), "--preset", "smoke", "--out", "/proc/no/such/run"],
+                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1 and proc.stderr.strip().splitlines()[-1].startswith("torchrl_ppo.py: error: --out")
+    assert "Traceback" not in proc.stderr
+
+
+# ============================================================================ checkpoint / resume, backends
+FOUR = ["--preset", "smoke", "--total-frames", "256"]  # 4 iterations: a stop lands in the middle
+
+
+def _without_run(path: Path) -> dict:
+    results = json.loads(path.read_text())
+    results.pop("run")
+    return results
+
+
+def _scalars(out: Path, tag: str) -> list[tuple[int, float]]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(out))
+    acc.Reload()
+    return [(e.step, e.value) for e in acc.Scalars(tag)]
+
+
+@pytest.fixture(scope="module")
+def shared_cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("ppo_cache") / "transitions"
+
+
+def _run(argv, timeout=400):
+    proc = subprocess.run([sys.executable, str(RECIPE), *argv], cwd=REPO, capture_output=True, text=True,
+                          timeout=timeout)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return proc
+
+
+@pytest.mark.slow
+def test_stop_and_resume_equals_uninterrupted(tmp_path, shared_cache):
+    import signal
+    import time
+
+    cache = ["--cache-dir", str(shared_cache)]
+    _run([*FOUR, "--out", str(tmp_path / "full"), *cache])
+    out = tmp_path / "stopped"
+    proc = subprocess.Popen([sys.executable, str(RECIPE), *FOUR, "--out", str(out), *cache], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    while not (out / "checkpoint.pt").exists():
+        assert proc.poll() is None and time.monotonic() < deadline, "no checkpoint.pt appeared"
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 130, stdout[-2000:] + stderr[-2000:]
+    assert f"--resume {out}" in stderr and not (out / "results.json").exists()
+    # a plain rerun into the stopped folder is refused, --resume continues it
+    refused = subprocess.run([sys.executable, str(RECIPE), *FOUR, "--out", str(out)], cwd=REPO,
+                             capture_output=True, text=True, timeout=120)
+    assert refused.returncode == 1 and "--resume" in refused.stderr
+    resumed = _run(["--resume", str(out), *cache])
+    assert "resuming" in resumed.stdout
+    assert _without_run(out / "results.json") == _without_run(tmp_path / "full" / "results.json")
+    assert json.loads((out / "results.json").read_text())["run"]["resumed_at_iteration"] >= 1
+    # TensorBoard: the same steps once each, with the same values
+    for tag in ("train/reward", "train/loss_objective"):
+        assert _scalars(out, tag) == _scalars(tmp_path / "full", tag)
+
+
+@pytest.mark.slow
+def test_ray_and_local_seeds_agree(tmp_path, shared_cache, smoke_run):
+    pytest.importorskip("ray")
+    cache = ["--cache-dir", str(shared_cache)]
+    argv = ["--preset", "smoke", "--seeds", "2", *cache]
+    _run([*argv, "--out", str(tmp_path / "local")])
+    _run([*argv, "--backend", "ray", "--out", str(tmp_path / "ray")], timeout=600)
+    local = _without_run(tmp_path / "local" / "results.json")
+    assert local == _without_run(tmp_path / "ray" / "results.json")
+    assert set(local["seeds"]) == {"0", "1"} and local["config"]["seeds"] == 2
+    assert local["mean"]["physics"]["ahead"] == pytest.approx(
+        sum(r["physics"]["ahead"] for r in local["seeds"].values()) / 2, abs=1e-4)
+    # seed 0 of the two equals the single-seed smoke run
+    single = _without_run(smoke_run[0] / "results.json")
+    assert {k: single[k] for k in ("env_steps", "train", "physics", "model")} == local["seeds"]["0"]
+    assert (tmp_path / "ray" / "seed-1" / "checkpoint.pt").exists()
+    ray_run = json.loads((tmp_path / "ray" / "results.json").read_text())["run"]
+    assert ray_run["backend"] == "ray"
