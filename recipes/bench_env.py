@@ -60,8 +60,12 @@ def env_steps_per_s(steps: int = 100) -> tuple[float, float]:
     return steps / total, 1.0 - inner["t"] / total
 
 
-def parallel2_speedup(steps: int = 60) -> float:
-    """Frames/s of ``ParallelEnv(2)`` over one env, both stepping the forward gait."""
+def parallel2_speedup(steps: int = 60, **parallel_kwargs) -> float:
+    """Frames/s of ``ParallelEnv(2)`` over one env, both stepping the forward gait.
+
+    TorchRL's ParallelEnv with shared buffers (its default) spin-polls its workers from the main
+    process; on a 2-core machine that spinning takes one of the two cores. ``use_buffers=False``
+    waits on pipes instead (``parallel2_speedup_pipes``)."""
     from torchrl.envs import ParallelEnv
 
     env = _make_env()
@@ -70,7 +74,7 @@ def parallel2_speedup(steps: int = 60) -> float:
     env.rollout(steps, _gait_policy, break_when_any_done=False)
     single = steps / (time.perf_counter() - t0)
     env.close()
-    penv = ParallelEnv(2, _make_env)
+    penv = ParallelEnv(2, _make_env, **parallel_kwargs)
     penv.rollout(2, _gait_policy)
     t0 = time.perf_counter()
     penv.rollout(steps, _gait_policy, break_when_any_done=False)
@@ -80,14 +84,19 @@ def parallel2_speedup(steps: int = 60) -> float:
 
 
 def run() -> dict:
-    torch.set_num_threads(1)
-    steps_per_s, outside = env_steps_per_s()
-    return {
-        "physics_substeps_per_s": round(physics_substeps_per_s(), 1),
-        "env_steps_per_s": round(steps_per_s, 2),
-        "outside_pybullet_share": round(outside, 4),
-        "parallel2_speedup": round(parallel2_speedup(), 3),
-    }
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # one env, one core: what a ParallelEnv worker gets
+    try:
+        steps_per_s, outside = env_steps_per_s()
+        return {
+            "physics_substeps_per_s": round(physics_substeps_per_s(), 1),
+            "env_steps_per_s": round(steps_per_s, 2),
+            "outside_pybullet_share": round(outside, 4),
+            "parallel2_speedup": round(parallel2_speedup(), 3),
+            "parallel2_speedup_pipes": round(parallel2_speedup(use_buffers=False), 3),
+        }
+    finally:
+        torch.set_num_threads(threads)
 
 
 if __name__ == "__main__":
