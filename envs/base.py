@@ -78,12 +78,15 @@ def check_action(action: torch.Tensor, batch_size: torch.Size) -> torch.Tensor:
     return validate_genes(action, what="action")
 
 
-def initial_observation(
-    pose: torch.Tensor, posture: torch.Tensor, side: torch.Tensor, *, options: EnvOptions, task: TaskConfig,
-    head_offset_m: float,
+def _observe(
+    pose: torch.Tensor, posture: torch.Tensor, step: torch.Tensor, side: torch.Tensor, stuck: torch.Tensor, *,
+    options: EnvOptions, task: TaskConfig, head_offset_m: float,
 ) -> dict[str, torch.Tensor]:
-    """Observation entries at step 0 (the target as it is at the start)."""
-    step = torch.zeros(side.shape, dtype=torch.int64, device=pose.device)
+    """The observation entries of a robot at ``pose`` after ``step`` steps (the target where it is then).
+
+    ``"_distance"`` and ``"_bearing"`` are at full precision (for the reward); they are popped before
+    an env returns.
+    """
     target_xy = target_position(step, side, head_offset_m, task, kind=options.target).to(pose)
     distance, bearing = observe_target(pose, target_xy, head_offset_m, task)
     return {
@@ -93,10 +96,23 @@ def initial_observation(
         "target_distance": distance.unsqueeze(-1).to(torch.float32),
         "target_bearing": bearing.unsqueeze(-1).to(torch.float32),
         "target_side": side.unsqueeze(-1),
-        "stuck": torch.zeros((*side.shape, 1), dtype=torch.bool, device=pose.device),
+        "stuck": stuck.unsqueeze(-1),
         "step_index": step.unsqueeze(-1),
         "_distance": distance,
+        "_bearing": bearing,
     }
+
+
+def initial_observation(
+    pose: torch.Tensor, posture: torch.Tensor, side: torch.Tensor, *, options: EnvOptions, task: TaskConfig,
+    head_offset_m: float,
+) -> dict[str, torch.Tensor]:
+    """Observation entries at step 0 (the target as it is at the start)."""
+    step = torch.zeros(side.shape, dtype=torch.int64, device=pose.device)
+    not_stuck = torch.zeros(side.shape, dtype=torch.bool, device=pose.device)
+    out = _observe(pose, posture, step, side, not_stuck, options=options, task=task, head_offset_m=head_offset_m)
+    out.pop("_bearing")
+    return out
 
 
 def task_outcome(
@@ -110,27 +126,19 @@ def task_outcome(
     after this step (``step_index + 1``).
     """
     step = step_index + 1
-    target_xy = target_position(step, side, head_offset_m, task, kind=options.target).to(new_pose)
-    distance, bearing = observe_target(new_pose, target_xy, head_offset_m, task)
     stuck = is_stuck(belly_contact, fallen)
+    out = _observe(new_pose, posture, step, side, stuck, options=options, task=task, head_offset_m=head_offset_m)
+    distance, bearing = out["_distance"], out.pop("_bearing")
     reward = reward_function(options.reward)(prev_distance, distance, bearing, stuck, task)
     terminated = is_terminated(distance, fallen, task)
     truncated = (step >= options.max_steps) & ~terminated
-    return {
-        "posture": posture,
-        "pose": new_pose.to(torch.float32),
-        "target_position": target_xy.to(torch.float32),
-        "target_distance": distance.unsqueeze(-1).to(torch.float32),
-        "target_bearing": bearing.unsqueeze(-1).to(torch.float32),
-        "target_side": side.unsqueeze(-1),
-        "stuck": stuck.unsqueeze(-1),
-        "step_index": step.unsqueeze(-1),
-        "reward": reward.unsqueeze(-1).to(torch.float32),
-        "terminated": terminated.unsqueeze(-1),
-        "truncated": truncated.unsqueeze(-1),
-        "done": (terminated | truncated).unsqueeze(-1),
-        "_distance": distance,  # full precision, for the next step's reward; popped by the env
-    }
+    out.update(
+        reward=reward.unsqueeze(-1).to(torch.float32),
+        terminated=terminated.unsqueeze(-1),
+        truncated=truncated.unsqueeze(-1),
+        done=(terminated | truncated).unsqueeze(-1),
+    )
+    return out
 
 
 def as_tensordict(entries: dict[str, torch.Tensor], batch_size, device) -> TensorDictBase:
