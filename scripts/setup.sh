@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# Create ./.venv with qdsega-torch (editable) and its test extras, reusing a torch that is
-# already installed instead of downloading another. Extras: QDSEGA_EXTRAS (default dev,ray) (a plain `pip install torch` on a CPU
-# machine pulls a multi-GB CUDA build).
+# Create ./.venv with qdsega-torch (editable) and its extras (QDSEGA_EXTRAS, default "dev,ray":
+# the test tools and Ray), reusing a torch that is already installed instead of downloading
+# another (a plain `pip install torch` on a CPU machine pulls a multi-GB CUDA build).
 #   1. .venv already has torch          -> keep it
 #   2. the base python3 has torch       -> the venv sees it (--system-site-packages)
 #   3. otherwise                        -> pip install "$TORCH_SPEC" (default torch==2.13.0; pip takes
@@ -25,7 +25,7 @@ if ! .venv/bin/python -c "import torch" >/dev/null 2>&1; then
   echo "setup: installing $TORCH_SPEC"
   "${PIP[@]}" install "$TORCH_SPEC" 2> >(grep -v "^WARNING: Location" >&2)
 fi
-echo "setup: torch $(.venv/bin/python -c 'import torch; print(torch.__version__)')"
+echo "setup: torch $(.venv/bin/python -W ignore -c 'import torch; print(torch.__version__)')"
 # torch is now satisfied, so this installs only the rest (torchrl, tensordict, pybullet, ...)
 "${PIP[@]}" install -e ".[${QDSEGA_EXTRAS:-dev,ray}]" 2> >(grep -v "^WARNING: Location" >&2)
 echo "setup: done (.venv)"
