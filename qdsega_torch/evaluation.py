@@ -130,8 +130,10 @@ def rollout_physics(env, policy, start_posture: torch.Tensor, side: int, *, fram
     """One episode of ``policy`` in a physics env from ``start_posture``; returns the rollout
     tensordict. With ``frames``, appends an RGB frame after the reset and after every step."""
     from tensordict import TensorDict
+    from torchrl.envs.utils import step_mdp
 
     td = env.reset(TensorDict({"start_posture": start_posture, "target_side": torch.tensor([side])}, []))
+    td = td.exclude("start_posture")  # a reset option, not part of the trajectory
     if frames is None:
         return env.rollout(env.options.max_steps, policy, auto_reset=False, tensordict=td, break_when_any_done=True)
     steps = []
@@ -143,7 +145,7 @@ def rollout_physics(env, policy, start_posture: torch.Tensor, side: int, *, fram
         steps.append(td.clone())
         if bool(td["next", "done"]):
             break
-        td = td["next"]
+        td = step_mdp(td)  # the next observation, without reward and done, as a rollout does
     return torch.stack(steps)
 
 
