@@ -16,6 +16,18 @@ from .checkpoint import atomic_write_bytes
 RUN_MARKERS = ("checkpoint.pt", "results.json", "config.json")
 
 
+OPTION_NAMES = {"GAConfig.k_sim": "--k-sim", "GAConfig.pc": "--pc", "GAConfig.pm": "--pm",
+                "GAConfig.population_size": "--population", "QLearningConfig.trials": "--trials"}
+
+
+def as_option_error(exc: ValueError) -> ValueError:
+    """A config error re-worded with the command-line option that set the value."""
+    message = str(exc)
+    for field, option in OPTION_NAMES.items():
+        message = message.replace(field + " ", option + " ")
+    return ValueError(message)
+
+
 def field_docs(cls) -> dict[str, str]:
     """The docstrings written under a dataclass's fields (CleanRL-style option docs)."""
     import ast

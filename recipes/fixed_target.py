@@ -37,8 +37,9 @@ from qdsega_torch.ga import GAConfig  # noqa: E402
 from qdsega_torch.policy import qtable_policy  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, start_individual  # noqa: E402
 from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
+from qdsega_torch import tensorboard as tb  # noqa: E402
 from qdsega_torch.runs import (  # noqa: E402
-    Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
+    Interrupted, as_option_error, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
 )
 from qdsega_torch.stats import generations_to_reach, mean_ci, permutation_test  # noqa: E402
 
@@ -80,6 +81,12 @@ class Args:
     """Continue the stopped run in this folder."""
     overwrite: bool = False
     """Replace a run in ``--out``."""
+    k_sim: int = 4
+    """Neighboring crossover: a mate shares at least this many genes at the same loci (0..12; the paper: 4)."""
+    pc: float = 0.5
+    """Crossover probability per individual (the paper: 0.5)."""
+    pm: float = 0.2
+    """Mutation probability per individual (the paper: 0.2)."""
     qlearning_backend: str = "auto"
     """Q-learning kernel: ``auto``, ``fast`` or ``reference``."""
     replot: str | None = None
@@ -105,10 +112,14 @@ def effective_config(args: Args) -> dict:
         raise ValueError(f"--qlearning-backend {args.qlearning_backend!r} is unknown; choose auto, fast or reference")
     qdsega = {}
     for method, crossover in METHODS.items():
-        cfg = QDSEGAConfig(ga=GAConfig(population_size=values["population"], crossover=crossover),
+        cfg = QDSEGAConfig(ga=GAConfig(population_size=values["population"], crossover=crossover, k_sim=args.k_sim, pc=args.pc,
+                            pm=args.pm),
                            qlearning=QLearningConfig(trials=values["trials"]), target="fixed", reward="progress",
                            generations=values["generations"])
-        qdsega[method] = cfg.validate().to_dict()
+        try:
+            qdsega[method] = cfg.validate().to_dict()
+        except ValueError as exc:
+            raise as_option_error(exc) from None
     return {"preset": args.preset, **values, "seed": args.seed, "threshold": THRESHOLD, "qdsega": qdsega,
             "robot": RobotConfig().to_dict(), "task": dataclasses.asdict(TaskConfig())}
 
@@ -227,6 +238,15 @@ def main(argv=None) -> dict:
                                       "(unreached counted as generations + 1)", **test},
                "run": {"elapsed_s": round(time.time() - t0, 1), "host": host_info(), "transitions": model.stats()}}
     model.close()
+    for method, m in methods.items():  # hparams with the final metrics, one run per method
+        with tb.open_writer(out / "tb" / method) as writer:
+            writer.add_hparams(
+                {"method": method, "population": config["population"], "generations": config["generations"],
+                 "trials": config["trials"], "k_sim": config["qdsega"][method]["ga"]["k_sim"]},
+                {"hparam/final_gain": m["gain_curve"][-1], "hparam/reached": m["reached"],
+                 "hparam/physics_gain": sum(m["final_physics_gain"]) / len(m["final_physics_gain"])},
+                run_name=".",
+            )
     atomic_write_json(out / "results.json", results)
     fig2(curves, out / "fig2.png", THRESHOLD)
     for method, m in methods.items():

@@ -41,7 +41,7 @@ from qdsega_torch.ga import GAConfig  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
 from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
 from qdsega_torch.runs import (  # noqa: E402
-    Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
+    Interrupted, as_option_error, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
 )
 from qdsega_torch import tensorboard as tb  # noqa: E402
 
@@ -101,6 +101,12 @@ class Args:
     """Where the work runs: ``local`` (this machine) or ``ray`` (see docs/ray.md)."""
     address: str | None = None
     """Ray cluster address for ``--backend ray`` (default: start or join a local instance)."""
+    k_sim: int = 4
+    """Neighboring crossover: a mate shares at least this many genes at the same loci (0..12; the paper: 4)."""
+    pc: float = 0.5
+    """Crossover probability per individual (the paper: 0.5)."""
+    pm: float = 0.2
+    """Mutation probability per individual (the paper: 0.2)."""
     qlearning_backend: str = "auto"
     """Q-learning kernel: ``auto`` (compiled C on CPU when available), ``fast`` or ``reference``."""
 
@@ -133,11 +139,15 @@ def effective_config(args: Args) -> dict:
     for method, crossover in METHODS.items():
         for column, reward in REWARDS.items():
             cfg = QDSEGAConfig(
-                ga=GAConfig(population_size=values["population"], crossover=crossover),
+                ga=GAConfig(population_size=values["population"], crossover=crossover, k_sim=args.k_sim, pc=args.pc,
+                            pm=args.pm),
                 qlearning=QLearningConfig(trials=values["trials"]),
                 target="moving", reward=reward, generations=values["generations"],
             )
-            cfg.validate()
+            try:
+                cfg.validate()
+            except ValueError as exc:
+                raise as_option_error(exc) from None
             qdsega[f"{method}/{column}"] = cfg.to_dict()
     return {
         "preset": args.preset,

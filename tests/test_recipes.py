@@ -134,6 +134,9 @@ def test_corrupt_checkpoint_and_existing_run_are_refused(tmp_path, cache):
     (["--workers", "0"], "--workers must be >= 1"),
     (["--backend", "mpi"], "--backend 'mpi' is unknown"),
     (["--device", "tpu"], "--device must be cpu or cuda"),
+    (["--k-sim", "13"], "--k-sim must be an integer in 0..12, got 13"),
+    (["--pm", "-0.1"], "--pm must be a probability in [0, 1], got -0.1"),
+    (["--population", "1"], "--population must be an integer in 2..16777216"),
 ])
 def test_moving_target_validates_options_before_work(args, message, tmp_path):
     proc = run_recipe("moving_target.py", *args, "--out", tmp_path / "x", check=False, timeout=120)
