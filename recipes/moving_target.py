@@ -159,16 +159,18 @@ def effective_config(args: Args) -> dict:
     }
 
 
-def estimated_cost(config: dict, pairs_per_s: float = 100.0, agent_steps_per_s: float = 2e6) -> dict:
-    """A rough cost of the run on this machine (transition measurement dominates)."""
+def estimated_cost(config: dict, pairs_per_core_s: float = 50.0, agent_steps_per_s: float = 2.5e6) -> dict:
+    """A rough cost of the run (transition measurement dominates), from figures measured here:
+    ~50 pairs/s per core (``recipes/benchmark.py``) and ~0.72 n^2 new pairs per generation after the
+    first (n = 50, paper trials: 1,790 per generation; ``docs/ray.md``)."""
     n, g, e = config["population"], config["generations"], config["experiments"]
-    new_pairs = n * n + (g - 1) * 2 * n * (0.6 * n)  # ~60% of the population is new each generation
+    new_pairs = n * n + (g - 1) * 0.72 * n * n
     runs = 4 * e
-    measure_h = runs * new_pairs / pairs_per_s / 3600
+    measure_h = runs * new_pairs / pairs_per_core_s / 3600
     learn_h = runs * g * config["trials"] * 100 / agent_steps_per_s / 3600
     evaluate_h = runs * config["episodes"] * 100 * 0.02 / 3600
-    return {"measure_core_hours": round(measure_h, 2), "learn_hours": round(learn_h, 2),
-            "physics_eval_hours": round(evaluate_h, 2)}
+    return {"measure_core_hours": round(measure_h, 1), "learn_hours": round(learn_h, 1),
+            "physics_eval_core_hours": round(evaluate_h, 1)}
 
 
 # ----------------------------------------------------------------------------- one configuration
