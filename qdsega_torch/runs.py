@@ -28,6 +28,17 @@ def as_option_error(exc: ValueError) -> ValueError:
     return ValueError(message)
 
 
+def cli(main, name: str) -> None:
+    """Run a recipe's ``main()``: a bad option, an existing run or an unusable checkpoint ends with
+    one clear line (``<name>: error: ...``, exit status 1) instead of a traceback."""
+    from .checkpoint import CheckpointError
+
+    try:
+        main()
+    except (ValueError, FileExistsError, FileNotFoundError, CheckpointError, ImportError) as exc:
+        raise SystemExit(f"{name}: error: {exc}") from None
+
+
 def field_docs(cls) -> dict[str, str]:
     """The docstrings written under a dataclass's fields (CleanRL-style option docs)."""
     import ast

@@ -30,7 +30,7 @@ if str(ROOT) not in sys.path:
 from envs import LeggedRobotEnv, PostureTransitionModel  # noqa: E402
 from envs.robot import RobotConfig  # noqa: E402
 from envs.task import TaskConfig  # noqa: E402
-from qdsega_torch.checkpoint import CheckpointError, fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
+from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.evaluation import rollout_physics  # noqa: E402
 from qdsega_torch.experiment import run_generations  # noqa: E402
 from qdsega_torch.ga import GAConfig  # noqa: E402
@@ -259,7 +259,6 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except (ValueError, FileExistsError, FileNotFoundError, CheckpointError, ImportError) as exc:
-        sys.exit(f"fixed_target.py: error: {exc}")  # a clear one-line error, no traceback
+    from qdsega_torch.runs import cli
+
+    cli(main, "fixed_target.py")

@@ -34,7 +34,7 @@ if str(ROOT) not in sys.path:  # run from a checkout without installing
 from envs import LeggedRobotEnv, PostureModelEnv, PostureTransitionModel  # noqa: E402
 from envs.robot import RobotConfig  # noqa: E402
 from envs.task import TaskConfig  # noqa: E402
-from qdsega_torch.checkpoint import CheckpointError, fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
+from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.evaluation import LABELS, evaluate_controller, summarize  # noqa: E402
 from qdsega_torch.experiment import history_entry, run_generations  # noqa: E402
 from qdsega_torch.ga import GAConfig  # noqa: E402
@@ -401,7 +401,6 @@ def _ray_shutdown(args: Args) -> None:
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except (ValueError, FileExistsError, FileNotFoundError, CheckpointError, ImportError) as exc:
-        sys.exit(f"moving_target.py: error: {exc}")  # a clear one-line error, no traceback
+    from qdsega_torch.runs import cli
+
+    cli(main, "moving_target.py")

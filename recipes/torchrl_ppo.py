@@ -86,7 +86,7 @@ if str(REPO) not in sys.path:  # run from a checkout without installing
 from envs import LeggedRobotEnv, PostureModelEnv, PostureTransitionModel, TaskConfig  # noqa: E402
 from envs.posture import NUM_GENE_VALUES, NUM_LEGS  # noqa: E402
 from envs.task import REWARDS  # noqa: E402
-from qdsega_torch.checkpoint import CheckpointError, fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
+from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.evaluation import EpisodeLog, episode_measures, summarize  # noqa: E402
 from qdsega_torch.runs import Interrupted, atomic_write_json, handle_signals, prepare_out_dir  # noqa: E402
 
@@ -673,7 +673,6 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except (CheckpointError, ValueError, FileExistsError, FileNotFoundError, ImportError) as exc:
-        sys.exit(f"torchrl_ppo.py: error: {exc}")  # a clear one-line error, no traceback
+    from qdsega_torch.runs import cli
+
+    cli(main, "torchrl_ppo.py")
