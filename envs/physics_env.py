@@ -9,7 +9,6 @@ from torchrl.envs import EnvBase
 from .base import (
     as_tensordict, build_specs, check_action, default_configs, initial_observation, make_options, task_outcome,
 )
-from .posture import NUM_LEGS
 from .robot import LeggedRobot, RobotConfig
 from .task import TaskConfig, sample_target_side
 
@@ -125,4 +124,4 @@ class LeggedRobotEnv(EnvBase):
             super().close()
 
 
-__all__ = ["LeggedRobotEnv", "NUM_LEGS"]
+__all__ = ["LeggedRobotEnv"]

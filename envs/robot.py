@@ -23,7 +23,7 @@ import hashlib
 import json
 import math
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -187,7 +187,6 @@ class StepInfo:
     substeps: int
     belly_contact: bool
     fallen: bool
-    extra: dict = field(default_factory=dict)
 
 
 class LeggedRobot:

@@ -28,7 +28,7 @@ from envs.task import REWARDS, TARGETS, TaskConfig, check_choice
 
 from .fitness import FitnessConfig, qdsega_fitness
 from .ga import GAConfig, diversity, ga_step
-from .operators import random_population, similarity
+from .operators import random_population
 from .qlearning import GreedyResult, QLearningConfig, greedy_trial, learn
 
 
@@ -266,9 +266,5 @@ class QDSEGA:
         for g, s in zip(self.generators, state["generators"]):
             g.set_state(s)
 
-    def best_controller(self) -> dict:
-        """The population, Q-table and start index, for :class:`qdsega_torch.policy.QTablePolicy`."""
-        return {"population": self.population.clone(), "q_table": self.q_table.clone(), "start": self.start_index()}
 
-
-__all__ = ["QDSEGA", "QDSEGAConfig", "GenerationRecord", "start_individual", "experiment_generators", "similarity"]
+__all__ = ["QDSEGA", "QDSEGAConfig", "GenerationRecord", "start_individual", "experiment_generators"]

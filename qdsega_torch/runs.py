@@ -162,9 +162,3 @@ def progress_bar(total: int):
         yield bar
     finally:
         bar.close()
-
-
-def without_run(results: dict) -> dict:
-    """``results`` without its ``"run"`` entry (timings and host details): what must be identical
-    across runs with the same seed."""
-    return {k: v for k, v in results.items() if k != "run"}
