@@ -30,6 +30,7 @@ from envs.posture import NUM_LEGS, NUM_POSTURES, posture_index
 from .fitness import FitnessConfig, FitnessFn, qdsega_fitness
 from .operators import (
     CROSSOVER_METHODS,
+    DUPLICATE_MODES,
     MUTATION_MODES,
     SELECTION_METHODS,
     CrossoverInfo,
@@ -82,6 +83,12 @@ class GAConfig:
     ``"gene"``: each gene changes with probability ``pm``."""
     fresh_q_table: bool = False
     """If True, the whole Q-table restarts at 0 after each generation."""
+    duplicates: str = "random"
+    """What replaces a duplicate offspring [ours]: ``"random"`` (a random posture not in the
+    population) or ``"mutate"`` (a one-gene mutant of it; see ``operators.deduplicate``)."""
+    keep_greedy_path: bool = False
+    """[ours] If True, every individual the greedy controller used (usage > 0) survives unchanged,
+    as an elite, besides the ``elites`` fittest: the learned gait is never taken apart."""
 
     def validate(self) -> "GAConfig":
         """Raise a ValueError naming the bad option, its value and what is allowed."""
@@ -94,8 +101,10 @@ class GAConfig:
         check_choice("GAConfig.selection", self.selection, SELECTION_METHODS)
         check_int("GAConfig.tournament_size", self.tournament_size, 1)
         check_choice("GAConfig.mutation", self.mutation, MUTATION_MODES)
-        if not isinstance(self.fresh_q_table, bool):
-            raise ValueError(f"GAConfig.fresh_q_table must be a bool, got {self.fresh_q_table!r}")
+        check_choice("GAConfig.duplicates", self.duplicates, DUPLICATE_MODES)
+        for name in ("fresh_q_table", "keep_greedy_path"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"GAConfig.{name} must be a bool, got {getattr(self, name)!r}")
         return self
 
 
@@ -135,6 +144,7 @@ def next_generation(
     *,
     generator: torch.Generator | None = None,
     return_info: bool = False,
+    keep: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor] | tuple[torch.Tensor, torch.Tensor, GenerationInfo]:
     """One GA generation.
 
@@ -155,6 +165,10 @@ def next_generation(
         config: GA parameters (validated here).
         generator: source of randomness.
         return_info: also return a :class:`GenerationInfo`.
+        keep: optional bool ``[..., n]``: individuals that must survive unchanged. They become
+            elites (fittest first, ahead of the other elites); the number of elites becomes
+            ``max(config.elites, most kept in any experiment of the batch)``, at most ``n`` and
+            at most ``population_size``.
 
     Returns:
         ``new_population [..., population_size, 12]`` int64 and
@@ -176,6 +190,16 @@ def next_generation(
     size, n_elites = config.population_size, config.elites
 
     ranked = torch.nan_to_num(fitness.to(torch.promote_types(fitness.dtype, torch.float32)), nan=-torch.inf)
+    if keep is not None:
+        keep = torch.as_tensor(keep, device=population.device).to(torch.bool)
+        if keep.shape != population.shape[:-1]:
+            raise ValueError(f"keep must have shape {tuple(population.shape[:-1])}, got {tuple(keep.shape)}")
+        most = int(keep.sum(-1).max()) if keep.numel() else 0
+        n_elites = min(max(n_elites, most), n, max(size - 1, config.elites))  # leave room for offspring
+        # kept rows rank above every other row, in fitness order among themselves: rank by
+        # (kept, fitness) through the fitness's ordinal rank (exact, unlike adding a big number)
+        ordinal = ranked.argsort(dim=-1, stable=True).argsort(dim=-1).to(ranked.dtype)  # 0 = least fit
+        ranked = ordinal + keep.to(ranked.dtype) * n
     elite_index = ranked.topk(n_elites, dim=-1).indices
     selected = select_parents(
         fitness,
@@ -197,7 +221,9 @@ def next_generation(
 
     candidates = torch.cat((gather(elite_index), offspring), dim=-2)
     is_elite = torch.arange(size, device=population.device) < n_elites
-    new_population, replaced = deduplicate(candidates, generator=generator, protect=is_elite, return_replaced=True)
+    new_population, replaced = deduplicate(
+        candidates, generator=generator, protect=is_elite, return_replaced=True, replace=config.duplicates
+    )
 
     parent_index = match_survivors(new_population, population)
     # Elites survive as themselves even if the old population had duplicates.
@@ -313,8 +339,9 @@ def ga_step(
         fitness = qdsega_fitness(q_table, usage, FitnessConfig())
     else:
         fitness = fitness_fn(q_table, usage)
+    keep = usage > 0 if config.keep_greedy_path else None
     new_population, parent_index, info = next_generation(
-        population, fitness, config, generator=generator, return_info=True
+        population, fitness, config, generator=generator, return_info=True, keep=keep
     )
     new_q = restructure_q_table(q_table, parent_index, fresh=config.fresh_q_table)
     return GAStepResult(new_population, new_q, parent_index, fitness, info)

@@ -29,6 +29,7 @@ from envs.posture import (
 
 __all__ = [
     "CROSSOVER_METHODS",
+    "DUPLICATE_MODES",
     "MUTATION_MODES",
     "SELECTION_METHODS",
     "CrossoverInfo",
@@ -47,6 +48,7 @@ SelectionMethod = Literal["tournament", "roulette", "random"]
 CROSSOVER_METHODS: tuple[str, ...] = ("uniform", "neighboring")
 MUTATION_MODES: tuple[str, ...] = ("individual", "gene")
 SELECTION_METHODS: tuple[str, ...] = ("tournament", "roulette", "random")
+DUPLICATE_MODES: tuple[str, ...] = ("random", "mutate")
 
 # Random rounds before deduplicate falls back to deterministic free ids; a
 # collision per round has probability ~ n**2 / 4**12, so this is never hit in
@@ -397,8 +399,9 @@ def deduplicate(
     generator: torch.Generator | None = None,
     protect: torch.Tensor | None = None,
     return_replaced: bool = False,
+    replace: str = "random",
 ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
-    """Replace duplicate individuals by random postures not in the population.
+    """Replace duplicate individuals by postures not in the population.
 
     Of each group of equal postures, one row is kept: a protected row if the
     group has one (elites), else the first occurrence. The others get
@@ -407,6 +410,15 @@ def deduplicate(
         row:      0  1  2  3  4             (posture ids)
         before:   A  B  A  C  B
         after:    A  B  x  C  y             x, y random, distinct, not in {A, B, C}
+
+    With ``replace="mutate"`` a duplicate first becomes a one-gene mutant of
+    itself (one leg drawn, its gene moved to one of the 3 other values; up to
+    ``_DEDUP_MUTATION_ROUNDS`` rounds while it still collides), so a copy of a
+    good posture turns into a neighbour of it instead of a random posture; only
+    what still collides after that gets random postures as above::
+
+        before:   A  B  A  C  B
+        after:    A  B  A' C  B'            A' = A with one gene changed
 
     Replacements are drawn in at most a few random rounds (a new posture can
     only collide with another new one); should collisions remain after that,
@@ -420,23 +432,27 @@ def deduplicate(
             to unprotected equal rows. Protected rows are never replaced unless
             two protected rows are equal (then the later one is).
         return_replaced: also return the bool ``[..., n]`` mask of replaced rows.
+        replace: ``"random"`` (default) or ``"mutate"`` (see above). [ours]
 
     Returns:
         ``[..., n, 12]`` int64 distinct genes, and the mask if ``return_replaced``.
     """
     if isinstance(genomes, torch.Tensor) and genomes.ndim >= 2 and genomes.shape[-2] > NUM_POSTURES:
         raise ValueError(f"cannot have {genomes.shape[-2]} distinct postures; there are only {NUM_POSTURES}")
+    check_choice("deduplicate replace", replace, DUPLICATE_MODES)
     genomes = _as_population(genomes)
     n = genomes.shape[-2]
     device = genomes.device
-    ids = posture_index(genomes)
-    pos = torch.arange(n, device=device).expand_as(ids)
+    pos = torch.arange(n, device=device).expand(genomes.shape[:-1])
     if protect is None:
-        protected = torch.zeros_like(ids, dtype=torch.bool)
+        protected = torch.zeros(genomes.shape[:-1], dtype=torch.bool, device=device)
     else:
-        protected = torch.as_tensor(protect, device=device).to(torch.bool).expand_as(ids)
+        protected = torch.as_tensor(protect, device=device).to(torch.bool).expand(genomes.shape[:-1])
 
-    replaced = torch.zeros_like(ids, dtype=torch.bool)
+    replaced = torch.zeros(genomes.shape[:-1], dtype=torch.bool, device=device)
+    if replace == "mutate":
+        genomes, replaced = _mutate_duplicates(genomes, pos, protected, generator)
+    ids = posture_index(genomes)
     # Keeper of a group: protected < unprotected original < replaced row, then position.
     for round_ in range(_DEDUP_RANDOM_ROUNDS + 1):
         band = torch.where(replaced, 2, torch.where(protected, 0, 1))
@@ -457,6 +473,32 @@ def deduplicate(
     if return_replaced:
         return out, replaced
     return out
+
+
+_DEDUP_MUTATION_ROUNDS = 4
+"""Rounds of one-gene mutation of still-colliding duplicates before ``replace="mutate"`` falls back
+to random postures (a mutant collides with probability ~ n / 36, so 4 rounds leave ~1e-4)."""
+
+
+def _mutate_duplicates(genomes, pos, protected, generator):
+    """Turn every non-keeper duplicate into a one-gene mutant of itself, in a few rounds.
+
+    Each round draws one leg and one offset for *every* row (a fixed amount of randomness), and
+    applies them to the rows that still duplicate a higher-priority row."""
+    *batch, n, legs = genomes.shape
+    device = genomes.device
+    changed = torch.zeros(genomes.shape[:-1], dtype=torch.bool, device=device)
+    for _ in range(_DEDUP_MUTATION_ROUNDS):
+        ids = posture_index(genomes)
+        dup = _duplicates(ids, pos + n * torch.where(protected, 0, 1))
+        if not bool(dup.any()):
+            break
+        leg = torch.randint(0, legs, (*batch, n), generator=generator, device=device)
+        offset = torch.randint(1, NUM_GENE_VALUES, (*batch, n), generator=generator, device=device)
+        at_leg = (torch.arange(legs, device=device) == leg.unsqueeze(-1)) & dup.unsqueeze(-1)
+        genomes = torch.where(at_leg, (genomes + offset.unsqueeze(-1)) % NUM_GENE_VALUES, genomes)
+        changed = changed | dup
+    return genomes, changed
 
 
 def random_population(

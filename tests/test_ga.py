@@ -197,3 +197,31 @@ def test_ga_step_end_to_end():
     assert torch.equal(res.population[:, 0], pop[:, 5])
     fresh = ga_step(pop, q, usage, GAConfig(population_size=12, fresh_q_table=True), generator=gen(3))
     assert (fresh.q_table == 0).all()
+
+
+def test_keep_greedy_path_survives_unchanged_and_first():
+    pop = random_population((), 12, generator=gen(2))
+    fitness = torch.arange(12, dtype=torch.float32)  # 11 fittest
+    usage = torch.zeros(12)
+    usage[[0, 3, 5, 7]] = 0.25  # the greedy path: low fitness rows
+    cfg = GAConfig(population_size=12, elites=2, pc=1.0, pm=1.0, keep_greedy_path=True)
+    out = ga_step(pop, torch.zeros(12, 12), usage, cfg, fitness_fn=lambda q, u: fitness, generator=gen())
+    kept = out.population[:4]
+    assert torch.equal(kept, pop[[7, 5, 3, 0]])  # the path, fittest first, ahead of other elites
+    assert out.parent_index[:4].tolist() == [7, 5, 3, 0]
+    plain = ga_step(pop, torch.zeros(12, 12), usage, GAConfig(population_size=12, elites=2, pc=1.0, pm=1.0),
+                    fitness_fn=lambda q, u: fitness, generator=gen())
+    assert plain.parent_index[:2].tolist() == [11, 10]
+
+
+def test_keep_validates_shape():
+    pop = random_population((), 6, generator=gen())
+    with pytest.raises(ValueError, match="keep must have shape"):
+        next_generation(pop, torch.zeros(6), GAConfig(population_size=6), generator=gen(), keep=torch.ones(5, dtype=torch.bool))
+
+
+def test_new_ga_options_validated():
+    with pytest.raises(ValueError, match="GAConfig.duplicates.*'random', 'mutate'"):
+        GAConfig(duplicates="copy").validate()
+    with pytest.raises(ValueError, match="keep_greedy_path must be a bool"):
+        GAConfig(keep_greedy_path=1).validate()

@@ -315,3 +315,31 @@ def test_random_population_shapes_distinct_and_seeded():
     assert random_population(4, 7, generator=gen()).shape == (4, 7, 12)
     with pytest.raises(ValueError, match="n must be"):
         random_population((), 4**12 + 1)
+
+
+def test_deduplicate_mutate_turns_copies_into_one_gene_neighbours():
+    base = random_population((), 3, generator=gen(4))
+    pop = base[[0, 1, 0, 2, 0, 1]]  # rows 2, 4 copy row 0; row 5 copies row 1
+    out, replaced = deduplicate(pop, generator=gen(), return_replaced=True, replace="mutate")
+    assert bool((posture_index(out).sort().values.diff() != 0).all())
+    assert replaced.tolist() == [False, False, True, False, True, True]
+    assert torch.equal(out[[0, 1, 3]], pop[[0, 1, 3]])
+    for row in (2, 4, 5):  # a one-gene neighbour of the posture it copied (a random one differs in ~9)
+        assert int((out[row] != pop[row]).sum()) == 1
+    assert torch.equal(out, deduplicate(pop, generator=gen(), replace="mutate"))
+
+
+def test_deduplicate_mutate_mostly_single_gene_changes():
+    g = gen(7)
+    changed = []
+    for _ in range(20):
+        base = random_population((), 4, generator=g)
+        pop = base[torch.tensor([0, 0, 1, 1, 2, 3])]
+        out = deduplicate(pop, generator=g, replace="mutate")
+        changed += [int((out[1] != pop[1]).sum()), int((out[3] != pop[3]).sum())]
+    assert sum(c == 1 for c in changed) >= 0.9 * len(changed)
+
+
+def test_deduplicate_replace_is_validated():
+    with pytest.raises(ValueError, match="replace.*'nearest'.*'random', 'mutate'"):
+        deduplicate(random_population((), 3, generator=gen()), replace="nearest")
