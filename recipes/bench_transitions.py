@@ -29,7 +29,8 @@ import torch
 
 from envs.posture import posture_index
 from envs.robot import LeggedRobot, RobotConfig
-from envs.transition_model import PostureTransitionModel, _measure_group
+from envs.transition_measure import measure_group
+from envs.transition_model import PostureTransitionModel
 
 POPULATION = 50
 
@@ -61,7 +62,7 @@ def run(pairs: int = 200, seed: int = 0) -> dict:
     w0, c0 = time.perf_counter(), time.process_time()
     for i in range(naive_n):
         robot.clear_settled()  # no settled state survives: settle afresh
-        _measure_group(robot, s_np[i], d_np[i : i + 1])
+        measure_group(robot, s_np[i], d_np[i : i + 1])
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     robot.close()
     out.update(naive_pairs=naive_n, naive_pairs_per_s=naive_n / wall, naive_cpu_pairs_per_s=naive_n / cpu)

@@ -1,21 +1,36 @@
-"""PostureTransitionModel: measurement semantics, caching, persistence, corruption recovery, workers.
+"""PostureTransitionModel: measurement semantics, caching, persistence, corruption recovery, workers,
+and its modules (envs.transition_measure: the plan and the main-guard check; envs.transition_store:
+the shard format, byte for byte).
 
 A pair costs one physics step (~35 substeps, ~15 ms) plus one settle (~0.1 s) per source, so the
 tests share one reference measurement and otherwise measure a handful of pairs each.
 """
 
+import ast
 import math
+import multiprocessing
+import os
+import subprocess
+import sys
+import textwrap
 import time
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
 from envs.frames import compose, relative
 from envs.robot import LeggedRobot, RobotConfig
 from envs.task import is_stuck
-from envs.transition_model import SHARD_MAGIC, PostureTransitionModel, _measure_group
+from envs.transition_measure import (
+    MIN_PIECE_PAIRS, PAIR_OVERHEAD_SUBSTEPS, SETTLE_OVERHEAD_SUBSTEPS, _guarded, measure_group, plan_pieces,
+)
+from envs.transition_model import SHARD_MAGIC, PostureTransitionModel
+from envs.transition_store import SHARD_RECORD, encode_shard, read_shard
+
+ROOT = Path(__file__).resolve().parents[1]
 
 KEYS = ("delta", "stuck", "fallen", "belly_contact")
 
@@ -329,3 +344,113 @@ def test_bad_magic_and_foreign_digest_are_rejected(tmp_path, pop):
 # --------------------------------------------------------------------------- speed
 
 
+# --------------------------------------------------------------------------- modules and compatibility
+
+
+def test_every_import_of_the_old_single_module_still_works():
+    from envs.transition_model import SHARD_MAGIC as magic, SHARD_VERSION, _measure_group  # noqa: F401
+
+    assert magic == b"QDSTRANS" and SHARD_VERSION == 1
+    assert _measure_group is measure_group
+    assert PostureTransitionModel.kind == "physics"
+
+
+# A shard written by the code before the split (one module, envs/transition_model.py at 2e2d343):
+# two synthetic records for config digest c288238382ddd32f.
+OLD_SHARD_HEX = (
+    "5144535452414e530100000063323838323338333832646464333266020000000000000063fe3464b146a81c111da17b"
+    "4bb6540806335dfff26f4a5a5f74f4360bdaf8ed050000000000000007000000000000007b14ae47e17a843f7b14ae47"
+    "e17a94bf333333333333d33f012300ffffff00000000000000000000000000fca9f1d24d6250bffca9f1d24d62303f00"
+    "0000000000c0bf020c00"
+)
+
+
+def test_shards_written_before_the_split_load_and_are_written_byte_for_byte(tmp_path):
+    old = bytes.fromhex(OLD_SHARD_HEX)
+    file = tmp_path / "pairs-old.shard"
+    file.write_bytes(old)
+    rec = read_shard(file, "c288238382ddd32f")
+    assert rec["src"].tolist() == [5, 4**12 - 1] and rec["dst"].tolist() == [7, 0]
+    assert rec["delta"].tolist() == [[0.01, -0.02, 0.3], [-1e-3, 2.5e-4, -0.125]]
+    assert rec["flags"].tolist() == [1, 2] and rec["substeps"].tolist() == [35, 12]
+    again = np.zeros(2, dtype=SHARD_RECORD)
+    for name in SHARD_RECORD.names:
+        again[name] = rec[name]
+    assert encode_shard(again, "c288238382ddd32f") == old
+
+
+def test_plan_covers_every_pair_once_and_splits_only_when_workers_would_idle():
+    cost = dict(settle_cost=240 + SETTLE_OVERHEAD_SUBSTEPS, pair_cost=35 + PAIR_OVERHEAD_SUBSTEPS)
+    groups = [(3, np.arange(20)), (9, np.arange(100, 103))]
+
+    def covered(pieces):
+        return sorted((s, int(d)) for s, part in pieces for d in part)
+
+    expected = sorted((s, int(d)) for s, ds in groups for d in ds)
+    one = plan_pieces(groups, 1, **cost)  # one worker: cutting only adds settles
+    assert covered(one) == expected and len(one) == 2
+    four = plan_pieces(groups, 4, **cost)  # four workers, two sources: the long source is cut
+    assert covered(four) == expected and len(four) > 2
+    assert all(len(part) >= MIN_PIECE_PAIRS for s, part in four if s == 3)
+    assert [len(p) for _, p in four] == sorted((len(p) for _, p in four), reverse=True)  # longest first
+    many = [(s, np.arange(5)) for s in range(8)]  # more sources than workers: none is cut
+    assert len(plan_pieces(many, 2, **cost)) == 8
+
+
+def test_default_measures_in_this_process(pop):
+    before = set(multiprocessing.active_children())
+    with PostureTransitionModel(private_cache=True) as model:
+        assert model.workers == 1
+        model(pop[[0]], pop[[2]])
+        assert model.misses == 1
+        assert set(multiprocessing.active_children()) <= before  # no worker process was started
+
+
+@pytest.mark.parametrize("source, guarded", [
+    ("model(a, b)", False),
+    ("for i in range(2):\n    model(a, b)", False),
+    ("if __name__ == '__main__':\n    model(a, b)", True),
+    ("if '__main__' == __name__:\n    main()", True),
+    ("try:\n    if __name__ == \"__main__\":\n        model(a, b)\nfinally:\n    pass", True),
+    ("if __name__ == '__main__':\n    pass\nelse:\n    model(a, b)", False),
+    ("if __name__ != '__main__':\n    model(a, b)", False),
+])
+def test_main_guard_is_recognised(source, guarded):
+    tree = ast.parse(source)
+    line = next(n.lineno for n in ast.walk(tree) if isinstance(n, ast.Call))
+    assert _guarded(tree.body, line) is guarded
+
+
+def run_script(tmp_path: Path, code: str) -> subprocess.CompletedProcess:
+    script = tmp_path / "script.py"
+    script.write_text(textwrap.dedent(code))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.run([sys.executable, str(script)], cwd=ROOT, env=env, capture_output=True, text=True,
+                          timeout=300)
+
+
+@pytest.mark.slow
+def test_a_plain_script_needs_no_main_guard(tmp_path):
+    """The issue's snippet, unguarded, as a script: it used to die with BrokenProcessPool."""
+    done = run_script(tmp_path, """
+        from envs import PostureModelEnv, PostureTransitionModel
+        env = PostureModelEnv(8, model=PostureTransitionModel(), target="moving")
+        print(env.rollout(2)["next", "reward"].shape)
+    """)
+    assert done.returncode == 0, done.stderr
+    assert "torch.Size([8, 2, 1])" in done.stdout
+
+
+@pytest.mark.slow
+def test_workers_from_an_unguarded_script_fail_at_once_saying_what_to_do(tmp_path):
+    done = run_script(tmp_path, """
+        import torch
+        from envs import PostureTransitionModel
+        genes = torch.zeros(2, 12, dtype=torch.int64)
+        model = PostureTransitionModel(workers=2, private_cache=True)
+        model(genes[[0]], genes[[1]])
+    """)
+    assert done.returncode != 0
+    assert "BrokenProcessPool" not in done.stderr
+    assert "script.py" in done.stderr and "line 6" in done.stderr, done.stderr
+    assert 'if __name__ == "__main__":' in done.stderr and "workers=1" in done.stderr
