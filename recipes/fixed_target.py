@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -180,7 +181,7 @@ def main(argv=None) -> dict:
     ckpt = out / "checkpoint.pt"
     state = load_checkpoint(ckpt, config_fingerprint=fp) if args.resume else {"configs": {}, "results": {}}
     atomic_write_json(out / "config.json", config)
-    model = PostureTransitionModel(workers=args.workers, cache_dir=args.cache_dir or None)
+    model = PostureTransitionModel(workers=args.workers or os.cpu_count() or 1, cache_dir=args.cache_dir or None)
     t0 = time.time()
     with handle_signals() as stop, progress_bar(len(METHODS) * (config["generations"] + 1)) as bar:
         def save():

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -339,7 +340,7 @@ def main(argv: list[str] | None = None) -> dict:
 
         ray_init(args.address)
     cache_dir = args.cache_dir or None
-    model = PostureTransitionModel(workers=args.workers, cache_dir=cache_dir)
+    model = PostureTransitionModel(workers=args.workers or os.cpu_count() or 1, cache_dir=cache_dir)
     names = list(config["qdsega"])
     total = len(names) * (config["generations"] + config["experiments"])
     t_start = time.time()
