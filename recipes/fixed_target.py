@@ -2,10 +2,11 @@
 
 Experiment b of both methods starts from the same initial population and seed (common random
 numbers: a sharper comparison, and the first generation's transitions are measured once).
-Reports the per-generation mean gain (model), the generations each method needs to reach a
-mean gain above 38 of 40 (the paper: 108.5 conventional vs 56.2 proposed), per-experiment
-generations-to-38 with mean, std, 95% CI and a two-sample permutation test, and the final
-controllers' gains replayed in full physics.
+Reports the per-generation mean gain (model) with a 95% band, the generation at which each
+method's mean gain first exceeds 38 of 40, the per-experiment first generation above 38 (its
+mean with a bootstrap CI, unreached experiments censored; the paper: 108.5 conventional vs 56.2
+proposed), two-sample and paired permutation tests between the methods
+(``qdsega_torch.fig2_stats``), and the final controllers' gains replayed in full physics.
 
     python recipes/fixed_target.py --preset smoke      # < 2 min
     python recipes/fixed_target.py                     # default preset (< 20 min here)
@@ -41,10 +42,10 @@ from qdsega_torch import tensorboard as tb  # noqa: E402
 from qdsega_torch.runs import (  # noqa: E402
     Interrupted, as_option_error, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
 )
-from qdsega_torch.stats import generations_to_reach, mean_ci, permutation_test  # noqa: E402
+from qdsega_torch.fig2_stats import PAPER_GENERATIONS, fig2_lines, fig2_summary  # noqa: E402
+from qdsega_torch.plots import plot_fig2  # noqa: E402
 
 METHODS = {"conventional": "uniform", "proposed": "neighboring"}
-PAPER = {"conventional": {"generations_to_38": 108.5}, "proposed": {"generations_to_38": 56.2}}
 THRESHOLD = 38.0
 PRESETS = {
     "smoke": dict(experiments=2, generations=3, population=8, trials=100),
@@ -137,34 +138,18 @@ def physics_gains(population: torch.Tensor, q_table: torch.Tensor) -> list[float
     return gains
 
 
-def fig2(curves: dict, path: Path, threshold: float) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=110)
-    for method, curve in curves.items():
-        ax.plot(range(1, len(curve) + 1), curve, marker="o", ms=3, label=method)
-    ax.axhline(threshold, color="grey", ls="--", lw=1, label=f"gain {threshold:g}")
-    ax.set_xlabel("generation")
-    ax.set_ylabel("average gain (paper units, max 40)")
-    lowest = min(min(c) for c in curves.values())
-    ax.set_ylim(min(0.0, lowest - 2.0), 42)
-    ax.grid(alpha=0.3)
-    ax.legend()
-    ax.set_title("Average gain over the generations (cf. the paper's Fig. 2)", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-
-
 def main(argv=None) -> dict:
     args = parse_args(argv)
     if args.replot:
         done = json.loads((Path(args.replot) / "results.json").read_text())
-        curves = {m: v["gain_curve"] for m, v in done["methods"].items()}
-        fig2(curves, Path(args.replot) / "fig2.png", done["config"]["threshold"])
+        if "fig2" in done:
+            summary = done["fig2"]
+        else:  # a run from before the statistics: its mean curves alone (no band)
+            curves = {m: torch.tensor(v["gain_curve"])[None] for m, v in done["methods"].items()}
+            summary = fig2_summary(curves, threshold=done["config"]["threshold"], paper=PAPER_GENERATIONS)
+            for m, v in done["methods"].items():
+                summary["methods"][m]["experiments"] = v["experiments"]
+        plot_fig2(summary, Path(args.replot) / "fig2.png", model=done["config"].get("model", "physics"))
         print(f"wrote {Path(args.replot) / 'fig2.png'}")
         return done
     config = effective_config(args)
@@ -210,32 +195,24 @@ def main(argv=None) -> dict:
             print(f"\n{exc}: stopped; resume with: python recipes/fixed_target.py --resume {out}", file=sys.stderr)
             raise SystemExit(130)
 
-    methods, curves, per_exp = {}, {}, {}
+    gains = {m: torch.tensor([h["gain"] for h in state["configs"][m]["history"]], dtype=torch.float64).T
+             for m in METHODS}  # [B, G] per method
+    summary = fig2_summary(gains, threshold=THRESHOLD, paper=PAPER_GENERATIONS, seed=config["seed"])
+    methods = {}
     for method in METHODS:
-        hist = state["configs"][method]["history"]
-        gains = torch.tensor([h["gain"] for h in hist], dtype=torch.float64)  # [G, B]
-        curve = gains.mean(1)
-        curves[method] = [round(float(x), 4) for x in curve]
-        reach = generations_to_reach(gains.T, THRESHOLD)  # per experiment, None if never
-        per_exp[method] = reach
-        reached = [r for r in reach if r is not None]
-        mean_gen = generations_to_reach(curve[None], THRESHOLD)[0]
+        ms = summary["methods"][method]
         methods[method] = {
-            "gain_curve": curves[method],
-            "generations_to_mean_gain_38": mean_gen,
-            "per_experiment_generations_to_38": reach,
-            "reached": len(reached),
-            "experiments": len(reach),
-            "generations_to_38_stats": mean_ci(reached),
-            "final_model_gain": [round(float(x), 4) for x in gains[-1]],
+            "gain_curve": ms["mean_curve"],
+            "generations_to_mean_gain_38": ms["mean_curve_first_above"],
+            "per_experiment_generations_to_38": ms["first_above"],
+            "reached": ms["reached"],
+            "experiments": ms["experiments"],
+            "final_model_gain": [round(float(x), 4) for x in gains[method][:, -1]],
             "final_physics_gain": state["results"][method]["physics_gain"],
-            "paper_generations_to_38": PAPER[method]["generations_to_38"],
+            "paper_generations_to_38": PAPER_GENERATIONS[method],
         }
-    censored = {m: [r if r is not None else config["generations"] + 1 for r in per_exp[m]] for m in METHODS}
-    test = permutation_test(censored["conventional"], censored["proposed"], seed=config["seed"])
     results = {"preset": args.preset, "config": config, "methods": methods,
-               "comparison": {"test": "two-sided permutation test on per-experiment generations to gain > 38 "
-                                      "(unreached counted as generations + 1)", **test},
+               "comparison": summary["comparison"], "fig2": summary,
                "run": {"elapsed_s": round(time.time() - t0, 1), "host": host_info(), "transitions": model.stats()}}
     model.close()
     for method, m in methods.items():  # hparams with the final metrics, one run per method
@@ -248,13 +225,12 @@ def main(argv=None) -> dict:
                 run_name=".",
             )
     atomic_write_json(out / "results.json", results)
-    fig2(curves, out / "fig2.png", THRESHOLD)
+    plot_fig2(summary, out / "fig2.png", model=config.get("model", "physics"))
     for method, m in methods.items():
         print(f"{method:13s} final mean gain {m['gain_curve'][-1]:6.2f} (physics replay "
-              f"{sum(m['final_physics_gain']) / len(m['final_physics_gain']):6.2f}); generations to mean gain > 38: "
-              f"{m['generations_to_mean_gain_38']} (paper {m['paper_generations_to_38']}); "
-              f"reached by {m['reached']}/{m['experiments']} experiments")
-    print(f"permutation test p = {test['p_value']:.3f}; results: {out / 'results.json'}; figure: {out / 'fig2.png'}")
+              f"{sum(m['final_physics_gain']) / len(m['final_physics_gain']):6.2f})")
+    print("\n".join(fig2_lines(summary)))
+    print(f"results: {out / 'results.json'}; figure: {out / 'fig2.png'}")
     return results
 
 
