@@ -166,6 +166,9 @@ def paired_label_permutation_test(
         return np.asarray(out, dtype=np.float64).reshape(lead)
 
     codes = np.arange(2 * pairs)
+    if pairs == 1:  # scipy wants two pairs; with one, the swap only flips the sign: p = 1
+        observed = float(vectorized(codes[None, :1], codes[None, 1:])[0])
+        return {"statistic": rounded(observed), "p_value": 1.0, "exact": True, "permutations": 2}
     res = scipy.stats.permutation_test(
         (codes[:pairs], codes[pairs:]), vectorized, permutation_type="samples", vectorized=True,
         n_resamples=permutations, alternative="two-sided", rng=np.random.default_rng(seed),

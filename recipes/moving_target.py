@@ -43,6 +43,7 @@ from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
 from qdsega_torch.runs import (  # noqa: E402
     Interrupted, as_option_error, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
 )
+from qdsega_torch.table_stats import episode_record, format_statistics, tables_summary  # noqa: E402
 from qdsega_torch import tensorboard as tb  # noqa: E402
 
 METHODS = {"conventional": "uniform", "proposed": "neighboring"}
@@ -264,6 +265,8 @@ def evaluate_configuration(name: str, progress: dict, config: dict, model, out: 
     physics_env.close()
     result = summarize(phys_all)
     result["model"] = summarize(model_all)
+    result["per_episode"] = {"physics": episode_record(phys_all, experiments=pop_all.shape[0]),
+                             "model": episode_record(model_all, experiments=pop_all.shape[0])}
     result["model_minus_physics"] = {k: round(result["model"][k] - result[k], 2) for k in (*LABELS, "max_gain")}
     result["final_model_gain_mean"] = progress["history"][-1]["gain_mean"]
 
@@ -308,11 +311,7 @@ def format_tables(configs: dict) -> str:
                 f"{r['right']:.1f} [{p['right']}] | {r['max_gain']:.2f} ± {r['max_gain_std']:.2f} | "
                 f"{m['left']:.1f} / {m['ahead']:.1f} / {m['right']:.1f} |"
             )
-        rose = configs[method]["with_adjustment"]["ahead"] > configs[method]["without_adjustment"]["ahead"]
-        lines.append(f"\n\"Ahead\" {'rose' if rose else 'did not rise'} with the adjustment for the {method} method "
-                     f"(physics: {configs[method]['without_adjustment']['ahead']:.1f} -> "
-                     f"{configs[method]['with_adjustment']['ahead']:.1f}; paper: "
-                     f"{PAPER[method]['without_adjustment']['ahead']} -> {PAPER[method]['with_adjustment']['ahead']}).\n")
+        lines.append("")  # whether "Ahead" rose: the statistics' words, which always quote max gain
     return "\n".join(lines)
 
 
@@ -384,6 +383,11 @@ def main(argv: list[str] | None = None) -> dict:
     model.close()
     _ray_shutdown(args)
     table = format_tables(configs)
+    if all("per_episode" in configs[m][c] for m in METHODS for c in REWARDS):  # not in runs from before it
+        results["statistics"] = {where: tables_summary({m: {c: configs[m][c]["per_episode"][where] for c in REWARDS}
+                                                        for m in METHODS}, paper=PAPER, seed=config["seed"])
+                                 for where in ("physics", "model")}
+        table += "\n" + format_statistics(results["statistics"]["physics"])
     atomic_write_json(out / "results.json", results)
     (out / "results.md").write_text(table + "\n")
     with tb.open_writer(out / "tb" / "summary") as writer:
