@@ -19,6 +19,7 @@ test swaps the two configurations' labels within experiments (``stats.paired_lab
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -41,20 +42,32 @@ def episode_record(measures: Sequence[dict], *, experiments: int) -> dict:
     return {"counts": counts, "max_gain": gains}
 
 
+@dataclass
 class _Experiments:
     """An episode record summed per experiment, and its statistics for resampled experiments
     (``idx`` ``[R, B']``: row r = the experiments of resample r, repeats allowed)."""
 
-    def __init__(self, record: Mapping):
+    counts: np.ndarray         # [B, 3] float64: steps left / ahead / right, summed over the experiment's episodes
+    gain_sum: np.ndarray       # [B] float64: the sum of its episodes' max gains
+    episode_count: np.ndarray  # [B] float64: its episodes
+
+    @classmethod
+    def from_record(cls, record: Mapping) -> "_Experiments":
         counts = np.asarray(record["counts"], dtype=np.float64)
         gains = np.asarray(record["max_gain"], dtype=np.float64)
         if counts.ndim != 3 or counts.shape[-1] != 3 or gains.shape != counts.shape[:2] or counts.shape[1] == 0:
             raise ValueError("an episode record needs counts [B][E][3] and max_gain [B][E] with E >= 1, got shapes "
                              f"{counts.shape} and {gains.shape}")
-        self.experiments, self.episodes = counts.shape[:2]
-        self.counts = counts.sum(1)      # [B, 3]
-        self.gain_sum = gains.sum(1)     # [B]
-        self.episode_count = np.full(self.experiments, float(self.episodes))  # [B]
+        return cls(counts.sum(1), gains.sum(1), np.full(counts.shape[0], float(counts.shape[1])))
+
+    @property
+    def experiments(self) -> int:
+        return int(self.counts.shape[0])
+
+    def stacked(self, other: "_Experiments") -> "_Experiments":
+        """Both records' experiments as one: rows ``0..B-1`` are this one's, ``B..2B-1`` the other's."""
+        return _Experiments(*(np.concatenate((getattr(self, f), getattr(other, f)))
+                              for f in ("counts", "gain_sum", "episode_count")))
 
     def shares(self, idx: np.ndarray) -> np.ndarray:
         """Percent of the pooled steps ``[R, 3]`` (0 where there are none, as ``evaluation.percentages``)."""
@@ -82,9 +95,9 @@ def _row(record: Mapping, *, confidence: float, n_resamples: int, seed: int) -> 
             raise ValueError(f"a row without per-episode data must give {', '.join(MEASURES)}; missing {missing}")
         return {"experiments": record.get("experiments"), "episodes": record.get("episodes"),
                 **{m: {"estimate": rounded(record[m]), "ci": None} for m in MEASURES}}
-    data = _Experiments(record)
+    data = _Experiments.from_record(record)
     everyone = np.arange(data.experiments)[None]
-    row = {"experiments": data.experiments, "episodes": data.experiments * data.episodes}
+    row = {"experiments": data.experiments, "episodes": int(data.episode_count.sum())}
     for m in MEASURES:
         row[m] = {"estimate": rounded(data.measure(m, everyone)[0]),
                   "ci": cluster_bootstrap_ci(lambda idx, m=m: data.measure(m, idx), data.experiments,
@@ -95,25 +108,21 @@ def _row(record: Mapping, *, confidence: float, n_resamples: int, seed: int) -> 
 def _difference(treated: Mapping, base: Mapping, *, confidence: float, n_resamples: int, permutations: int,
                 seed: int) -> dict:
     """``treated - base`` in Ahead and in max gain, paired by experiment: interval and paired test."""
-    t, b = _Experiments(treated), _Experiments(base)
+    t, b = _Experiments.from_record(treated), _Experiments.from_record(base)
     if t.experiments != b.experiments:
         raise ValueError(f"a paired difference needs the same experiments in both configurations, got "
                          f"{t.experiments} and {b.experiments}")
     n = t.experiments
-    both = _Experiments({"counts": np.concatenate((treated["counts"], base["counts"])),
-                         "max_gain": np.concatenate((treated["max_gain"], base["max_gain"]))}) \
-        if t.episodes == b.episodes else None
+    both = t.stacked(b)  # row codes of the paired test: treated experiment b = b, its baseline = n + b
     out = {"experiments": n}
     everyone = np.arange(n)[None]
     for m in ("ahead", "max_gain"):
         diff = lambda idx, m=m: t.measure(m, idx) - b.measure(m, idx)  # noqa: E731  same experiments in both
         out[m] = {"estimate": rounded(diff(everyone)[0]),
                   "ci": cluster_bootstrap_ci(diff, n, confidence=confidence, n_resamples=n_resamples, seed=seed)}
-        if both is None:  # the stacked rows need one episode count; never the case in our recipes
-            out[m]["paired_test"] = None
-            continue
-        test = paired_label_permutation_test(lambda first, second, m=m: both.measure(m, first) - both.measure(m, second),
-                                             n, permutations=permutations, seed=seed)
+        test = paired_label_permutation_test(
+            lambda first, second, m=m: both.measure(m, first) - both.measure(m, second), n,
+            permutations=permutations, seed=seed)
         out[m]["paired_test"] = {"test": "two-sided paired permutation test (labels swapped within experiments)",
                                  "p_value": test["p_value"], "exact": test["exact"],
                                  "permutations": test["permutations"]}
@@ -149,7 +158,7 @@ def tables_summary(
         "confidence": confidence,
         "seed": seed,
         "intervals": f"{confidence:.0%} percentile bootstrap over experiments ({n_resamples} resamples; each "
-                     "experiment's episodes resampled with it, as episodes are nested in experiments)",
+                     "experiment keeps all its episodes, as episodes are nested in experiments)",
         "paired": "differences pair experiment b of both configurations (they share its seed)",
         "baseline": baseline,
         "treatment": treatment,
