@@ -3,6 +3,8 @@
 - :class:`LeggedRobotEnv`: full physics, a TorchRL ``EnvBase`` (``batch_size=()``).
 - :class:`PostureTransitionModel`: every posture transition measured once in PyBullet, cached.
 - :class:`PostureModelEnv`: ``B`` robots stepped by composing measured motions (``batch_size=[B]``).
+- :class:`QuasiStaticModel` (:class:`QuasiStaticConfig`): the robot as a statically stable walker, computed
+  from its geometry in tensor math: an instant, idealised second model with the transition model's interface.
 """
 
 from .gaits import forward_cycle, gait_sequence, turn_left_cycle, turn_right_cycle
@@ -11,7 +13,8 @@ from .robot import LeggedRobot, RobotConfig
 from .task import TaskConfig
 
 __all__ = [
-    "LeggedRobotEnv", "PostureModelEnv", "PostureTransitionModel", "LeggedRobot", "RobotConfig", "TaskConfig",
+    "LeggedRobotEnv", "PostureModelEnv", "PostureTransitionModel", "QuasiStaticModel", "QuasiStaticConfig",
+    "LeggedRobot", "RobotConfig", "TaskConfig",
     "forward_cycle", "turn_left_cycle", "turn_right_cycle", "gait_sequence",
     "genes_to_bits", "bits_to_genes", "posture_index", "posture_from_index", "validate_genes",
 ]
@@ -27,4 +30,7 @@ def __getattr__(name):  # lazy: importing envs must not import torchrl or start 
     if name == "PostureTransitionModel":
         from .transition_model import PostureTransitionModel
         return PostureTransitionModel
+    if name in ("QuasiStaticModel", "QuasiStaticConfig"):
+        from . import quasi_static
+        return getattr(quasi_static, name)
     raise AttributeError(f"module 'envs' has no attribute {name!r}")

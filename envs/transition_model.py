@@ -433,6 +433,9 @@ class PostureTransitionModel:
         private_cache: use an in-memory cache of this model's own instead of the process-wide one.
     """
 
+    kind = "physics"
+    """Which model made a result (:class:`envs.quasi_static.QuasiStaticModel` says ``"quasi-static"``)."""
+
     _registry: dict[str, _Store] = {}
     _registry_lock = threading.Lock()
 
