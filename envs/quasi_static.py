@@ -41,7 +41,7 @@ than two stance legs the fit is not determined and the body does not move (``del
 Legs that lift or land during the step do not move the body.
 
 ``displacement_scale`` is the one free parameter: in physics the feet slip, and the canonical
-forward gait covers about 0.54 m in 100 steps where the geometry alone (scale 1) gives 1.23 m.
+forward gait covers 0.544 m in 100 steps where the geometry alone (scale 1) gives 1.232 m.
 Its default is calibrated on physics by ``recipes/calibrate_quasi_static.py``
 (see :class:`QuasiStaticConfig`).
 
@@ -102,10 +102,12 @@ count as inside by 1e-17 m."""
 class QuasiStaticConfig:
     """The free parameters of the quasi-static model (see the module's "Model semantics")."""
 
-    displacement_scale: float = 0.44
+    displacement_scale: float = 0.4414
     """Fraction of a stance foot's geometric swing displacement that moves the body (the rest is
-    foot slip), in (0, 1]. Calibrated: ``python recipes/calibrate_quasi_static.py`` fits it so that
-    the quasi-static forward gait covers the physics forward gait's distance over 100 steps."""
+    foot slip), in (0, 1]. The default is what ``python recipes/calibrate_quasi_static.py`` printed
+    for ``RobotConfig()``: the physics forward gait covers 0.5436 m in 100 steps, the geometry alone
+    1.2316 m. At this value the turning gaits turn +109.1 / -109.1 deg (physics +103.9 / -104.6).
+    Recalibrate after changing the robot."""
     support_margin: float = 0.0
     """How far (m) the centre of mass must lie inside the support polygon for a posture to stand,
     >= 0 (0: anywhere strictly inside)."""

@@ -293,3 +293,27 @@ def test_model_env_runs_on_the_quasi_static_model():
     out = env.step(td)
     assert out["next", "stuck"].all()
     assert (out["next", "reward"] == env.task_config.stuck_penalty).all()
+
+
+# --------------------------------------------------------------------------- calibration
+
+
+@pytest.mark.slow
+def test_default_displacement_scale_is_what_the_calibration_prints():
+    """``recipes/calibrate_quasi_static.py`` (300 physics steps): the config default is its output, and at
+    it the quasi-static forward gait covers the physics distance and both turns go the physics way."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "recipes" / "calibrate_quasi_static.py"
+    spec = importlib.util.spec_from_file_location("calibrate_quasi_static", path)
+    recipe = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = recipe  # dataclasses look their module up there
+    spec.loader.exec_module(recipe)
+    result = recipe.calibrate(100)
+    assert result["displacement_scale"] == QuasiStaticConfig().displacement_scale
+    assert result["quasi_static_forward_m"] == pytest.approx(result["physics_forward_m"], rel=1e-3)
+    heading = result["heading_deg"]
+    assert heading["turn_left"]["physics"] > 45 and heading["turn_left"]["quasi_static"] > 45
+    assert heading["turn_right"]["physics"] < -45 and heading["turn_right"]["quasi_static"] < -45
