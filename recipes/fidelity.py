@@ -1,19 +1,22 @@
-"""Fidelity of the posture-transition model: full physics vs composed measured steps.
+"""Fidelity of the transition models: full physics vs composed model steps.
 
-QDSEGA learns on a *model* of the robot (:class:`envs.transition_model.PostureTransitionModel`):
-every step ``src -> dst`` is measured once, from a canonical settle at ``src``, and
-trajectories are made by composing those body-frame deltas (:func:`envs.frames.compose`).
-The real robot carries history from step to step (foot contacts, slip, body sway), so
-the two drift apart. This recipe measures how far.
+QDSEGA learns on a *model* of the robot. Two exist: the measured model
+(:class:`envs.transition_model.PostureTransitionModel`: every step ``src -> dst`` measured once
+in physics, from a canonical settle at ``src``) and the quasi-static model
+(:class:`envs.quasi_static.QuasiStaticModel`: the robot as a statically stable walker, from its
+geometry alone). On either, trajectories are made by composing body-frame deltas
+(:func:`envs.frames.compose`). The real robot carries history from step to step (foot contacts,
+slip, body sway), so model and physics drift apart. This recipe measures how far, for both
+models (the comparison maths is :mod:`envs.fidelity`).
 
 For each posture sequence ``p_1 .. p_N`` (the start posture ``p_0`` is all zeros):
 
 - **physics**: one :class:`envs.robot.LeggedRobot`, ``reset(p_0)`` once at pose (0, 0, 0),
   then ``step_posture(p_i)`` for every posture, no resets in between;
-- **model**: start at the physics robot's settled pose, compose the measured deltas of
-  ``(p_0, p_1), (p_1, p_2), ...``.
+- **model** (measured, and quasi-static): start at the physics robot's settled pose, compose the
+  deltas of ``(p_0, p_1), (p_1, p_2), ...``.
 
-Reported per sequence:
+Reported per sequence and model (:func:`envs.fidelity.sequence_metrics`):
 
 - ``centre_distance_m``: straight-line distance of the body centre, start -> end (physics);
 - ``head_path_m``: path length of the head (``RobotConfig.head_offset`` ahead of the centre),
@@ -31,13 +34,22 @@ Reported per sequence:
 - ``belly_steps_physics`` / ``stuck_steps_model``: steps with belly contact (physics) and
   steps the model flags stuck.
 
-The targets, for the canonical gaits: ``position_error_pct <= 10`` and ``heading_error_deg <= 10``.
+The targets, for the measured model on the canonical gaits: ``position_error_pct <= 10`` and
+``heading_error_deg <= 10``. The quasi-static model is an idealisation with one calibrated
+factor (``recipes/calibrate_quasi_static.py``); its numbers are reported, not held to them.
 
-``--trade-off`` repeats the canonical-gait check for a few RobotConfig variants and also
-reports the physics speed (ms per env step) and whether the robot still meets its walking
-requirements (forward gait >= 1 body length with ``|heading| < 15`` deg, each turn >= 90 deg
-the right way, no belly contact), to compare the defaults with nearby settings: speed vs
-fidelity margin. ``physics_cpu_ms_per_step`` (process CPU time) is the steadier speed figure
+Per pair (``quasi_static.pairs``): over every pair measured in physics that was stored in
+``--cache-dir`` *before* this run (e.g. by GA runs; the pairs this run measures would only
+repeat the sequences), the quasi-static model's deltas against the measured ones: Pearson
+correlation of dx, dy and dyaw, the least-squares slope, RMSE, and the fraction of pairs whose
+stuck flags agree (:func:`envs.fidelity.pair_agreement`). An empty cache (a fresh machine) is
+reported as such and skipped.
+
+``--trade-off`` repeats the canonical-gait check of the measured model for a few RobotConfig
+variants and also reports the physics speed (ms per env step) and whether the robot still meets
+its walking requirements (forward gait >= 1 body length with ``|heading| < 15`` deg, each turn
+>= 90 deg the right way, no belly contact), to compare the defaults with nearby settings: speed
+vs fidelity margin. ``physics_cpu_ms_per_step`` (process CPU time) is the steadier speed figure
 on a loaded machine; the wall-clock one is reported too.
 
     python recipes/fidelity.py --json /tmp/fid.json
@@ -46,37 +58,38 @@ on a loaded machine; the wall-clock one is reported too.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
-import math
 import sys
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
 
-from envs.frames import compose
+from envs.fidelity import (
+    HEADING_TARGET_DEG, POSITION_TARGET_PCT, cached_pairs, check_sequence, default_denominator, model_rollout,
+    pair_agreement, physics_rollout, sequence_metrics,
+)
 from envs.gaits import gait_sequence
 from envs.posture import NUM_LEGS
+from envs.quasi_static import QuasiStaticModel
 from envs.robot import LeggedRobot, RobotConfig
+from qdsega_torch.runs import atomic_write_json, cli, parse_dataclass_args
 
 __all__ = [
-    "Args", "CANONICAL_GAITS", "DEFAULT_VARIANTS", "POSITION_TARGET_PCT", "HEADING_TARGET_DEG",
-    "default_denominator", "sequence_metrics", "physics_rollout", "model_rollout", "measure_fidelity",
-    "random_walks", "fidelity_report", "walking_requirements", "parse_variants", "trade_off", "main",
+    "Args", "CANONICAL_GAITS", "DEFAULT_VARIANTS", "DEFAULT_CACHE_DIR", "POSITION_TARGET_PCT", "HEADING_TARGET_DEG",
+    "default_denominator", "sequence_metrics", "measure_fidelity", "random_walks", "quasi_static_pairs",
+    "fidelity_report", "walking_requirements", "parse_variants", "trade_off", "main",
 ]
 
 CANONICAL_GAITS = ("forward", "turn_left", "turn_right")
-POSITION_TARGET_PCT = 10.0
-"""Target: final position error <= this % of the distance travelled (headline denominator)."""
-HEADING_TARGET_DEG = 10.0
-"""Target: heading error <= this many degrees."""
 RANDOM_POPULATION = 50
 DEFAULT_VARIANTS = "default;substeps=30;substeps=45;global_cfm=8e-3;solver_iterations=30"
 """Default ``--variants`` of ``--trade-off`` (5 variants, ~15 s each)."""
+DEFAULT_CACHE_DIR = str(Path(__file__).resolve().parents[1] / ".cache" / "transitions")
+"""The repository's persistent transition cache."""
 
 
 @dataclass
@@ -91,191 +104,30 @@ class Args:
     """Processes that measure the model's transitions (1 = in this process)."""
     json: str | None = None
     """Write the report as JSON to this path."""
-    cache_dir: str | None = None
-    """Persist the model's measured transitions here (optional)."""
+    cache_dir: str = DEFAULT_CACHE_DIR
+    """Transition cache: the measured model persists its pairs here, and the quasi-static model is
+    compared per pair with every pair stored here before the run."""
     trade_off: bool = False
     """Instead of the fidelity report: speed vs canonical-gait fidelity for a few RobotConfig variants."""
     variants: str = DEFAULT_VARIANTS
     """Trade-off variants: ``;``-separated, each ``default`` or ``field=value[,field=value]`` over
     RobotConfig(); setting ``substeps`` alone also sets ``min_substeps`` to it (fixed-length steps)."""
 
-
-def _field_docs(cls) -> dict[str, str]:
-    """The docstring under each field of a dataclass (what tyro shows as ``--help``)."""
-    import ast
-    import inspect
-
-    try:
-        body = ast.parse(inspect.getsource(cls)).body[0].body
-    except (OSError, TypeError):  # pragma: no cover - no source available
-        return {}
-    docs = {}
-    for node, nxt in zip(body, body[1:]):
-        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(nxt, ast.Expr)
-                and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str)):
-            docs[node.target.id] = " ".join(nxt.value.value.split())
-    return docs
-
-
-def parse_args(argv=None) -> Args:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    docs = _field_docs(Args)
-    for f in dataclasses.fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        default = f.default
-        text = docs.get(f.name, "").replace("%", "%%") + f" (default: {default})"
-        if f.type in ("bool", bool):
-            parser.add_argument(flag, action="store_true", default=default, help=text)
-        elif f.type in ("int", int):
-            parser.add_argument(flag, type=int, default=default, help=text)
-        else:
-            parser.add_argument(flag, type=str, default=default, help=text)
-    ns = parser.parse_args(argv)
-    args = Args(**vars(ns))
-    if args.steps < 1:
-        parser.error(f"--steps must be >= 1, got {args.steps}")
-    if args.random_walks < 0:
-        parser.error(f"--random-walks must be >= 0, got {args.random_walks}")
-    if args.workers < 1:
-        parser.error(f"--workers must be >= 1, got {args.workers}")
-    return args
-
-
-# =============================================================================== metrics
-def default_denominator(name: str) -> str:
-    """The headline denominator of a sequence: ``centre_distance`` for forward walking, ``head_path``
-    for turning on the spot (the centre barely moves) and for anything else (random walks)."""
-    if name.startswith("forward"):
-        return "centre_distance"
-    return "head_path"
-
-
-def _as_poses(poses) -> np.ndarray:
-    arr = np.asarray(poses, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] != 3 or arr.shape[0] < 1:
-        raise ValueError(f"poses must have shape [N + 1, 3] (x, y, yaw), got {arr.shape}")
-    return arr
-
-
-def _wrap(a):
-    return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def _relative_np(p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
-    c, s = np.cos(p0[..., 2]), np.sin(p0[..., 2])
-    dx, dy = p1[..., 0] - p0[..., 0], p1[..., 1] - p0[..., 1]
-    return np.stack((c * dx + s * dy, -s * dx + c * dy, _wrap(p1[..., 2] - p0[..., 2])), axis=-1)
-
-
-def sequence_metrics(physics_poses, model_poses, *, head_offset: float, denominator: str = "centre_distance",
-                     model_deltas=None) -> dict:
-    """The fidelity gap of one sequence from its pose trajectories (no physics).
-
-    ``physics_poses`` and ``model_poses``: ``[N + 1, 3]`` world poses (x, y, yaw), row 0 the start
-    (the same pose for both). ``denominator``: ``centre_distance`` or ``head_path``, the one
-    ``position_error_pct`` uses. ``model_deltas`` (``[N, 3]``, optional): the model's body-frame
-    deltas, for ``step_delta_rmse``; by default they are recovered from ``model_poses``.
-    """
-    if denominator not in ("centre_distance", "head_path"):
-        raise ValueError(f"denominator must be 'centre_distance' or 'head_path', got {denominator!r}")
-    phys, model = _as_poses(physics_poses), _as_poses(model_poses)
-    if phys.shape != model.shape:
-        raise ValueError(f"physics and model trajectories differ in shape: {phys.shape} vs {model.shape}")
-    steps = phys.shape[0] - 1
-    centre_distance = float(np.hypot(*(phys[-1, :2] - phys[0, :2])))
-    head = phys[:, :2] + head_offset * np.stack((np.cos(phys[:, 2]), np.sin(phys[:, 2])), axis=-1)
-    head_path = float(np.hypot(*np.diff(head, axis=0).T).sum()) if steps else 0.0
-    heading_phys = float(_wrap(np.diff(phys[:, 2])).sum())
-    heading_model = float(_wrap(np.diff(model[:, 2])).sum())
-    position_error = float(np.hypot(*(phys[-1, :2] - model[-1, :2])))
-
-    def pct(den: float) -> float:
-        if den > 0:
-            return 100.0 * position_error / den
-        return 0.0 if position_error == 0 else math.inf
-
-    pct_centre, pct_head = pct(centre_distance), pct(head_path)
-    headline = pct_centre if denominator == "centre_distance" else pct_head
-    heading_error = abs(math.degrees(heading_phys - heading_model))
-
-    if steps:
-        phys_deltas = _relative_np(phys[:-1], phys[1:])
-        md = _relative_np(model[:-1], model[1:]) if model_deltas is None else np.asarray(model_deltas, np.float64)
-        diff = phys_deltas - md
-        diff[:, 2] = np.degrees(_wrap(diff[:, 2]))
-        rmse = np.sqrt((diff**2).mean(axis=0)).tolist()
-    else:
-        rmse = [0.0, 0.0, 0.0]
-    return {
-        "steps": steps,
-        "physics_final_pose": phys[-1].tolist(),
-        "model_final_pose": model[-1].tolist(),
-        "centre_distance_m": centre_distance,
-        "head_path_m": head_path,
-        "forward_m": float(_relative_np(phys[0], phys[-1])[0]),
-        "position_error_m": position_error,
-        "position_error_pct_of_centre_distance": pct_centre,
-        "position_error_pct_of_head_path": pct_head,
-        "headline_denominator": denominator,
-        "position_error_pct": headline,
-        "heading_physics_deg": math.degrees(heading_phys),
-        "heading_model_deg": math.degrees(heading_model),
-        "heading_error_deg": heading_error,
-        "step_delta_rmse": {"dx_m": rmse[0], "dy_m": rmse[1], "dyaw_deg": rmse[2]},
-        "targets_met": bool(headline <= POSITION_TARGET_PCT and heading_error <= HEADING_TARGET_DEG),
-    }
+    def validate(self) -> "Args":
+        if self.steps < 1:
+            raise ValueError(f"--steps must be >= 1, got {self.steps}")
+        if self.random_walks < 0:
+            raise ValueError(f"--random-walks must be >= 0, got {self.random_walks}")
+        if self.workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {self.workers}")
+        return self
 
 
 # =============================================================================== rollouts
-def _check_sequence(seq) -> torch.Tensor:
-    seq = torch.as_tensor(seq, dtype=torch.int64)
-    if seq.ndim != 2 or seq.shape[1] != NUM_LEGS or seq.shape[0] < 1:
-        raise ValueError(f"a posture sequence must have shape [steps, {NUM_LEGS}], got {tuple(seq.shape)}")
-    return seq
-
-
-def physics_rollout(robot: LeggedRobot, sequence, start) -> dict:
-    """Reset ``robot`` once at ``start`` and step through ``sequence`` without resets.
-
-    Returns ``poses`` ``[N + 1, 3]`` (row 0 the settled start), ``belly`` ``[N]`` bool and
-    ``step_seconds`` / ``step_cpu_seconds`` (the ``step_posture`` calls only).
-    """
-    robot.reset(np.asarray(start, dtype=np.int64))
-    poses = [robot.pose()]
-    belly = []
-    wall = cpu = 0.0
-    for genes in _check_sequence(sequence).numpy():
-        w0, c0 = time.perf_counter(), time.process_time()
-        info = robot.step_posture(genes)
-        wall += time.perf_counter() - w0
-        cpu += time.process_time() - c0
-        poses.append(info.pose_after)
-        belly.append(bool(info.belly_contact or info.fallen))
-    return {"poses": np.asarray(poses, dtype=np.float64), "belly": np.asarray(belly, dtype=bool),
-            "step_seconds": wall, "step_cpu_seconds": cpu}
-
-
-def model_rollout(model, sequence, start, start_pose) -> dict:
-    """Compose the model's deltas of ``(start, s_0), (s_0, s_1), ...`` from ``start_pose``.
-
-    Returns ``poses`` ``[N + 1, 3]`` (float64), ``deltas`` ``[N, 3]`` and ``stuck`` ``[N]`` bool.
-    """
-    seq = _check_sequence(sequence)
-    start = torch.as_tensor(np.asarray(start), dtype=torch.int64).reshape(1, NUM_LEGS)
-    src = torch.cat([start, seq[:-1]], dim=0)
-    out = model(src, seq)
-    deltas = out["delta"].to(torch.float64)
-    pose = torch.as_tensor(start_pose, dtype=torch.float64)
-    poses = [pose]
-    for d in deltas:
-        pose = compose(pose, d)
-        poses.append(pose)
-    return {"poses": torch.stack(poses).numpy(), "deltas": deltas.numpy(), "stuck": out["stuck"].numpy().astype(bool)}
-
-
 def measure_fidelity(sequences: Mapping[str, torch.Tensor], config: RobotConfig | None = None, *,
                      denominators: Mapping[str, str] | None = None, start=None, model=None, workers: int = 1,
-                     cache_dir: str | None = None, robot: LeggedRobot | None = None) -> dict:
+                     cache_dir: str | None = None, robot: LeggedRobot | None = None,
+                     quasi_static: QuasiStaticModel | None = None) -> dict:
     """Roll every sequence through full physics and through the transition model; the gap per sequence.
 
     Args:
@@ -287,9 +139,11 @@ def measure_fidelity(sequences: Mapping[str, torch.Tensor], config: RobotConfig 
         model: a :class:`PostureTransitionModel` to use (default: a new one with ``workers`` and
             ``cache_dir``, closed afterwards).
         robot: a LeggedRobot to reuse for the physics (default: a new one, closed afterwards).
+        quasi_static: also compare this model with the same physics rollouts.
 
     Returns name -> :func:`sequence_metrics` plus ``physics_ms_per_step``,
-    ``physics_cpu_ms_per_step``, ``belly_steps_physics`` and ``stuck_steps_model``.
+    ``physics_cpu_ms_per_step``, ``belly_steps_physics`` and ``stuck_steps_model``; with
+    ``quasi_static``, also ``"quasi_static"``: the same for that model.
     """
     from envs.transition_model import PostureTransitionModel
 
@@ -304,7 +158,7 @@ def measure_fidelity(sequences: Mapping[str, torch.Tensor], config: RobotConfig 
         robot = LeggedRobot(config)
     results = {}
     try:
-        seqs = {name: _check_sequence(seq) for name, seq in sequences.items()}
+        seqs = {name: check_sequence(seq) for name, seq in sequences.items()}
         # measure every pair the sequences need in one call (one settle per source, pooled with workers)
         if seqs:
             start_t = torch.as_tensor(start).reshape(1, NUM_LEGS)
@@ -314,14 +168,21 @@ def measure_fidelity(sequences: Mapping[str, torch.Tensor], config: RobotConfig 
             model.flush()
         for name, seq in seqs.items():
             phys = physics_rollout(robot, seq, start)
-            mod = model_rollout(model, seq, start, phys["poses"][0])
-            m = sequence_metrics(phys["poses"], mod["poses"], head_offset=config.head_offset,
-                                 denominator=denominators.get(name, default_denominator(name)),
-                                 model_deltas=mod["deltas"])
+            denominator = denominators.get(name, default_denominator(name))
+
+            def compare(m) -> dict:
+                mod = model_rollout(m, seq, start, phys["poses"][0])
+                out = sequence_metrics(phys["poses"], mod["poses"], head_offset=config.head_offset,
+                                       denominator=denominator, model_deltas=mod["deltas"])
+                out.update(belly_steps_physics=int(phys["belly"].sum()), stuck_steps_model=int(mod["stuck"].sum()))
+                return out
+
+            m = compare(model)
             n = len(seq)
             m.update(physics_ms_per_step=1e3 * phys["step_seconds"] / n,
-                     physics_cpu_ms_per_step=1e3 * phys["step_cpu_seconds"] / n,
-                     belly_steps_physics=int(phys["belly"].sum()), stuck_steps_model=int(mod["stuck"].sum()))
+                     physics_cpu_ms_per_step=1e3 * phys["step_cpu_seconds"] / n)
+            if quasi_static is not None:
+                m["quasi_static"] = compare(quasi_static)
             results[name] = m
     finally:
         if own_robot:
@@ -329,6 +190,24 @@ def measure_fidelity(sequences: Mapping[str, torch.Tensor], config: RobotConfig 
         if own_model:
             model.close()
     return results
+
+
+def quasi_static_pairs(quasi_static: QuasiStaticModel, cache_dir: str | None) -> dict:
+    """The quasi-static model against every pair measured in physics and stored in ``cache_dir``
+    (:func:`envs.fidelity.pair_agreement`); ``{"pairs": 0, "note": ...}`` when there are none."""
+    from envs.transition_model import PostureTransitionModel
+
+    if cache_dir is None:
+        return {"pairs": 0, "note": "no --cache-dir: per-pair agreement skipped"}
+    with PostureTransitionModel(quasi_static.config, workers=1, cache_dir=cache_dir, private_cache=True) as measured:
+        src, dst = cached_pairs(measured)
+        where = str(measured.cache_dir)
+        if len(src) == 0:
+            return {"pairs": 0, "cache_dir": where,
+                    "note": f"no measured pairs in {where} (a fresh machine?): per-pair agreement skipped"}
+        physics = measured(src, dst)  # all cached: nothing is measured
+        assert measured.misses == 0
+    return {"cache_dir": where, **pair_agreement(physics, quasi_static(src, dst))}
 
 
 # =============================================================================== the report
@@ -346,31 +225,49 @@ def canonical_sequences(steps: int) -> dict[str, torch.Tensor]:
     return {name: gait_sequence(name, steps) for name in CANONICAL_GAITS}
 
 
-def fidelity_report(steps: int = 100, walks: int = 5, seed: int = 0, config: RobotConfig | None = None, *,
-                    workers: int = 1, cache_dir: str | None = None) -> dict:
-    """The full report written by ``--json``."""
-    config = config or RobotConfig()
-    gaits = canonical_sequences(steps)
-    rw = random_walks(walks, steps, seed)
-    res = measure_fidelity({**gaits, **rw}, config, workers=workers, cache_dir=cache_dir)
-    walk_list = [dict(name=name, **res[name]) for name in rw]
-    report = {name: res[name] for name in CANONICAL_GAITS}
-    report["random_walks"] = {
+def _walks_summary(walk_list: list[dict], walks: int, steps: int, seed: int) -> dict:
+    def mean(key):
+        return float(np.mean([w[key] for w in walk_list])) if walk_list else None
+
+    return {
         "count": walks,
         "steps": steps,
         "population": RANDOM_POPULATION,
         "seed": seed,
         "headline_denominator": "head_path",
-        "mean_position_error_pct": float(np.mean([w["position_error_pct"] for w in walk_list])) if walk_list else None,
-        "mean_position_error_pct_of_centre_distance":
-            float(np.mean([w["position_error_pct_of_centre_distance"] for w in walk_list])) if walk_list else None,
-        "mean_position_error_m": float(np.mean([w["position_error_m"] for w in walk_list])) if walk_list else None,
-        "mean_heading_error_deg": float(np.mean([w["heading_error_deg"] for w in walk_list])) if walk_list else None,
+        "mean_position_error_pct": mean("position_error_pct"),
+        "mean_position_error_pct_of_centre_distance": mean("position_error_pct_of_centre_distance"),
+        "mean_position_error_m": mean("position_error_m"),
+        "mean_heading_error_deg": mean("heading_error_deg"),
         "walks": walk_list,
     }
+
+
+def fidelity_report(steps: int = 100, walks: int = 5, seed: int = 0, config: RobotConfig | None = None, *,
+                    workers: int = 1, cache_dir: str | None = None) -> dict:
+    """The full report written by ``--json``: the measured model per canonical gait and random walk
+    (top level, with the targets), and ``"quasi_static"``: the same for the quasi-static model, plus
+    its per-pair agreement with the pairs in ``cache_dir`` (read before this run measures anything)."""
+    config = config or RobotConfig()
+    quasi = QuasiStaticModel(config)
+    pairs = quasi_static_pairs(quasi, cache_dir)
+    gaits = canonical_sequences(steps)
+    rw = random_walks(walks, steps, seed)
+    res = measure_fidelity({**gaits, **rw}, config, workers=workers, cache_dir=cache_dir, quasi_static=quasi)
+    qs = {name: res[name].pop("quasi_static") for name in res}
+    report = {name: res[name] for name in CANONICAL_GAITS}
+    report["random_walks"] = _walks_summary([dict(name=name, **res[name]) for name in rw], walks, steps, seed)
     report["targets"] = {"position_error_pct_max": POSITION_TARGET_PCT, "heading_error_deg_max": HEADING_TARGET_DEG,
                          "applies_to": list(CANONICAL_GAITS)}
     report["targets_met"] = all(report[g]["targets_met"] for g in CANONICAL_GAITS)
+    report["quasi_static"] = {
+        "kind": quasi.kind,
+        "config": quasi.quasi_static.to_dict(),
+        "digest": quasi.digest,
+        **{name: qs[name] for name in CANONICAL_GAITS},
+        "random_walks": _walks_summary([dict(name=name, **qs[name]) for name in rw], walks, steps, seed),
+        "pairs": pairs,
+    }
     report["robot_config"] = config.to_dict()
     report["digest"] = config.digest()
     return report
@@ -385,15 +282,12 @@ def _fmt_row(name: str, m: dict, targeted: bool = True) -> str:
             f"{m['belly_steps_physics']:>5d} {m['stuck_steps_model']:>5d} {ok:>4}")
 
 
-def format_report(report: dict) -> str:
+def _fmt_table(report: dict, *, targeted: bool) -> list[str]:
     head = (f"{'sequence':<12} {'centre':>7} {'headpth':>7} {'pos err':>7} {'%centre':>8} {'%head':>7} {'denom':>6} "
             f"{'yaw phys':>8} {'yaw mdl':>8} {'yaw er':>6} {'belly':>5} {'stuck':>5} {'ok':>4}")
-    lines = ["distances in m, angles in deg; pos err as % of the centre's straight-line distance and of the head's path;",
-             "denom = the headline one; belly = physics steps with belly contact, stuck = model steps flagged stuck;",
-             f"ok = headline err <= {POSITION_TARGET_PCT:g}% and yaw err <= {HEADING_TARGET_DEG:g} deg (canonical gaits only)",
-             head, "-" * len(head)]
+    lines = [head, "-" * len(head)]
     for g in CANONICAL_GAITS:
-        lines.append(_fmt_row(g, report[g]))
+        lines.append(_fmt_row(g, report[g], targeted))
     rw = report["random_walks"]
     for w in rw["walks"]:
         lines.append(_fmt_row(w["name"].replace("random_walk_", "walk "), w, targeted=False))
@@ -401,7 +295,31 @@ def format_report(report: dict) -> str:
         lines.append(f"random walks: mean position error {rw['mean_position_error_pct']:.1f}% of head path "
                      f"({rw['mean_position_error_pct_of_centre_distance']:.1f}% of centre distance, "
                      f"{rw['mean_position_error_m']:.3f} m), mean heading error {rw['mean_heading_error_deg']:.1f} deg")
+    return lines
+
+
+def format_report(report: dict) -> str:
+    lines = ["distances in m, angles in deg; pos err as % of the centre's straight-line distance and of the head's path;",
+             "denom = the headline one; belly = physics steps with belly contact, stuck = model steps flagged stuck;",
+             f"ok = headline err <= {POSITION_TARGET_PCT:g}% and yaw err <= {HEADING_TARGET_DEG:g} deg (canonical gaits only)",
+             "", "measured model (PostureTransitionModel) vs physics:"]
+    lines += _fmt_table(report, targeted=True)
     lines.append(f"canonical-gait targets met: {report['targets_met']}")
+    qs = report.get("quasi_static")
+    if qs is not None:
+        lines += ["", f"quasi-static model (QuasiStaticModel, displacement_scale {qs['config']['displacement_scale']}) "
+                      "vs physics (an idealised model: not held to the targets):"]
+        lines += _fmt_table(qs, targeted=False)
+        p = qs["pairs"]
+        if p["pairs"] == 0:
+            lines.append(f"per pair: {p['note']}")
+        else:
+            c = p["correlation"]
+            fmt = lambda v: "n/a" if v is None else f"{v:.2f}"  # noqa: E731
+            lines.append(f"per pair, over {p['pairs']} pairs measured in physics ({p['cache_dir']}): correlation "
+                         f"dx {fmt(c['dx'])}, dy {fmt(c['dy'])}, dyaw {fmt(c['dyaw'])}; stuck flags agree on "
+                         f"{100 * p['stuck_agreement']:.1f}% (stuck: physics {100 * p['stuck_reference']:.1f}%, "
+                         f"quasi-static {100 * p['stuck_candidate']:.1f}%)")
     return "\n".join(lines)
 
 
@@ -504,7 +422,7 @@ def format_trade_off(rows: list[dict]) -> str:
 
 # =============================================================================== main
 def main(argv=None) -> dict:
-    args = parse_args(argv)
+    args = parse_dataclass_args(Args, argv, description=__doc__).validate()
     if args.trade_off:
         variants = parse_variants(args.variants)
         print(f"trade-off: {len(variants)} variants x {len(CANONICAL_GAITS)} gaits x {args.steps} steps",
@@ -518,11 +436,10 @@ def main(argv=None) -> dict:
                               cache_dir=args.cache_dir)
         print(format_report(out))
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(out, fh, indent=2)
+        atomic_write_json(args.json, out)
         print(f"wrote {args.json}", file=sys.stderr)
     return out
 
 
 if __name__ == "__main__":
-    main()
+    cli(main, "fidelity")

@@ -1,4 +1,5 @@
-"""recipes/fidelity.py: the error computations (synthetic poses) and model-vs-physics agreement (slow)."""
+"""recipes/fidelity.py and envs/fidelity.py: the error computations (synthetic poses), per-pair agreement,
+the report's quasi-static part and its cache handling, and model-vs-physics agreement (slow)."""
 
 import importlib.util
 import math
@@ -8,9 +9,14 @@ from pathlib import Path
 import pytest
 import torch
 
+from tensordict import TensorDict
+
+from envs.fidelity import cached_pairs, pair_agreement
 from envs.frames import compose
 from envs.gaits import gait_sequence
+from envs.quasi_static import QuasiStaticModel
 from envs.robot import RobotConfig
+from envs.transition_model import PostureTransitionModel
 
 def _load_recipe():
     # recipes/ is not an installed package: load the file (as `python recipes/fidelity.py` does)
@@ -125,3 +131,74 @@ def test_model_matches_physics_on_canonical_gaits():
     # the gaits do what they are named for (sanity of the fixture, not a fidelity claim)
     assert results["forward"]["forward_m"] > 0.3
     assert results["turn_left"]["heading_physics_deg"] > 45 and results["turn_right"]["heading_physics_deg"] < -45
+
+
+def pairs(delta, stuck) -> TensorDict:
+    delta = torch.as_tensor(delta, dtype=torch.float32)
+    return TensorDict({"delta": delta, "stuck": torch.as_tensor(stuck)}, batch_size=delta.shape[:1])
+
+
+def test_pair_agreement_correlation_slope_and_stuck():
+    gen = torch.Generator().manual_seed(0)
+    ref = torch.randn(200, 3, generator=gen) * torch.tensor([0.01, 0.002, 0.05])
+    stuck = torch.rand(200, generator=gen) < 0.3
+    cand_stuck = stuck.clone()
+    cand_stuck[:20] = ~cand_stuck[:20]  # 10% disagree
+    out = pair_agreement(pairs(ref, stuck), pairs(2.0 * ref, cand_stuck))  # the candidate doubles every motion
+    assert out["pairs"] == 200
+    for name in ("dx", "dy", "dyaw"):
+        assert out["correlation"][name] == pytest.approx(1.0, abs=1e-6)
+        assert out["slope"][name] == pytest.approx(0.5, rel=1e-5)
+    assert out["stuck_agreement"] == pytest.approx(0.9)
+    assert out["stuck_reference"] == pytest.approx(float(stuck.double().mean()))
+    assert out["rmse"]["dx_m"] == pytest.approx(float(ref[:, 0].square().mean().sqrt()), rel=1e-5)
+    # a constant side has no correlation; an anti-correlated one has -1
+    flat = pair_agreement(pairs(ref, stuck), pairs(torch.zeros(200, 3), stuck))
+    assert flat["correlation"]["dx"] is None and flat["slope"]["dx"] is None and flat["stuck_agreement"] == 1.0
+    assert pair_agreement(pairs(ref, stuck), pairs(-ref, stuck))["correlation"]["dyaw"] == pytest.approx(-1.0, abs=1e-6)
+    with pytest.raises(ValueError, match="different pairs"):
+        pair_agreement(pairs(ref, stuck), pairs(ref[:10], stuck[:10]))
+
+
+def test_quasi_static_pairs_on_an_empty_cache_says_so_and_skips(tmp_path):
+    out = fidelity.quasi_static_pairs(QuasiStaticModel(), str(tmp_path))
+    assert out["pairs"] == 0 and "no measured pairs" in out["note"] and str(tmp_path) in out["cache_dir"]
+    assert fidelity.quasi_static_pairs(QuasiStaticModel(), None)["pairs"] == 0
+
+
+def test_quasi_static_pairs_read_the_measured_cache(tmp_path):
+    src = torch.zeros(3, 12, dtype=torch.int64)
+    dst = gait_sequence("forward", 3)
+    with PostureTransitionModel(workers=1, cache_dir=tmp_path, private_cache=True) as measured:
+        physics = measured(src, dst)  # 3 pairs measured and stored (one settle)
+    with PostureTransitionModel(workers=1, cache_dir=tmp_path, private_cache=True) as reread:
+        got_src, got_dst = cached_pairs(reread)
+    assert torch.equal(got_src, src) and sorted(map(tuple, got_dst.tolist())) == sorted(map(tuple, dst.tolist()))
+    out = fidelity.quasi_static_pairs(QuasiStaticModel(), str(tmp_path))
+    assert out["pairs"] == 3 and 0.0 <= out["stuck_agreement"] <= 1.0
+    expected = pair_agreement(physics, QuasiStaticModel()(src, dst))
+    assert out["stuck_agreement"] == expected["stuck_agreement"] and out["rmse"] == pytest.approx(expected["rmse"])
+
+
+def test_options_are_validated_by_name():
+    with pytest.raises(ValueError, match="--steps"):
+        fidelity.main(["--steps", "0"])
+    with pytest.raises(ValueError, match="--workers"):
+        fidelity.main(["--workers", "0"])
+    assert fidelity.Args().cache_dir.endswith(".cache/transitions")
+
+
+@pytest.mark.slow
+def test_report_covers_both_models(tmp_path):
+    report = fidelity.fidelity_report(steps=8, walks=1, cache_dir=str(tmp_path))
+    qs = report["quasi_static"]
+    assert qs["kind"] == "quasi-static" and qs["pairs"]["pairs"] == 0  # the cache was empty before the run
+    for g in CANONICAL_GAITS:
+        assert report[g]["heading_physics_deg"] == qs[g]["heading_physics_deg"]  # the same physics rollout
+        assert qs[g]["heading_model_deg"] != report[g]["heading_model_deg"]
+    assert len(qs["random_walks"]["walks"]) == 1
+    text = fidelity.format_report(report)
+    assert "quasi-static model" in text and "per pair: no measured pairs" in text
+    again = fidelity.fidelity_report(steps=8, walks=1, cache_dir=str(tmp_path))
+    assert again["quasi_static"]["pairs"]["pairs"] > 0  # now the first run's pairs are in the cache
+    assert "correlation dx" in fidelity.format_report(again)
