@@ -71,6 +71,7 @@ class PostureTransitionModel:
     """
 
     kind = "physics"
+    """Which model made a result (:class:`envs.quasi_static.QuasiStaticModel` says ``"quasi-static"``)."""
 
     def __init__(
         self,
