@@ -63,7 +63,11 @@ carried by the legs and rests on its belly:
 
 The motion rule does not depend on the support: a stuck step still moves the body by its
 stance feet [ours], so motion and support are two independent rules (and the stuck penalty,
-not a frozen body, is what the learner sees).
+not a frozen body, is what the learner sees). Physics agrees: on 1,817 measured pairs the
+physics-stuck steps moved *more* (mean |dx| 6.9 mm against 3.7 mm), and freezing the stuck
+steps here lowered the per-pair dx correlation with physics from 0.50 to 0.45.
+``support_margin`` stays 0: margins of 1-3 cm changed the stuck agreement on those pairs by at
+most 2 points (0.90 at 0 m), no reason for a second tuned number.
 
 Interface. As :class:`~envs.transition_model.PostureTransitionModel`: ``model(src, dst)``,
 ``model.table(population)``, ``config`` (the :class:`RobotConfig`), ``hits`` / ``misses`` /
