@@ -118,7 +118,7 @@ def merge_states(states: Sequence[dict]) -> dict:
     }
 
 
-_PER_EXPERIMENT = ("gain", "fitness", "mean_hamming", "unique", "crossover_attempted", "crossover_crossed",
+_PER_EXPERIMENT = ("gain", "proposal_gain", "fitness", "mean_hamming", "unique", "crossover_attempted", "crossover_crossed",
                    "bearing_shares", "mean_return", "q_values")
 
 

@@ -15,6 +15,7 @@ def history_entry(record: GenerationRecord) -> dict:
         "generation": record.generation,
         "gain_mean": round(float(record.gain.mean()), 4),
         "gain": [round(float(x), 4) for x in record.gain],
+        "proposal_gain": [round(float(x), 4) for x in record.proposal_gain],
         "training_shares": [round(float(x), 4) for x in record.bearing_shares.double().mean(0)],
         "fitness_mean": round(float(record.fitness.double().mean()), 3),
         "unique_postures": float(record.unique.double().mean()),

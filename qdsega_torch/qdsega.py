@@ -32,6 +32,9 @@ from .operators import random_population
 from .qlearning import GreedyResult, QLearningConfig, greedy_trial, learn
 
 
+SURVIVAL_MODES = ("generational", "best-controller")
+
+
 @dataclass
 class QDSEGAConfig:
     """Everything that defines a QDSEGA run (defaults: the paper's parameters)."""
@@ -50,6 +53,13 @@ class QDSEGAConfig:
     """Generations per experiment (the paper: 200)."""
     start_posture: tuple[int, ...] = (0,) * NUM_LEGS
     """The env's start posture; trials start at the individual most similar to it."""
+    survival: str = "generational"
+    """[ours; the paper is silent] What a generation starts from. ``"generational"``: the previous
+    generation's GA offspring, whatever their controller gained. ``"best-controller"``: an
+    experiment whose new greedy controller gains less than the best one it has had goes back to
+    that best population and its learned Q-table before the GA step, so the GA always varies the
+    best (population, Q-table) found so far and the reported gain never falls (the greedy gain of
+    a table on the model is deterministic, so "best" is exact)."""
 
     def validate(self) -> "QDSEGAConfig":
         self.ga.validate()
@@ -57,6 +67,7 @@ class QDSEGAConfig:
         self.fitness.validate()
         check_choice("target", self.target, TARGETS)
         check_choice("reward", self.reward, REWARDS)
+        check_choice("survival", self.survival, SURVIVAL_MODES)
         if isinstance(self.generations, bool) or not isinstance(self.generations, int) or self.generations < 1:
             raise ValueError(f"generations must be an integer >= 1, got {self.generations!r}")
         if self.ga.population_size > NUM_POSTURES:
@@ -78,6 +89,7 @@ class QDSEGAConfig:
             fitness=FitnessConfig(**fitness), target=data.get("target", "fixed"),
             reward=data.get("reward", "progress"), generations=data.get("generations", 200),
             start_posture=tuple(data.get("start_posture", (0,) * NUM_LEGS)),
+            survival=data.get("survival", "generational"),
         )
 
 
@@ -101,7 +113,10 @@ class GenerationRecord:
     """Per-generation statistics (per experiment unless noted), for logging and results."""
 
     generation: int
-    gain: torch.Tensor                 # [B] greedy-trial gain on the model (paper units)
+    gain: torch.Tensor                 # [B] greedy-trial gain on the model (paper units) of the
+                                       #     controller the experiment holds after this generation
+    proposal_gain: torch.Tensor        # [B] gain of this generation's newly learned controller (equal
+                                       #     to gain unless survival="best-controller" rejected it)
     fitness: torch.Tensor              # [B, n] fitness of the population that learned
     mean_hamming: torch.Tensor         # [B]
     unique: torch.Tensor               # [B]
@@ -166,6 +181,8 @@ class QDSEGA:
             fitness_cfg = config.fitness
             fitness_fn = lambda q, u: qdsega_fitness(q, u, fitness_cfg)  # noqa: E731
         self.fitness_fn = fitness_fn
+        # survival="best-controller": the best (population, learned Q-table, usage) per experiment
+        self.best: dict | None = None
 
     @property
     def experiments(self) -> int:
@@ -207,6 +224,9 @@ class QDSEGA:
             head_offset_m=self.head_offset_m, generators=self.generators, backend=self.backend,
         )
         gain, usage = self.evaluate_greedy(tables)
+        proposal_gain = gain
+        if self.config.survival == "best-controller":
+            gain, usage = self._keep_best(gain, usage)
         learned_q = self.q_table.clone()
         fitness = self.fitness_fn(self.q_table, usage.to(self.q_table.dtype))
         div = diversity(self.population)
@@ -230,6 +250,7 @@ class QDSEGA:
         return GenerationRecord(
             generation=self.generation,
             gain=gain.cpu(),
+            proposal_gain=proposal_gain.cpu(),
             fitness=fitness.cpu(),
             mean_hamming=div.mean_hamming.cpu(),
             unique=div.unique.cpu(),
@@ -245,6 +266,21 @@ class QDSEGA:
             q_values=learned_q.cpu(),
         )
 
+    def _keep_best(self, gain: torch.Tensor, usage: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """survival="best-controller": experiments whose new controller is worse than their best go
+        back to the best population and learned Q-table (in place); returns the held (gain, usage)."""
+        current = {"population": self.population, "q_table": self.q_table, "usage": usage, "gain": gain}
+        if self.best is None:
+            self.best = {k: v.clone() for k, v in current.items()}
+        better = gain >= self.best["gain"].to(gain.device)  # ties: the newer controller
+        for key, value in current.items():
+            held = self.best[key].to(value.device)
+            mask = better.view(-1, *([1] * (value.ndim - 1)))
+            self.best[key] = torch.where(mask, value, held).clone()
+        self.population = self.best["population"].clone()
+        self.q_table = self.best["q_table"].clone().contiguous()
+        return self.best["gain"].clone(), self.best["usage"].clone()
+
     # ------------------------------------------------------------------ state (checkpoints)
     def state_dict(self) -> dict:
         return {
@@ -253,6 +289,7 @@ class QDSEGA:
             "generation": self.generation,
             "generators": [g.get_state() for g in self.generators],
             "experiment_ids": list(self.experiment_ids),
+            "best": None if self.best is None else {k: v.cpu() for k, v in self.best.items()},
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -263,8 +300,10 @@ class QDSEGA:
         self.population = state["population"].to(self.device)
         self.q_table = state["q_table"].to(self.device)
         self.generation = int(state["generation"])
+        best = state.get("best")
+        self.best = None if best is None else {k: v.to(self.device) for k, v in best.items()}
         for g, s in zip(self.generators, state["generators"]):
             g.set_state(s)
 
 
-__all__ = ["QDSEGA", "QDSEGAConfig", "GenerationRecord", "start_individual", "experiment_generators"]
+__all__ = ["QDSEGA", "QDSEGAConfig", "SURVIVAL_MODES", "GenerationRecord", "start_individual", "experiment_generators"]

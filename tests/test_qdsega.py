@@ -100,3 +100,44 @@ def test_qlearning_finds_the_gait_when_the_population_holds_it(model):
     q.population = pop
     record = q.step(evolve=False)
     assert record.gain.item() > 38.0
+
+
+def _qs_runner(survival, experiments=4, seed=1):
+    from envs.quasi_static import QuasiStaticModel
+
+    cfg = QDSEGAConfig(ga=GAConfig(population_size=12), qlearning=QLearningConfig(trials=200, steps=60),
+                       generations=8, survival=survival)
+    return QDSEGA(cfg, QuasiStaticModel(), experiments=experiments, seed=seed)
+
+
+def test_best_controller_survival_never_loses_gain_and_returns_to_the_best():
+    runner = _qs_runner("best-controller")
+    held, proposals = [], []
+    for g in range(8):
+        record = runner.step(evolve=g < 7)
+        held.append(record.gain)
+        proposals.append(record.proposal_gain)
+    held, proposals = torch.stack(held), torch.stack(proposals)
+    assert bool((held.diff(dim=0) >= 0).all())  # the held controller never gets worse
+    assert torch.equal(held, proposals.cummax(0).values)  # ... and is the best proposal so far
+    assert bool((proposals.diff(dim=0) < 0).any())  # some proposals were worse (and rejected)
+    # the final controller is the best one: its greedy gain on its own population is the held gain
+    final = runner.greedy(runner.transition_tables())
+    assert torch.allclose(final.gain, held[-1].double())
+
+
+def test_best_controller_survival_checkpoints_its_best():
+    a, b = _qs_runner("best-controller"), _qs_runner("best-controller")
+    for _ in range(3):
+        a.step()
+    b.load_state_dict(a.state_dict())
+    ra, rb = a.step(), b.step()
+    assert torch.equal(ra.gain, rb.gain) and torch.equal(a.population, b.population)
+
+
+def test_generational_survival_reports_the_proposal():
+    runner = _qs_runner("generational")
+    record = runner.step()
+    assert torch.equal(record.gain, record.proposal_gain)
+    with pytest.raises(ValueError, match="survival.*'best'.*generational"):
+        QDSEGAConfig(survival="best").validate()

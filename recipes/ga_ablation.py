@@ -1,0 +1,214 @@
+"""Does the GA climb? QDSEGA variants on the fixed target, where the paper leaves the GA to us.
+
+Every variant keeps the paper's parameters (n = 50, 3,000 trials of 100 steps, alpha = gamma = 0.7,
+the temperature schedule, Pc = 0.5, Pm = 0.2, k_sim = 4, k_f = 200, p = 0.1, w) and changes one
+[ours] element: selection, elitism, what replaces duplicates, whether the greedy controller's
+postures survive, whether the Q-table is kept. Experiment b of every variant starts from the same
+population and seed (common random numbers). The default model is the quasi-static one
+(`envs.QuasiStaticModel`: a generation costs a fraction of a second, so 200 generations fit);
+``--model physics`` measures every pair in PyBullet (hours).
+
+Reports, per variant: the mean greedy gain at generations 10 / 50 / 200 (95% t-intervals over
+experiments), the mean over the last 10 generations, the generation at which the mean gain first
+exceeds 38, how many experiments ever exceed 38, and a paired permutation test of each variant's
+last-10-generation mean gain against the paper's GA (``paper-ga``).
+
+    python recipes/ga_ablation.py --preset smoke        # seconds
+    python recipes/ga_ablation.py                       # default: 8 experiments x 100 generations
+    python recipes/ga_ablation.py --generations 200 --variants paper-ga keep-path
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from envs.models import TRANSITION_MODELS, make_transition_model  # noqa: E402
+from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
+from qdsega_torch.experiment import run_generations  # noqa: E402
+from qdsega_torch.ga import GAConfig  # noqa: E402
+from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
+from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
+from qdsega_torch.runs import (  # noqa: E402
+    Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
+)
+from qdsega_torch.stats import generations_to_reach, mean_ci, paired_permutation_test  # noqa: E402
+
+THRESHOLD = 38.0
+VARIANTS: dict[str, dict] = {
+    "paper-ga": {},                                        # today's defaults: 2 elites, tournaments of 2
+    "no-variation": {"pc": 0.0, "pm": 0.0},                # control: only selection and duplicates act
+    "fresh-q": {"fresh_q_table": True},                    # no Q-values carried over
+    "roulette": {"selection": "roulette"},
+    "elites-25": {"elites": 25},
+    "keep-path": {"keep_greedy_path": True},               # the greedy controller's postures survive
+    "mutate-dups": {"duplicates": "mutate"},               # duplicates become one-gene neighbours
+    "keep-path+mutate-dups": {"keep_greedy_path": True, "duplicates": "mutate"},
+}
+"""Each variant's changes to :class:`GAConfig` (all [ours]; the paper's parameters never change)."""
+PRESETS = {
+    "smoke": dict(experiments=2, generations=3, population=8, trials=100),
+    "default": dict(experiments=8, generations=100, population=50, trials=3000),
+    "paper": dict(experiments=100, generations=200, population=50, trials=3000),
+}
+
+
+@dataclass
+class Args:
+    """Options of the GA ablation (``None`` = the preset's value)."""
+
+    preset: str = "default"
+    """``smoke`` (tests), ``default`` (8 experiments x 100 generations) or ``paper`` (100 x 200)."""
+    variants: list[str] = field(default_factory=lambda: list(VARIANTS))
+    """Variants to run (names of ``VARIANTS``)."""
+    crossover: str = "uniform"
+    """``uniform`` (conventional) or ``neighboring`` (proposed)."""
+    model: str = "quasi-static"
+    """Transition model for learning: ``quasi-static`` or ``physics``."""
+    experiments: int | None = None
+    """Experiments per variant."""
+    generations: int | None = None
+    """GA generations."""
+    population: int | None = None
+    """Individuals n (the paper: 50)."""
+    trials: int | None = None
+    """Q-learning trials per generation (the paper: 3000)."""
+    seed: int = 3
+    """Base seed (experiment b of every variant shares it)."""
+    out: str | None = None
+    """Output folder (default ``runs/ga_ablation-<timestamp>``)."""
+    cache_dir: str | None = str(ROOT / ".cache" / "transitions")
+    """Persistent transition cache for ``--model physics`` ('' to disable)."""
+    resume: str | None = None
+    """Continue the stopped run in this folder."""
+    overwrite: bool = False
+    """Replace a run in ``--out``."""
+
+
+def effective_config(args: Args) -> dict:
+    if args.preset not in PRESETS:
+        raise ValueError(f"--preset {args.preset!r} is unknown; choose one of {', '.join(PRESETS)}")
+    unknown = [v for v in args.variants if v not in VARIANTS]
+    if unknown or not args.variants:
+        raise ValueError(f"--variants {' '.join(unknown) or '(none)'} unknown; choose from {', '.join(VARIANTS)}")
+    if args.model not in TRANSITION_MODELS:
+        raise ValueError(f"--model {args.model!r} is unknown; choose one of {', '.join(TRANSITION_MODELS)}")
+    values = {k: (getattr(args, k) if getattr(args, k) is not None else v) for k, v in PRESETS[args.preset].items()}
+    for name, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"--{name} must be an integer >= 1, got {value!r}")
+    qdsega = {}
+    for name in args.variants:
+        ga = GAConfig(population_size=values["population"], crossover=args.crossover, **VARIANTS[name])
+        if ga.elites >= values["population"]:
+            ga = dataclasses.replace(ga, elites=values["population"] // 2)
+        cfg = QDSEGAConfig(ga=ga, qlearning=QLearningConfig(trials=values["trials"]), target="fixed",
+                           reward="progress", generations=values["generations"])
+        qdsega[name] = cfg.validate().to_dict()
+    return {"preset": args.preset, **values, "seed": args.seed, "model": args.model, "crossover": args.crossover,
+            "threshold": THRESHOLD, "variants": list(args.variants), "qdsega": qdsega}
+
+
+def summarize(gains: torch.Tensor, reference: torch.Tensor | None, seed: int) -> dict:
+    """``gains [G, B]`` of one variant (and of ``paper-ga``) -> the ablation table's entries."""
+    G = gains.shape[0]
+    curve = gains.mean(1)
+    at = {f"gain_at_{g}": mean_ci(gains[g - 1].tolist()) for g in (1, 10, 50, 100, 200) if g <= G}
+    last = gains[-min(10, G):].mean(0)
+    out = {
+        **at,
+        "gain_last10": mean_ci(last.tolist()),
+        "generations_to_mean_gain_38": generations_to_reach(curve[None], THRESHOLD)[0],
+        "experiments_ever_above_38": sum(r is not None for r in generations_to_reach(gains.T, THRESHOLD)),
+        "gain_curve": [round(float(x), 3) for x in curve],
+    }
+    if reference is not None:
+        ref_last = reference[-min(10, G):].mean(0)
+        out["vs_paper_ga_last10"] = paired_permutation_test(last.tolist(), ref_last.tolist(), seed=seed)
+    return out
+
+
+def format_table(config: dict, variants: dict) -> str:
+    cols = [g for g in (10, 50, 100, 200) if g <= config["generations"]]
+    head = ("| variant | " + " | ".join(f"gain @ {g}" for g in cols)
+            + " | last 10 gens | gens to mean > 38 | experiments ever > 38 | vs paper-ga (paired p) |")
+    lines = [head, "|" + "---|" * (len(cols) + 5)]
+
+    def cell(ci):
+        return f"{ci['mean']:.2f} [{ci['ci95'][0]:.2f}, {ci['ci95'][1]:.2f}]" if ci.get("ci95") else f"{ci['mean']:.2f}"
+
+    for name, v in variants.items():
+        test = v.get("vs_paper_ga_last10")
+        vs = f"{test['difference']:+.2f} (p = {test['p_value']:.2f})" if test else "-"
+        lines.append(f"| {name} | " + " | ".join(cell(v[f"gain_at_{g}"]) for g in cols)
+                     + f" | {cell(v['gain_last10'])} | {v['generations_to_mean_gain_38'] or 'not reached'}"
+                     f" | {v['experiments_ever_above_38']} / {config['experiments']} | {vs} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> dict:
+    args = parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0])
+    config = effective_config(args)
+    out = prepare_out_dir(args.resume or args.out, default_prefix="runs/ga_ablation",
+                          resume=args.resume is not None, overwrite=args.overwrite)
+    fp = fingerprint(config)
+    ckpt = out / "checkpoint.pt"
+    state = load_checkpoint(ckpt, config_fingerprint=fp) if args.resume else {"configs": {}}
+    atomic_write_json(out / "config.json", config)
+    model = make_transition_model(config["model"], cache_dir=args.cache_dir or None)
+    t0 = time.time()
+    with handle_signals() as stop, progress_bar(len(config["variants"]) * config["generations"]) as bar:
+        def save():
+            save_checkpoint(ckpt, state, config_fingerprint=fp)
+            stop.check()
+
+        bar.update(sum(len(c["history"]) for c in state["configs"].values()))
+        try:
+            for name in config["variants"]:
+                progress = state["configs"].setdefault(name, {"history": [], "qdsega": None})
+                if len(progress["history"]) >= config["generations"]:
+                    continue
+                runner = QDSEGA(QDSEGAConfig.from_dict(config["qdsega"][name]), model,
+                                experiments=config["experiments"], seed=config["seed"])
+                if progress["qdsega"] is not None:
+                    runner.load_state_dict(progress["qdsega"])
+                run_generations(runner, name=name, progress=progress, writer_dir=out / "tb" / name, bar=bar, save=save)
+        except Interrupted as exc:
+            model.close()
+            print(f"\n{exc}: stopped; resume with: python recipes/ga_ablation.py --resume {out}", file=sys.stderr)
+            raise SystemExit(130)
+    model.close()
+
+    gains = {name: torch.tensor([h["gain"] for h in state["configs"][name]["history"]], dtype=torch.float64)
+             for name in config["variants"]}
+    reference = gains.get("paper-ga")
+    variants = {name: summarize(g, None if name == "paper-ga" else reference, config["seed"])
+                for name, g in gains.items()}
+    table = format_table(config, variants)
+    results = {"config": config, "model": config["model"], "variants": variants, "table": table,
+               "run": {"elapsed_s": round(time.time() - t0, 1), "host": host_info()}}
+    atomic_write_json(out / "results.json", results)
+    (out / "results.md").write_text(
+        f"# GA ablation ({config['model']} model, {config['crossover']} crossover, {config['experiments']} experiments"
+        f" x {config['generations']} generations, n = {config['population']}, {config['trials']} trials)\n\n"
+        f"Mean greedy gain [95% t-interval over experiments]; the paired test compares each variant's mean gain "
+        f"over the last 10 generations with paper-ga's, experiment by experiment (common random numbers).\n\n"
+        f"{table}\n")
+    print(table)
+    print(f"results: {out / 'results.json'} ({config['model']} model)")
+    return results
+
+
+if __name__ == "__main__":
+    from qdsega_torch.runs import cli
+
+    cli(main, "ga_ablation")
