@@ -3,6 +3,7 @@
 - :class:`LeggedRobotEnv`: full physics, a TorchRL ``EnvBase`` (``batch_size=()``).
 - :class:`PostureTransitionModel`: every posture transition measured once in PyBullet, cached.
 - :class:`PostureModelEnv`: ``B`` robots stepped by composing measured motions (``batch_size=[B]``).
+- :func:`make_transition_model`: a transition model by name (``TRANSITION_MODELS``: physics, quasi-static).
 """
 
 from .gaits import forward_cycle, gait_sequence, turn_left_cycle, turn_right_cycle
@@ -14,6 +15,7 @@ __all__ = [
     "LeggedRobotEnv", "PostureModelEnv", "PostureTransitionModel", "LeggedRobot", "RobotConfig", "TaskConfig",
     "forward_cycle", "turn_left_cycle", "turn_right_cycle", "gait_sequence",
     "genes_to_bits", "bits_to_genes", "posture_index", "posture_from_index", "validate_genes",
+    "TRANSITION_MODELS", "make_transition_model",
 ]
 
 
@@ -27,4 +29,7 @@ def __getattr__(name):  # lazy: importing envs must not import torchrl or start 
     if name == "PostureTransitionModel":
         from .transition_model import PostureTransitionModel
         return PostureTransitionModel
+    if name in ("TRANSITION_MODELS", "make_transition_model"):
+        from . import models
+        return getattr(models, name)
     raise AttributeError(f"module 'envs' has no attribute {name!r}")
