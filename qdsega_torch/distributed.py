@@ -4,8 +4,8 @@ Experiments are independent (experiment ``b`` draws only from its own generator,
 ``(seed, b)``; transition measurements are deterministic), so a configuration's experiments can
 be split into shards that train in separate processes or machines and then be merged back in
 experiment order: the merged records equal those of one batched run. Each shard task builds its
-own :class:`envs.PostureTransitionModel` (``workers=1``), so a cluster measures and learns in
-parallel.
+own transition model (physics: a :class:`envs.PostureTransitionModel` with ``workers=1``), so a
+cluster measures and learns in parallel.
 
 Nothing here imports Ray at module import time: the local backend never needs it.
 """
@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import time
+from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import torch
@@ -140,34 +142,40 @@ def merge_records(records: Sequence[GenerationRecord]) -> GenerationRecord:
 
 
 def train_shard(experiment_ids: list[int], *, config: dict, seed: int, state: dict | None = None,
-                cache_dir: str | None = None, qlearning_backend: str = "auto", device: str = "cpu") -> dict:
+                cache_dir: str | None = None, model: str = "physics", qlearning_backend: str = "auto",
+                device: str = "cpu") -> dict:
     """Train the experiments ``experiment_ids`` of one QDSEGA configuration (``config``: a
-    ``QDSEGAConfig.to_dict()``) to its last generation, in this process (a Ray task).
+    ``QDSEGAConfig.to_dict()``) to its last generation, in this process (a Ray task), on the
+    transition model named ``model`` (:func:`envs.make_transition_model`; physics with
+    ``workers=1`` and ``cache_dir``).
 
     ``state``: this shard's slice of a checkpointed state to continue from. Returns
     ``{"records": [GenerationRecord per generation run], "hits": [...], "misses": [...]
     (the model's cumulative counts after each generation), "state": the final state_dict,
     "transitions": the model's stats()}``. No TensorBoard, no checkpoint: the driver does both."""
-    from envs import PostureTransitionModel
+    from envs.models import make_transition_model
 
     from .qdsega import QDSEGA, QDSEGAConfig
 
     torch.set_num_threads(1)
     cfg = QDSEGAConfig.from_dict(config)
-    with PostureTransitionModel(workers=1, cache_dir=cache_dir) as model:
-        runner = QDSEGA(cfg, model, experiments=list(experiment_ids), seed=seed,
+    transitions = make_transition_model(model, workers=1, cache_dir=cache_dir)
+    try:
+        runner = QDSEGA(cfg, transitions, experiments=list(experiment_ids), seed=seed,
                         backend=qlearning_backend, device=device)
         if state is not None:
             runner.load_state_dict(state)
         records, hits, misses = [], [], []
         while runner.generation < cfg.generations:
             records.append(runner.step(evolve=runner.generation + 1 < cfg.generations))
-            hits.append(model.hits)
-            misses.append(model.misses)
-        if cache_dir is not None:
-            model.flush()
+            hits.append(transitions.hits)
+            misses.append(transitions.misses)
+        if cache_dir is not None and model == "physics":
+            transitions.flush()
         return {"records": records, "hits": hits, "misses": misses, "state": runner.state_dict(),
-                "transitions": model.stats()}
+                "transitions": transitions.stats()}
+    finally:
+        transitions.close()
 
 
 def train_shard_task(shard: tuple[list[int], dict | None], **kwargs) -> dict:
@@ -176,5 +184,47 @@ def train_shard_task(shard: tuple[list[int], dict | None], **kwargs) -> dict:
     return train_shard(ids, state=state, **kwargs)
 
 
-__all__ = ["ray_init", "ray_shutdown", "available_cpus", "shard_experiments", "map_shards", "slice_state", "merge_states",
-           "merge_records", "train_shard", "train_shard_task", "RAY_MISSING"]
+def run_generations_ray(config: dict, *, experiments: int, seed: int, name: str, progress: dict, writer_dir: Path,
+                        bar, save: Callable[[], None], **shard_options) -> None:
+    """The Ray counterpart of :func:`qdsega_torch.experiment.run_generations`: train the
+    ``experiments`` of one configuration (``config``: a ``QDSEGAConfig.to_dict()``) to its last
+    generation, split into contiguous shards (one per Ray CPU, at most one per experiment) that
+    each train in their own Ray task (:func:`train_shard`, given ``shard_options``: ``cache_dir``,
+    ``model``, ``qlearning_backend``, ``device``). The driver merges the shards' records in
+    experiment order and logs them through the same TensorBoard / history code as the local loop,
+    so the results are the same; ``progress["qdsega"]`` (the checkpointed state) is continued
+    from and replaced by the merged final state, then ``save`` is called once (with Ray the
+    checkpoint granularity is one configuration). ``progress["ray"]`` gets each call's shard
+    sizes and wall time."""
+    from . import tensorboard as tb
+    from .experiment import history_entry
+
+    progress["writer_dir"] = str(writer_dir)
+    done = progress["qdsega"]["generation"] if progress["qdsega"] is not None else 0
+    if done >= config["generations"]:
+        return
+    shards = shard_experiments(experiments, available_cpus())
+    positions = iter(range(experiments))
+    starts = [None if progress["qdsega"] is None else slice_state(progress["qdsega"], [next(positions) for _ in ids])
+              for ids in shards]
+    bar.set_description(f"train {name} gens {done + 1}-{config['generations']} on Ray ({len(shards)} shards)")
+    t0 = time.perf_counter()
+    outs = map_shards(train_shard_task, list(zip(shards, starts)), config=config, seed=seed, **shard_options)
+    progress.setdefault("ray", []).append({"shards": [len(ids) for ids in shards],
+                                           "elapsed_s": round(time.perf_counter() - t0, 2)})
+    writer = tb.open_writer(writer_dir, resume_step=done + 1)
+    try:
+        for i in range(len(outs[0]["records"])):
+            record = merge_records([o["records"][i] for o in outs])
+            hits, misses = sum(o["hits"][i] for o in outs), sum(o["misses"][i] for o in outs)
+            tb.log_generation(writer, record, cache_hit_rate=hits / (hits + misses) if hits + misses else 0.0)
+            progress["history"].append(history_entry(record))
+            bar.update(1)
+    finally:
+        writer.close()
+    progress["qdsega"] = merge_states([o["state"] for o in outs])
+    save()
+
+
+__all__ = ["ray_init", "ray_shutdown", "available_cpus", "shard_experiments", "map_shards", "slice_state",
+           "merge_states", "merge_records", "train_shard", "train_shard_task", "run_generations_ray", "RAY_MISSING"]

@@ -1,4 +1,5 @@
-"""Run plumbing shared by the recipes: output folders, signals, progress, JSON, host details."""
+"""Run plumbing shared by the recipes: options (parsed with tyro, saved with a run, taken back by
+``--resume``), output folders, signals, progress, JSON, host details."""
 
 from __future__ import annotations
 
@@ -6,26 +7,21 @@ import contextlib
 import json
 import os
 import platform
+import shlex
 import shutil
 import signal
+import sys
 import time
 from pathlib import Path
 
 from .checkpoint import atomic_write_bytes
 
-RUN_MARKERS = ("checkpoint.pt", "results.json", "config.json")
+RUN_MARKERS = ("checkpoint.pt", "results.json", "config.json", "options.json")
+OPTIONS_FILE = "options.json"
+"""The parsed options of a run, saved in its folder when it starts (what ``--resume DIR`` continues with)."""
 
-
-OPTION_NAMES = {"GAConfig.k_sim": "--k-sim", "GAConfig.pc": "--pc", "GAConfig.pm": "--pm",
-                "GAConfig.population_size": "--population", "QLearningConfig.trials": "--trials"}
-
-
-def as_option_error(exc: ValueError) -> ValueError:
-    """A config error re-worded with the command-line option that set the value."""
-    message = str(exc)
-    for field, option in OPTION_NAMES.items():
-        message = message.replace(field + " ", option + " ")
-    return ValueError(message)
+ALWAYS_RUN_ONLY = ("resume", "overwrite")
+"""Options that belong to one invocation, never saved with a run."""
 
 
 def cli(main, name: str) -> None:
@@ -39,40 +35,144 @@ def cli(main, name: str) -> None:
         raise SystemExit(f"{name}: error: {exc}") from None
 
 
-def field_docs(cls) -> dict[str, str]:
-    """The docstrings written under a dataclass's fields (CleanRL-style option docs)."""
-    import ast
-    import inspect
-    import textwrap
-
-    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
-    body = tree.body[0].body
-    docs = {}
-    for node, nxt in zip(body, body[1:]):
-        if (isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr)
-                and isinstance(getattr(nxt, "value", None), ast.Constant) and isinstance(nxt.value.value, str)):
-            docs[node.target.id] = " ".join(nxt.value.value.split())
-    return docs
+# ----------------------------------------------------------------------------- options
+def option_flag(name: str) -> str:
+    """The command-line flag of a dataclass field: ``k_sim`` -> ``--k-sim``."""
+    return "--" + name.replace("_", "-")
 
 
-def parse_dataclass_args(cls, argv=None, *, description: str = ""):
-    """Parse ``--option value`` flags into the dataclass ``cls`` (bools are switches; the help text of
-    each flag is its field's docstring)."""
-    import argparse
+def _switches(cls) -> list[str]:
+    """The ``bool`` fields of ``cls`` (plain switches on the command line)."""
+    import dataclasses
+    import typing
+
+    hints = typing.get_type_hints(cls)
+    return [f.name for f in dataclasses.fields(cls) if hints[f.name] is bool]
+
+
+def _tyro(cls, argv, description: str, default):
+    """One tyro parse. ``default`` (an instance) replaces the fields' defaults; its switches are
+    left off so every ``bool`` stays a plain ``--flag`` (tyro would offer ``--no-flag`` for a
+    ``True`` default). Returns the parse with switches as given (``False`` = not given)."""
     import dataclasses
 
-    parser = argparse.ArgumentParser(description=description)
-    docs = field_docs(cls)
-    for f in dataclasses.fields(cls):
-        flag = "--" + f.name.replace("_", "-")
-        default = f.default if f.default is not dataclasses.MISSING else None
-        helptext = docs.get(f.name, "") + (f" (default: {default!r})" if default not in (None, False) else "")
-        if f.type in ("bool", bool):
-            parser.add_argument(flag, action="store_true", help=helptext)
-        else:
-            kind = int if "int" in str(f.type) else float if "float" in str(f.type) else str
-            parser.add_argument(flag, type=kind, default=default, help=helptext)
-    return cls(**vars(parser.parse_args(argv)))
+    import tyro
+
+    if default is not None:
+        default = dataclasses.replace(default, **{name: False for name in _switches(cls)})
+    return tyro.cli(cls, args=argv, description=description or None,
+                    default=default if default is not None else tyro.MISSING_NONPROP,
+                    config=(tyro.conf.FlagCreatePairsOff,))
+
+
+def parse_dataclass_args(cls, argv=None, *, description: str = "", presets: dict[str, dict] | None = None):
+    """Parse command-line options into the dataclass ``cls`` with `tyro` (CleanRL style).
+
+    Every field is an option named after it (``k_sim`` -> ``--k-sim``) whose ``--help`` is the
+    docstring written under it; the type comes from the annotation (``int | None = None`` takes
+    an int, or nothing: the QDSEGA recipes read ``None`` as "the preset's value"); a ``bool``
+    field is a plain switch (``--overwrite``). A malformed option exits with tyro's message
+    (status 2). ``presets``: for a ``cls`` with a ``preset`` field, ``{name: {field: value}}``
+    whose chosen entry replaces the fields' defaults (options given still win); an unknown
+    ``--preset`` is a ``ValueError``.
+
+    Resume, for a ``cls`` with a ``resume`` field: ``--resume DIR`` continues with the options the
+    run saved in ``DIR/options.json`` (:func:`save_options`), presets aside. Options given beside
+    it must agree with the saved ones, else ``ValueError`` names each that does not (``--trials
+    50 disagrees with the resumed run's 100``). Exceptions: the options in ``cls.RUN_ONLY`` (a
+    ``ClassVar``: where and how the run is done, not what it computes, e.g. ``--workers``,
+    ``--cache-dir``) may be given anew, the saved value being their default; ``out`` (if a field)
+    becomes ``DIR``; ``--overwrite`` is refused. A folder without ``options.json`` (a run from
+    before options were saved) resumes with the options given here, and its checkpoint's config
+    fingerprint decides.
+    """
+    import dataclasses
+
+    names = [f.name for f in dataclasses.fields(cls)]
+    switches = set(_switches(cls))
+    args = _tyro(cls, argv, description, None)
+    resume = getattr(args, "resume", None)
+    saved = load_options(cls, resume) if resume else None
+    if saved is None:
+        if presets is not None:
+            if args.preset not in presets:
+                raise ValueError(f"--preset {args.preset!r} is unknown; choose one of {', '.join(presets)}")
+            preset = dataclasses.replace(cls(), **presets[args.preset])
+            args = _tyro(cls, argv, description, preset)
+            args = dataclasses.replace(args, **{n: getattr(args, n) or getattr(preset, n) for n in switches})
+        if resume:
+            print(f"note: --resume {resume}: no {OPTIONS_FILE} there (a run from before options were saved); "
+                  "resuming with the options given here", file=sys.stderr)
+            if "out" in names:
+                args = dataclasses.replace(args, out=str(resume))
+        return args
+
+    if getattr(args, "overwrite", False):
+        raise ValueError(f"--overwrite cannot be given with --resume {resume}: a resumed run continues its folder")
+    base = dataclasses.replace(cls(), **saved, resume=resume)
+    if "out" in names:
+        base = dataclasses.replace(base, out=str(resume))
+    given = _tyro(cls, argv, description, base)
+    run_only = set(getattr(cls, "RUN_ONLY", ()))
+    disagree, final = [], {}
+    for name in names:
+        if name in ALWAYS_RUN_ONLY:
+            continue
+        value, before = getattr(given, name), getattr(base, name)
+        if name in switches:  # given = True; not given = False (keeps the saved value)
+            if value and not before and name not in run_only:
+                disagree.append(f"{option_flag(name)} disagrees with the resumed run (it ran without it)")
+            final[name] = value or before
+        elif name == "out":
+            if Path(value).resolve() != Path(resume).resolve():
+                disagree.append(f"--out {value} disagrees with --resume {resume}")
+        elif value != before and name not in run_only:
+            disagree.append(f"{option_flag(name)} {value} disagrees with the resumed run's {before}")
+    if disagree:
+        raise ValueError("; ".join(disagree) + f" (saved in {Path(resume) / OPTIONS_FILE}); leave them out to "
+                         "continue the run as it was started, or start a new --out")
+    return dataclasses.replace(given, **final)
+
+
+def save_options(out: Path, args) -> None:
+    """Save a run's parsed options in ``out/options.json`` (what ``--resume out`` continues with);
+    the per-invocation ones (``resume``, ``overwrite``) are left out."""
+    import dataclasses
+
+    options = {k: v for k, v in dataclasses.asdict(args).items() if k not in ALWAYS_RUN_ONLY}
+    atomic_write_json(Path(out) / OPTIONS_FILE, options)
+
+
+def load_options(cls, folder) -> dict | None:
+    """The options saved in ``folder/options.json`` (``None`` if there is none); ``ValueError``
+    if it is unreadable or holds options ``cls`` does not have."""
+    import dataclasses
+
+    path = Path(folder) / OPTIONS_FILE
+    if not path.is_file():
+        return None
+    try:
+        saved = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"--resume {folder}: cannot read {path} ({exc})") from None
+    if not isinstance(saved, dict):
+        raise ValueError(f"--resume {folder}: {path} does not hold a run's options")
+    unknown = sorted(set(saved) - {f.name for f in dataclasses.fields(cls)})
+    if unknown:
+        raise ValueError(f"--resume {folder}: {path} has options this recipe does not know "
+                         f"({', '.join(option_flag(k) for k in unknown)}); it was written by another recipe or version")
+    return {k: v for k, v in saved.items() if k not in ALWAYS_RUN_ONLY}
+
+
+def resume_command(script, out) -> str:
+    """The command that resumes the run in ``out``, as a user can paste it: this interpreter and
+    ``script`` (relative to the working directory when inside it) and ``--resume out``."""
+    def shown(path) -> str:
+        path = os.path.abspath(path)  # not resolved: a venv's python stays the venv's
+        rel = os.path.relpath(path)
+        return path if rel.startswith("..") else rel
+
+    return shlex.join([shown(sys.executable), shown(script), "--resume", str(out)])
 
 
 class Interrupted(RuntimeError):
@@ -142,7 +242,13 @@ def prepare_out_dir(out: str | None, *, default_prefix: str, resume: bool, overw
 
 
 def atomic_write_json(path: Path, data) -> None:
-    atomic_write_bytes(Path(path), (json.dumps(data, indent=2, sort_keys=False, default=str) + "\n").encode())
+    """``data`` as indented JSON in ``path``, written atomically."""
+    atomic_write_text(path, json.dumps(data, indent=2, sort_keys=False, default=str) + "\n")
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """``text`` (UTF-8) in ``path``, written atomically: a reader sees the old file or the new one."""
+    atomic_write_bytes(Path(path), text.encode())
 
 
 def host_info() -> dict:

@@ -2,14 +2,22 @@
 
 Experiment b of both methods starts from the same initial population and seed (common random
 numbers: a sharper comparison, and the first generation's transitions are measured once).
-Reports the per-generation mean gain (model), the generations each method needs to reach a
-mean gain above 38 of 40 (the paper: 108.5 conventional vs 56.2 proposed), per-experiment
-generations-to-38 with mean, std, 95% CI and a two-sample permutation test, and the final
-controllers' gains replayed in full physics.
+Trains on ``--model physics`` (default; PyBullet transitions, measured once) or ``--model
+quasi-static`` and reports the per-generation mean gain (on that model), the generations each
+method needs to reach a mean gain above 38 of 40 (the paper: 108.5 conventional vs 56.2
+proposed), per-experiment generations-to-38 with mean, std, 95% CI and a two-sample permutation
+test, and the final controllers' gains replayed in full physics.
 
     python recipes/fixed_target.py --preset smoke      # < 2 min
     python recipes/fixed_target.py                     # default preset (< 20 min here)
     python recipes/fixed_target.py --preset paper      # the paper's protocol (prints its cost)
+    python recipes/fixed_target.py --backend ray       # experiments as Ray tasks (docs/ray.md)
+
+Outputs in ``--out``: ``results.json``, ``fig2.png``, ``config.json``, ``options.json``,
+TensorBoard runs under ``tb/<model>/<method>/`` and ``checkpoint.pt`` (after every generation;
+with Ray after each method). ``--resume DIR`` continues a stopped run with the options saved in
+``DIR/options.json``; options given beside it must agree (``--workers``, ``--cache-dir``,
+``--backend`` and ``--address`` may change).
 """
 
 from __future__ import annotations
@@ -20,6 +28,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import torch
 
@@ -27,19 +36,20 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from envs import LeggedRobotEnv, PostureTransitionModel  # noqa: E402
+from envs import LeggedRobotEnv  # noqa: E402
+from envs.models import make_transition_model  # noqa: E402
 from envs.robot import RobotConfig  # noqa: E402
 from envs.task import TaskConfig  # noqa: E402
 from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.evaluation import rollout_physics  # noqa: E402
 from qdsega_torch.experiment import run_generations  # noqa: E402
-from qdsega_torch.ga import GAConfig  # noqa: E402
+from qdsega_torch.options import check_run_options, preset_values, qdsega_config  # noqa: E402
 from qdsega_torch.policy import qtable_policy  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, start_individual  # noqa: E402
-from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
 from qdsega_torch import tensorboard as tb  # noqa: E402
 from qdsega_torch.runs import (  # noqa: E402
-    Interrupted, as_option_error, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
+    Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
+    resume_command, save_options,
 )
 from qdsega_torch.stats import generations_to_reach, mean_ci, permutation_test  # noqa: E402
 
@@ -57,8 +67,13 @@ PRESETS = {
 class Args:
     """Options of the fixed-target experiment (``None`` = the preset's value)."""
 
+    RUN_ONLY: ClassVar[tuple[str, ...]] = ("workers", "cache_dir", "backend", "address", "replot")
+    """Where and how the run is done, not what it computes: these may change on ``--resume``."""
+
     preset: str = "default"
     """``smoke`` (tests), ``default`` (< 20 min here) or ``paper`` (the paper's protocol)."""
+    model: str = "physics"
+    """Training model: ``physics`` (PyBullet, measured once) or ``quasi-static``; the replay stays physics."""
     experiments: int | None = None
     """Experiments per method (the paper: 100)."""
     generations: int | None = None
@@ -74,11 +89,11 @@ class Args:
     device: str = "cpu"
     """Where populations and Q-tables live."""
     workers: int | None = None
-    """Processes measuring transitions (default: the machine's cores)."""
+    """Processes measuring transitions (default: the machine's cores; --model physics only)."""
     cache_dir: str | None = str(ROOT / ".cache" / "transitions")
-    """Persistent transition cache ('' to disable)."""
+    """Persistent transition cache ('' to disable; --model physics only)."""
     resume: str | None = None
-    """Continue the stopped run in this folder."""
+    """Continue the stopped run in this folder with its saved options (options given too must agree)."""
     overwrite: bool = False
     """Replace a run in ``--out``."""
     k_sim: int = 4
@@ -89,6 +104,10 @@ class Args:
     """Mutation probability per individual (the paper: 0.2)."""
     qlearning_backend: str = "auto"
     """Q-learning kernel: ``auto``, ``fast`` or ``reference``."""
+    backend: str = "local"
+    """Where the work runs: ``local`` (this machine) or ``ray`` (experiments as Ray tasks; docs/ray.md)."""
+    address: str | None = None
+    """Ray cluster address for ``--backend ray`` (default: start or join a local instance)."""
     replot: str | None = None
     """Only redraw ``fig2.png`` of the finished run in this folder (from its results.json)."""
 
@@ -98,30 +117,13 @@ def parse_args(argv=None) -> Args:
 
 
 def effective_config(args: Args) -> dict:
-    if args.preset not in PRESETS:
-        raise ValueError(f"--preset {args.preset!r} is unknown; choose one of {', '.join(PRESETS)}")
-    values = {k: (getattr(args, k) if getattr(args, k) is not None else v) for k, v in PRESETS[args.preset].items()}
-    for name, value in values.items():
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ValueError(f"--{name} must be an integer >= 1, got {value!r}")
-    if args.workers is not None and args.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {args.workers}")
-    if args.device != "cpu" and not args.device.startswith("cuda"):
-        raise ValueError(f"--device must be cpu or cuda[:i], got {args.device!r}")
-    if args.qlearning_backend not in ("auto", "fast", "reference"):
-        raise ValueError(f"--qlearning-backend {args.qlearning_backend!r} is unknown; choose auto, fast or reference")
-    qdsega = {}
-    for method, crossover in METHODS.items():
-        cfg = QDSEGAConfig(ga=GAConfig(population_size=values["population"], crossover=crossover, k_sim=args.k_sim, pc=args.pc,
-                            pm=args.pm),
-                           qlearning=QLearningConfig(trials=values["trials"]), target="fixed", reward="progress",
-                           generations=values["generations"])
-        try:
-            qdsega[method] = cfg.validate().to_dict()
-        except ValueError as exc:
-            raise as_option_error(exc) from None
-    return {"preset": args.preset, **values, "seed": args.seed, "threshold": THRESHOLD, "qdsega": qdsega,
-            "robot": RobotConfig().to_dict(), "task": dataclasses.asdict(TaskConfig())}
+    """The whole effective configuration (validated), saved with the results."""
+    values = preset_values(args, PRESETS)
+    check_run_options(args)
+    qdsega = {method: qdsega_config(args, values, crossover=crossover, target="fixed", reward="progress")
+              for method, crossover in METHODS.items()}
+    return {"preset": args.preset, "model": args.model, **values, "seed": args.seed, "threshold": THRESHOLD,
+            "qdsega": qdsega, "robot": RobotConfig().to_dict(), "task": dataclasses.asdict(TaskConfig())}
 
 
 def physics_gains(population: torch.Tensor, q_table: torch.Tensor) -> list[float]:
@@ -137,7 +139,7 @@ def physics_gains(population: torch.Tensor, q_table: torch.Tensor) -> list[float
     return gains
 
 
-def fig2(curves: dict, path: Path, threshold: float) -> None:
+def fig2(curves: dict, path: Path, threshold: float, *, model: str = "physics") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -153,7 +155,7 @@ def fig2(curves: dict, path: Path, threshold: float) -> None:
     ax.set_ylim(min(0.0, lowest - 2.0), 42)
     ax.grid(alpha=0.3)
     ax.legend()
-    ax.set_title("Average gain over the generations (cf. the paper's Fig. 2)", fontsize=9)
+    ax.set_title(f"Average gain over the generations, {model} model (cf. the paper's Fig. 2)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -164,7 +166,8 @@ def main(argv=None) -> dict:
     if args.replot:
         done = json.loads((Path(args.replot) / "results.json").read_text())
         curves = {m: v["gain_curve"] for m, v in done["methods"].items()}
-        fig2(curves, Path(args.replot) / "fig2.png", done["config"]["threshold"])
+        fig2(curves, Path(args.replot) / "fig2.png", done["config"]["threshold"],
+             model=done["config"].get("model", "physics"))
         print(f"wrote {Path(args.replot) / 'fig2.png'}")
         return done
     config = effective_config(args)
@@ -178,9 +181,18 @@ def main(argv=None) -> dict:
                           resume=args.resume is not None, overwrite=args.overwrite)
     fp = fingerprint(config)
     ckpt = out / "checkpoint.pt"
-    state = load_checkpoint(ckpt, config_fingerprint=fp) if args.resume else {"configs": {}, "results": {}}
+    if args.resume:
+        state = load_checkpoint(ckpt, config_fingerprint=fp)
+        print(f"resuming {out} ({sum(len(c['history']) for c in state['configs'].values())} generations done)")
+    else:
+        state = {"configs": {}, "results": {}}
+        save_options(out, args)
     atomic_write_json(out / "config.json", config)
-    model = PostureTransitionModel(workers=args.workers, cache_dir=args.cache_dir or None)
+    if args.backend == "ray":
+        from qdsega_torch.distributed import ray_init
+
+        ray_init(args.address)
+    model = make_transition_model(args.model, workers=args.workers, cache_dir=args.cache_dir or None)
     t0 = time.time()
     with handle_signals() as stop, progress_bar(len(METHODS) * (config["generations"] + 1)) as bar:
         def save():
@@ -192,22 +204,35 @@ def main(argv=None) -> dict:
             for method in METHODS:
                 if method in state["results"]:
                     continue
-                runner = QDSEGA(QDSEGAConfig.from_dict(config["qdsega"][method]), model,
-                                experiments=config["experiments"], seed=config["seed"],
-                                backend=args.qlearning_backend, device=args.device)
                 progress = state["configs"].setdefault(method, {"history": [], "qdsega": None})
-                if progress["qdsega"] is not None:
-                    runner.load_state_dict(progress["qdsega"])
-                run_generations(runner, name=method, progress=progress, writer_dir=out / "tb" / method,
-                                bar=bar, save=save)
+                writer_dir = out / "tb" / config["model"] / method
+                if args.backend == "ray":
+                    from qdsega_torch.distributed import run_generations_ray
+
+                    run_generations_ray(
+                        config["qdsega"][method], experiments=config["experiments"], seed=config["seed"],
+                        name=method, progress=progress, writer_dir=writer_dir, bar=bar, save=save,
+                        cache_dir=str(Path(args.cache_dir).resolve()) if args.cache_dir else None,
+                        model=config["model"], qlearning_backend=args.qlearning_backend, device=args.device)
+                else:
+                    runner = QDSEGA(QDSEGAConfig.from_dict(config["qdsega"][method]), model,
+                                    experiments=config["experiments"], seed=config["seed"],
+                                    backend=args.qlearning_backend, device=args.device)
+                    if progress["qdsega"] is not None:
+                        runner.load_state_dict(progress["qdsega"])
+                    run_generations(runner, name=method, progress=progress, writer_dir=writer_dir, bar=bar,
+                                    save=save)
                 bar.set_description(f"physics replay {method}")
-                state["results"][method] = {"physics_gain": physics_gains(runner.population.cpu(),
-                                                                          runner.q_table.cpu())}
+                final = progress["qdsega"]
+                state["results"][method] = {"physics_gain": physics_gains(final["population"].cpu(),
+                                                                          final["q_table"].cpu())}
                 save()
                 bar.update(1)
         except Interrupted as exc:
             model.close()
-            print(f"\n{exc}: stopped; resume with: python recipes/fixed_target.py --resume {out}", file=sys.stderr)
+            _ray_shutdown(args)
+            print(f"\n{exc}: stopped; the last checkpoint is {ckpt}.\n"
+                  f"Resume with: {resume_command(__file__, out)}", file=sys.stderr)
             raise SystemExit(130)
 
     methods, curves, per_exp = {}, {}, {}
@@ -233,29 +258,43 @@ def main(argv=None) -> dict:
         }
     censored = {m: [r if r is not None else config["generations"] + 1 for r in per_exp[m]] for m in METHODS}
     test = permutation_test(censored["conventional"], censored["proposed"], seed=config["seed"])
-    results = {"preset": args.preset, "config": config, "methods": methods,
+    results = {"preset": args.preset, "model": config["model"], "evaluation_model": "physics", "config": config,
+               "methods": methods,
                "comparison": {"test": "two-sided permutation test on per-experiment generations to gain > 38 "
                                       "(unreached counted as generations + 1)", **test},
-               "run": {"elapsed_s": round(time.time() - t0, 1), "host": host_info(), "transitions": model.stats()}}
+               "run": {"elapsed_s": round(time.time() - t0, 1), "host": host_info(), "transitions": model.stats(),
+                       "backend": args.backend}}
+    if args.backend == "ray":
+        results["run"]["ray"] = {m: state["configs"][m].get("ray", []) for m in METHODS}
     model.close()
+    _ray_shutdown(args)
     for method, m in methods.items():  # hparams with the final metrics, one run per method
-        with tb.open_writer(out / "tb" / method) as writer:
+        with tb.open_writer(out / "tb" / config["model"] / method) as writer:
             writer.add_hparams(
-                {"method": method, "population": config["population"], "generations": config["generations"],
-                 "trials": config["trials"], "k_sim": config["qdsega"][method]["ga"]["k_sim"]},
+                {"model": config["model"], "method": method, "population": config["population"],
+                 "generations": config["generations"], "trials": config["trials"],
+                 "k_sim": config["qdsega"][method]["ga"]["k_sim"]},
                 {"hparam/final_gain": m["gain_curve"][-1], "hparam/reached": m["reached"],
                  "hparam/physics_gain": sum(m["final_physics_gain"]) / len(m["final_physics_gain"])},
                 run_name=".",
             )
     atomic_write_json(out / "results.json", results)
-    fig2(curves, out / "fig2.png", THRESHOLD)
+    fig2(curves, out / "fig2.png", THRESHOLD, model=config["model"])
+    print(f"gains on the {config['model']} model (training); physics replay: the final controllers in PyBullet")
     for method, m in methods.items():
-        print(f"{method:13s} final mean gain {m['gain_curve'][-1]:6.2f} (physics replay "
+        print(f"{method:13s} final mean gain ({config['model']}) {m['gain_curve'][-1]:6.2f} (physics replay "
               f"{sum(m['final_physics_gain']) / len(m['final_physics_gain']):6.2f}); generations to mean gain > 38: "
               f"{m['generations_to_mean_gain_38']} (paper {m['paper_generations_to_38']}); "
               f"reached by {m['reached']}/{m['experiments']} experiments")
     print(f"permutation test p = {test['p_value']:.3f}; results: {out / 'results.json'}; figure: {out / 'fig2.png'}")
     return results
+
+
+def _ray_shutdown(args: Args) -> None:
+    if args.backend == "ray":
+        from qdsega_torch.distributed import ray_shutdown
+
+        ray_shutdown()
 
 
 if __name__ == "__main__":

@@ -1,10 +1,11 @@
 """The main job: QDSEGA on the moving target, Tables 1 and 2 of the paper.
 
 Trains QDSEGA with the conventional crossover and with the proposed (neighboring) crossover,
-each without (``progress``) and with (``adjusted``) the paper's modified reward, on the
-posture-transition model (every transition measured once in PyBullet). Every learned
-controller is then evaluated in full PyBullet physics and on the model, and the tables are
-printed beside the paper's numbers.
+each without (``progress``) and with (``adjusted``) the paper's modified reward, on a
+posture-transition model: ``--model physics`` (default; every transition measured once in
+PyBullet) or ``--model quasi-static`` (the robot as a statically stable walker, tensor math).
+Every learned controller is then evaluated in full PyBullet physics and on the training model,
+and the tables are printed beside the paper's numbers; results say which model made each number.
 
     python recipes/moving_target.py                      # default preset (< 15 min on 2 cores)
     python recipes/moving_target.py --preset smoke       # < 3 min
@@ -12,8 +13,11 @@ printed beside the paper's numbers.
     tensorboard --logdir runs                            # watch it
 
 Outputs in ``--out`` (default ``runs/moving_target-<timestamp>``): ``results.json``,
-``results.md``, ``config.json``, TensorBoard runs under ``tb/<method>-<reward>/``, trajectory
-images, and ``checkpoint.pt`` (written after every generation; ``--resume DIR`` continues).
+``results.md``, ``config.json``, ``options.json``, TensorBoard runs under
+``tb/<model>/<method>-<reward>/``, trajectory images, and ``checkpoint.pt`` (written after every
+generation). ``--resume DIR`` continues a stopped run with the options saved in
+``DIR/options.json``; options given beside it must agree (``--workers``, ``--cache-dir``,
+``--backend``, ``--address`` and ``--video`` may change).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import torch
 
@@ -31,17 +36,18 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(ROOT))
 
-from envs import LeggedRobotEnv, PostureModelEnv, PostureTransitionModel  # noqa: E402
+from envs import LeggedRobotEnv, PostureModelEnv  # noqa: E402
+from envs.models import make_transition_model  # noqa: E402
 from envs.robot import RobotConfig  # noqa: E402
 from envs.task import TaskConfig  # noqa: E402
 from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.evaluation import LABELS, evaluate_controller, summarize  # noqa: E402
-from qdsega_torch.experiment import history_entry, run_generations  # noqa: E402
-from qdsega_torch.ga import GAConfig  # noqa: E402
+from qdsega_torch.experiment import run_generations  # noqa: E402
+from qdsega_torch.options import check_run_options, preset_values, qdsega_config  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
-from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
 from qdsega_torch.runs import (  # noqa: E402
-    Interrupted, as_option_error, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
+    Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
+    atomic_write_text, resume_command, save_options,
 )
 from qdsega_torch import tensorboard as tb  # noqa: E402
 
@@ -69,8 +75,13 @@ PRESETS = {
 class Args:
     """Options of the moving-target experiment (``None`` = the preset's value)."""
 
+    RUN_ONLY: ClassVar[tuple[str, ...]] = ("workers", "cache_dir", "backend", "address", "video")
+    """Where and how the run is done, not what it computes: these may change on ``--resume``."""
+
     preset: str = "default"
     """``smoke`` (tests, < 3 min), ``default`` (< 15 min on 2 cores) or ``paper`` (the paper's protocol)."""
+    model: str = "physics"
+    """Training model: ``physics`` (PyBullet, measured once) or ``quasi-static``; the evaluation stays physics."""
     experiments: int | None = None
     """Independent experiments per configuration (the paper: 100)."""
     generations: int | None = None
@@ -88,13 +99,13 @@ class Args:
     device: str = "cpu"
     """Where populations and Q-tables live (``cpu`` or ``cuda``); transitions are measured on CPUs."""
     workers: int | None = None
-    """Processes measuring transitions in PyBullet (default: the machine's cores)."""
+    """Processes measuring transitions in PyBullet (default: the machine's cores; --model physics only)."""
     cache_dir: str | None = str(ROOT / ".cache" / "transitions")
-    """Persistent transition cache shared by runs with the same robot settings ('' to disable)."""
+    """Persistent transition cache shared by runs with the same robot settings ('' to disable; --model physics only)."""
     video: bool = False
     """Record one physics evaluation episode per configuration (TensorBoard and GIF)."""
     resume: str | None = None
-    """Continue the stopped run in this folder."""
+    """Continue the stopped run in this folder with its saved options (options given too must agree)."""
     overwrite: bool = False
     """Replace a finished or stopped run in ``--out``."""
     backend: str = "local"
@@ -118,39 +129,13 @@ def parse_args(argv: list[str] | None = None) -> Args:
 # ----------------------------------------------------------------------------- configuration
 def effective_config(args: Args) -> dict:
     """The whole effective configuration (validated), saved with the results."""
-    if args.preset not in PRESETS:
-        raise ValueError(f"--preset {args.preset!r} is unknown; choose one of {', '.join(PRESETS)}")
-    preset = PRESETS[args.preset]
-    values = {k: (getattr(args, k) if getattr(args, k) is not None else v) for k, v in preset.items()}
-    for name, value in values.items():
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ValueError(f"--{name} must be an integer >= 1, got {value!r}")
-    if args.backend not in ("local", "ray"):
-        raise ValueError(f"--backend {args.backend!r} is unknown; choose local or ray")
-    if args.workers is not None and args.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {args.workers}")
-    if args.qlearning_backend not in ("auto", "fast", "reference"):
-        raise ValueError(f"--qlearning-backend {args.qlearning_backend!r} is unknown; choose auto, fast or reference")
-    if args.device != "cpu" and not args.device.startswith("cuda"):
-        raise ValueError(f"--device must be cpu or cuda[:i], got {args.device!r}")
-    if args.device.startswith("cuda") and not torch.cuda.is_available():
-        raise ValueError(f"--device {args.device}: CUDA is not available on this machine")
-    qdsega = {}
-    for method, crossover in METHODS.items():
-        for column, reward in REWARDS.items():
-            cfg = QDSEGAConfig(
-                ga=GAConfig(population_size=values["population"], crossover=crossover, k_sim=args.k_sim, pc=args.pc,
-                            pm=args.pm),
-                qlearning=QLearningConfig(trials=values["trials"]),
-                target="moving", reward=reward, generations=values["generations"],
-            )
-            try:
-                cfg.validate()
-            except ValueError as exc:
-                raise as_option_error(exc) from None
-            qdsega[f"{method}/{column}"] = cfg.to_dict()
+    values = preset_values(args, PRESETS)
+    check_run_options(args)
+    qdsega = {f"{method}/{column}": qdsega_config(args, values, crossover=crossover, target="moving", reward=reward)
+              for method, crossover in METHODS.items() for column, reward in REWARDS.items()}
     return {
         "preset": args.preset,
+        "model": args.model,
         **values,
         "seed": args.seed,
         "qdsega": qdsega,
@@ -183,55 +168,27 @@ def train_configuration(name: str, cfg_dict: dict, config: dict, model, out: Pat
     progress = state["configs"].setdefault(name, {"history": [], "qdsega": None, "done": False})
     if progress["qdsega"] is not None:
         runner.load_state_dict(progress["qdsega"])
-    writer_dir = out / "tb" / name.replace("/", "-")
-    run_generations(runner, name=name, progress=progress, writer_dir=writer_dir, bar=bar, save=save)
+    run_generations(runner, name=name, progress=progress, writer_dir=tb_dir(out, config, name), bar=bar, save=save)
     return progress
+
+
+def tb_dir(out: Path, config: dict, name: str) -> Path:
+    """The TensorBoard run of a configuration: ``tb/<model>/<method>-<reward>`` (the run name says the model)."""
+    return out / "tb" / config["model"] / name.replace("/", "-")
 
 
 def train_configuration_ray(name: str, cfg_dict: dict, config: dict, out: Path, state: dict, args: Args,
                             bar, save) -> dict:
-    """Train one configuration with ``--backend ray``: its experiments are split into contiguous
-    shards (one per Ray CPU, at most one per experiment), each shard trains to the last generation
-    in its own Ray task (its own transition model, ``workers=1``), and the driver merges the
-    shards' records in experiment order and logs them through the same TensorBoard / history code
-    as the local backend, so the results are the same. The checkpoint is written once the whole
-    configuration is trained (with Ray the checkpoint granularity is one configuration)."""
-    from qdsega_torch.distributed import (
-        available_cpus, map_shards, merge_records, merge_states, shard_experiments, slice_state,
-        train_shard_task,
-    )
+    """Train one configuration with ``--backend ray`` (:func:`qdsega_torch.distributed.run_generations_ray`:
+    shards of experiments in Ray tasks, merged in experiment order, so the results are the local
+    backend's; the checkpoint is written once the whole configuration is trained)."""
+    from qdsega_torch.distributed import run_generations_ray
 
     progress = state["configs"].setdefault(name, {"history": [], "qdsega": None, "done": False})
-    writer_dir = out / "tb" / name.replace("/", "-")
-    progress["writer_dir"] = str(writer_dir)
-    done = progress["qdsega"]["generation"] if progress["qdsega"] is not None else 0
-    if done >= cfg_dict["generations"]:
-        return progress
-    shards = shard_experiments(config["experiments"], available_cpus())
-    positions = iter(range(config["experiments"]))
-    starts = [None if progress["qdsega"] is None else slice_state(progress["qdsega"], [next(positions) for _ in ids])
-              for ids in shards]
-    bar.set_description(f"train {name} gens {done + 1}-{cfg_dict['generations']} "
-                        f"on Ray ({len(shards)} shards)")
-    t0 = time.perf_counter()
-    outs = map_shards(train_shard_task, list(zip(shards, starts)), config=cfg_dict, seed=config["seed"],
-                      cache_dir=str(Path(args.cache_dir).resolve()) if args.cache_dir else None,
-                      qlearning_backend=args.qlearning_backend,
-                      device=args.device)
-    progress.setdefault("ray", []).append({"shards": [len(ids) for ids in shards],
-                                           "elapsed_s": round(time.perf_counter() - t0, 2)})
-    writer = tb.open_writer(writer_dir, resume_step=done + 1)
-    try:
-        for i in range(len(outs[0]["records"])):
-            record = merge_records([o["records"][i] for o in outs])
-            hits, misses = sum(o["hits"][i] for o in outs), sum(o["misses"][i] for o in outs)
-            tb.log_generation(writer, record, cache_hit_rate=hits / (hits + misses) if hits + misses else 0.0)
-            progress["history"].append(history_entry(record))
-            bar.update(1)
-    finally:
-        writer.close()
-    progress["qdsega"] = merge_states([o["state"] for o in outs])
-    save()
+    run_generations_ray(cfg_dict, experiments=config["experiments"], seed=config["seed"], name=name, progress=progress,
+                        writer_dir=tb_dir(out, config, name), bar=bar, save=save,
+                        cache_dir=str(Path(args.cache_dir).resolve()) if args.cache_dir else None,
+                        model=config["model"], qlearning_backend=args.qlearning_backend, device=args.device)
     return progress
 
 
@@ -282,7 +239,8 @@ def evaluate_configuration(name: str, progress: dict, config: dict, model, out: 
         imageio.mimsave(out / f"episode-{name.replace('/', '-')}.gif", frames, duration=0.12)
         result["video"] = kind
     writer.add_hparams(
-        {"method": name.split("/")[0], "reward": cfg_dict["reward"], "population": config["population"],
+        {"model": config["model"], "method": name.split("/")[0], "reward": cfg_dict["reward"],
+         "population": config["population"],
          "generations": config["generations"], "trials": config["trials"], "k_sim": cfg_dict["ga"]["k_sim"]},
         {"hparam/ahead": result["ahead"], "hparam/max_gain": result["max_gain"],
          "hparam/final_gain": result["final_model_gain_mean"]},
@@ -324,22 +282,22 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"paper preset: estimated cost {json.dumps(estimated_cost(config))}; "
               "consider --backend ray on a cluster (docs/ray.md)", flush=True)
     out = prepare_out_dir(args.resume or args.out, default_prefix="runs/moving_target",
-                                 resume=args.resume is not None, overwrite=args.overwrite)
-    fp = fingerprint({k: v for k, v in config.items()})
+                          resume=args.resume is not None, overwrite=args.overwrite)
+    fp = fingerprint(config)
     ckpt_path = out / "checkpoint.pt"
     if args.resume is not None:
         state = load_checkpoint(ckpt_path, config_fingerprint=fp)
         print(f"resuming {out} ({sum(len(c['history']) for c in state['configs'].values())} generations done)")
     else:
         state = {"configs": {}, "results": {}, "started": time.time()}
+        save_options(out, args)
     atomic_write_json(out / "config.json", config)
 
     if args.backend == "ray":
         from qdsega_torch.distributed import ray_init
 
         ray_init(args.address)
-    cache_dir = args.cache_dir or None
-    model = PostureTransitionModel(workers=args.workers, cache_dir=cache_dir)
+    model = make_transition_model(args.model, workers=args.workers, cache_dir=args.cache_dir or None)
     names = list(config["qdsega"])
     total = len(names) * (config["generations"] + config["experiments"])
     t_start = time.time()
@@ -364,7 +322,7 @@ def main(argv: list[str] | None = None) -> dict:
             model.close()
             _ray_shutdown(args)
             print(f"\n{exc}: stopped; the last checkpoint is {ckpt_path}.\n"
-                  f"Resume with: python recipes/moving_target.py --resume {out}", file=sys.stderr)
+                  f"Resume with: {resume_command(__file__, out)}", file=sys.stderr)
             raise SystemExit(130)
     configs = {m: {c: state["results"][f"{m}/{c}"] for c in REWARDS} for m in METHODS}
     for m in METHODS:
@@ -372,6 +330,8 @@ def main(argv: list[str] | None = None) -> dict:
             configs[m][c]["gain_curve"] = [h["gain_mean"] for h in state["configs"][f"{m}/{c}"]["history"]]
     results = {
         "preset": args.preset,
+        "model": config["model"],
+        "evaluation_model": "physics",
         "config": config,
         "paper": PAPER,
         "configs": configs,
@@ -383,14 +343,20 @@ def main(argv: list[str] | None = None) -> dict:
         results["run"]["ray"] = {n: state["configs"][n].get("ray", []) for n in names}
     model.close()
     _ray_shutdown(args)
-    table = format_tables(configs)
+    table = models_note(config["model"]) + "\n\n" + format_tables(configs)
     atomic_write_json(out / "results.json", results)
-    (out / "results.md").write_text(table + "\n")
-    with tb.open_writer(out / "tb" / "summary") as writer:
+    atomic_write_text(out / "results.md", table + "\n")
+    with tb.open_writer(out / "tb" / config["model"] / "summary") as writer:
         writer.add_text("results", table)
     print(table)
     print(f"results: {out / 'results.json'}   TensorBoard: tensorboard --logdir {out / 'tb'}")
     return results
+
+
+def models_note(model: str) -> str:
+    """Which model made which number (heads results.md and the printed tables)."""
+    return (f"Trained on the {model} transition model (per-generation gains and the 'model' columns); "
+            "Left / Ahead / Right % and max gain: the final controllers replayed in full physics (PyBullet).")
 
 
 def _ray_shutdown(args: Args) -> None:

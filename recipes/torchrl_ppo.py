@@ -6,9 +6,10 @@ a small TorchRL transform (:class:`TaskFeatures`): the posture one-hot (48), the
 sin / cos of the target bearing and the step index / max_steps. Training uses ``ClipPPOLoss``,
 ``GAE`` and ``torchrl.collectors.Collector`` on either
 
-- ``--env model`` (default): a batched ``PostureModelEnv``: B robots on the posture-transition
-  model; pairs not measured yet are measured in PyBullet on demand (and cached, on disk with
-  ``--cache-dir``, so reruns only look them up), or
+- ``--env model`` (default): a batched ``PostureModelEnv``: B robots on the ``--model``
+  transition model (``physics``: pairs not measured yet are measured in PyBullet on demand and
+  cached, on disk with ``--cache-dir``, so reruns only look them up; ``quasi-static``: tensor
+  math), or
 - ``--env physics``: a ``ParallelEnv`` of full-physics ``LeggedRobotEnv``.
 
 After training, the greedy (mode) policy is evaluated for ``--episodes`` episodes in full physics
@@ -16,7 +17,7 @@ and on the model with :mod:`qdsega_torch.evaluation` (Left / Ahead / Right % aft
 starts moving, and the max gain), as in the QDSEGA recipe.
 
 Outputs in ``--out`` (default ``runs/torchrl_ppo-<timestamp>``): TensorBoard events
-(``train/*``, ``eval/physics/*``, ``eval/model/*``), ``config.json``, ``checkpoint.pt`` and
+(``train/*``, ``eval/physics/*``, ``eval/model/*``), ``config.json``, ``options.json``, ``checkpoint.pt`` and
 ``results.json``. Everything in ``results.json`` outside ``"run"`` (timings, host, output paths,
 worker counts, backend) is a function of the seed and options alone: a rerun gives an identical
 file outside ``"run"``.
@@ -25,7 +26,8 @@ Checkpoint / resume: ``checkpoint.pt`` is written (atomically) after every PPO i
 collector batch + its updates): networks, optimizer, torch RNG, the env's generator and the
 collector's carrier (the envs' current state: with ``--env model`` the env is stateless, so episodes
 continue across the checkpoint exactly), frames, metric history. ``--resume DIR`` continues it
-(options default to ``DIR/config.json``; different ones are refused) and gives the same
+with the options saved in ``DIR/options.json`` (options given beside it must agree, except
+``RUN_ONLY`` ones such as ``--cache-dir``; others are refused by name) and gives the same
 ``results.json`` outside ``"run"`` as an uninterrupted run. SIGINT / SIGTERM stop after the next
 checkpoint (exit code 130). ``--env physics`` cannot snapshot PyBullet, so there every iteration
 starts from fresh episodes (``set_seed(seed + 1000 * (iteration + 1))`` + reset): its episodes never
@@ -49,11 +51,7 @@ Run::
 
 from __future__ import annotations
 
-import argparse
-import ast
 import dataclasses
-import inspect
-import json
 import math
 import os
 import platform
@@ -63,6 +61,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import torch
 import torch.distributions as D
@@ -83,12 +82,15 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(REPO))
 
-from envs import LeggedRobotEnv, PostureModelEnv, PostureTransitionModel, TaskConfig  # noqa: E402
+from envs import LeggedRobotEnv, PostureModelEnv, TaskConfig  # noqa: E402
+from envs.models import TRANSITION_MODELS, make_transition_model  # noqa: E402
 from envs.posture import NUM_GENE_VALUES, NUM_LEGS  # noqa: E402
 from envs.task import REWARDS  # noqa: E402
 from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.evaluation import EpisodeLog, episode_measures, summarize  # noqa: E402
-from qdsega_torch.runs import Interrupted, atomic_write_json, handle_signals, prepare_out_dir  # noqa: E402
+from qdsega_torch.runs import (  # noqa: E402
+    Interrupted, atomic_write_json, handle_signals, parse_dataclass_args, prepare_out_dir, resume_command, save_options,
+)
 
 
 # ============================================================================ options
@@ -96,11 +98,18 @@ from qdsega_torch.runs import Interrupted, atomic_write_json, handle_signals, pr
 class Args:
     """Options of the recipe (the defaults are the ``default`` preset)."""
 
+    RUN_ONLY: ClassVar[tuple[str, ...]] = ("device", "workers", "cache_dir", "out", "backend", "address", "resume",
+                                           "overwrite")
+    """Where and how a run is done, not what it computes: in results.json under "run"; may change on --resume."""
+
     preset: str = "default"
-    """``smoke`` (128 frames, < 1 min) or ``default`` (3072 frames: ~8-11 min on 2 busy cores with a cold transition
-    cache, ~1 min warm; new pairs cost ~0.1-0.2 s each); explicit options override it."""
+    """``smoke`` (128 frames, 4 envs, 32 steps, 4 episodes, 2 epochs, minibatch 32, hidden 64, 1 worker; < 1 min) or
+    ``default`` (3072 frames: ~8-11 min on 2 busy cores with a cold transition cache, ~1 min warm; new pairs cost
+    ~0.1-0.2 s each); explicit options override it."""
     env: str = "model"
-    """Training env: ``model`` (batched PostureModelEnv) or ``physics`` (ParallelEnv of LeggedRobotEnv)."""
+    """Training env: ``model`` (batched PostureModelEnv on --model) or ``physics`` (ParallelEnv of LeggedRobotEnv)."""
+    model: str = "physics"
+    """Transition model of --env model and the model evaluation: ``physics`` (PyBullet) or ``quasi-static``."""
     reward: str = "progress"
     """Reward: ``progress`` (the paper's "without adjustment") or ``adjusted`` (its eqs. 1-6)."""
     total_frames: int = 3072
@@ -140,9 +149,9 @@ class Args:
     device: str = "cpu"
     """Device of the PPO update; the envs and the collector stay on CPU (determinism)."""
     workers: int = 2
-    """Processes that measure new posture transitions (1 = in this process)."""
+    """Processes that measure new posture transitions (1 = in this process; --model physics only)."""
     cache_dir: str = str(REPO / ".cache" / "transitions")
-    """Persistent transition cache shared by runs ('' = in memory only); results do not depend on it."""
+    """Persistent transition cache shared by runs ('' = in memory only; physics only); results do not depend on it."""
     out: str = ""
     """Output folder (default ``runs/torchrl_ppo-<timestamp>``)."""
     seeds: int = 1
@@ -152,7 +161,7 @@ class Args:
     address: str = ""
     """Ray cluster address for ``--backend ray`` (default: start or join a local instance)."""
     resume: str = ""
-    """Continue the stopped run in this folder (its options come from its config.json)."""
+    """Continue the stopped run in this folder with its saved options (options given too must agree)."""
     overwrite: bool = False
     """Replace a finished or stopped run in ``--out``."""
 
@@ -164,10 +173,9 @@ PRESETS = {
         ppo_epochs=2, minibatch_size=32, hidden=64, workers=1,
     ),
 }
-CHOICES = {"preset": tuple(PRESETS), "env": ("model", "physics"), "reward": tuple(REWARDS),
+CHOICES = {"preset": tuple(PRESETS), "env": ("model", "physics"), "model": TRANSITION_MODELS, "reward": tuple(REWARDS),
            "backend": ("local", "ray")}
-# Options that say where and how a run is done, not what it computes: in results.json under "run".
-RUN_ONLY = ("device", "workers", "cache_dir", "out", "backend", "address", "resume", "overwrite")
+RUN_ONLY = Args.RUN_ONLY
 POSITIVE_INTS = ("total_frames", "frames_per_batch", "num_envs", "max_steps", "episodes", "ppo_epochs",
                  "minibatch_size", "hidden", "workers", "seeds")
 # float options: (lowest, highest, lowest allowed?, what is allowed)
@@ -177,15 +185,6 @@ FLOAT_RANGES = {
     "entropy_coeff": (0.0, math.inf, True, ">= 0"), "critic_coeff": (0.0, math.inf, True, ">= 0"),
     "max_grad_norm": (0.0, math.inf, False, "> 0"), "reward_scale": (0.0, math.inf, False, "> 0"),
 }
-
-
-def _field_docs(cls) -> dict[str, str]:
-    """The docstring written under each dataclass field."""
-    docs, body = {}, ast.parse(inspect.getsource(cls)).body[0].body
-    for node, nxt in zip(body, body[1:]):
-        if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
-            docs[node.target.id] = " ".join(str(nxt.value.value).split())
-    return docs
 
 
 def validate(args: Args) -> None:
@@ -221,39 +220,17 @@ def validate(args: Args) -> None:
 
 
 def parse_args(argv=None) -> Args:
-    docs = _field_docs(Args)
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    for f in dataclasses.fields(Args):
-        smoke = f" smoke: {PRESETS['smoke'][f.name]!r}" if f.name in PRESETS["smoke"] else ""
-        help_text = f"{docs.get(f.name, '')} [default: {f.default!r}{smoke}]"
-        if isinstance(f.default, bool):
-            parser.add_argument("--" + f.name.replace("_", "-"), action="store_true", default=None, help=help_text)
-            continue
-        parser.add_argument(
-            "--" + f.name.replace("_", "-"), type=type(f.default), default=None, choices=CHOICES.get(f.name),
-            help=help_text,
-        )
-    given = {k: v for k, v in vars(parser.parse_args(argv)).items() if v is not None}
-    saved = {}
-    if given.get("resume"):  # the stopped run's options; explicit ones must match (else its checkpoint is refused)
-        path = Path(given["resume"]) / "config.json"
-        if path.is_file():
-            try:
-                saved = json.loads(path.read_text())["config"]
-            except (OSError, ValueError, KeyError, TypeError) as exc:
-                parser.error(f"--resume {given['resume']}: cannot read {path} ({exc})")
-            saved = {k: v for k, v in saved.items() if k in {f.name for f in dataclasses.fields(Args)}}
-        given["out"] = given["resume"]
-    preset = given.get("preset", saved.get("preset", Args.preset))
-    if preset not in PRESETS:
-        parser.error(f"--preset {preset!r} is invalid; allowed: {', '.join(PRESETS)}")
-    args = Args(**{**PRESETS[preset], **saved, **given, "preset": preset})
-    if not args.out:
-        args.out = str(Path("runs") / f"torchrl_ppo-{time.strftime('%Y%m%d-%H%M%S')}")
+    """The options (a preset's values, then the options given; with ``--resume DIR`` the run's saved
+    options: :func:`qdsega_torch.runs.parse_dataclass_args`), validated. A bad one exits with
+    ``torchrl_ppo.py: error: ...`` (status 2)."""
     try:
+        args = parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0], presets=PRESETS)
+        if not args.out:
+            args.out = str(Path("runs") / f"torchrl_ppo-{time.strftime('%Y%m%d-%H%M%S')}")
         validate(args)
     except ValueError as exc:
-        parser.error(str(exc))
+        print(f"torchrl_ppo.py: error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
     return args
 
 
@@ -415,7 +392,7 @@ def train_seed(args: Args, seed: int, run_dir: str, stop=None) -> dict:
     device = torch.device(args.device)
     from torch.utils.tensorboard import SummaryWriter
 
-    model = PostureTransitionModel(workers=args.workers, cache_dir=args.cache_dir or None)
+    model = make_transition_model(args.model, workers=args.workers, cache_dir=args.cache_dir or None)
     iterations = -(-args.total_frames // args.frames_per_batch)
     start = state["iteration"] if state else 0
     physics = args.env == "physics"
@@ -602,6 +579,8 @@ def main(argv=None) -> dict:
     config = effective_config(args)
     out = prepare_out_dir(args.out, default_prefix="runs/torchrl_ppo", resume=bool(args.resume),
                           overwrite=bool(args.overwrite))
+    if not args.resume:
+        save_options(out, args)
     atomic_write_json(out / "config.json", {"preset": args.preset, "config": config})
     seeds = list(range(args.seed, args.seed + args.seeds))
     fp = fingerprint(config)
@@ -612,7 +591,7 @@ def main(argv=None) -> dict:
             done = load_checkpoint(driver_ckpt, config_fingerprint=fp)["finished"]
         else:
             save_checkpoint(driver_ckpt, {"finished": done}, config_fingerprint=fp)
-    resume_hint = f"Resume with: python recipes/torchrl_ppo.py --resume {out}"
+    resume_hint = f"Resume with: {resume_command(__file__, out)}"
 
     if args.backend == "ray":
         from qdsega_torch.distributed import map_shards, ray_init, ray_shutdown
@@ -659,14 +638,15 @@ def main(argv=None) -> dict:
     atomic_write_json(out / "results.json", results)
 
     rows = [(str(s), done[s]["result"]) for s in seeds] + ([("mean", results["mean"])] if args.seeds > 1 else [])
-    print(f"\nPPO ({args.preset}, env={args.env}, reward={args.reward}, seeds={seeds}): "
+    print(f"\nPPO ({args.preset}, env={args.env}, model={args.model}, reward={args.reward}, seeds={seeds}): "
           f"{sum(done[s]['result']['env_steps'] for s in seeds)} env steps, {time.perf_counter() - t_start:.1f} s")
-    print(f"{'greedy policy':<14}{'seed':>6}{'left %':>8}{'ahead %':>9}{'right %':>9}{'max gain':>10}{'± std':>8}"
+    print(f"{'greedy policy':<20}{'seed':>6}{'left %':>8}{'ahead %':>9}{'right %':>9}{'max gain':>10}{'± std':>8}"
           f"{'episodes':>10}")
     for label, r in rows:
         for name in ("physics", "model"):
             s = r[name]
-            print(f"{name:<14}{label:>6}{s['left']:>8.1f}{s['ahead']:>9.1f}{s['right']:>9.1f}{s['max_gain']:>10.2f}"
+            shown = "physics" if name == "physics" else f"{args.model} model"
+            print(f"{shown:<20}{label:>6}{s['left']:>8.1f}{s['ahead']:>9.1f}{s['right']:>9.1f}{s['max_gain']:>10.2f}"
                   f"{s['max_gain_std']:>8.2f}{s['episodes']:>10.0f}")
     print(f"results: {out / 'results.json'}")
     return results

@@ -60,9 +60,9 @@ def test_shards_merge_to_the_batched_run():
     assert torch.equal(again["population"], apart[1]["state"]["population"])
 
 
-def _run(out, *extra):
+def _run(out, *extra, recipe="moving_target.py", sizes=TINY):
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}  # always a fresh local instance
-    cmd = [sys.executable, str(ROOT / "recipes" / "moving_target.py"), "--preset", "smoke", *TINY,
+    cmd = [sys.executable, str(ROOT / "recipes" / recipe), "--preset", "smoke", *sizes,
            "--out", str(out), "--cache-dir", "", "--workers", "1", *extra]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900, env=env)
     assert proc.returncode == 0, f"{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
@@ -79,6 +79,19 @@ def test_ray_backend_gives_the_local_results(tmp_path):
     assert all(r for r in remote["run"]["ray"].values())  # every configuration trained on Ray
     local.pop("run"), remote.pop("run")
     assert remote == local
+
+
+@pytest.mark.slow
+def test_fixed_target_ray_backend_gives_the_local_results(tmp_path):
+    pytest.importorskip("ray", reason=RAY_REASON)
+    sizes = TINY[:-2]  # fixed_target has no --episodes
+    local = _run(tmp_path / "local", recipe="fixed_target.py", sizes=sizes)
+    remote = _run(tmp_path / "ray", "--backend", "ray", recipe="fixed_target.py", sizes=sizes)
+    assert local["run"]["backend"] == "local" and remote["run"]["backend"] == "ray"
+    assert all(remote["run"]["ray"].values())  # both methods trained on Ray
+    local.pop("run"), remote.pop("run")
+    assert remote == local
+    assert len(local["methods"]["proposed"]["gain_curve"]) == 2
 
 
 @pytest.mark.slow

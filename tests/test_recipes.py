@@ -1,7 +1,7 @@
 """The recipes end to end: outputs, determinism, interrupt-and-resume, refusals, validation."""
 
 import json
-import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -27,6 +27,43 @@ def without_run(path):
     data = json.loads(Path(path).read_text())
     data.pop("run")
     return data
+
+
+def load_recipe(name):
+    """Import ``recipes/<name>.py`` as a module (its ``main(argv)`` runs in this process)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"recipe_{name}", RECIPES / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses and tyro look the module up by name
+    spec.loader.exec_module(module)
+    return module
+
+
+def start_and_stop(name, out, *args, sig=signal.SIGTERM):
+    """Start recipe ``name`` into ``out``, send ``sig`` once its first checkpoint exists; returns its stderr."""
+    proc = subprocess.Popen([sys.executable, str(RECIPES / name), *map(str, args), "--out", str(out)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    while not (out / "checkpoint.pt").exists():
+        assert proc.poll() is None and time.time() < deadline, "no checkpoint.pt appeared"
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode in (130, -signal.SIGKILL), (proc.returncode, err[-2000:])
+    assert not (out / "results.json").exists()
+    return err
+
+
+def run_printed_resume_line(stderr):
+    """Run exactly the ``Resume with: ...`` command a stopped recipe printed (from the repository root)."""
+    (line,) = [ln for ln in stderr.splitlines() if ln.startswith("Resume with: ")]
+    words = shlex.split(line[len("Resume with: "):])
+    assert "--resume" in words and len(words) == 4, words  # interpreter, script, --resume DIR: nothing else
+    proc = subprocess.run(words, cwd=ROOT, capture_output=True, text=True, timeout=400)
+    assert proc.returncode == 0, f"{line}\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    assert "resuming" in proc.stdout
+    return proc
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +100,7 @@ def test_moving_target_tensorboard_tags(smoke_run):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     out, _ = smoke_run
-    acc = EventAccumulator(str(out / "tb" / "proposed-with_adjustment"), size_guidance={"images": 0})
+    acc = EventAccumulator(str(out / "tb" / "physics" / "proposed-with_adjustment"), size_guidance={"images": 0})
     acc.Reload()
     tags = acc.Tags()
     for tag in ("gain/mean", "fitness/mean", "diversity/unique_postures", "training/ahead_share",
@@ -77,29 +114,25 @@ def test_moving_target_tensorboard_tags(smoke_run):
 
 
 @pytest.mark.slow
-def test_same_seed_same_results_and_resume_after_sigterm_and_kill(tmp_path, cache):
+def test_same_seed_same_results_and_printed_resume_line_after_sigterm_and_kill(tmp_path, cache):
     ref = tmp_path / "ref"
     run_recipe("moving_target.py", "--preset", "smoke", *FAST, "--out", ref, "--cache-dir", cache)
     again = tmp_path / "again"
     run_recipe("moving_target.py", "--preset", "smoke", *FAST, "--out", again, "--cache-dir", cache)
     assert without_run(ref / "results.json") == without_run(again / "results.json")
+    results = json.loads((ref / "results.json").read_text())
+    assert results["model"] == results["config"]["model"] == "physics" and results["evaluation_model"] == "physics"
 
-    for sig, name in ((signal.SIGTERM, "term"), (signal.SIGKILL, "kill")):
-        out = tmp_path / name
-        proc = subprocess.Popen([sys.executable, str(RECIPES / "moving_target.py"), "--preset", "smoke", *FAST,
-                                 "--out", str(out), "--cache-dir", str(cache)], cwd=ROOT,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        deadline = time.time() + 300
-        while not (out / "checkpoint.pt").exists() and time.time() < deadline and proc.poll() is None:
-            time.sleep(0.05)
-        proc.send_signal(sig)
-        _, err = proc.communicate(timeout=300)
-        assert proc.returncode in (130, -signal.SIGKILL), (proc.returncode, err[-2000:])
-        if sig == signal.SIGTERM:
-            assert "--resume" in err
-        assert not (out / "results.json").exists()
-        run_recipe("moving_target.py", "--preset", "smoke", *FAST, "--resume", out, "--cache-dir", cache)
-        assert without_run(out / "results.json") == without_run(ref / "results.json"), name
+    # SIGTERM: the recipe prints how to resume; that line, run exactly as printed, finishes the run
+    term = tmp_path / "term"
+    err = start_and_stop("moving_target.py", term, "--preset", "smoke", *FAST, "--cache-dir", cache)
+    run_printed_resume_line(err)
+    assert without_run(term / "results.json") == without_run(ref / "results.json")
+    # SIGKILL: nothing printed; --resume DIR alone continues from the last checkpoint
+    kill = tmp_path / "kill"
+    start_and_stop("moving_target.py", kill, "--preset", "smoke", *FAST, "--cache-dir", cache, sig=signal.SIGKILL)
+    run_recipe("moving_target.py", "--resume", kill)
+    assert without_run(kill / "results.json") == without_run(ref / "results.json")
 
 
 @pytest.mark.slow
@@ -115,10 +148,16 @@ def test_corrupt_checkpoint_and_existing_run_are_refused(tmp_path, cache):
     # a second run into the same folder is refused
     refused = run_recipe("moving_target.py", "--preset", "smoke", *FAST, "--out", out, check=False)
     assert refused.returncode != 0 and "--resume" in refused.stderr and "--overwrite" in refused.stderr
-    # other options than the checkpoint's: refused, naming the file
+    # other options than the saved ones: refused, naming the option
+    other = run_recipe("moving_target.py", "--preset", "smoke", *FAST[:-2], "--episodes", "2", "--resume", out,
+                       check=False)
+    assert other.returncode == 1 and "--episodes 2 disagrees with the resumed run's 1" in other.stderr
+    # a folder without its options (a run from before they were saved): the checkpoint's fingerprint refuses
+    (out / "options.json").rename(out / "options.json.bak")
     other = run_recipe("moving_target.py", "--preset", "smoke", *FAST[:-2], "--episodes", "2", "--resume", out,
                        check=False)
     assert other.returncode != 0 and "another config" in other.stderr and "checkpoint.pt" in other.stderr
+    (out / "options.json.bak").rename(out / "options.json")
     # a truncated checkpoint: refused and left alone
     ckpt = out / "checkpoint.pt"
     blob = ckpt.read_bytes()
@@ -137,11 +176,22 @@ def test_corrupt_checkpoint_and_existing_run_are_refused(tmp_path, cache):
     (["--k-sim", "13"], "--k-sim must be an integer in 0..12, got 13"),
     (["--pm", "-0.1"], "--pm must be a probability in [0, 1], got -0.1"),
     (["--population", "1"], "--population must be an integer in 2..16777216"),
+    (["--model", "mujoco"], "--model 'mujoco' is unknown; choose one of physics, quasi-static"),
+    (["--address", "auto"], "--address auto is only used with --backend ray"),
 ])
-def test_moving_target_validates_options_before_work(args, message, tmp_path):
-    proc = run_recipe("moving_target.py", *args, "--out", tmp_path / "x", check=False, timeout=120)
-    assert proc.returncode != 0 and message in proc.stderr
-    assert not (tmp_path / "x" / "checkpoint.pt").exists()
+@pytest.mark.parametrize("recipe", ["moving_target", "fixed_target"])
+def test_qdsega_recipes_validate_options_before_work(recipe, args, message, tmp_path):
+    with pytest.raises(ValueError) as exc:
+        load_recipe(recipe).main([*args, "--out", str(tmp_path / "x")])
+    assert message in str(exc.value)
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("recipe", ["moving_target.py", "fixed_target.py"])
+def test_a_bad_option_is_one_line(recipe, tmp_path):
+    proc = run_recipe(recipe, "--backend", "mpi", "--out", tmp_path / "x", check=False, timeout=120)
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr
+    assert proc.stderr.strip().splitlines()[-1] == f"{recipe}: error: --backend 'mpi' is unknown; choose local or ray"
 
 
 def test_unwritable_out_is_refused(tmp_path):
@@ -152,13 +202,43 @@ def test_unwritable_out_is_refused(tmp_path):
 
 
 @pytest.mark.slow
-def test_fixed_target_smoke(tmp_path, cache):
+def test_fixed_target_smoke_and_printed_resume_line(tmp_path, cache):
     out = tmp_path / "fixed"
     run_recipe("fixed_target.py", "--preset", "smoke", "--out", out, "--cache-dir", cache)
     results = json.loads((out / "results.json").read_text())
-    assert set(results) >= {"preset", "config", "methods", "comparison", "run"}
+    assert set(results) >= {"preset", "model", "config", "methods", "comparison", "run"}
+    assert results["model"] == "physics" and results["evaluation_model"] == "physics"
     for method in ("conventional", "proposed"):
         m = results["methods"][method]
         assert len(m["gain_curve"]) == 3 and len(m["final_physics_gain"]) == 2
         assert m["paper_generations_to_38"] in (108.5, 56.2)
     assert (out / "fig2.png").stat().st_size > 1000
+    assert (out / "tb" / "physics" / "proposed").is_dir()
+
+    stopped = tmp_path / "stopped"
+    err = start_and_stop("fixed_target.py", stopped, "--preset", "smoke", "--cache-dir", cache)
+    run_printed_resume_line(err)
+    assert without_run(stopped / "results.json") == without_run(out / "results.json")
+
+
+@pytest.mark.slow
+def test_torchrl_ppo_printed_resume_line(tmp_path, cache):
+    four = ["--preset", "smoke", "--total-frames", "256", "--cache-dir", cache]  # 4 iterations
+    run_recipe("torchrl_ppo.py", *four, "--out", tmp_path / "full")
+    stopped = tmp_path / "stopped"
+    err = start_and_stop("torchrl_ppo.py", stopped, *four)
+    run_printed_resume_line(err)
+    assert without_run(stopped / "results.json") == without_run(tmp_path / "full" / "results.json")
+
+
+@pytest.mark.slow
+def test_quasi_static_results_say_so(tmp_path):
+    pytest.importorskip("envs.quasi_static", reason="envs.quasi_static (the qs branch) is not merged yet")
+    out = tmp_path / "qs"
+    proc = run_recipe("fixed_target.py", "--preset", "smoke", "--model", "quasi-static", "--out", out,
+                      "--cache-dir", "", "--generations", "2", "--population", "6", "--trials", "60")
+    assert "final mean gain (quasi-static)" in proc.stdout
+    results = json.loads((out / "results.json").read_text())
+    assert results["model"] == results["config"]["model"] == "quasi-static"
+    assert results["evaluation_model"] == "physics"  # the final replay stays physics
+    assert (out / "tb" / "quasi-static" / "proposed").is_dir() and not (out / "tb" / "physics").exists()

@@ -178,11 +178,13 @@ def test_refusals_before_any_work(tmp_path):
 
 
 def test_resume_takes_saved_options(tmp_path):
+    from qdsega_torch.runs import save_options
+
     ppo = _recipe()
-    config = ppo.effective_config(ppo.parse_args(["--preset", "smoke", "--reward", "adjusted", "--out", "x"]))
-    (tmp_path / "config.json").write_text(json.dumps({"preset": "smoke", "config": config}))
+    started = ppo.parse_args(["--preset", "smoke", "--reward", "adjusted", "--out", "x"])
+    save_options(tmp_path, started)
     args = ppo.parse_args(["--resume", str(tmp_path)])
-    assert ppo.effective_config(args) == config and args.out == str(tmp_path)
+    assert ppo.effective_config(args) == ppo.effective_config(started) and args.out == str(tmp_path)
 
 
 def test_mean_of_seeds():

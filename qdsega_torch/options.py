@@ -1,0 +1,77 @@
+"""The option checks the QDSEGA recipes share (``moving_target.py``, ``fixed_target.py``).
+
+Every check runs before any work and raises ``ValueError`` naming the option as typed on the
+command line, its bad value and what is allowed (the recipes' ``cli`` wrapper prints it as one
+line).
+"""
+
+from __future__ import annotations
+
+import torch
+
+from envs.models import check_model_kind
+
+from .ga import GAConfig
+from .qdsega import QDSEGAConfig
+from .qlearning import QLearningConfig
+
+BACKENDS = ("local", "ray")
+QLEARNING_BACKENDS = ("auto", "fast", "reference")
+OPTION_NAMES = {"GAConfig.k_sim": "--k-sim", "GAConfig.pc": "--pc", "GAConfig.pm": "--pm",
+                "GAConfig.population_size": "--population", "QLearningConfig.trials": "--trials"}
+"""Config fields the recipes set from an option: a config error is re-worded with the option."""
+
+
+def as_option_error(exc: ValueError) -> ValueError:
+    """A config error re-worded with the command-line option that set the value."""
+    message = str(exc)
+    for field, option in OPTION_NAMES.items():
+        message = message.replace(field + " ", option + " ")
+    return ValueError(message)
+
+
+def preset_values(args, presets: dict[str, dict]) -> dict:
+    """The sizes of the run: ``presets[args.preset]`` with every option the user set (not
+    ``None``) in its place; each must be an integer >= 1."""
+    if args.preset not in presets:
+        raise ValueError(f"--preset {args.preset!r} is unknown; choose one of {', '.join(presets)}")
+    values = {k: (getattr(args, k) if getattr(args, k) is not None else v) for k, v in presets[args.preset].items()}
+    for name, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"--{name} must be an integer >= 1, got {value!r}")
+    return values
+
+
+def check_run_options(args) -> None:
+    """``--model``, ``--backend`` (and ``--address``), ``--workers``, ``--qlearning-backend``, ``--device``."""
+    check_model_kind(args.model)
+    if args.backend not in BACKENDS:
+        raise ValueError(f"--backend {args.backend!r} is unknown; choose local or ray")
+    if args.address is not None and args.backend != "ray":
+        raise ValueError(f"--address {args.address} is only used with --backend ray")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    if args.qlearning_backend not in QLEARNING_BACKENDS:
+        raise ValueError(f"--qlearning-backend {args.qlearning_backend!r} is unknown; choose auto, fast or reference")
+    if args.device != "cpu" and not args.device.startswith("cuda"):
+        raise ValueError(f"--device must be cpu or cuda[:i], got {args.device!r}")
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"--device {args.device}: CUDA is not available on this machine")
+
+
+def qdsega_config(args, values: dict, *, crossover: str, target: str, reward: str) -> dict:
+    """One validated ``QDSEGAConfig`` (as a dict) from the recipe's options and preset ``values``."""
+    cfg = QDSEGAConfig(
+        ga=GAConfig(population_size=values["population"], crossover=crossover, k_sim=args.k_sim, pc=args.pc,
+                    pm=args.pm),
+        qlearning=QLearningConfig(trials=values["trials"]),
+        target=target, reward=reward, generations=values["generations"],
+    )
+    try:
+        return cfg.validate().to_dict()
+    except ValueError as exc:
+        raise as_option_error(exc) from None
+
+
+__all__ = ["BACKENDS", "QLEARNING_BACKENDS", "OPTION_NAMES", "as_option_error", "preset_values", "check_run_options",
+           "qdsega_config"]
