@@ -5,6 +5,7 @@
 - :class:`PostureModelEnv`: ``B`` robots stepped by composing measured motions (``batch_size=[B]``).
 - :class:`QuasiStaticModel` (:class:`QuasiStaticConfig`): the robot as a statically stable walker, computed
   from its geometry in tensor math: an instant, idealised second model with the transition model's interface.
+- :func:`make_transition_model`: a transition model by name (``TRANSITION_MODELS``: physics, quasi-static).
 """
 
 from .gaits import forward_cycle, gait_sequence, turn_left_cycle, turn_right_cycle
@@ -17,6 +18,7 @@ __all__ = [
     "LeggedRobot", "RobotConfig", "TaskConfig",
     "forward_cycle", "turn_left_cycle", "turn_right_cycle", "gait_sequence",
     "genes_to_bits", "bits_to_genes", "posture_index", "posture_from_index", "validate_genes",
+    "TRANSITION_MODELS", "make_transition_model",
 ]
 
 
@@ -33,4 +35,7 @@ def __getattr__(name):  # lazy: importing envs must not import torchrl or start 
     if name in ("QuasiStaticModel", "QuasiStaticConfig"):
         from . import quasi_static
         return getattr(quasi_static, name)
+    if name in ("TRANSITION_MODELS", "make_transition_model"):
+        from . import models
+        return getattr(models, name)
     raise AttributeError(f"module 'envs' has no attribute {name!r}")
