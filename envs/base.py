@@ -1,7 +1,8 @@
 """What the physics env and the model env share: options, specs, and the task step.
 
-Both envs expose the same keys and specs, and both call :func:`task_outcome` after the
-robot has moved, so targets, rewards and episode ends have one implementation.
+Both envs expose the same keys and specs, and both call :func:`task_outcome` for the step, which
+calls :func:`envs.task.task_step` (the one implementation of the task step, shared with
+QDSEGA's Q-learning), so targets, rewards and episode ends have one implementation.
 """
 
 from __future__ import annotations
@@ -15,8 +16,7 @@ from torchrl.envs import EnvBase
 
 from .posture import NUM_GENE_VALUES, NUM_LEGS, validate_genes
 from .robot import RobotConfig
-from .task import REWARDS, TARGETS, TaskConfig, check_choice, is_stuck, is_terminated, observe_target, reward_function
-from .task import target_position
+from .task import REWARDS, TARGETS, TaskConfig, check_choice, is_stuck, observe_target, target_position, task_step
 
 
 @dataclass(frozen=True)
@@ -78,17 +78,15 @@ def check_action(action: torch.Tensor, batch_size: torch.Size) -> torch.Tensor:
     return validate_genes(action, what="action")
 
 
-def _observe(
-    pose: torch.Tensor, posture: torch.Tensor, step: torch.Tensor, side: torch.Tensor, stuck: torch.Tensor, *,
-    options: EnvOptions, task: TaskConfig, head_offset_m: float,
+def _entries(
+    pose: torch.Tensor, posture: torch.Tensor, step: torch.Tensor, side: torch.Tensor, stuck: torch.Tensor,
+    target_xy: torch.Tensor, distance: torch.Tensor, bearing: torch.Tensor,
 ) -> dict[str, torch.Tensor]:
     """The observation entries of a robot at ``pose`` after ``step`` steps (the target where it is then).
 
-    ``"_distance"`` and ``"_bearing"`` are at full precision (for the reward); they are popped before
-    an env returns.
+    ``"_distance"`` is at full precision (the next step's reward needs it); it is popped before an
+    env returns.
     """
-    target_xy = target_position(step, side, head_offset_m, task, kind=options.target).to(pose)
-    distance, bearing = observe_target(pose, target_xy, head_offset_m, task)
     return {
         "posture": posture,
         "pose": pose.to(torch.float32),
@@ -99,7 +97,6 @@ def _observe(
         "stuck": stuck.unsqueeze(-1),
         "step_index": step.unsqueeze(-1),
         "_distance": distance,
-        "_bearing": bearing,
     }
 
 
@@ -110,30 +107,34 @@ def initial_observation(
     """Observation entries at step 0 (the target as it is at the start)."""
     step = torch.zeros(side.shape, dtype=torch.int64, device=pose.device)
     not_stuck = torch.zeros(side.shape, dtype=torch.bool, device=pose.device)
-    out = _observe(pose, posture, step, side, not_stuck, options=options, task=task, head_offset_m=head_offset_m)
-    out.pop("_bearing")
-    return out
+    target_xy = target_position(step, side, head_offset_m, task, kind=options.target).to(pose)
+    distance, bearing = observe_target(pose, target_xy, head_offset_m, task)
+    return _entries(pose, posture, step, side, not_stuck, target_xy, distance, bearing)
 
 
 def task_outcome(
-    new_pose: torch.Tensor, posture: torch.Tensor, prev_distance: torch.Tensor, step_index: torch.Tensor,
-    side: torch.Tensor, belly_contact: torch.Tensor, fallen: torch.Tensor, *, options: EnvOptions,
-    task: TaskConfig, head_offset_m: float,
+    pose: torch.Tensor, posture: torch.Tensor, prev_distance: torch.Tensor, step_index: torch.Tensor,
+    side: torch.Tensor, belly_contact: torch.Tensor, fallen: torch.Tensor, *, delta: torch.Tensor | None = None,
+    options: EnvOptions, task: TaskConfig, head_offset_m: float,
 ) -> dict[str, torch.Tensor]:
-    """Everything an env step returns once the robot has moved to ``new_pose`` (batched, ``[...]`` inputs).
+    """Everything an env step returns (batched, ``[...]`` inputs), by :func:`envs.task.task_step`.
 
-    ``step_index`` counts the steps taken before this one, so the target is observed where it is
-    after this step (``step_index + 1``).
+    ``pose`` is the pose before the step when ``delta`` (its body-frame motion, the model env) is
+    given, else the pose after it (the physics env). ``step_index`` counts the steps taken before
+    this one, so the target is observed where it is after this step (``step_index + 1``).
     """
     step = step_index + 1
     stuck = is_stuck(belly_contact, fallen)
-    out = _observe(new_pose, posture, step, side, stuck, options=options, task=task, head_offset_m=head_offset_m)
-    distance, bearing = out["_distance"], out.pop("_bearing")
-    reward = reward_function(options.reward)(prev_distance, distance, bearing, stuck, task)
-    terminated = is_terminated(distance, fallen, task)
+    target_xy = target_position(step, side, head_offset_m, task, kind=options.target).to(pose)
+    outcome = task_step(
+        pose, target_xy, prev_distance, stuck, fallen, delta=delta, head_offset_m=head_offset_m, config=task,
+        reward=options.reward,
+    )
+    terminated = outcome.terminated
     truncated = (step >= options.max_steps) & ~terminated
+    out = _entries(outcome.pose, posture, step, side, stuck, target_xy, outcome.distance, outcome.bearing)
     out.update(
-        reward=reward.unsqueeze(-1).to(torch.float32),
+        reward=outcome.reward.unsqueeze(-1).to(torch.float32),
         terminated=terminated.unsqueeze(-1),
         truncated=truncated.unsqueeze(-1),
         done=(terminated | truncated).unsqueeze(-1),

@@ -4,7 +4,7 @@ Each step looks up the body-frame motion of (current posture -> commanded postur
 :class:`~envs.transition_model.PostureTransitionModel` (measuring it in physics on first use) and
 composes it onto the robot's pose: tensor math, no physics on the hot path. Keys, specs, targets
 and rewards are those of :class:`~envs.physics_env.LeggedRobotEnv` (both call
-:func:`envs.base.task_outcome`).
+:func:`envs.base.task_outcome`, hence :func:`envs.task.task_step`).
 
 The env is stateless in the TorchRL sense: a step reads the robot's posture, pose, step index,
 target side and distance from the input tensordict, so partial resets and ``set_state`` work.
@@ -21,7 +21,6 @@ from torchrl.envs import EnvBase
 from .base import (
     as_tensordict, build_specs, check_action, default_configs, initial_observation, make_options, task_outcome,
 )
-from .frames import compose
 from .physics_env import _check_side
 from .robot import RobotConfig
 from .task import TaskConfig, observe_target, sample_target_side, target_position
@@ -116,15 +115,15 @@ class PostureModelEnv(EnvBase):
         src = tensordict["posture"]
         motion = self.model(src, action)
         pose = tensordict["pose"].to(torch.float64)
-        new_pose = compose(pose, motion["delta"].to(self.device, torch.float64))
         side = tensordict["target_side"].reshape(-1)
         step_index = tensordict["step_index"].reshape(-1)
         # the previous distance, recomputed at full precision from the previous pose
         prev_target = target_position(step_index, side, self.head_offset_m, self.task_config, kind=self.options.target)
         prev_distance, _ = observe_target(pose, prev_target.to(pose), self.head_offset_m, self.task_config)
         out = task_outcome(
-            new_pose, action, prev_distance, step_index, side,
+            pose, action, prev_distance, step_index, side,
             motion["belly_contact"].to(self.device), motion["fallen"].to(self.device),
+            delta=motion["delta"].to(self.device, torch.float64),
             options=self.options, task=self.task_config, head_offset_m=self.head_offset_m,
         )
         out.pop("_distance")

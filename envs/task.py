@@ -15,15 +15,30 @@ Bearing ``L_z`` (degrees) is the direction of the target seen from the robot's h
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import torch
 
-from .frames import point_ahead
+from .frames import compose, point_ahead
+
+
+class RewardKind(enum.IntEnum):
+    """The rewards by number, as the C kernel knows them (``enum ql_reward`` in
+    ``qdsega_torch/_kernels/qlearning.c``; a test checks that both agree)."""
+
+    PROGRESS = 0
+    """The paper's reward "without adjustment" (:func:`progress_reward`)."""
+    ADJUSTED = 1
+    """The paper's modified reward, eqs. (1)-(6) (:func:`adjusted_reward`)."""
+
 
 TARGETS = ("fixed", "moving")
-REWARDS = ("progress", "adjusted")
+REWARDS = tuple(kind.name.lower() for kind in RewardKind)  # ("progress", "adjusted")
+BEARING_LABELS = ("left", "ahead", "right")
+"""Bearing classes of :func:`bearing_classes` (the paper's Tables 1-2 "Target position")."""
 
 
 @dataclass(frozen=True)
@@ -37,10 +52,28 @@ class TaskConfig:
     """Moving target: steps it stays at its start before it moves."""
     target_speed: float = 0.25
     """Moving target: speed along its path (paper units per step; the forward gait walks ~0.5)."""
+
+    # ---- reward and episode end: every threshold and coefficient of the paper's eqs. (1)-(6).
+    # (One block: the Q-learning kernel receives each of these fields by name.)
     reach_radius: float = 1.0
-    """The episode terminates when the head is this close to the target (paper units)."""
+    """The episode terminates when the head is this close to the target (paper units) [ours]."""
     stuck_penalty: float = -100.0
-    """Reward when stuck (paper eq. 6)."""
+    """Eq. (6): the reward when stuck, and (adjusted reward) when the target is outside the side
+    bins, ``|L_z| > side_bin_deg``."""
+    ahead_bin_deg: float = 15.0
+    """Eq. (5): the target is *ahead* when ``-15 <= L_z <= 15`` (degrees); also the Left / Ahead /
+    Right split of Tables 1-2 (:func:`bearing_classes`)."""
+    side_bin_deg: float = 45.0
+    """Eqs. (1)-(4): the side bins are ``-45 <= L_z < -15`` and ``15 < L_z <= 45`` (degrees)."""
+    ahead_coef: float = 100.0
+    """Eq. (5): ``r = 100 g`` with the target ahead (``g = d(t-1) - d(t)``, paper units)."""
+    side_approach_coef: float = 50.0
+    """Eqs. (1), (3): ``r = 50 g`` in a side bin when approaching (``g >= 0``)."""
+    side_recede_coef: float = 200.0
+    """Eqs. (2), (4): ``r = 200 g`` in a side bin when receding (``g < 0``)."""
+    progress_coef: float = 100.0
+    """The reward "without adjustment": ``r = 100 g`` at every bearing (the coefficient of
+    eq. (5) used everywhere)."""
 
     @property
     def unit_m(self) -> float:
@@ -56,6 +89,14 @@ class TaskConfig:
             raise ValueError(f"TaskConfig.target_speed must be >= 0, got {self.target_speed}")
         if self.reach_radius < 0:
             raise ValueError(f"TaskConfig.reach_radius must be >= 0, got {self.reach_radius}")
+        if not 0 <= self.ahead_bin_deg <= self.side_bin_deg <= 180:
+            raise ValueError(
+                "TaskConfig.ahead_bin_deg and side_bin_deg must satisfy 0 <= ahead_bin_deg <= side_bin_deg <= 180, "
+                f"got {self.ahead_bin_deg} and {self.side_bin_deg}"
+            )
+        for name in ("stuck_penalty", "ahead_coef", "side_approach_coef", "side_recede_coef", "progress_coef"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"TaskConfig.{name} must be a finite number, got {getattr(self, name)}")
 
 
 def check_choice(name: str, value: str, choices: tuple[str, ...]) -> str:
@@ -115,10 +156,10 @@ def progress_reward(
     prev_distance: torch.Tensor, distance: torch.Tensor, bearing_deg: torch.Tensor, stuck: torch.Tensor,
     config: TaskConfig = TaskConfig(),
 ) -> torch.Tensor:
-    """The paper's reward "without adjustment": ``100 (d(t-1) - d(t))`` at every bearing, the stuck
-    penalty when stuck."""
+    """The paper's reward "without adjustment": ``progress_coef (d(t-1) - d(t))`` (100 g) at every
+    bearing, the stuck penalty when stuck."""
     gain = prev_distance - distance
-    return torch.where(stuck, torch.full_like(gain, config.stuck_penalty), 100.0 * gain)
+    return torch.where(stuck, torch.full_like(gain, config.stuck_penalty), config.progress_coef * gain)
 
 
 def adjusted_reward(
@@ -131,14 +172,17 @@ def adjusted_reward(
         -15 <= L_z <= 15:                     100 g                               (5)
         L_z < -45  or  45 < L_z  or stuck:     -100                               (6)
 
-    with ``g = d(t-1) - d(t)`` in paper units.
+    with ``g = d(t-1) - d(t)`` in paper units; every number is a :class:`TaskConfig` field
+    (``ahead_bin_deg``, ``side_bin_deg``, ``side_approach_coef``, ``side_recede_coef``,
+    ``ahead_coef``, ``stuck_penalty``).
     """
     gain = prev_distance - distance
-    side = ((bearing_deg >= -45) & (bearing_deg < -15)) | ((bearing_deg > 15) & (bearing_deg <= 45))
-    ahead = (bearing_deg >= -15) & (bearing_deg <= 15)
-    side_reward = torch.where(gain >= 0, 50.0 * gain, 200.0 * gain)
+    inner, outer = config.ahead_bin_deg, config.side_bin_deg
+    side = ((bearing_deg >= -outer) & (bearing_deg < -inner)) | ((bearing_deg > inner) & (bearing_deg <= outer))
+    ahead = (bearing_deg >= -inner) & (bearing_deg <= inner)
+    side_reward = torch.where(gain >= 0, config.side_approach_coef * gain, config.side_recede_coef * gain)
     penalty = torch.full_like(gain, config.stuck_penalty)
-    reward = torch.where(ahead, 100.0 * gain, torch.where(side, side_reward, penalty))
+    reward = torch.where(ahead, config.ahead_coef * gain, torch.where(side, side_reward, penalty))
     return torch.where(stuck, penalty, reward)
 
 
@@ -162,3 +206,63 @@ def is_stuck(belly_contact: torch.Tensor, fallen: torch.Tensor) -> torch.Tensor:
 def is_terminated(distance: torch.Tensor, fallen: torch.Tensor, config: TaskConfig) -> torch.Tensor:
     """Target reached (head within ``reach_radius``) or robot fallen."""
     return (distance <= config.reach_radius) | fallen
+
+
+def bearing_classes(bearing_deg: torch.Tensor, config: TaskConfig = TaskConfig()) -> torch.Tensor:
+    """``[..., 3]`` bool one-hot of (left, ahead, right) (:data:`BEARING_LABELS`): ``L_z > 15``,
+    ``-15 <= L_z <= 15``, ``L_z < -15`` (``config.ahead_bin_deg``), the paper's Tables 1-2."""
+    left = bearing_deg > config.ahead_bin_deg
+    right = bearing_deg < -config.ahead_bin_deg
+    return torch.stack((left, ~left & ~right, right), dim=-1)
+
+
+# ---------------------------------------------------------------- the task step
+class StepOutcome(NamedTuple):
+    """What :func:`task_step` returns; ``[...]`` is the batch shape of its inputs."""
+
+    pose: torch.Tensor
+    """``[..., 3]`` (pose's dtype): world pose (x, y [m], yaw [rad]) after the step."""
+    distance: torch.Tensor
+    """``[...]`` (pose's dtype): head-target distance after the step (paper units)."""
+    bearing: torch.Tensor
+    """``[...]`` (pose's dtype): bearing ``L_z`` of the target after the step (degrees)."""
+    reward: torch.Tensor
+    """``[...]`` (pose's dtype): the step's reward."""
+    terminated: torch.Tensor
+    """``[...]`` bool: target reached or robot fallen."""
+
+
+def task_step(
+    pose: torch.Tensor, target_xy: torch.Tensor, prev_distance: torch.Tensor, stuck: torch.Tensor,
+    fallen: torch.Tensor, *, delta: torch.Tensor | None = None, head_offset_m: float, config: TaskConfig,
+    reward: str,
+) -> StepOutcome:
+    """One task step, batched over ``[...]``: move, observe the target, reward, termination.
+
+    The one implementation of the step: the envs (:func:`envs.base.task_outcome`), QDSEGA's
+    reference Q-learner and its greedy trial call it; the C kernel mirrors it operation by
+    operation::
+
+        pose (before) --compose(., delta)--> pose' --observe(target_xy)--> d', L_z
+        reward(d_prev, d', L_z, stuck),  terminated(d', fallen)
+
+    Args:
+        pose: ``[..., 3]``: the pose *before* the step when ``delta`` is given (it is composed
+            with it, :func:`envs.frames.compose`), else the pose *after* the step (as physics
+            measured it).
+        target_xy: ``[..., 2]`` where the target is after the step (:func:`target_position`).
+        prev_distance: ``[...]`` head-target distance before the step (paper units).
+        stuck, fallen: ``[...]`` bool: the step got stuck (:func:`is_stuck`) / the robot fell.
+        delta: ``[..., 3]`` body-frame motion of the step (dx, dy [m], dyaw [rad]), or ``None``.
+        reward: ``"progress"`` | ``"adjusted"``.
+    """
+    reward_fn = reward_function(reward)
+    new_pose = pose if delta is None else compose(pose, delta)
+    distance, bearing = observe_target(new_pose, target_xy, head_offset_m, config)
+    return StepOutcome(
+        pose=new_pose,
+        distance=distance,
+        bearing=bearing,
+        reward=reward_fn(prev_distance, distance, bearing, stuck, config),
+        terminated=is_terminated(distance, fallen, config),
+    )

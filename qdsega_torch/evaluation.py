@@ -13,15 +13,10 @@ from dataclasses import dataclass
 
 import torch
 
-AHEAD_DEG = 15.0
-LABELS = ("left", "ahead", "right")
+from envs.task import BEARING_LABELS as LABELS
+from envs.task import TaskConfig, bearing_classes
 
-
-def bearing_classes(bearing_deg: torch.Tensor) -> torch.Tensor:
-    """``[..., 3]`` bool one-hot of (left, ahead, right) for bearings in degrees."""
-    left = bearing_deg > AHEAD_DEG
-    right = bearing_deg < -AHEAD_DEG
-    return torch.stack((left, ~left & ~right, right), dim=-1)
+AHEAD_DEG = TaskConfig().ahead_bin_deg
 
 
 def position_counts(bearing_deg: torch.Tensor, valid: torch.Tensor | None = None) -> torch.Tensor:

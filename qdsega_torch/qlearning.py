@@ -14,26 +14,25 @@ One trial (paper: 3000 trials of 100 steps, alpha = gamma = 0.7)::
     s = start, pose = (0, 0, 0), d = distance to target_position(0)
     for t in 0 .. steps-1:
         a       ~ Boltzmann(Q[s, :] / T),  T = T0 * exp(1 - decay * trial)
-        pose    = compose(pose, delta[s, a])
-        d', L_z = observe_target(pose, target_position(t + 1))
-        r       = reward_fn(d, d', L_z, stuck[s, a])
-        done    = is_terminated(d', fallen[s, a])
+        pose, d', L_z, r, done = task_step(pose, target_position(t + 1), d, stuck[s, a],
+                                           fallen[s, a], delta=delta[s, a])   # envs.task
         Q[s, a] += alpha * (r + gamma * (0 if done else max Q[a, :]) - Q[s, a])
         s, d    = a, d'
         if done: break
 
 Two backends run exactly this:
 
-* ``"reference"``: plain batched torch (one step of all ``B`` experiments at a time, a Python
-  loop over steps), calling :mod:`envs.task` and :mod:`envs.frames`; works on any device. The
-  target positions ``target_position(t, side)`` are computed once per call for ``t = 0..steps``
-  and both sides, and shared with the fast backend. Slow on the CPU (about 1 ms per step of the
-  batch; torch's intra-op threads make it much slower on a busy machine): meant for checks and
-  for GPUs.
-* ``"fast"``: a C kernel (``_kernels/qlearning.c``, compiled at first use, see
-  :mod:`qdsega_torch._kernels`) that runs a whole block of trials, parallel over experiments.
-  It mirrors the reference operation by operation (poses, distances, rewards and Boltzmann
-  weights in float64; Q in float32, each update computed in float64 and rounded once).
+* ``"reference"`` (:mod:`qdsega_torch.qlearning_reference`): plain batched torch (one step of
+  all ``B`` experiments at a time, a Python loop over steps), calling the one task step
+  :func:`envs.task.task_step`; works on any device. The target positions ``target_position(t,
+  side)`` are computed once per call for ``t = 0..steps`` and both sides, and shared with the
+  fast backend. Slow on the CPU (about 1 ms per step of the batch; torch's intra-op threads make
+  it much slower on a busy machine): meant for checks and for GPUs.
+* ``"fast"`` (:mod:`qdsega_torch.qlearning_fast`): a C kernel (``_kernels/qlearning.c``,
+  compiled at first use, see :mod:`qdsega_torch._kernels`) that runs a whole block of trials,
+  parallel over experiments. It mirrors the reference operation by operation (poses, distances,
+  rewards and Boltzmann weights in float64; Q in float32, each update computed in float64 and
+  rounded once), with every threshold and coefficient taken from :class:`envs.task.TaskConfig`.
 
 Randomness: experiment ``b`` draws only from ``generators[b]``, in fixed-size chunks per block of
 ``config.block_trials`` trials: first ``torch.rand(trials_in_block, steps, dtype=float64)`` (one
@@ -50,10 +49,7 @@ right=True)``).
 
 from __future__ import annotations
 
-import ctypes
 import math
-import os
-import threading
 import time
 import warnings
 from dataclasses import dataclass
@@ -61,18 +57,20 @@ from typing import Sequence
 
 import torch
 
-from envs.frames import compose
 from envs.task import (
+    BEARING_LABELS,
     REWARDS,
     TARGETS,
     TaskConfig,
+    bearing_classes,
     check_choice,
-    is_terminated,
     observe_target,
-    reward_function,
-    sample_target_side,
     target_position,
+    task_step,
 )
+
+from .qlearning_fast import baseline_learn, kernel as _kernel, learn_fast
+from .qlearning_reference import learn_reference
 
 __all__ = [
     "BACKENDS",
@@ -83,13 +81,11 @@ __all__ = [
     "fast_backend_available",
     "greedy_trial",
     "learn",
+    "measure_rate",
 ]
 
 BACKENDS = ("auto", "fast", "reference")
-BEARING_LABELS = ("left", "ahead", "right")
-"""Bearing classes of :attr:`LearnResult.bearing_counts`: ``L_z > 15``, ``-15 <= L_z <= 15``,
-``L_z < -15`` (degrees, after each step), the paper's Tables 1-2."""
-AHEAD_DEG = 15.0
+_WARNED = False
 
 
 # ------------------------------------------------------------------------------------ config
@@ -156,7 +152,7 @@ class LearnResult:
     """``[B, n, n]`` int64: how often action ``a`` was taken in state ``s``, over all trials."""
     bearing_counts: torch.Tensor
     """``[B, 3]`` int64: steps whose bearing after the step was left / ahead / right
-    (:data:`BEARING_LABELS`)."""
+    (:data:`BEARING_LABELS`, :func:`envs.task.bearing_classes`)."""
     backend: str
     """``"fast"`` or ``"reference"``: the backend that ran."""
     elapsed_s: float
@@ -233,6 +229,8 @@ class GreedyResult:
     """``[B]`` bool: ended by termination (reached or fallen) rather than by the step limit."""
     side: torch.Tensor
     """``[B]`` int64: the target side used (+1 left, -1 right; irrelevant for ``fixed``)."""
+    task: TaskConfig = TaskConfig()
+    """The task settings of the trial (its ``ahead_bin_deg`` splits :attr:`bearing_shares`)."""
 
     @property
     def bearing_shares(self) -> torch.Tensor:
@@ -240,8 +238,7 @@ class GreedyResult:
         (bearing after each step)."""
         t = torch.arange(1, self.bearings.shape[-1], device=self.bearings.device)
         taken = t <= self.steps_taken[:, None]
-        b = self.bearings[:, 1:]
-        cls = torch.stack((b > AHEAD_DEG, (b >= -AHEAD_DEG) & (b <= AHEAD_DEG), b < -AHEAD_DEG), -1)
+        cls = bearing_classes(self.bearings[:, 1:], self.task)
         counts = (cls & taken[..., None]).sum(1).to(torch.float64)
         return counts / counts.sum(-1, keepdim=True).clamp_min(1.0)
 
@@ -272,54 +269,7 @@ def _check_tables(q_table, delta, stuck, fallen, start) -> tuple[int, int]:
     return B, n
 
 
-# ------------------------------------------------------------------------------------ randomness
-def _draw_block(
-    generators: Sequence[torch.Generator], trials: int, steps: int, moving: bool,
-    u_out: torch.Tensor, side_out: torch.Tensor,
-) -> None:
-    """Fill ``u_out [B, >=trials, steps]`` and ``side_out [B, >=trials]`` from each experiment's
-    generator: ``rand(trials, steps, float64)``, then (moving) ``sample_target_side((trials,))``."""
-    for b, g in enumerate(generators):
-        u = torch.rand(trials, steps, generator=g, dtype=torch.float64, device=g.device)
-        u_out[b, :trials].copy_(u)
-        if moving:
-            side_out[b, :trials].copy_(sample_target_side((trials,), g, device=g.device))
-        else:
-            side_out[b, :trials].fill_(1)
-
-
-# ------------------------------------------------------------------------------------ fast backend
-_KERNEL = None
-_KERNEL_ERROR: str | None = None
-_KERNEL_LOCK = threading.Lock()
-_WARNED = False
-
-
-def _kernel():
-    """The loaded C kernel (compiled on first use); raises ``KernelUnavailable``."""
-    global _KERNEL, _KERNEL_ERROR
-    from ._kernels import KernelUnavailable, load_library
-
-    with _KERNEL_LOCK:
-        if _KERNEL is not None:
-            return _KERNEL
-        if _KERNEL_ERROR is not None:
-            raise KernelUnavailable(_KERNEL_ERROR)
-        try:
-            lib = load_library("qlearning")
-            if lib.qdsega_qlearn_abi_version() != 1:
-                raise KernelUnavailable("qlearning kernel ABI mismatch")
-        except KernelUnavailable as exc:
-            _KERNEL_ERROR = str(exc)
-            raise
-        P, I64, D, INT = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double, ctypes.c_int
-        fn = lib.qdsega_qlearn_block
-        fn.restype = INT
-        fn.argtypes = [I64, I64, I64, I64] + [P] * 9 + [D] * 6 + [INT] + [P] * 4 + [I64] + [P] * 2 + [INT]
-        _KERNEL = fn
-        return fn
-
-
+# ------------------------------------------------------------------------------------ backends
 def fast_backend_available() -> bool:
     """Whether the C kernel compiles and loads on this machine (compiles it if needed)."""
     from ._kernels import KernelUnavailable
@@ -333,121 +283,6 @@ def fast_backend_available() -> bool:
 
 def _default_threads(B: int) -> int:
     return max(1, min(B, torch.get_num_threads()))
-
-
-def _target_table(steps: int, task: TaskConfig, target: str, head_offset_m: float) -> torch.Tensor:
-    """``[2, steps+1, 2]`` float64: ``target_position(t, side)`` for side -1, +1 and t = 0..steps."""
-    t = torch.arange(steps + 1)
-    rows = [target_position(t, torch.full_like(t, side), head_offset_m, task, kind=target) for side in (-1, 1)]
-    return torch.stack(rows).to(torch.float64).contiguous()
-
-
-def _learn_fast(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out, num_threads):
-    fn = _kernel()
-    B, n = q.shape[0], q.shape[1]
-    steps, K = cfg.steps, cfg.block_trials
-    # the kernel works on contiguous CPU buffers; q is copied back at the end if it is not one
-    qc = q if (q.device.type == "cpu" and q.is_contiguous()) else q.detach().to("cpu").contiguous()
-    cpu = lambda t, dt: t.detach().to(device="cpu", dtype=dt).contiguous()  # noqa: E731
-    delta_c = cpu(delta, torch.float32)
-    stuck_c = cpu(stuck, torch.bool)
-    fallen_c = cpu(fallen, torch.bool)
-    start_c = cpu(start, torch.int64)
-    targets = _target_table(steps, task, target, head)
-    u = torch.empty(B, K, steps, dtype=torch.float64)
-    side = torch.empty(B, K, dtype=torch.int64)
-    ret, length, gain, term, counts, bearings = out
-    threads = _default_threads(B) if num_threads is None else max(1, int(num_threads))
-    moving = target == "moving"
-    rk = REWARDS.index(reward)
-    for k0 in range(0, cfg.trials, K):
-        kb = min(K, cfg.trials - k0)
-        if kb != K:
-            u = torch.empty(B, kb, steps, dtype=torch.float64)
-            side = torch.empty(B, kb, dtype=torch.int64)
-        _draw_block(generators, kb, steps, moving, u, side)
-        temps = torch.tensor([cfg.temperature(k0 + j) for j in range(kb)], dtype=torch.float64)
-        rc = fn(
-            B, n, kb, steps,
-            qc.data_ptr(), delta_c.data_ptr(), stuck_c.data_ptr(), fallen_c.data_ptr(), start_c.data_ptr(),
-            u.data_ptr(), side.data_ptr(), targets.data_ptr(), temps.data_ptr(),
-            float(cfg.alpha), float(cfg.gamma), float(head), float(task.unit_m),
-            float(task.reach_radius), float(task.stuck_penalty), rk,
-            ret[:, k0:].data_ptr(), length[:, k0:].data_ptr(), gain[:, k0:].data_ptr(), term[:, k0:].data_ptr(),
-            cfg.trials, counts.data_ptr(), bearings.data_ptr(), threads,
-        )
-        if rc != 0:
-            raise MemoryError("qlearning kernel could not allocate its scratch memory")
-    if qc is not q:
-        q.copy_(qc)
-
-
-# ------------------------------------------------------------------------------------ reference
-def _learn_reference(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out):
-    B, n = q.shape[0], q.shape[1]
-    dev = q.device
-    steps, K = cfg.steps, cfg.block_trials
-    reward_fn = reward_function(reward)
-    moving = target == "moving"
-    alpha, gamma = float(cfg.alpha), float(cfg.gamma)
-    bidx = torch.arange(B, device=dev)
-    start = start.to(torch.int64)
-    ret_all, len_all, gain_all, term_all, counts, bearings = out
-    u = torch.empty(B, K, steps, dtype=torch.float64, device=dev)
-    side = torch.empty(B, K, dtype=torch.int64, device=dev)
-    zero_pose = torch.zeros(B, 3, dtype=torch.float64, device=dev)
-    # target_position(t, side) for every step and side, shared with the fast backend so both see
-    # bit-identical targets (torch's vectorised and scalar cos/sin may differ in the last ulp)
-    target_table = _target_table(steps, task, target, head).to(dev)
-    for k0 in range(0, cfg.trials, K):
-        kb = min(K, cfg.trials - k0)
-        _draw_block(generators, kb, steps, moving, u, side)
-        for j in range(kb):
-            T = cfg.temperature(k0 + j)
-            targets = target_table[(side[:, j] > 0).to(torch.int64)]  # [B, steps+1, 2]
-            s = start
-            pose = zero_pose
-            d_prev, _ = observe_target(pose, targets[:, 0], head, task)
-            d0 = d_prev
-            active = torch.ones(B, dtype=torch.bool, device=dev)
-            ret = torch.zeros(B, dtype=torch.float64, device=dev)
-            length = torch.zeros(B, dtype=torch.int64, device=dev)
-            for t in range(steps):
-                # Boltzmann action by inverse CDF
-                q_row = q[bidx, s]
-                logits = (q_row.double() - q_row.amax(-1, keepdim=True).double()) / T
-                cdf = torch.cumsum(torch.exp(logits), dim=-1)
-                x = u[:, j, t : t + 1] * cdf[:, -1:]
-                a = torch.searchsorted(cdf, x, right=True).squeeze(-1).clamp_max(n - 1)
-                # motion, observation, reward
-                new_pose = compose(pose, delta[bidx, s, a].double())
-                d, bearing = observe_target(new_pose, targets[:, t + 1], head, task)
-                r = reward_fn(d_prev, d, bearing, stuck[bidx, s, a], task)
-                done = is_terminated(d, fallen[bidx, s, a], task)
-                # one-step Q-learning
-                q_next = q[bidx, a].amax(-1).double()
-                q_sa = q[bidx, s, a]
-                q_sa_d = q_sa.double()
-                boot = torch.where(done, torch.zeros_like(q_next), q_next)
-                new_q = q_sa_d + alpha * (r + gamma * boot - q_sa_d)
-                q[bidx, s, a] = torch.where(active, new_q.to(q.dtype), q_sa)
-                # statistics
-                act = active.to(torch.int64)
-                counts[bidx, s, a] += act
-                left, right = bearing > AHEAD_DEG, bearing < -AHEAD_DEG
-                bearings += torch.stack((left, ~left & ~right, right), -1).to(torch.int64) * act[:, None]
-                ret = ret + torch.where(active, r, torch.zeros_like(r))
-                length = length + act
-                pose = torch.where(active[:, None], new_pose, pose)
-                s = torch.where(active, a, s)
-                d_prev = torch.where(active, d, d_prev)
-                active = active & ~done
-                if not bool(active.any()):
-                    break
-            ret_all[:, k0 + j] = ret
-            len_all[:, k0 + j] = length
-            gain_all[:, k0 + j] = d0 - d_prev
-            term_all[:, k0 + j] = ~active
 
 
 # ------------------------------------------------------------------------------------ learn
@@ -495,7 +330,8 @@ def learn(
     task.validate()
     check_choice("target", target, TARGETS)
     check_choice("reward", reward, REWARDS)
-    check_choice("backend", backend, BACKENDS)
+    if backend != "baseline":  # the pre-issue-12 kernel: measure_rate(kernel="baseline") only
+        check_choice("backend", backend, BACKENDS)
     B, n = _check_tables(q_table, delta, stuck, fallen, start)
     generators = list(generators)
     if len(generators) != B:
@@ -526,7 +362,7 @@ def learn(
     delta = delta.to(torch.float32)  # both backends use the float32 table (the kernel's layout)
     t0 = time.perf_counter()
     N = config.trials
-    if backend == "fast":
+    if backend in ("fast", "baseline"):
         odev = torch.device("cpu")
     else:
         odev = q_table.device
@@ -539,12 +375,14 @@ def learn(
         torch.zeros(B, 3, dtype=torch.int64, device=odev),
     )
     with torch.no_grad():
-        if backend == "fast":
-            _learn_fast(q_table, delta, stuck, fallen, start, config, task, target, reward,
-                        float(head_offset_m), generators, out, num_threads)
+        if backend in ("fast", "baseline"):
+            threads = _default_threads(B) if num_threads is None else max(1, int(num_threads))
+            runner = learn_fast if backend == "fast" else baseline_learn
+            runner(q_table, delta, stuck, fallen, start, config, task, target, reward,
+                   float(head_offset_m), generators, out, threads)
         else:
-            _learn_reference(q_table, delta, stuck, fallen, start, config, task, target, reward,
-                             float(head_offset_m), generators, out)
+            learn_reference(q_table, delta, stuck, fallen, start, config, task, target, reward,
+                            float(head_offset_m), generators, out)
     out = tuple(o.to(q_table.device) for o in out)
     return LearnResult(q_table, *out, backend=backend, elapsed_s=time.perf_counter() - t0)
 
@@ -572,7 +410,7 @@ def greedy_trial(
     """
     task.validate()
     check_choice("target", target, TARGETS)
-    reward_fn = reward_function(reward)
+    check_choice("reward", reward, REWARDS)
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
     B, n = _check_tables(q_table, delta, stuck, fallen, start)
@@ -602,11 +440,12 @@ def greedy_trial(
         ret = torch.zeros(B, dtype=f64, device=dev)
         for t in range(steps):
             a = q_table[bidx, s].argmax(-1)
-            new_pose = compose(pose, delta[bidx, s, a].double())
             new_tgt = target_position(step0 + (t + 1), side_t, head, task, kind=target)
-            new_d, new_bearing = observe_target(new_pose, new_tgt, head, task)
-            r = reward_fn(d, new_d, new_bearing, stuck[bidx, s, a], task)
-            done = is_terminated(new_d, fallen[bidx, s, a], task)
+            step = task_step(
+                pose, new_tgt, d, stuck[bidx, s, a], fallen[bidx, s, a], delta=delta[bidx, s, a].double(),
+                head_offset_m=head, config=task, reward=reward,
+            )
+            new_pose, new_d, new_bearing, r, done = step
             counts[bidx, a] += active.to(f64)
             taken = taken + active.to(torch.int64)
             r = torch.where(active, r, torch.zeros_like(r))
@@ -638,4 +477,5 @@ def greedy_trial(
         steps_taken=taken,
         terminated=~active,
         side=side_t,
+        task=task,
     )

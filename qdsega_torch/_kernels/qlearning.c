@@ -9,6 +9,8 @@
  * computed in double and rounded once), so both paths agree to rounding of the libm
  * functions (exp, sin, cos, atan2: <= 1 ulp) and consume the same pre-drawn uniforms.
  * Build with -ffp-contract=off (no FMA contraction) and without -ffast-math.
+ * Every threshold and coefficient comes from envs.task.TaskConfig through ql_block (no task
+ * literals here).
  *
  * Layout (all C-contiguous):
  *   Q        float32 [B, n, n]        updated in place
@@ -27,8 +29,8 @@
  *   term     uint8   [B, .]   1 if the trial ended by termination (reached / fallen)
  * Accumulated (+=):
  *   counts   int64 [B, n, n]  times action a was taken in state s
- *   bearings int64 [B, 3]     steps with bearing after the step > 15 deg (left),
- *                             in [-15, 15] (ahead), < -15 (right)
+ *   bearings int64 [B, 3]     steps with bearing after the step > ahead_bin_deg (left),
+ *                             in [-ahead_bin_deg, ahead_bin_deg] (ahead), below (right)
  */
 #include <math.h>
 #include <pthread.h>
@@ -40,18 +42,48 @@
 /* torch.rad2deg multiplies by this double constant (M_180_PI). */
 #define QL_180_PI 57.295779513082320876798154814105170332405472466564321549160243861
 
-typedef struct {
-    int64_t B, n, K, steps;
+/* envs.task.RewardKind (a test checks that the values agree). */
+enum ql_reward { QL_REWARD_PROGRESS = 0, QL_REWARD_ADJUSTED = 1 };
+
+/*
+ * All arguments of qdsega_qlearn_block, mirrored field by field (same names, same order) by
+ * qdsega_torch.qlearning_fast.QLBlock (a ctypes.Structure; a test parses this struct and
+ * compares it, and qdsega_qlearn_block_size() lets the loader check sizeof).
+ * Types used here: int64_t, double, pointers (one field per line).
+ */
+typedef struct ql_block {
+    /* sizes */
+    int64_t B;           /* experiments */
+    int64_t n;           /* individuals (states = actions) */
+    int64_t K;           /* trials in this block */
+    int64_t steps;       /* steps per trial */
+    int64_t num_sectors; /* target sectors in the state (1: the paper's posture-only state) */
+    /* inputs (layout in the header comment) */
     float *Q;
     const float *delta;
-    const uint8_t *stuck, *fallen;
+    const uint8_t *stuck;
+    const uint8_t *fallen;
     const int64_t *start;
     const double *u;
     const int64_t *side;
     const double *targets;
     const double *temps;
-    double alpha, gamma, head, unit_m, reach, penalty;
-    int reward_kind; /* 0: progress, 1: adjusted */
+    /* Q-learning */
+    double alpha;
+    double gamma;
+    /* the task: envs.task.TaskConfig, field by field */
+    double head_offset_m;
+    double unit_m;
+    double reach_radius;
+    double stuck_penalty;
+    double ahead_bin_deg;
+    double side_bin_deg;
+    double ahead_coef;
+    double side_approach_coef;
+    double side_recede_coef;
+    double progress_coef;
+    int64_t reward_kind; /* enum ql_reward */
+    /* outputs */
     double *returns;
     int64_t *lengths;
     double *gains;
@@ -59,9 +91,16 @@ typedef struct {
     int64_t out_stride;
     int64_t *counts;
     int64_t *bearings;
-    int64_t next; /* work counter (atomic) */
+    /* threads */
+    int64_t num_threads;
+} ql_block;
+
+/* What the worker threads share: the arguments and a work counter. */
+typedef struct {
+    const ql_block *A;
+    int64_t next; /* next experiment to run (atomic) */
     int failed;
-} ql_args;
+} ql_work;
 
 /* torch.remainder(a, b) for b > 0: fmod, then shift into [0, b). */
 static inline double ql_remainder(double a, double b) {
@@ -88,7 +127,7 @@ static inline void ql_observe(double x, double y, double yaw, double c, double s
     *bearing_deg = b * QL_180_PI;
 }
 
-static void ql_experiment(const ql_args *A, int64_t b, double *w) {
+static void ql_experiment(const ql_block *A, int64_t b, double *w) {
     const int64_t n = A->n, K = A->K, steps = A->steps;
     float *Qb = A->Q + b * n * n;
     const float *Db = A->delta + b * n * n * 3;
@@ -96,9 +135,12 @@ static void ql_experiment(const ql_args *A, int64_t b, double *w) {
     const uint8_t *Fb = A->fallen + b * n * n;
     int64_t *Cb = A->counts + b * n * n;
     int64_t *Bb = A->bearings + b * 3;
-    const double alpha = A->alpha, gamma = A->gamma, head = A->head, unit_m = A->unit_m;
-    const double reach = A->reach, penalty = A->penalty;
-    const int adjusted = A->reward_kind == 1;
+    const double alpha = A->alpha, gamma = A->gamma, head = A->head_offset_m, unit_m = A->unit_m;
+    const double reach = A->reach_radius, penalty = A->stuck_penalty;
+    const double inner = A->ahead_bin_deg, outer = A->side_bin_deg;
+    const double ahead_coef = A->ahead_coef, progress_coef = A->progress_coef;
+    const double approach_coef = A->side_approach_coef, recede_coef = A->side_recede_coef;
+    const int adjusted = A->reward_kind == QL_REWARD_ADJUSTED;
 
     for (int64_t k = 0; k < K; ++k) {
         const double *tg = A->targets + (A->side[b * K + k] > 0 ? 1 : 0) * (steps + 1) * 2;
@@ -150,11 +192,11 @@ static void ql_experiment(const ql_args *A, int64_t b, double *w) {
             if (is_stuck) {
                 r = penalty;
             } else if (!adjusted) {
-                r = 100.0 * gain;
-            } else if (bearing >= -15.0 && bearing <= 15.0) {
-                r = 100.0 * gain;
-            } else if ((bearing >= -45.0 && bearing < -15.0) || (bearing > 15.0 && bearing <= 45.0)) {
-                r = gain >= 0.0 ? 50.0 * gain : 200.0 * gain;
+                r = progress_coef * gain;
+            } else if (bearing >= -inner && bearing <= inner) {
+                r = ahead_coef * gain;
+            } else if ((bearing >= -outer && bearing < -inner) || (bearing > inner && bearing <= outer)) {
+                r = gain >= 0.0 ? approach_coef * gain : recede_coef * gain;
             } else {
                 r = penalty;
             }
@@ -172,9 +214,9 @@ static void ql_experiment(const ql_args *A, int64_t b, double *w) {
             Qb[sa] = (float)nq;
 
             Cb[sa] += 1;
-            if (bearing > 15.0)
+            if (bearing > inner)
                 Bb[0] += 1;
-            else if (bearing < -15.0)
+            else if (bearing < -inner)
                 Bb[2] += 1;
             else
                 Bb[1] += 1;
@@ -201,14 +243,15 @@ static void ql_experiment(const ql_args *A, int64_t b, double *w) {
 }
 
 static void *ql_worker(void *p) {
-    ql_args *A = (ql_args *)p;
+    ql_work *W = (ql_work *)p;
+    const ql_block *A = W->A;
     double *w = (double *)malloc(sizeof(double) * (size_t)(A->n > 0 ? A->n : 1));
     if (!w) {
-        __atomic_store_n(&A->failed, 1, __ATOMIC_SEQ_CST);
+        __atomic_store_n(&W->failed, 1, __ATOMIC_SEQ_CST);
         return NULL;
     }
     for (;;) {
-        int64_t b = __atomic_fetch_add(&A->next, 1, __ATOMIC_RELAXED);
+        int64_t b = __atomic_fetch_add(&W->next, 1, __ATOMIC_RELAXED);
         if (b >= A->B) break;
         ql_experiment(A, b, w);
     }
@@ -216,30 +259,28 @@ static void *ql_worker(void *p) {
     return NULL;
 }
 
-/* Returns 0 on success, -1 if scratch memory could not be allocated. */
-int qdsega_qlearn_block(int64_t B, int64_t n, int64_t K, int64_t steps, float *Q, const float *delta,
-                        const uint8_t *stuck, const uint8_t *fallen, const int64_t *start, const double *u,
-                        const int64_t *side, const double *targets, const double *temps, double alpha,
-                        double gamma, double head, double unit_m, double reach, double penalty,
-                        int reward_kind, double *returns, int64_t *lengths, double *gains, uint8_t *term,
-                        int64_t out_stride, int64_t *counts, int64_t *bearings, int num_threads) {
-    ql_args A = {B,       n,     K,       steps,  Q,     delta, stuck,   fallen,      start,
-                 u,       side,  targets, temps,  alpha, gamma, head,    unit_m,      reach,
-                 penalty, reward_kind,    returns, lengths, gains, term, out_stride, counts,
-                 bearings, 0,    0};
-    if (num_threads > B) num_threads = (int)B;
+/* Returns 0 on success, -1 if scratch memory could not be allocated, -2 for bad arguments. */
+int qdsega_qlearn_block(const ql_block *A) {
+    if (A->num_sectors != 1) return -2; /* target-aware states: not implemented yet */
+    if (A->reward_kind != QL_REWARD_PROGRESS && A->reward_kind != QL_REWARD_ADJUSTED) return -2;
+    ql_work W = {A, 0, 0};
+    int64_t num_threads = A->num_threads;
+    if (num_threads > A->B) num_threads = A->B;
     if (num_threads < 1) num_threads = 1;
     pthread_t tids[256];
     if (num_threads > 256) num_threads = 256;
     int started = 0;
-    for (int i = 1; i < num_threads; ++i) {
-        if (pthread_create(&tids[started], NULL, ql_worker, &A) != 0) break;
+    for (int64_t i = 1; i < num_threads; ++i) {
+        if (pthread_create(&tids[started], NULL, ql_worker, &W) != 0) break;
         ++started;
     }
-    ql_worker(&A); /* the calling thread works too */
+    ql_worker(&W); /* the calling thread works too */
     for (int i = 0; i < started; ++i) pthread_join(tids[i], NULL);
-    return A.failed ? -1 : 0;
+    return W.failed ? -1 : 0;
 }
 
 /* Lets the loader check that it got the library it expects. */
-int qdsega_qlearn_abi_version(void) { return 1; }
+int qdsega_qlearn_abi_version(void) { return 2; }
+
+/* sizeof(ql_block), checked against ctypes.sizeof(QLBlock) by the loader. */
+int64_t qdsega_qlearn_block_size(void) { return (int64_t)sizeof(ql_block); }

@@ -1,0 +1,177 @@
+"""The C Q-learning backend: ``_kernels/qlearning.c`` through ctypes, one block of trials a call.
+
+The kernel takes ONE argument, a ``struct ql_block``, mirrored here field by field by
+:class:`QLBlock` (``tests/test_qlearning_kernel.py`` parses the C struct and compares names and
+types; the loader compares ``sizeof``). Every threshold and coefficient of the task comes from
+:class:`envs.task.TaskConfig` by field name (:data:`TASK_FIELDS`); the reward kind is
+:class:`envs.task.RewardKind`, which the C ``enum ql_reward`` mirrors.
+
+``_kernels/qlearning_baseline.c`` is the kernel as it was before issue 12, kept only so that
+``recipes/bench_qlearning.py`` can measure the speed-up in one run (:func:`baseline_learn`);
+:func:`qdsega_torch.qlearning.learn` never uses it.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import threading
+
+import torch
+
+from envs.task import RewardKind, TaskConfig
+
+from .qlearning_inputs import draw_block, target_table
+
+ABI_VERSION = 2
+TASK_FIELDS = (
+    "reach_radius", "stuck_penalty", "ahead_bin_deg", "side_bin_deg",
+    "ahead_coef", "side_approach_coef", "side_recede_coef", "progress_coef",
+)
+"""The :class:`~envs.task.TaskConfig` fields the kernel receives under the same names."""
+
+_P, _I64, _D = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double
+
+
+class QLBlock(ctypes.Structure):
+    """``struct ql_block`` of ``_kernels/qlearning.c``: same fields, same order, same types."""
+
+    _fields_ = [
+        ("B", _I64), ("n", _I64), ("K", _I64), ("steps", _I64), ("num_sectors", _I64),
+        ("Q", _P), ("delta", _P), ("stuck", _P), ("fallen", _P), ("start", _P),
+        ("u", _P), ("side", _P), ("targets", _P), ("temps", _P),
+        ("alpha", _D), ("gamma", _D),
+        ("head_offset_m", _D), ("unit_m", _D),
+        *((name, _D) for name in TASK_FIELDS),
+        ("reward_kind", _I64),
+        ("returns", _P), ("lengths", _P), ("gains", _P), ("term", _P), ("out_stride", _I64),
+        ("counts", _P), ("bearings", _P),
+        ("num_threads", _I64),
+    ]
+
+
+_KERNEL = None
+_KERNEL_ERROR: str | None = None
+_BASELINE = None
+_LOCK = threading.Lock()
+
+
+def kernel():
+    """The loaded kernel function ``qdsega_qlearn_block`` (compiled on first use); raises
+    :class:`~qdsega_torch._kernels.KernelUnavailable`."""
+    global _KERNEL, _KERNEL_ERROR
+    from ._kernels import KernelUnavailable, load_library
+
+    with _LOCK:
+        if _KERNEL is not None:
+            return _KERNEL
+        if _KERNEL_ERROR is not None:
+            raise KernelUnavailable(_KERNEL_ERROR)
+        try:
+            lib = load_library("qlearning")
+            if lib.qdsega_qlearn_abi_version() != ABI_VERSION:
+                raise KernelUnavailable("qlearning kernel ABI mismatch")
+            lib.qdsega_qlearn_block_size.restype = ctypes.c_int64
+            size = lib.qdsega_qlearn_block_size()
+            if size != ctypes.sizeof(QLBlock):
+                raise KernelUnavailable(f"struct ql_block is {size} bytes in C but QLBlock {ctypes.sizeof(QLBlock)}")
+        except KernelUnavailable as exc:
+            _KERNEL_ERROR = str(exc)
+            raise
+        fn = lib.qdsega_qlearn_block
+        fn.restype = ctypes.c_int
+        fn.argtypes = [ctypes.POINTER(QLBlock)]
+        _KERNEL = fn
+        return fn
+
+
+def _baseline_kernel():
+    global _BASELINE
+    from ._kernels import load_library
+
+    with _LOCK:
+        if _BASELINE is None:
+            fn = load_library("qlearning_baseline").qdsega_qlearn_block
+            P, I64, D, INT = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double, ctypes.c_int
+            fn.restype = INT
+            fn.argtypes = [I64, I64, I64, I64] + [P] * 9 + [D] * 6 + [INT] + [P] * 4 + [I64] + [P] * 2 + [INT]
+            _BASELINE = fn
+        return _BASELINE
+
+
+def _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out, threads, call):
+    """The block loop shared by the kernel and the baseline: draw, then ``call(block args)``."""
+    B, n = q.shape[0], q.shape[1]
+    steps, K = cfg.steps, cfg.block_trials
+    # the kernel works on contiguous CPU buffers; q is copied back at the end if it is not one
+    qc = q if (q.device.type == "cpu" and q.is_contiguous()) else q.detach().to("cpu").contiguous()
+    cpu = lambda t, dt: t.detach().to(device="cpu", dtype=dt).contiguous()  # noqa: E731
+    tables = (cpu(delta, torch.float32), cpu(stuck, torch.bool), cpu(fallen, torch.bool), cpu(start, torch.int64))
+    targets = target_table(steps, task, target, head)
+    u = torch.empty(B, K, steps, dtype=torch.float64)
+    side = torch.empty(B, K, dtype=torch.int64)
+    moving = target == "moving"
+    for k0 in range(0, cfg.trials, K):
+        kb = min(K, cfg.trials - k0)
+        if kb != K:
+            u = torch.empty(B, kb, steps, dtype=torch.float64)
+            side = torch.empty(B, kb, dtype=torch.int64)
+        draw_block(generators, kb, steps, moving, u, side)
+        temps = torch.tensor([cfg.temperature(k0 + j) for j in range(kb)], dtype=torch.float64)
+        rc = call(qc, tables, u, side, targets, temps, k0, kb)
+        if rc != 0:
+            raise MemoryError("qlearning kernel could not allocate its scratch memory" if rc == -1
+                              else f"qlearning kernel refused its arguments (code {rc})")
+    if qc is not q:
+        q.copy_(qc)
+
+
+def learn_fast(q, delta, stuck, fallen, start, cfg, task: TaskConfig, target, reward, head, generators, out,
+               num_threads: int) -> None:
+    """Run ``cfg.trials`` trials in the C kernel (arguments as in the reference backend)."""
+    fn = kernel()
+    ret, length, gain, term, counts, bearings = out
+    B, n = q.shape[0], q.shape[1]
+
+    def call(qc, tables, u, side, targets, temps, k0, kb):
+        delta_c, stuck_c, fallen_c, start_c = tables
+        args = QLBlock(
+            B=B, n=n, K=kb, steps=cfg.steps, num_sectors=1,
+            Q=qc.data_ptr(), delta=delta_c.data_ptr(), stuck=stuck_c.data_ptr(), fallen=fallen_c.data_ptr(),
+            start=start_c.data_ptr(), u=u.data_ptr(), side=side.data_ptr(), targets=targets.data_ptr(),
+            temps=temps.data_ptr(), alpha=float(cfg.alpha), gamma=float(cfg.gamma),
+            head_offset_m=float(head), unit_m=float(task.unit_m),
+            **{name: float(getattr(task, name)) for name in TASK_FIELDS},
+            reward_kind=int(RewardKind[reward.upper()]),
+            returns=ret[:, k0:].data_ptr(), lengths=length[:, k0:].data_ptr(), gains=gain[:, k0:].data_ptr(),
+            term=term[:, k0:].data_ptr(), out_stride=cfg.trials, counts=counts.data_ptr(),
+            bearings=bearings.data_ptr(), num_threads=num_threads,
+        )
+        return fn(ctypes.byref(args))
+
+    _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out, num_threads, call)
+
+
+def baseline_learn(q, delta, stuck, fallen, start, cfg, task: TaskConfig, target, reward, head, generators, out,
+                   num_threads: int) -> None:
+    """The pre-issue-12 kernel (``qlearning_baseline.c``), for the benchmark only. It hard-codes
+    the paper's coefficients, so it refuses a non-default :class:`TaskConfig` reward block."""
+    default = TaskConfig()
+    if any(getattr(task, f) != getattr(default, f) for f in TASK_FIELDS if f not in ("reach_radius", "stuck_penalty")):
+        raise ValueError("the baseline kernel knows only the paper's reward bins and coefficients")
+    fn = _baseline_kernel()
+    ret, length, gain, term, counts, bearings = out
+    B, n = q.shape[0], q.shape[1]
+
+    def call(qc, tables, u, side, targets, temps, k0, kb):
+        delta_c, stuck_c, fallen_c, start_c = tables
+        return fn(
+            B, n, kb, cfg.steps,
+            qc.data_ptr(), delta_c.data_ptr(), stuck_c.data_ptr(), fallen_c.data_ptr(), start_c.data_ptr(),
+            u.data_ptr(), side.data_ptr(), targets.data_ptr(), temps.data_ptr(),
+            float(cfg.alpha), float(cfg.gamma), float(head), float(task.unit_m),
+            float(task.reach_radius), float(task.stuck_penalty), int(RewardKind[reward.upper()]),
+            ret[:, k0:].data_ptr(), length[:, k0:].data_ptr(), gain[:, k0:].data_ptr(), term[:, k0:].data_ptr(),
+            cfg.trials, counts.data_ptr(), bearings.data_ptr(), num_threads,
+        )
+
+    _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out, num_threads, call)

@@ -1,0 +1,80 @@
+"""The plain-torch Q-learning backend: one step of all ``B`` experiments at a time.
+
+The definition of what :func:`qdsega_torch.qlearning.learn` computes (its module docstring
+gives the trial and the randomness contract); the C kernel (:mod:`qdsega_torch.qlearning_fast`)
+must agree with it. Works on any device; slow on the CPU (about 1 ms per step of the batch).
+"""
+
+from __future__ import annotations
+
+import torch
+
+from envs.task import bearing_classes, observe_target, task_step
+
+from .qlearning_inputs import draw_block, target_table
+
+
+def learn_reference(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out) -> None:
+    """Run ``cfg.trials`` trials, updating ``q [B, n, n]`` in place and filling ``out`` (the
+    tensors of :class:`~qdsega_torch.qlearning.LearnResult`, on ``q``'s device)."""
+    B, n = q.shape[0], q.shape[1]
+    dev = q.device
+    steps, K = cfg.steps, cfg.block_trials
+    moving = target == "moving"
+    alpha, gamma = float(cfg.alpha), float(cfg.gamma)
+    bidx = torch.arange(B, device=dev)
+    start = start.to(torch.int64)
+    ret_all, len_all, gain_all, term_all, counts, bearings = out
+    u = torch.empty(B, K, steps, dtype=torch.float64, device=dev)
+    side = torch.empty(B, K, dtype=torch.int64, device=dev)
+    zero_pose = torch.zeros(B, 3, dtype=torch.float64, device=dev)
+    targets_by_side = target_table(steps, task, target, head).to(dev)
+    for k0 in range(0, cfg.trials, K):
+        kb = min(K, cfg.trials - k0)
+        draw_block(generators, kb, steps, moving, u, side)
+        for j in range(kb):
+            T = cfg.temperature(k0 + j)
+            targets = targets_by_side[(side[:, j] > 0).to(torch.int64)]  # [B, steps+1, 2]
+            s = start
+            pose = zero_pose
+            d_prev, _ = observe_target(pose, targets[:, 0], head, task)
+            d0 = d_prev
+            active = torch.ones(B, dtype=torch.bool, device=dev)
+            ret = torch.zeros(B, dtype=torch.float64, device=dev)
+            length = torch.zeros(B, dtype=torch.int64, device=dev)
+            for t in range(steps):
+                # Boltzmann action by inverse CDF
+                q_row = q[bidx, s]
+                logits = (q_row.double() - q_row.amax(-1, keepdim=True).double()) / T
+                cdf = torch.cumsum(torch.exp(logits), dim=-1)
+                x = u[:, j, t : t + 1] * cdf[:, -1:]
+                a = torch.searchsorted(cdf, x, right=True).squeeze(-1).clamp_max(n - 1)
+                # the task step: motion, observation, reward, termination
+                step = task_step(
+                    pose, targets[:, t + 1], d_prev, stuck[bidx, s, a], fallen[bidx, s, a],
+                    delta=delta[bidx, s, a].double(), head_offset_m=head, config=task, reward=reward,
+                )
+                r, done = step.reward, step.terminated
+                # one-step Q-learning
+                q_next = q[bidx, a].amax(-1).double()
+                q_sa = q[bidx, s, a]
+                q_sa_d = q_sa.double()
+                boot = torch.where(done, torch.zeros_like(q_next), q_next)
+                new_q = q_sa_d + alpha * (r + gamma * boot - q_sa_d)
+                q[bidx, s, a] = torch.where(active, new_q.to(q.dtype), q_sa)
+                # statistics
+                act = active.to(torch.int64)
+                counts[bidx, s, a] += act
+                bearings += bearing_classes(step.bearing, task).to(torch.int64) * act[:, None]
+                ret = ret + torch.where(active, r, torch.zeros_like(r))
+                length = length + act
+                pose = torch.where(active[:, None], step.pose, pose)
+                s = torch.where(active, a, s)
+                d_prev = torch.where(active, step.distance, d_prev)
+                active = active & ~done
+                if not bool(active.any()):
+                    break
+            ret_all[:, k0 + j] = ret
+            len_all[:, k0 + j] = length
+            gain_all[:, k0 + j] = d0 - d_prev
+            term_all[:, k0 + j] = ~active
