@@ -36,6 +36,7 @@
 #include <pthread.h>
 #include <stdint.h>
 #include <stdlib.h>
+#include <string.h>
 
 #define QL_PI 3.141592653589793238462643383279502884
 #define QL_TWO_PI (2.0 * QL_PI)
@@ -102,9 +103,16 @@ typedef struct {
     int failed;
 } ql_work;
 
-/* torch.remainder(a, b) for b > 0: fmod, then shift into [0, b). */
+/* torch.remainder(a, b) for b > 0: fmod, then shift into [0, b). For |a| <= 2b the fmod is
+ * done by one exact subtraction (Sterbenz: b/2 <= |a| <= 2b makes |a| - b exact), which is
+ * what fmod returns there; libm's fmod only beyond. */
 static inline double ql_remainder(double a, double b) {
-    double m = fmod(a, b);
+    double m;
+    if (a >= 0.0) {
+        m = a < b ? a : (a <= 2.0 * b ? a - b : fmod(a, b));
+    } else {
+        m = a > -b ? a : (a >= -2.0 * b ? a + b : fmod(a, b));
+    }
     if (m != 0.0 && ((b < 0.0) != (m < 0.0))) m += b;
     return m;
 }
@@ -114,20 +122,152 @@ static inline double ql_wrap(double angle) {
     return ql_remainder(angle + QL_PI, QL_TWO_PI) - QL_PI;
 }
 
-/* envs.task.observe_target given cos/sin of the pose's yaw. */
-static inline void ql_observe(double x, double y, double yaw, double c, double s, const double *tg,
-                              double head, double unit_m, double *dist, double *bearing_deg) {
-    double hx = x + head * c;
-    double hy = y + head * s;
-    double tx = tg[0] - hx;
-    double ty = tg[1] - hy;
-    *dist = sqrt(tx * tx + ty * ty) / unit_m;
+/* envs.task.observe_target's bearing (degrees) of the head-to-target vector (tx, ty) seen
+ * from yaw: the reference formula, operation by operation. */
+static inline double ql_bearing_deg(double tx, double ty, double yaw) {
     double wa = atan2(ty, tx);
     double b = ql_remainder(wa - yaw + QL_PI, QL_TWO_PI) - QL_PI;
-    *bearing_deg = b * QL_180_PI;
+    return b * QL_180_PI;
 }
 
-static void ql_experiment(const ql_block *A, int64_t b, double *w) {
+/* Bearing classes of one step: where L_z lies against the ahead and side bins. */
+enum { QL_AHEAD = 0, QL_SIDE = 1, QL_OUTSIDE = 2 };
+typedef struct {
+    int bin;  /* QL_AHEAD: |L_z| <= ahead_bin_deg; QL_SIDE: ahead < |L_z| <= side; QL_OUTSIDE */
+    int left; /* L_z > 0 (meaningful outside the ahead bin) */
+} ql_class;
+
+/* The bin thresholds as unit vectors: (cos, sin) of ahead_bin_deg and side_bin_deg. */
+typedef struct {
+    double ci, si, co, so;
+    double inner, outer; /* degrees, for the exact path */
+} ql_bins;
+
+/* Relative margin under which the cheap classification defers to the exact formula:
+ * the body-frame cross products below and atan2 + remainder each carry a few ulp of
+ * rounding (~1e-15 rad), so outside 1e-9 rad of a bin edge (or of the +/-180 deg seam)
+ * both give the same class. */
+#define QL_GUARD 1e-9
+
+/* Classify L_z without atan2: rotate the head-to-target vector (tx, ty) into the body frame
+ * (bx ahead, by left) with the pose's (c, s) and compare phi = |L_z| in [0, pi] with each
+ * bin edge theta through the sign of sin(phi - theta) ~ cos(theta) |by| - sin(theta) bx.
+ * Within QL_GUARD of an edge (or of the seam behind the robot, where the sign of L_z is
+ * decided by rounding) the reference formula decides, so the classes are the reference's. */
+static inline ql_class ql_classify(double tx, double ty, double yaw, double c, double s, double norm,
+                                   const ql_bins *bins) {
+    const double bx = c * tx + s * ty;
+    const double by = c * ty - s * tx;
+    const double aby = fabs(by);
+    const double x_in = bins->ci * aby - bins->si * bx;
+    const double x_out = bins->co * aby - bins->so * bx;
+    const double g = QL_GUARD * norm;
+    ql_class k;
+    if (fabs(x_in) > g && fabs(x_out) > g && !(bx < 0.0 && aby <= g) && norm > 0.0) {
+        k.bin = x_in < 0.0 ? QL_AHEAD : (x_out < 0.0 ? QL_SIDE : QL_OUTSIDE);
+        k.left = by > 0.0;
+        return k;
+    }
+    const double deg = ql_bearing_deg(tx, ty, yaw);
+    const double inner = bins->inner, outer = bins->outer;
+    if (deg >= -inner && deg <= inner)
+        k.bin = QL_AHEAD;
+    else if ((deg >= -outer && deg < -inner) || (deg > inner && deg <= outer))
+        k.bin = QL_SIDE;
+    else
+        k.bin = QL_OUTSIDE;
+    k.left = deg > 0.0;
+    return k;
+}
+
+/*
+ * Per-experiment scratch: the Boltzmann weights of each row, kept between steps.
+ * Within a trial T is fixed, so row s's weights w[s, a] = exp((Q[s, a] - max Q[s]) / T) and
+ * their running sums c[s, a] = w[s, 0] + ... + w[s, a] (summed left to right, as torch.cumsum
+ * does) change only where a step updates Q[s, a]: that entry's weight is recomputed and the
+ * sums from a on are marked stale; if the update changes the row's max, the whole row is.
+ * The numbers are the reference's, computed by the same formula in the same order.
+ */
+typedef struct {
+    double *w;        /* [n, n] weights */
+    double *c;        /* [n, n] running sums */
+    float *rowmax;    /* [n] max_a Q[s, a] (valid across trials) */
+    int64_t *stamp;   /* [n] trial whose T the row's weights use (-1: none) */
+    int64_t *stale;   /* [n] running sums are valid below this index */
+} ql_scratch;
+
+/*
+ * exp for the Boltzmann weights, inlined (a libm call per weight was most of the step's time):
+ * x = (128 k + j) ln2 / 128 + r with |r| <= ln2 / 256, exp(x) = 2^k 2^(j/128) e^r, with
+ * 2^(j/128) from a table held as hi + lo (from long double exp2l at first use) and
+ * e^r - 1 by its degree-5 Taylor polynomial (truncation < 3e-18). Error < 1 ulp; it differs
+ * from glibc's (correctly rounded almost always) in about 1 case in 800, by 1 ulp, as torch's
+ * SLEEF exp (<= 1 ulp), which the reference uses, does. See qlearning.py's docstring for what
+ * that means for the draws. Valid for -708 <= x <= 0 (2^k normal); below, libm decides.
+ */
+#define QL_EXP_MIN (-708.0)
+#define QL_EXP_N 128
+static double ql_exp2_hi[QL_EXP_N], ql_exp2_lo[QL_EXP_N];
+static pthread_once_t ql_exp_once = PTHREAD_ONCE_INIT;
+static void ql_exp_init(void) {
+    for (int j = 0; j < QL_EXP_N; ++j) {
+        const long double v = exp2l((long double)j / QL_EXP_N);
+        ql_exp2_hi[j] = (double)v;
+        ql_exp2_lo[j] = (double)(v - (long double)ql_exp2_hi[j]);
+    }
+}
+
+static inline double ql_exp_core(double x) {
+    const double shift = 0x1.8p52;
+    const double kd_s = x * 0x1.71547652b82fep+7 + shift; /* x 128 / ln2 rounded to an integer, + shift */
+    const double kd = kd_s - shift;
+    /* ln2 / 128 split so that kd * hi is exact (|kd| < 2^17, hi has 36 significant bits) */
+    const double r = (x - kd * 0x1.62e42fefa0000p-8) - kd * 0x1.cf79abc9e3b3ap-47;
+    int64_t kbits, sbits;
+    memcpy(&kbits, &kd_s, sizeof kbits);
+    memcpy(&sbits, &shift, sizeof sbits);
+    const int64_t k = kbits - sbits; /* = kd, from the low bits of kd_s */
+    const int64_t j = k & (QL_EXP_N - 1);
+    const double r2 = r * r;
+    const double q = r + r2 * ((0.5 + r * (1.0 / 6)) + r2 * (1.0 / 24 + r * (1.0 / 120)));
+    const int64_t scale_bits = ((k >> 7) + 1023) << 52; /* arithmetic shift: floor(k / 128) */
+    double scale;
+    memcpy(&scale, &scale_bits, sizeof scale);
+    const double th = ql_exp2_hi[j];
+    return (th + (th * q + ql_exp2_lo[j])) * scale;
+}
+
+static inline double ql_exp(double x) { return x < QL_EXP_MIN ? exp(x) : ql_exp_core(x); }
+
+/* w[a] = exp((row[a] - md) / T), a = 0..n-1 (the reference's formula); the divisions first, in
+ * a loop of their own (the compiler vectorises it), then the exps. */
+static void ql_fill_weights(const float *row, int64_t n, double md, double T, double *w) {
+    for (int64_t a = 0; a < n; ++a) w[a] = ((double)row[a] - md) / T;
+    for (int64_t a = 0; a < n; ++a) w[a] = ql_exp(w[a]);
+}
+
+/* c[a] = w[0] + ... + w[a], left to right (torch.cumsum's order). */
+static void ql_cumsum(const double *w, int64_t from, int64_t n, double *c) {
+    double cum = from > 0 ? c[from - 1] : 0.0;
+    for (int64_t a = from; a < n; ++a) {
+        cum += w[a];
+        c[a] = cum;
+    }
+}
+
+static void ql_fill_row(const float *row, int64_t n, double md, double T, double *w, double *c) {
+    ql_fill_weights(row, n, md, T, w);
+    ql_cumsum(w, 0, n, c);
+}
+
+static float ql_row_max(const float *row, int64_t n) {
+    float m = row[0];
+    for (int64_t a = 1; a < n; ++a)
+        if (row[a] > m) m = row[a];
+    return m;
+}
+
+static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
     const int64_t n = A->n, K = A->K, steps = A->steps;
     float *Qb = A->Q + b * n * n;
     const float *Db = A->delta + b * n * n * 3;
@@ -137,10 +277,21 @@ static void ql_experiment(const ql_block *A, int64_t b, double *w) {
     int64_t *Bb = A->bearings + b * 3;
     const double alpha = A->alpha, gamma = A->gamma, head = A->head_offset_m, unit_m = A->unit_m;
     const double reach = A->reach_radius, penalty = A->stuck_penalty;
-    const double inner = A->ahead_bin_deg, outer = A->side_bin_deg;
     const double ahead_coef = A->ahead_coef, progress_coef = A->progress_coef;
     const double approach_coef = A->side_approach_coef, recede_coef = A->side_recede_coef;
     const int adjusted = A->reward_kind == QL_REWARD_ADJUSTED;
+    ql_bins bins;
+    bins.inner = A->ahead_bin_deg;
+    bins.outer = A->side_bin_deg;
+    bins.ci = cos(bins.inner / QL_180_PI);
+    bins.si = sin(bins.inner / QL_180_PI);
+    bins.co = cos(bins.outer / QL_180_PI);
+    bins.so = sin(bins.outer / QL_180_PI);
+
+    for (int64_t s = 0; s < n; ++s) {
+        S->rowmax[s] = ql_row_max(Qb + s * n, n);
+        S->stamp[s] = -1;
+    }
 
     for (int64_t k = 0; k < K; ++k) {
         const double *tg = A->targets + (A->side[b * K + k] > 0 ? 1 : 0) * (steps + 1) * 2;
@@ -149,30 +300,40 @@ static void ql_experiment(const ql_block *A, int64_t b, double *w) {
         int64_t s = A->start[b];
         double x = 0.0, y = 0.0, yaw = 0.0;
         double c = cos(yaw), sn = sin(yaw);
-        double d_prev, bearing;
-        ql_observe(x, y, yaw, c, sn, tg, head, unit_m, &d_prev, &bearing);
+        double d_prev;
+        {
+            const double tx = tg[0] - (x + head * c), ty = tg[1] - (y + head * sn);
+            d_prev = sqrt(tx * tx + ty * ty) / unit_m;
+        }
         const double d0 = d_prev;
         double ret = 0.0;
         int64_t len = 0;
         int terminated = 0;
 
         for (int64_t t = 0; t < steps; ++t) {
-            /* Boltzmann over Q[s, :] / T by inverse CDF */
+            /* Boltzmann over Q[s, :] / T by inverse CDF, from the row's kept weights */
             const float *row = Qb + s * n;
-            float m = row[0];
-            for (int64_t a = 1; a < n; ++a)
-                if (row[a] > m) m = row[a];
-            const double md = (double)m;
-            double cum = 0.0;
-            for (int64_t a = 0; a < n; ++a) {
-                cum += exp(((double)row[a] - md) / T);
-                w[a] = cum;
+            double *ws = S->w + s * n, *cs = S->c + s * n;
+            if (S->stamp[s] != k) {
+                ql_fill_row(row, n, (double)S->rowmax[s], T, ws, cs);
+                S->stamp[s] = k;
+                S->stale[s] = n;
+            } else if (S->stale[s] < n) {
+                ql_cumsum(ws, S->stale[s], n, cs);
+                S->stale[s] = n;
             }
-            const double xu = ub[t] * cum;
-            int64_t a = 0;
-            while (a < n - 1 && w[a] <= xu) ++a;
+            /* a = #{a : c[a] <= u c[n-1]}, clamped to n - 1 (c is non-decreasing) */
+            const double xu = ub[t] * cs[n - 1];
+            /* branch-free binary search: the answer is in [base, base + span) */
+            int64_t base = 0, span = n;
+            while (span > 1) {
+                const int64_t half = span >> 1;
+                base = cs[base + half - 1] <= xu ? base + half : base;
+                span -= half;
+            }
+            const int64_t a = base;
 
-            /* envs.frames.compose */
+            /* envs.task.task_step: envs.frames.compose, then observe */
             const int64_t sa = s * n + a;
             const double dx = (double)Db[sa * 3 + 0];
             const double dy = (double)Db[sa * 3 + 1];
@@ -181,21 +342,23 @@ static void ql_experiment(const ql_block *A, int64_t b, double *w) {
             const double ny = y + sn * dx + c * dy;
             const double nyaw = ql_wrap(yaw + dyaw);
             const double nc = cos(nyaw), ns = sin(nyaw);
-
-            double d;
-            ql_observe(nx, ny, nyaw, nc, ns, tg + (t + 1) * 2, head, unit_m, &d, &bearing);
+            const double *tgt = tg + (t + 1) * 2;
+            const double tx = tgt[0] - (nx + head * nc);
+            const double ty = tgt[1] - (ny + head * ns);
+            const double norm = sqrt(tx * tx + ty * ty);
+            const double d = norm / unit_m;
+            const ql_class cls = ql_classify(tx, ty, nyaw, nc, ns, norm, &bins);
 
             /* envs.task rewards */
-            const int is_stuck = Sb[sa] != 0;
             const double gain = d_prev - d;
             double r;
-            if (is_stuck) {
+            if (Sb[sa]) {
                 r = penalty;
             } else if (!adjusted) {
                 r = progress_coef * gain;
-            } else if (bearing >= -inner && bearing <= inner) {
+            } else if (cls.bin == QL_AHEAD) {
                 r = ahead_coef * gain;
-            } else if ((bearing >= -outer && bearing < -inner) || (bearing > inner && bearing <= outer)) {
+            } else if (cls.bin == QL_SIDE) {
                 r = gain >= 0.0 ? approach_coef * gain : recede_coef * gain;
             } else {
                 r = penalty;
@@ -204,22 +367,32 @@ static void ql_experiment(const ql_block *A, int64_t b, double *w) {
             const int term = (d <= reach) || (Fb[sa] != 0);
 
             /* one-step Q-learning */
-            const float *next = Qb + a * n;
-            float mx = next[0];
-            for (int64_t j = 1; j < n; ++j)
-                if (next[j] > mx) mx = next[j];
-            const double boot = term ? 0.0 : (double)mx;
-            const double q = (double)Qb[sa];
-            const double nq = q + alpha * (r + gamma * boot - q);
-            Qb[sa] = (float)nq;
+            const double boot = term ? 0.0 : (double)S->rowmax[a];
+            const float q_old = Qb[sa];
+            const double q = (double)q_old;
+            const float q_new = (float)(q + alpha * (r + gamma * boot - q));
+            Qb[sa] = q_new;
+            if (q_new != q_old) {
+                const float m = S->rowmax[s];
+                if (q_new > m) {
+                    S->rowmax[s] = q_new;
+                    S->stamp[s] = -1;
+                } else if (q_old == m) {
+                    const float m2 = ql_row_max(row, n);
+                    S->rowmax[s] = m2;
+                    if (m2 != m) S->stamp[s] = -1;
+                }
+                if (S->stamp[s] == k) {
+                    ws[a] = ql_exp(((double)q_new - (double)S->rowmax[s]) / T);
+                    if (a < S->stale[s]) S->stale[s] = a;
+                }
+            }
 
             Cb[sa] += 1;
-            if (bearing > inner)
-                Bb[0] += 1;
-            else if (bearing < -inner)
-                Bb[2] += 1;
-            else
+            if (cls.bin == QL_AHEAD)
                 Bb[1] += 1;
+            else
+                Bb[cls.left ? 0 : 2] += 1;
             ret += r;
             len += 1;
             s = a;
@@ -245,17 +418,27 @@ static void ql_experiment(const ql_block *A, int64_t b, double *w) {
 static void *ql_worker(void *p) {
     ql_work *W = (ql_work *)p;
     const ql_block *A = W->A;
-    double *w = (double *)malloc(sizeof(double) * (size_t)(A->n > 0 ? A->n : 1));
-    if (!w) {
+    const size_t n = (size_t)(A->n > 0 ? A->n : 1);
+    ql_scratch S;
+    S.w = (double *)malloc(sizeof(double) * n * n);
+    S.c = (double *)malloc(sizeof(double) * n * n);
+    S.rowmax = (float *)malloc(sizeof(float) * n);
+    S.stamp = (int64_t *)malloc(sizeof(int64_t) * n);
+    S.stale = (int64_t *)malloc(sizeof(int64_t) * n);
+    if (S.w && S.c && S.rowmax && S.stamp && S.stale) {
+        for (;;) {
+            int64_t b = __atomic_fetch_add(&W->next, 1, __ATOMIC_RELAXED);
+            if (b >= A->B) break;
+            ql_experiment(A, b, &S);
+        }
+    } else {
         __atomic_store_n(&W->failed, 1, __ATOMIC_SEQ_CST);
-        return NULL;
     }
-    for (;;) {
-        int64_t b = __atomic_fetch_add(&W->next, 1, __ATOMIC_RELAXED);
-        if (b >= A->B) break;
-        ql_experiment(A, b, w);
-    }
-    free(w);
+    free(S.w);
+    free(S.c);
+    free(S.rowmax);
+    free(S.stamp);
+    free(S.stale);
     return NULL;
 }
 
@@ -263,6 +446,7 @@ static void *ql_worker(void *p) {
 int qdsega_qlearn_block(const ql_block *A) {
     if (A->num_sectors != 1) return -2; /* target-aware states: not implemented yet */
     if (A->reward_kind != QL_REWARD_PROGRESS && A->reward_kind != QL_REWARD_ADJUSTED) return -2;
+    pthread_once(&ql_exp_once, ql_exp_init);
     ql_work W = {A, 0, 0};
     int64_t num_threads = A->num_threads;
     if (num_threads > A->B) num_threads = A->B;
