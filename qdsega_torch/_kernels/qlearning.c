@@ -200,7 +200,8 @@ typedef struct {
  * exp for the Boltzmann weights, inlined (a libm call per weight was most of the step's time):
  * x = (128 k + j) ln2 / 128 + r with |r| <= ln2 / 256, exp(x) = 2^k 2^(j/128) e^r, with
  * 2^(j/128) from a table held as hi + lo (from long double exp2l at first use) and
- * e^r - 1 by its degree-5 Taylor polynomial (truncation < 3e-18). Error < 1 ulp; it differs
+ * e^r - 1 by its degree-5 Taylor polynomial (truncation < 3e-18), with fused multiply-adds
+ * (explicit fma(): -ffp-contract=off still holds for everything else). Error < 1 ulp; it differs
  * from glibc's (correctly rounded almost always) in about 1 case in 800, by 1 ulp, as torch's
  * SLEEF exp (<= 1 ulp), which the reference uses, does. See qlearning.py's docstring for what
  * that means for the draws. Valid for -708 <= x <= 0 (2^k normal); below, libm decides.
@@ -217,33 +218,47 @@ static void ql_exp_init(void) {
     }
 }
 
-static inline double ql_exp_core(double x) {
+/* fma() is exactly rounded wherever it runs, so the results do not depend on the clone the
+ * loader picks: the "fma" clone uses the instruction, the default one libm's fma. */
+#if defined(__x86_64__) && defined(__linux__) && defined(__GNUC__) && !defined(__clang__)
+#define QL_MULTIVERSION __attribute__((target_clones("fma", "default")))
+#else
+#define QL_MULTIVERSION
+#endif
+
+static inline __attribute__((always_inline)) double ql_exp_core(double x) {
     const double shift = 0x1.8p52;
-    const double kd_s = x * 0x1.71547652b82fep+7 + shift; /* x 128 / ln2 rounded to an integer, + shift */
+    const double kd_s = fma(x, 0x1.71547652b82fep+7, shift); /* x 128 / ln2 rounded to an integer, + shift */
     const double kd = kd_s - shift;
-    /* ln2 / 128 split so that kd * hi is exact (|kd| < 2^17, hi has 36 significant bits) */
-    const double r = (x - kd * 0x1.62e42fefa0000p-8) - kd * 0x1.cf79abc9e3b3ap-47;
+    /* r = x - kd ln2 / 128, ln2 / 128 as hi + lo */
+    const double r = fma(kd, -0x1.cf79abc9e3b3ap-47, fma(kd, -0x1.62e42fefa0000p-8, x));
     int64_t kbits, sbits;
     memcpy(&kbits, &kd_s, sizeof kbits);
     memcpy(&sbits, &shift, sizeof sbits);
     const int64_t k = kbits - sbits; /* = kd, from the low bits of kd_s */
     const int64_t j = k & (QL_EXP_N - 1);
     const double r2 = r * r;
-    const double q = r + r2 * ((0.5 + r * (1.0 / 6)) + r2 * (1.0 / 24 + r * (1.0 / 120)));
+    const double q = fma(r2, fma(r2, fma(r, 1.0 / 120, 1.0 / 24), fma(r, 1.0 / 6, 0.5)), r); /* e^r - 1 */
     const int64_t scale_bits = ((k >> 7) + 1023) << 52; /* arithmetic shift: floor(k / 128) */
     double scale;
     memcpy(&scale, &scale_bits, sizeof scale);
     const double th = ql_exp2_hi[j];
-    return (th + (th * q + ql_exp2_lo[j])) * scale;
+    return (th + fma(th, q, ql_exp2_lo[j])) * scale;
 }
 
-static inline double ql_exp(double x) { return x < QL_EXP_MIN ? exp(x) : ql_exp_core(x); }
+/* exp((q - md) / T): one weight (the reference's formula). */
+QL_MULTIVERSION
+static double ql_weight(float q, double md, double T) {
+    const double x = ((double)q - md) / T;
+    return x < QL_EXP_MIN ? exp(x) : ql_exp_core(x);
+}
 
 /* w[a] = exp((row[a] - md) / T), a = 0..n-1 (the reference's formula); the divisions first, in
  * a loop of their own (the compiler vectorises it), then the exps. */
+QL_MULTIVERSION
 static void ql_fill_weights(const float *row, int64_t n, double md, double T, double *w) {
     for (int64_t a = 0; a < n; ++a) w[a] = ((double)row[a] - md) / T;
-    for (int64_t a = 0; a < n; ++a) w[a] = ql_exp(w[a]);
+    for (int64_t a = 0; a < n; ++a) w[a] = w[a] < QL_EXP_MIN ? exp(w[a]) : ql_exp_core(w[a]);
 }
 
 /* c[a] = w[0] + ... + w[a], left to right (torch.cumsum's order). */
@@ -383,7 +398,7 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
                     if (m2 != m) S->stamp[s] = -1;
                 }
                 if (S->stamp[s] == k) {
-                    ws[a] = ql_exp(((double)q_new - (double)S->rowmax[s]) / T);
+                    ws[a] = ql_weight(q_new, (double)S->rowmax[s], T);
                     if (a < S->stale[s]) S->stale[s] = a;
                 }
             }
