@@ -39,8 +39,25 @@ Randomness: experiment ``b`` draws only from ``generators[b]``, in fixed-size ch
 uniform per step, used by inverse CDF; drawn even for steps a trial does not reach), then, for the
 moving target, ``sample_target_side((trials_in_block,))``. So an experiment gives the same result
 alone or inside any batch, and both backends consume the same numbers and agree up to the
-last-ulp differences of ``exp``/``sin``/``cos``/``atan2`` between torch and libm (a sampled
-action could only differ if a uniform fell within ~1e-16 of a CDF boundary).
+last-ulp differences of ``exp``/``sin``/``cos`` between torch and the kernel (a sampled action
+could only differ if a uniform fell within ~1e-16 of a CDF boundary).
+
+How close the fast kernel stays to the reference (``_kernels/qlearning.c`` has the details):
+
+* Boltzmann weights: each is the reference's ``exp((Q[s, a] - max Q[s]) / T)``, summed left to
+  right; the kernel keeps them per row within a trial and recomputes only the entry a step
+  changes (the whole row when its max changes), so the sums are those of a fresh computation.
+  Its ``exp`` is its own (inlined, < 1 ulp; it differs from glibc's by 1 ulp in ~0.1 % of
+  arguments, as torch's SLEEF ``exp`` does). A weight 1 ulp off moves the CDF by <= ``n`` ulp
+  of its total, so a draw can differ only when ``u`` falls within ~``n * 1e-16`` (relative) of a
+  CDF boundary: about ``n^2 * 2e-16`` per step at worst, ~1e-12 for ``n = 50``, i.e. ~0.01
+  differing draws in the paper's whole Fig. 2 protocol (1.2e10 steps). The tests compare the
+  backends on seeds where no draw differs, bit for bit in actions and counts.
+* Bearing bins: classified by cross products in the body frame; within 1e-9 rad of a bin edge
+  (or of the seam behind the robot) the kernel falls back to the reference's ``atan2`` formula,
+  so the classes are the reference's.
+* The inverse-CDF search is a binary search (the CDF is non-decreasing: the same index as the
+  reference's count).
 
 Action sampling by inverse CDF: ``w_a = exp((Q[s, a] - max_a Q[s, a]) / T)``, ``c = cumsum(w)``,
 ``a = #{a : c_a <= u * c_{n-1}}`` clamped to ``n - 1`` (``torch.searchsorted(c, u c_{n-1},
@@ -82,6 +99,7 @@ __all__ = [
     "greedy_trial",
     "learn",
     "measure_rate",
+    "random_tables",
 ]
 
 BACKENDS = ("auto", "fast", "reference")
@@ -283,6 +301,76 @@ def fast_backend_available() -> bool:
 
 def _default_threads(B: int) -> int:
     return max(1, min(B, torch.get_num_threads()))
+
+
+def random_tables(experiments: int, n: int, *, seed: int = 0, task: TaskConfig = TaskConfig()):
+    """Random transition tables for speed measurements: ``(delta, stuck, fallen, start)`` with a
+    forward bias of 0.2 paper units per step, 2 % stuck and no falls (most trials run all
+    their steps), drawn from ``torch.Generator().manual_seed(seed)``."""
+    g = torch.Generator().manual_seed(seed)
+    B = experiments
+    delta = torch.empty(B, n, n, 3)
+    delta[..., 0] = (torch.randn(B, n, n, generator=g) * 0.4 + 0.2) * task.unit_m
+    delta[..., 1] = torch.randn(B, n, n, generator=g) * 0.2 * task.unit_m
+    delta[..., 2] = torch.randn(B, n, n, generator=g) * 0.05
+    stuck = torch.rand(B, n, n, generator=g) < 0.02
+    fallen = torch.zeros(B, n, n, dtype=torch.bool)
+    start = torch.randint(0, n, (B,), generator=g)
+    return delta, stuck, fallen, start
+
+
+KERNELS = ("fast", "baseline", "reference")
+
+
+def measure_rate(
+    n: int = 50,
+    experiments: int = 64,
+    seconds: float = 0.5,
+    *,
+    target: str = "moving",
+    reward: str = "adjusted",
+    kernel: str = "fast",
+    schedule: str = "paper",
+    steps: int = 100,
+    num_threads: int | None = None,
+    seed: int = 0,
+) -> float:
+    """Measured Q-learning speed on this machine, in agent-steps per second.
+
+    Runs :func:`learn` for about ``seconds`` on :func:`random_tables` (``experiments`` x ``n``),
+    with the paper's ``alpha``, ``gamma`` and ``steps``; a recipe divides its agent-steps by
+    this to estimate its run time. ``kernel``: ``"fast"`` (the C kernel), ``"baseline"`` (the
+    kernel before issue 12, kept for the benchmark's ratio) or ``"reference"`` (torch).
+    ``schedule``: ``"paper"`` compresses the paper's whole temperature schedule (T from 408 to
+    1) into the measured trials, so low- and high-temperature trials (which cost differently)
+    weigh as in a paper run; ``"start"`` uses the schedule's first trials (T ~ 408, the
+    benchmark's historical setting). Short runs (from one trial up) size the measured one, which
+    takes between ``seconds / 2`` and about ``seconds`` (or all 3,000 trials).
+    """
+    check_choice("kernel", kernel, KERNELS)
+    check_choice("schedule", schedule, ("paper", "start"))
+    if not (isinstance(seconds, (int, float)) and seconds > 0):
+        raise ValueError(f"seconds must be > 0, got {seconds!r}")
+    task = TaskConfig()
+    tables = random_tables(experiments, n, seed=seed, task=task)
+    backend = kernel
+
+    def run(trials: int) -> tuple[float, float]:
+        paper = QLearningConfig()
+        decay = paper.temperature_decay * paper.trials / trials if schedule == "paper" else paper.temperature_decay
+        cfg = QLearningConfig(trials=trials, steps=steps, temperature_decay=decay, block_trials=min(trials, 50))
+        q = torch.zeros(experiments, n, n)
+        gens = [torch.Generator().manual_seed(seed * 100_003 + b) for b in range(experiments)]
+        res = learn(q, *tables, config=cfg, task=task, target=target, reward=reward, head_offset_m=0.15,
+                    generators=gens, backend=backend, num_threads=num_threads)
+        return res.steps_per_s, res.elapsed_s
+
+    trials, most = 1, QLearningConfig().trials
+    while True:
+        rate, elapsed = run(trials)
+        if elapsed >= 0.5 * seconds or trials >= most:
+            return rate
+        trials = min(most, max(trials + 1, math.ceil(trials * seconds / max(elapsed, 1e-3))))
 
 
 # ------------------------------------------------------------------------------------ learn

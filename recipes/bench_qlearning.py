@@ -1,11 +1,21 @@
 """Throughput of QDSEGA's Q-learning (:func:`qdsega_torch.qlearning.learn`), agent-steps per second.
 
-Random transition tables with ``n = 50`` individuals (a forward bias, 2 % stuck, no falls, so most
-trials run the full 100 steps), the paper's schedule, moving target and adjusted reward (the
-most work per step). The fast backend runs hundreds of trials; the torch reference only a few
-(its cost per step does not depend on the trial). ``compile_s`` is the time to compile the C
-kernel from scratch (into a temporary directory; the cached one is not touched), ``load_s`` the
-time this process took to get the kernel (a cache hit when it was built before).
+Each figure is :func:`qdsega_torch.qlearning.measure_rate` (random transition tables with a
+forward bias, 2 % stuck, no falls, so most trials run all 100 steps) for about ``SECONDS``, with
+``torch.get_num_threads()`` kernel threads (at most B). Every point is measured twice in the same
+run, interleaved: ``fast`` (today's kernel, ``_kernels/qlearning.c``) and ``baseline`` (the
+kernel before issue 12, ``_kernels/qlearning_baseline.c``, kept only for this ratio), so the
+``ratio`` holds on a shared, noisy machine where the absolute figures do not.
+
+* ``grid``: B = 1, 64, 1024 experiments at n = 50 and n = 20, 100 at B = 64, for both targets
+  and both rewards, at the start of the paper's temperature schedule (T ~ 408, the setting of
+  earlier benchmarks).
+* ``schedule_paper``: B = 64, n = 50, moving / adjusted, with the whole paper schedule
+  (T 408 -> 1) compressed into the measured trials: the rate a paper run sees.
+* ``reference``: the plain-torch backend (B = 64, n = 50, a few trials).
+
+``compile_s`` is the time to compile the C kernel from scratch (into a temporary directory; the
+cached one is not touched), ``load_s`` the time this process took to get it.
 
     .venv/bin/python recipes/bench_qlearning.py          # prints JSON
 """
@@ -19,38 +29,12 @@ from pathlib import Path
 
 import torch
 
-from envs.task import TaskConfig
 from qdsega_torch import _kernels
-from qdsega_torch.qlearning import QLearningConfig, fast_backend_available, learn
+from qdsega_torch.qlearning import fast_backend_available, measure_rate
 
-N = 50
-HEAD_OFFSET_M = 0.15
-FAST_TRIALS = {1: 2000, 64: 300, 1024: 30}
-REFERENCE_TRIALS = {1: 2, 64: 2, 1024: 1}
-
-
-def random_tables(B: int, n: int = N, seed: int = 0):
-    task = TaskConfig()
-    g = torch.Generator().manual_seed(seed)
-    delta = torch.empty(B, n, n, 3)
-    delta[..., 0] = (torch.randn(B, n, n, generator=g) * 0.4 + 0.2) * task.unit_m
-    delta[..., 1] = torch.randn(B, n, n, generator=g) * 0.2 * task.unit_m
-    delta[..., 2] = torch.randn(B, n, n, generator=g) * 0.05
-    stuck = torch.rand(B, n, n, generator=g) < 0.02
-    fallen = torch.zeros(B, n, n, dtype=torch.bool)
-    start = torch.randint(0, n, (B,), generator=g)
-    return delta, stuck, fallen, start
-
-
-def steps_per_s(B: int, trials: int, backend: str) -> float:
-    delta, stuck, fallen, start = random_tables(B)
-    q = torch.zeros(B, N, N)
-    gens = [torch.Generator().manual_seed(1000 + b) for b in range(B)]
-    res = learn(
-        q, delta, stuck, fallen, start, config=QLearningConfig(trials=trials), task=TaskConfig(),
-        target="moving", reward="adjusted", head_offset_m=HEAD_OFFSET_M, generators=gens, backend=backend,
-    )
-    return res.steps_per_s
+SECONDS = 1.0
+GRID = [(1, 50), (64, 50), (1024, 50), (64, 20), (64, 100)]
+TASKS = [("fixed", "progress"), ("fixed", "adjusted"), ("moving", "progress"), ("moving", "adjusted")]
 
 
 def compile_seconds() -> float | None:
@@ -63,14 +47,30 @@ def compile_seconds() -> float | None:
         return time.perf_counter() - t0
 
 
+def pair(B: int, n: int, **kw) -> dict:
+    """Today's kernel and the baseline at one point, measured back to back."""
+    fast = measure_rate(n, B, SECONDS, kernel="fast", **kw)
+    base = measure_rate(n, B, SECONDS, kernel="baseline", **kw)
+    return {"fast": round(fast), "baseline": round(base), "ratio": round(fast / base, 3)}
+
+
 def run() -> dict:
     t0 = time.perf_counter()
     fast_ok = fast_backend_available()
     out: dict = {"load_s": time.perf_counter() - t0, "compile_s": compile_seconds() if fast_ok else None}
     out["threads"] = torch.get_num_threads()
-    out["n"] = N
-    out["fast"] = {str(B): steps_per_s(B, trials, "fast") for B, trials in FAST_TRIALS.items()} if fast_ok else None
-    out["reference"] = {str(B): steps_per_s(B, trials, "reference") for B, trials in REFERENCE_TRIALS.items()}
+    out["seconds_per_figure"] = SECONDS
+    if fast_ok:
+        out["grid"] = {
+            f"{target}/{reward}": {
+                f"B={B},n={n}": pair(B, n, target=target, reward=reward, schedule="start") for B, n in GRID
+            }
+            for target, reward in TASKS
+        }
+        out["schedule_paper"] = pair(64, 50, target="moving", reward="adjusted", schedule="paper")
+    else:
+        out["grid"] = out["schedule_paper"] = None
+    out["reference"] = round(measure_rate(50, 64, 0.5, kernel="reference", schedule="start"))
     out["total_s"] = time.perf_counter() - t0
     return out
 

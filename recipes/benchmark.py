@@ -9,7 +9,8 @@ Sections (JSON keys):
   env          physics_substeps_per_s, env_steps_per_s, outside_pybullet_share, parallel2_speedup
   transitions  naive_pairs_per_s, reuse_pairs_per_s, workers2_pairs_per_s   (PostureTransitionModel)
   model_env    "1", "64", "1024": PostureModelEnv robot-steps/s at B robots (cached transitions)
-  qlearning    fast / reference agent-steps/s at 1, 64, 1024 experiments (n = 50), compile_s
+  qlearning    agent-steps/s, today's kernel beside the pre-issue-12 baseline (ratio), B = 1, 64, 1024
+               (n = 50) and n = 20, 100 (B = 64), both targets and rewards; the reference; compile_s
 """
 
 from __future__ import annotations

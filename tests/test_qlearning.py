@@ -288,3 +288,30 @@ print("ok")
     env = dict(__import__("os").environ, QDSEGA_NO_KERNELS="1", QDSEGA_CACHE=str(tmp_path))
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
     assert proc.returncode == 0 and "ok" in proc.stdout, proc.stderr[-2000:]
+
+
+@needs_fast
+def test_fast_matches_reference_with_an_odd_n_and_changing_row_maxima():
+    # n = 17 (no multiple of any vector width); a random start Q and a quick temperature decay
+    # make row maxima change often, which the kernel's kept Boltzmann weights must follow
+    tables = random_tables(2, 17, seed=21, p_stuck=0.1, forward=0.2)
+    cfg = QLearningConfig(trials=30, steps=40, temperature_decay=0.15, block_trials=7)
+    q0 = torch.randn(2, 17, 17, generator=torch.Generator().manual_seed(8)) * 30
+    fast = run(tables, cfg, "fast", "moving", "adjusted", q=q0.clone())
+    ref = run(tables, cfg, "reference", "moving", "adjusted", q=q0.clone())
+    assert torch.equal(fast.action_counts, ref.action_counts)
+    assert torch.equal(fast.bearing_counts, ref.bearing_counts)
+    assert torch.equal(fast.trial_steps, ref.trial_steps)
+    torch.testing.assert_close(fast.q_table, ref.q_table, rtol=1e-5, atol=1e-4)
+
+
+@needs_fast
+def test_measure_rate_runs_the_kernel_and_checks_its_options():
+    from qdsega_torch.qlearning import measure_rate
+
+    assert measure_rate(n=8, experiments=2, seconds=0.05, steps=10) > 0
+    assert measure_rate(n=8, experiments=2, seconds=0.05, steps=10, kernel="baseline", schedule="start") > 0
+    with pytest.raises(ValueError, match=r"kernel.*'gpu'.*fast, baseline, reference"):
+        measure_rate(kernel="gpu")
+    with pytest.raises(ValueError, match=r"schedule.*'late'"):
+        measure_rate(schedule="late")

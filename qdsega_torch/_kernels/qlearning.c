@@ -253,12 +253,20 @@ static double ql_weight(float q, double md, double T) {
     return x < QL_EXP_MIN ? exp(x) : ql_exp_core(x);
 }
 
-/* w[a] = exp((row[a] - md) / T), a = 0..n-1 (the reference's formula); the divisions first, in
- * a loop of their own (the compiler vectorises it), then the exps. */
+/* w[a] = exp((row[a] - md) / T) (the reference's formula) and c[a] = w[0] + ... + w[a] (left to
+ * right, torch.cumsum's order), a = 0..n-1. The divisions first, in a loop of their own (the
+ * compiler vectorises it); then the exps, with the running sum alongside (its chain of adds
+ * hides behind the exps). */
 QL_MULTIVERSION
-static void ql_fill_weights(const float *row, int64_t n, double md, double T, double *w) {
-    for (int64_t a = 0; a < n; ++a) w[a] = ((double)row[a] - md) / T;
-    for (int64_t a = 0; a < n; ++a) w[a] = w[a] < QL_EXP_MIN ? exp(w[a]) : ql_exp_core(w[a]);
+static void ql_fill_row(const float *row, int64_t n, double md, double T, double *w, double *c) {
+    for (int64_t a = 0; a < n; ++a) c[a] = ((double)row[a] - md) / T;
+    double cum = 0.0;
+    for (int64_t a = 0; a < n; ++a) {
+        const double x = c[a];
+        w[a] = x < QL_EXP_MIN ? exp(x) : ql_exp_core(x);
+        cum += w[a];
+        c[a] = cum;
+    }
 }
 
 /* c[a] = w[0] + ... + w[a], left to right (torch.cumsum's order). */
@@ -270,9 +278,22 @@ static void ql_cumsum(const double *w, int64_t from, int64_t n, double *c) {
     }
 }
 
-static void ql_fill_row(const float *row, int64_t n, double md, double T, double *w, double *c) {
-    ql_fill_weights(row, n, md, T, w);
-    ql_cumsum(w, 0, n, c);
+
+/* #{a : c[a] <= x}, two at a time (GCC vector extensions: a comparison gives -1 per lane). */
+typedef double ql_v2d __attribute__((vector_size(16)));
+typedef int64_t ql_v2i __attribute__((vector_size(16)));
+static inline int64_t ql_count_at_most(const double *c, int64_t n, double x) {
+    const ql_v2d xv = {x, x};
+    ql_v2i acc = {0, 0};
+    int64_t j = 0;
+    for (; j + 2 <= n; j += 2) {
+        ql_v2d v;
+        memcpy(&v, c + j, sizeof v);
+        acc -= (ql_v2i)(v <= xv);
+    }
+    int64_t count = acc[0] + acc[1];
+    for (; j < n; ++j) count += c[j] <= x;
+    return count;
 }
 
 static float ql_row_max(const float *row, int64_t n) {
@@ -339,14 +360,10 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
             }
             /* a = #{a : c[a] <= u c[n-1]}, clamped to n - 1 (c is non-decreasing) */
             const double xu = ub[t] * cs[n - 1];
-            /* branch-free binary search: the answer is in [base, base + span) */
-            int64_t base = 0, span = n;
-            while (span > 1) {
-                const int64_t half = span >> 1;
-                base = cs[base + half - 1] <= xu ? base + half : base;
-                span -= half;
-            }
-            const int64_t a = base;
+            /* counted without branches (the compiler vectorises it); c is non-decreasing, so this
+             * is the reference's searchsorted(c, xu, right=True) */
+            const int64_t below = ql_count_at_most(cs, n, xu);
+            const int64_t a = below < n - 1 ? below : n - 1;
 
             /* envs.task.task_step: envs.frames.compose, then observe */
             const int64_t sa = s * n + a;
