@@ -1,11 +1,12 @@
 """Throughput of QDSEGA's Q-learning (:func:`qdsega_torch.qlearning.learn`), agent-steps per second.
 
-Each figure is :func:`qdsega_torch.qlearning.measure_rate` (random transition tables with a
-forward bias, 2 % stuck, no falls, so most trials run all 100 steps) for about ``SECONDS``, with
-``torch.get_num_threads()`` kernel threads (at most B). Every point is measured twice in the same
-run, interleaved: ``fast`` (today's kernel, ``_kernels/qlearning.c``) and ``baseline`` (the
-kernel before issue 12, ``_kernels/qlearning_baseline.c``, kept only for this ratio), so the
-``ratio`` holds on a shared, noisy machine where the absolute figures do not.
+Each figure is the best of ``REPEATS`` runs of :func:`qdsega_torch.qlearning.measure_rate`
+(random transition tables with a forward bias, 2 % stuck, no falls, so most trials run all 100
+steps) of about ``SECONDS`` each, with ``torch.get_num_threads()`` kernel threads (at most B).
+Every point is measured for ``fast`` (today's kernel, ``_kernels/qlearning.c``) and ``baseline``
+(the kernel before issue 12, ``_kernels/qlearning_baseline.c``, kept only for this ratio), the
+runs alternating, so the ``ratio`` holds on a shared, noisy machine where the absolute figures
+do not.
 
 * ``grid``: B = 1, 64, 1024 experiments at n = 50 and n = 20, 100 at B = 64, for both targets
   and both rewards, at the start of the paper's temperature schedule (T ~ 408, the setting of
@@ -32,7 +33,8 @@ import torch
 from qdsega_torch import _kernels
 from qdsega_torch.qlearning import fast_backend_available, measure_rate
 
-SECONDS = 1.0
+SECONDS = 0.4
+REPEATS = 3
 GRID = [(1, 50), (64, 50), (1024, 50), (64, 20), (64, 100)]
 TASKS = [("fixed", "progress"), ("fixed", "adjusted"), ("moving", "progress"), ("moving", "adjusted")]
 
@@ -48,9 +50,11 @@ def compile_seconds() -> float | None:
 
 
 def pair(B: int, n: int, **kw) -> dict:
-    """Today's kernel and the baseline at one point, measured back to back."""
-    fast = measure_rate(n, B, SECONDS, kernel="fast", **kw)
-    base = measure_rate(n, B, SECONDS, kernel="baseline", **kw)
+    """Today's kernel and the baseline at one point: the best of REPEATS alternating runs each."""
+    fast = base = 0.0
+    for _ in range(REPEATS):
+        fast = max(fast, measure_rate(n, B, SECONDS, kernel="fast", **kw))
+        base = max(base, measure_rate(n, B, SECONDS, kernel="baseline", **kw))
     return {"fast": round(fast), "baseline": round(base), "ratio": round(fast / base, 3)}
 
 
@@ -59,7 +63,7 @@ def run() -> dict:
     fast_ok = fast_backend_available()
     out: dict = {"load_s": time.perf_counter() - t0, "compile_s": compile_seconds() if fast_ok else None}
     out["threads"] = torch.get_num_threads()
-    out["seconds_per_figure"] = SECONDS
+    out["seconds_per_run"], out["repeats"] = SECONDS, REPEATS
     if fast_ok:
         out["grid"] = {
             f"{target}/{reward}": {
