@@ -98,9 +98,9 @@ def _baseline_kernel():
         return _BASELINE
 
 
-def _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out, threads, call):
+def _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, head, generators, call):
     """The block loop shared by the kernel and the baseline: draw, then ``call(block args)``."""
-    B, n = q.shape[0], q.shape[1]
+    B = q.shape[0]
     steps, K = cfg.steps, cfg.block_trials
     # the kernel works on contiguous CPU buffers; q is copied back at the end if it is not one
     qc = q if (q.device.type == "cpu" and q.is_contiguous()) else q.detach().to("cpu").contiguous()
@@ -148,7 +148,7 @@ def learn_fast(q, delta, stuck, fallen, start, cfg, task: TaskConfig, target, re
         )
         return fn(ctypes.byref(args))
 
-    _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out, num_threads, call)
+    _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, head, generators, call)
 
 
 def baseline_learn(q, delta, stuck, fallen, start, cfg, task: TaskConfig, target, reward, head, generators, out,
@@ -174,4 +174,4 @@ def baseline_learn(q, delta, stuck, fallen, start, cfg, task: TaskConfig, target
             cfg.trials, counts.data_ptr(), bearings.data_ptr(), num_threads,
         )
 
-    _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out, num_threads, call)
+    _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, head, generators, call)
