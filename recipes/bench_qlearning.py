@@ -11,6 +11,9 @@ do not.
 * ``grid``: B = 1, 64, 1024 experiments at n = 50 and n = 20, 100 at B = 64, for both targets
   and both rewards, at the start of the paper's temperature schedule (T ~ 408, the setting of
   earlier benchmarks).
+  At B = 1024 a run of ``SECONDS`` is only a few trials, so every experiment starts with its
+  tables out of cache (a real run learns 50 trials per experiment and block) and both kernels
+  pay the same memory time: the ratio there understates the kernel's.
 * ``schedule_paper``: B = 64, n = 50, moving / adjusted, with the whole paper schedule
   (T 408 -> 1) compressed into the measured trials: the rate a paper run sees.
 * ``reference``: the plain-torch backend (B = 64, n = 50, a few trials).
