@@ -2,13 +2,16 @@
  * QDSEGA tabular Q-learning on measured transition tables: one block of trials for B
  * independent experiments, parallel over experiments (pthreads).
  *
- * This is the fast path of qdsega_torch.qlearning.learn(); the reference path there is
- * plain torch and calls envs.task / envs.frames. Every arithmetic operation below mirrors
- * one torch op of the reference, in the same order and precision (poses, distances,
- * rewards and the Boltzmann weights in double; the Q-table in float32, each update
- * computed in double and rounded once), so both paths agree to rounding of the libm
- * functions (exp, sin, cos, atan2: <= 1 ulp) and consume the same pre-drawn uniforms.
- * Build with -ffp-contract=off (no FMA contraction) and without -ffast-math.
+ * This is the fast path of qdsega_torch.qlearning.learn(); the reference path
+ * (qlearning_reference.py) is plain torch and calls envs.task.task_step. The arithmetic
+ * mirrors the reference's, in the same order and precision (poses, distances, rewards and
+ * the Boltzmann weights in double; the Q-table in float32, each update computed in double and
+ * rounded once), and consumes the same pre-drawn uniforms. Where it does the work differently
+ * for speed, it says so and why the result is the reference's: Boltzmann weights kept per row
+ * (ql_scratch), its own exp (ql_exp_core, < 1 ulp like torch's), bearing bins without atan2
+ * (ql_classify, exact fallback near the edges), the inverse CDF by counting.
+ * Build with -ffp-contract=off (no implicit FMA contraction; the exp's explicit fma() calls
+ * are exactly rounded) and without -ffast-math.
  * Every threshold and coefficient comes from envs.task.TaskConfig through ql_block (no task
  * literals here).
  *
