@@ -2,13 +2,18 @@
  * QDSEGA tabular Q-learning on measured transition tables: one block of trials for B
  * independent experiments, parallel over experiments (pthreads).
  *
- * This is the fast path of qdsega_torch.qlearning.learn(); the reference path there is
- * plain torch and calls envs.task / envs.frames. Every arithmetic operation below mirrors
- * one torch op of the reference, in the same order and precision (poses, distances,
- * rewards and the Boltzmann weights in double; the Q-table in float32, each update
- * computed in double and rounded once), so both paths agree to rounding of the libm
- * functions (exp, sin, cos, atan2: <= 1 ulp) and consume the same pre-drawn uniforms.
- * Build with -ffp-contract=off (no FMA contraction) and without -ffast-math.
+ * This is the fast path of qdsega_torch.qlearning.learn(); the reference path
+ * (qlearning_reference.py) is plain torch and calls envs.task.task_step. The arithmetic
+ * mirrors the reference's, in the same order and precision (poses, distances, rewards and
+ * the Boltzmann weights in double; the Q-table in float32, each update computed in double and
+ * rounded once), and consumes the same pre-drawn uniforms. Where it does the work differently
+ * for speed, it says so and why the result is the reference's: Boltzmann weights kept per row
+ * (ql_scratch), its own exp (ql_exp_core, < 1 ulp like torch's), bearing bins without atan2
+ * (ql_classify, exact fallback near the edges), the inverse CDF by counting.
+ * Build with -ffp-contract=off (no implicit FMA contraction; the exp's explicit fma() calls
+ * are exactly rounded) and without -ffast-math.
+ * Every threshold and coefficient comes from envs.task.TaskConfig through ql_block (no task
+ * literals here).
  *
  * Layout (all C-contiguous):
  *   Q        float32 [B, n, n]        updated in place
@@ -27,31 +32,62 @@
  *   term     uint8   [B, .]   1 if the trial ended by termination (reached / fallen)
  * Accumulated (+=):
  *   counts   int64 [B, n, n]  times action a was taken in state s
- *   bearings int64 [B, 3]     steps with bearing after the step > 15 deg (left),
- *                             in [-15, 15] (ahead), < -15 (right)
+ *   bearings int64 [B, 3]     steps with bearing after the step > ahead_bin_deg (left),
+ *                             in [-ahead_bin_deg, ahead_bin_deg] (ahead), below (right)
  */
 #include <math.h>
 #include <pthread.h>
 #include <stdint.h>
 #include <stdlib.h>
+#include <string.h>
 
 #define QL_PI 3.141592653589793238462643383279502884
 #define QL_TWO_PI (2.0 * QL_PI)
 /* torch.rad2deg multiplies by this double constant (M_180_PI). */
 #define QL_180_PI 57.295779513082320876798154814105170332405472466564321549160243861
 
-typedef struct {
-    int64_t B, n, K, steps;
+/* envs.task.RewardKind (a test checks that the values agree). */
+enum ql_reward { QL_REWARD_PROGRESS = 0, QL_REWARD_ADJUSTED = 1 };
+
+/*
+ * All arguments of qdsega_qlearn_block, mirrored field by field (same names, same order) by
+ * qdsega_torch.qlearning_fast.QLBlock (a ctypes.Structure; a test parses this struct and
+ * compares it, and qdsega_qlearn_block_size() lets the loader check sizeof).
+ * Types used here: int64_t, double, pointers (one field per line).
+ */
+typedef struct ql_block {
+    /* sizes */
+    int64_t B;           /* experiments */
+    int64_t n;           /* individuals (states = actions) */
+    int64_t K;           /* trials in this block */
+    int64_t steps;       /* steps per trial */
+    int64_t num_sectors; /* target sectors in the state (1: the paper's posture-only state) */
+    /* inputs (layout in the header comment) */
     float *Q;
     const float *delta;
-    const uint8_t *stuck, *fallen;
+    const uint8_t *stuck;
+    const uint8_t *fallen;
     const int64_t *start;
     const double *u;
     const int64_t *side;
     const double *targets;
     const double *temps;
-    double alpha, gamma, head, unit_m, reach, penalty;
-    int reward_kind; /* 0: progress, 1: adjusted */
+    /* Q-learning */
+    double alpha;
+    double gamma;
+    /* the task: envs.task.TaskConfig, field by field */
+    double head_offset_m;
+    double unit_m;
+    double reach_radius;
+    double stuck_penalty;
+    double ahead_bin_deg;
+    double side_bin_deg;
+    double ahead_coef;
+    double side_approach_coef;
+    double side_recede_coef;
+    double progress_coef;
+    int64_t reward_kind; /* enum ql_reward */
+    /* outputs */
     double *returns;
     int64_t *lengths;
     double *gains;
@@ -59,13 +95,27 @@ typedef struct {
     int64_t out_stride;
     int64_t *counts;
     int64_t *bearings;
-    int64_t next; /* work counter (atomic) */
-    int failed;
-} ql_args;
+    /* threads */
+    int64_t num_threads;
+} ql_block;
 
-/* torch.remainder(a, b) for b > 0: fmod, then shift into [0, b). */
+/* What the worker threads share: the arguments and a work counter. */
+typedef struct {
+    const ql_block *A;
+    int64_t next; /* next experiment to run (atomic) */
+    int failed;
+} ql_work;
+
+/* torch.remainder(a, b) for b > 0: fmod, then shift into [0, b). For |a| <= 2b the fmod is
+ * done by one exact subtraction (Sterbenz: b/2 <= |a| <= 2b makes |a| - b exact), which is
+ * what fmod returns there; libm's fmod only beyond. */
 static inline double ql_remainder(double a, double b) {
-    double m = fmod(a, b);
+    double m;
+    if (a >= 0.0) {
+        m = a < b ? a : (a <= 2.0 * b ? a - b : fmod(a, b));
+    } else {
+        m = a > -b ? a : (a >= -2.0 * b ? a + b : fmod(a, b));
+    }
     if (m != 0.0 && ((b < 0.0) != (m < 0.0))) m += b;
     return m;
 }
@@ -75,20 +125,188 @@ static inline double ql_wrap(double angle) {
     return ql_remainder(angle + QL_PI, QL_TWO_PI) - QL_PI;
 }
 
-/* envs.task.observe_target given cos/sin of the pose's yaw. */
-static inline void ql_observe(double x, double y, double yaw, double c, double s, const double *tg,
-                              double head, double unit_m, double *dist, double *bearing_deg) {
-    double hx = x + head * c;
-    double hy = y + head * s;
-    double tx = tg[0] - hx;
-    double ty = tg[1] - hy;
-    *dist = sqrt(tx * tx + ty * ty) / unit_m;
+/* envs.task.observe_target's bearing (degrees) of the head-to-target vector (tx, ty) seen
+ * from yaw: the reference formula, operation by operation. */
+static inline double ql_bearing_deg(double tx, double ty, double yaw) {
     double wa = atan2(ty, tx);
     double b = ql_remainder(wa - yaw + QL_PI, QL_TWO_PI) - QL_PI;
-    *bearing_deg = b * QL_180_PI;
+    return b * QL_180_PI;
 }
 
-static void ql_experiment(const ql_args *A, int64_t b, double *w) {
+/* Bearing classes of one step: where L_z lies against the ahead and side bins. */
+enum { QL_AHEAD = 0, QL_SIDE = 1, QL_OUTSIDE = 2 };
+typedef struct {
+    int bin;  /* QL_AHEAD: |L_z| <= ahead_bin_deg; QL_SIDE: ahead < |L_z| <= side; QL_OUTSIDE */
+    int left; /* L_z > 0 (meaningful outside the ahead bin) */
+} ql_class;
+
+/* The bin thresholds as unit vectors: (cos, sin) of ahead_bin_deg and side_bin_deg. */
+typedef struct {
+    double ci, si, co, so;
+    double inner, outer; /* degrees, for the exact path */
+} ql_bins;
+
+/* Relative margin under which the cheap classification defers to the exact formula:
+ * the body-frame cross products below and atan2 + remainder each carry a few ulp of
+ * rounding (~1e-15 rad), so outside 1e-9 rad of a bin edge (or of the +/-180 deg seam)
+ * both give the same class. */
+#define QL_GUARD 1e-9
+
+/* Classify L_z without atan2: rotate the head-to-target vector (tx, ty) into the body frame
+ * (bx ahead, by left) with the pose's (c, s) and compare phi = |L_z| in [0, pi] with each
+ * bin edge theta through the sign of sin(phi - theta) ~ cos(theta) |by| - sin(theta) bx.
+ * Within QL_GUARD of an edge (or of the seam behind the robot, where the sign of L_z is
+ * decided by rounding) the reference formula decides, so the classes are the reference's. */
+static inline ql_class ql_classify(double tx, double ty, double yaw, double c, double s, double norm,
+                                   const ql_bins *bins) {
+    const double bx = c * tx + s * ty;
+    const double by = c * ty - s * tx;
+    const double aby = fabs(by);
+    const double x_in = bins->ci * aby - bins->si * bx;
+    const double x_out = bins->co * aby - bins->so * bx;
+    const double g = QL_GUARD * norm;
+    ql_class k;
+    if (fabs(x_in) > g && fabs(x_out) > g && !(bx < 0.0 && aby <= g) && norm > 0.0) {
+        k.bin = x_in < 0.0 ? QL_AHEAD : (x_out < 0.0 ? QL_SIDE : QL_OUTSIDE);
+        k.left = by > 0.0;
+        return k;
+    }
+    const double deg = ql_bearing_deg(tx, ty, yaw);
+    const double inner = bins->inner, outer = bins->outer;
+    if (deg >= -inner && deg <= inner)
+        k.bin = QL_AHEAD;
+    else if ((deg >= -outer && deg < -inner) || (deg > inner && deg <= outer))
+        k.bin = QL_SIDE;
+    else
+        k.bin = QL_OUTSIDE;
+    k.left = deg > 0.0;
+    return k;
+}
+
+/*
+ * Per-experiment scratch: the Boltzmann weights of each row, kept between steps.
+ * Within a trial T is fixed, so row s's weights w[s, a] = exp((Q[s, a] - max Q[s]) / T) and
+ * their running sums c[s, a] = w[s, 0] + ... + w[s, a] (summed left to right, as torch.cumsum
+ * does) change only where a step updates Q[s, a]: that entry's weight is recomputed and the
+ * sums from a on are marked stale; if the update changes the row's max, the whole row is.
+ * The numbers are the reference's, computed by the same formula in the same order.
+ */
+typedef struct {
+    double *w;        /* [n, n] weights */
+    double *c;        /* [n, n] running sums */
+    float *rowmax;    /* [n] max_a Q[s, a] (valid across trials) */
+    int64_t *stamp;   /* [n] trial whose T the row's weights use (-1: none) */
+    int64_t *stale;   /* [n] running sums are valid below this index */
+} ql_scratch;
+
+/*
+ * exp for the Boltzmann weights, inlined (a libm call per weight was most of the step's time):
+ * x = (128 k + j) ln2 / 128 + r with |r| <= ln2 / 256, exp(x) = 2^k 2^(j/128) e^r, with
+ * 2^(j/128) from a table held as hi + lo (from long double exp2l at first use) and
+ * e^r - 1 by its degree-5 Taylor polynomial (truncation < 3e-18), with fused multiply-adds
+ * (explicit fma(): -ffp-contract=off still holds for everything else). Error < 1 ulp; it differs
+ * from glibc's (correctly rounded almost always) in about 1 case in 800, by 1 ulp, as torch's
+ * SLEEF exp (<= 1 ulp), which the reference uses, does. See qlearning.py's docstring for what
+ * that means for the draws. Valid for -708 <= x <= 0 (2^k normal); below, libm decides.
+ */
+#define QL_EXP_MIN (-708.0)
+#define QL_EXP_N 128
+static double ql_exp2_hi[QL_EXP_N], ql_exp2_lo[QL_EXP_N];
+static pthread_once_t ql_exp_once = PTHREAD_ONCE_INIT;
+static void ql_exp_init(void) {
+    for (int j = 0; j < QL_EXP_N; ++j) {
+        const long double v = exp2l((long double)j / QL_EXP_N);
+        ql_exp2_hi[j] = (double)v;
+        ql_exp2_lo[j] = (double)(v - (long double)ql_exp2_hi[j]);
+    }
+}
+
+/* fma() is exactly rounded wherever it runs, so the results do not depend on the clone the
+ * loader picks: the "fma" clone uses the instruction, the default one libm's fma. */
+#if defined(__x86_64__) && defined(__linux__) && defined(__GNUC__) && !defined(__clang__)
+#define QL_MULTIVERSION __attribute__((target_clones("fma", "default")))
+#else
+#define QL_MULTIVERSION
+#endif
+
+static inline __attribute__((always_inline)) double ql_exp_core(double x) {
+    const double shift = 0x1.8p52;
+    const double kd_s = fma(x, 0x1.71547652b82fep+7, shift); /* x 128 / ln2 rounded to an integer, + shift */
+    const double kd = kd_s - shift;
+    /* r = x - kd ln2 / 128, ln2 / 128 as hi + lo */
+    const double r = fma(kd, -0x1.cf79abc9e3b3ap-47, fma(kd, -0x1.62e42fefa0000p-8, x));
+    int64_t kbits, sbits;
+    memcpy(&kbits, &kd_s, sizeof kbits);
+    memcpy(&sbits, &shift, sizeof sbits);
+    const int64_t k = kbits - sbits; /* = kd, from the low bits of kd_s */
+    const int64_t j = k & (QL_EXP_N - 1);
+    const double r2 = r * r;
+    const double q = fma(r2, fma(r2, fma(r, 1.0 / 120, 1.0 / 24), fma(r, 1.0 / 6, 0.5)), r); /* e^r - 1 */
+    const int64_t scale_bits = ((k >> 7) + 1023) << 52; /* arithmetic shift: floor(k / 128) */
+    double scale;
+    memcpy(&scale, &scale_bits, sizeof scale);
+    const double th = ql_exp2_hi[j];
+    return (th + fma(th, q, ql_exp2_lo[j])) * scale;
+}
+
+/* exp((q - md) / T): one weight (the reference's formula). */
+QL_MULTIVERSION
+static double ql_weight(float q, double md, double T) {
+    const double x = ((double)q - md) / T;
+    return x < QL_EXP_MIN ? exp(x) : ql_exp_core(x);
+}
+
+/* w[a] = exp((row[a] - md) / T) (the reference's formula) and c[a] = w[0] + ... + w[a] (left to
+ * right, torch.cumsum's order), a = 0..n-1. The divisions first, in a loop of their own (the
+ * compiler vectorises it); then the exps, with the running sum alongside (its chain of adds
+ * hides behind the exps). */
+QL_MULTIVERSION
+static void ql_fill_row(const float *row, int64_t n, double md, double T, double *w, double *c) {
+    for (int64_t a = 0; a < n; ++a) c[a] = ((double)row[a] - md) / T;
+    double cum = 0.0;
+    for (int64_t a = 0; a < n; ++a) {
+        const double x = c[a];
+        w[a] = x < QL_EXP_MIN ? exp(x) : ql_exp_core(x);
+        cum += w[a];
+        c[a] = cum;
+    }
+}
+
+/* c[a] = w[0] + ... + w[a], left to right (torch.cumsum's order). */
+static void ql_cumsum(const double *w, int64_t from, int64_t n, double *c) {
+    double cum = from > 0 ? c[from - 1] : 0.0;
+    for (int64_t a = from; a < n; ++a) {
+        cum += w[a];
+        c[a] = cum;
+    }
+}
+
+
+/* #{a : c[a] <= x}, two at a time (GCC vector extensions: a comparison gives -1 per lane). */
+typedef double ql_v2d __attribute__((vector_size(16)));
+typedef int64_t ql_v2i __attribute__((vector_size(16)));
+static inline int64_t ql_count_at_most(const double *c, int64_t n, double x) {
+    const ql_v2d xv = {x, x};
+    ql_v2i acc = {0, 0};
+    int64_t j = 0;
+    for (; j + 2 <= n; j += 2) {
+        ql_v2d v;
+        memcpy(&v, c + j, sizeof v);
+        acc -= (ql_v2i)(v <= xv);
+    }
+    int64_t count = acc[0] + acc[1];
+    for (; j < n; ++j) count += c[j] <= x;
+    return count;
+}
+
+static float ql_row_max(const float *row, int64_t n) {
+    float m = row[0];
+    for (int64_t a = 1; a < n; ++a)
+        if (row[a] > m) m = row[a];
+    return m;
+}
+
+static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
     const int64_t n = A->n, K = A->K, steps = A->steps;
     float *Qb = A->Q + b * n * n;
     const float *Db = A->delta + b * n * n * 3;
@@ -96,9 +314,23 @@ static void ql_experiment(const ql_args *A, int64_t b, double *w) {
     const uint8_t *Fb = A->fallen + b * n * n;
     int64_t *Cb = A->counts + b * n * n;
     int64_t *Bb = A->bearings + b * 3;
-    const double alpha = A->alpha, gamma = A->gamma, head = A->head, unit_m = A->unit_m;
-    const double reach = A->reach, penalty = A->penalty;
-    const int adjusted = A->reward_kind == 1;
+    const double alpha = A->alpha, gamma = A->gamma, head = A->head_offset_m, unit_m = A->unit_m;
+    const double reach = A->reach_radius, penalty = A->stuck_penalty;
+    const double ahead_coef = A->ahead_coef, progress_coef = A->progress_coef;
+    const double approach_coef = A->side_approach_coef, recede_coef = A->side_recede_coef;
+    const int adjusted = A->reward_kind == QL_REWARD_ADJUSTED;
+    ql_bins bins;
+    bins.inner = A->ahead_bin_deg;
+    bins.outer = A->side_bin_deg;
+    bins.ci = cos(bins.inner / QL_180_PI);
+    bins.si = sin(bins.inner / QL_180_PI);
+    bins.co = cos(bins.outer / QL_180_PI);
+    bins.so = sin(bins.outer / QL_180_PI);
+
+    for (int64_t s = 0; s < n; ++s) {
+        S->rowmax[s] = ql_row_max(Qb + s * n, n);
+        S->stamp[s] = -1;
+    }
 
     for (int64_t k = 0; k < K; ++k) {
         const double *tg = A->targets + (A->side[b * K + k] > 0 ? 1 : 0) * (steps + 1) * 2;
@@ -107,30 +339,36 @@ static void ql_experiment(const ql_args *A, int64_t b, double *w) {
         int64_t s = A->start[b];
         double x = 0.0, y = 0.0, yaw = 0.0;
         double c = cos(yaw), sn = sin(yaw);
-        double d_prev, bearing;
-        ql_observe(x, y, yaw, c, sn, tg, head, unit_m, &d_prev, &bearing);
+        double d_prev;
+        {
+            const double tx = tg[0] - (x + head * c), ty = tg[1] - (y + head * sn);
+            d_prev = sqrt(tx * tx + ty * ty) / unit_m;
+        }
         const double d0 = d_prev;
         double ret = 0.0;
         int64_t len = 0;
         int terminated = 0;
 
         for (int64_t t = 0; t < steps; ++t) {
-            /* Boltzmann over Q[s, :] / T by inverse CDF */
+            /* Boltzmann over Q[s, :] / T by inverse CDF, from the row's kept weights */
             const float *row = Qb + s * n;
-            float m = row[0];
-            for (int64_t a = 1; a < n; ++a)
-                if (row[a] > m) m = row[a];
-            const double md = (double)m;
-            double cum = 0.0;
-            for (int64_t a = 0; a < n; ++a) {
-                cum += exp(((double)row[a] - md) / T);
-                w[a] = cum;
+            double *ws = S->w + s * n, *cs = S->c + s * n;
+            if (S->stamp[s] != k) {
+                ql_fill_row(row, n, (double)S->rowmax[s], T, ws, cs);
+                S->stamp[s] = k;
+                S->stale[s] = n;
+            } else if (S->stale[s] < n) {
+                ql_cumsum(ws, S->stale[s], n, cs);
+                S->stale[s] = n;
             }
-            const double xu = ub[t] * cum;
-            int64_t a = 0;
-            while (a < n - 1 && w[a] <= xu) ++a;
+            /* a = #{a : c[a] <= u c[n-1]}, clamped to n - 1 (c is non-decreasing) */
+            const double xu = ub[t] * cs[n - 1];
+            /* counted without branches (the compiler vectorises it); c is non-decreasing, so this
+             * is the reference's searchsorted(c, xu, right=True) */
+            const int64_t below = ql_count_at_most(cs, n, xu);
+            const int64_t a = below < n - 1 ? below : n - 1;
 
-            /* envs.frames.compose */
+            /* envs.task.task_step: envs.frames.compose, then observe */
             const int64_t sa = s * n + a;
             const double dx = (double)Db[sa * 3 + 0];
             const double dy = (double)Db[sa * 3 + 1];
@@ -139,22 +377,24 @@ static void ql_experiment(const ql_args *A, int64_t b, double *w) {
             const double ny = y + sn * dx + c * dy;
             const double nyaw = ql_wrap(yaw + dyaw);
             const double nc = cos(nyaw), ns = sin(nyaw);
-
-            double d;
-            ql_observe(nx, ny, nyaw, nc, ns, tg + (t + 1) * 2, head, unit_m, &d, &bearing);
+            const double *tgt = tg + (t + 1) * 2;
+            const double tx = tgt[0] - (nx + head * nc);
+            const double ty = tgt[1] - (ny + head * ns);
+            const double norm = sqrt(tx * tx + ty * ty);
+            const double d = norm / unit_m;
+            const ql_class cls = ql_classify(tx, ty, nyaw, nc, ns, norm, &bins);
 
             /* envs.task rewards */
-            const int is_stuck = Sb[sa] != 0;
             const double gain = d_prev - d;
             double r;
-            if (is_stuck) {
+            if (Sb[sa]) {
                 r = penalty;
             } else if (!adjusted) {
-                r = 100.0 * gain;
-            } else if (bearing >= -15.0 && bearing <= 15.0) {
-                r = 100.0 * gain;
-            } else if ((bearing >= -45.0 && bearing < -15.0) || (bearing > 15.0 && bearing <= 45.0)) {
-                r = gain >= 0.0 ? 50.0 * gain : 200.0 * gain;
+                r = progress_coef * gain;
+            } else if (cls.bin == QL_AHEAD) {
+                r = ahead_coef * gain;
+            } else if (cls.bin == QL_SIDE) {
+                r = gain >= 0.0 ? approach_coef * gain : recede_coef * gain;
             } else {
                 r = penalty;
             }
@@ -162,22 +402,32 @@ static void ql_experiment(const ql_args *A, int64_t b, double *w) {
             const int term = (d <= reach) || (Fb[sa] != 0);
 
             /* one-step Q-learning */
-            const float *next = Qb + a * n;
-            float mx = next[0];
-            for (int64_t j = 1; j < n; ++j)
-                if (next[j] > mx) mx = next[j];
-            const double boot = term ? 0.0 : (double)mx;
-            const double q = (double)Qb[sa];
-            const double nq = q + alpha * (r + gamma * boot - q);
-            Qb[sa] = (float)nq;
+            const double boot = term ? 0.0 : (double)S->rowmax[a];
+            const float q_old = Qb[sa];
+            const double q = (double)q_old;
+            const float q_new = (float)(q + alpha * (r + gamma * boot - q));
+            Qb[sa] = q_new;
+            if (q_new != q_old) {
+                const float m = S->rowmax[s];
+                if (q_new > m) {
+                    S->rowmax[s] = q_new;
+                    S->stamp[s] = -1;
+                } else if (q_old == m) {
+                    const float m2 = ql_row_max(row, n);
+                    S->rowmax[s] = m2;
+                    if (m2 != m) S->stamp[s] = -1;
+                }
+                if (S->stamp[s] == k) {
+                    ws[a] = ql_weight(q_new, (double)S->rowmax[s], T);
+                    if (a < S->stale[s]) S->stale[s] = a;
+                }
+            }
 
             Cb[sa] += 1;
-            if (bearing > 15.0)
-                Bb[0] += 1;
-            else if (bearing < -15.0)
-                Bb[2] += 1;
-            else
+            if (cls.bin == QL_AHEAD)
                 Bb[1] += 1;
+            else
+                Bb[cls.left ? 0 : 2] += 1;
             ret += r;
             len += 1;
             s = a;
@@ -201,45 +451,55 @@ static void ql_experiment(const ql_args *A, int64_t b, double *w) {
 }
 
 static void *ql_worker(void *p) {
-    ql_args *A = (ql_args *)p;
-    double *w = (double *)malloc(sizeof(double) * (size_t)(A->n > 0 ? A->n : 1));
-    if (!w) {
-        __atomic_store_n(&A->failed, 1, __ATOMIC_SEQ_CST);
-        return NULL;
+    ql_work *W = (ql_work *)p;
+    const ql_block *A = W->A;
+    const size_t n = (size_t)(A->n > 0 ? A->n : 1);
+    ql_scratch S;
+    S.w = (double *)malloc(sizeof(double) * n * n);
+    S.c = (double *)malloc(sizeof(double) * n * n);
+    S.rowmax = (float *)malloc(sizeof(float) * n);
+    S.stamp = (int64_t *)malloc(sizeof(int64_t) * n);
+    S.stale = (int64_t *)malloc(sizeof(int64_t) * n);
+    if (S.w && S.c && S.rowmax && S.stamp && S.stale) {
+        for (;;) {
+            int64_t b = __atomic_fetch_add(&W->next, 1, __ATOMIC_RELAXED);
+            if (b >= A->B) break;
+            ql_experiment(A, b, &S);
+        }
+    } else {
+        __atomic_store_n(&W->failed, 1, __ATOMIC_SEQ_CST);
     }
-    for (;;) {
-        int64_t b = __atomic_fetch_add(&A->next, 1, __ATOMIC_RELAXED);
-        if (b >= A->B) break;
-        ql_experiment(A, b, w);
-    }
-    free(w);
+    free(S.w);
+    free(S.c);
+    free(S.rowmax);
+    free(S.stamp);
+    free(S.stale);
     return NULL;
 }
 
-/* Returns 0 on success, -1 if scratch memory could not be allocated. */
-int qdsega_qlearn_block(int64_t B, int64_t n, int64_t K, int64_t steps, float *Q, const float *delta,
-                        const uint8_t *stuck, const uint8_t *fallen, const int64_t *start, const double *u,
-                        const int64_t *side, const double *targets, const double *temps, double alpha,
-                        double gamma, double head, double unit_m, double reach, double penalty,
-                        int reward_kind, double *returns, int64_t *lengths, double *gains, uint8_t *term,
-                        int64_t out_stride, int64_t *counts, int64_t *bearings, int num_threads) {
-    ql_args A = {B,       n,     K,       steps,  Q,     delta, stuck,   fallen,      start,
-                 u,       side,  targets, temps,  alpha, gamma, head,    unit_m,      reach,
-                 penalty, reward_kind,    returns, lengths, gains, term, out_stride, counts,
-                 bearings, 0,    0};
-    if (num_threads > B) num_threads = (int)B;
+/* Returns 0 on success, -1 if scratch memory could not be allocated, -2 for bad arguments. */
+int qdsega_qlearn_block(const ql_block *A) {
+    if (A->num_sectors != 1) return -2; /* target-aware states: not implemented yet */
+    if (A->reward_kind != QL_REWARD_PROGRESS && A->reward_kind != QL_REWARD_ADJUSTED) return -2;
+    pthread_once(&ql_exp_once, ql_exp_init);
+    ql_work W = {A, 0, 0};
+    int64_t num_threads = A->num_threads;
+    if (num_threads > A->B) num_threads = A->B;
     if (num_threads < 1) num_threads = 1;
     pthread_t tids[256];
     if (num_threads > 256) num_threads = 256;
     int started = 0;
-    for (int i = 1; i < num_threads; ++i) {
-        if (pthread_create(&tids[started], NULL, ql_worker, &A) != 0) break;
+    for (int64_t i = 1; i < num_threads; ++i) {
+        if (pthread_create(&tids[started], NULL, ql_worker, &W) != 0) break;
         ++started;
     }
-    ql_worker(&A); /* the calling thread works too */
+    ql_worker(&W); /* the calling thread works too */
     for (int i = 0; i < started; ++i) pthread_join(tids[i], NULL);
-    return A.failed ? -1 : 0;
+    return W.failed ? -1 : 0;
 }
 
 /* Lets the loader check that it got the library it expects. */
-int qdsega_qlearn_abi_version(void) { return 1; }
+int qdsega_qlearn_abi_version(void) { return 2; }
+
+/* sizeof(ql_block), checked against ctypes.sizeof(QLBlock) by the loader. */
+int64_t qdsega_qlearn_block_size(void) { return (int64_t)sizeof(ql_block); }
