@@ -2,14 +2,16 @@
 
 The policy picks the next posture: 12 independent 4-way categoricals (one per leg), so an action is
 12 int64 genes, exactly the envs' ``MultiCategorical`` action. It sees a flat float vector built by
-a small TorchRL transform (:class:`TaskFeatures`): the posture one-hot (48), the target distance / 40,
-sin / cos of the target bearing and the step index / max_steps. Training uses ``ClipPPOLoss``,
+a small TorchRL transform (:class:`qdsega_torch.ppo.TaskFeatures`): the posture one-hot (48), the target
+distance / 40, sin / cos of the target bearing and the step index / max_steps; the networks, the
+greedy evaluation and the exact-resume state come from :mod:`qdsega_torch.ppo`. Training uses ``ClipPPOLoss``,
 ``GAE`` and ``torchrl.collectors.Collector`` on either
 
 - ``--env model`` (default): a batched ``PostureModelEnv``: B robots on the posture-transition
   model; pairs not measured yet are measured in PyBullet on demand (and cached, on disk with
   ``--cache-dir``, so reruns only look them up), or
-- ``--env physics``: a ``ParallelEnv`` of full-physics ``LeggedRobotEnv``.
+- ``--env physics``: a ``ParallelEnv`` of full-physics ``LeggedRobotEnv`` (``use_buffers=False``, the
+  fastest configuration on few cores: ``recipes/bench_env.py``).
 
 After training, the greedy (mode) policy is evaluated for ``--episodes`` episodes in full physics
 and on the model with :mod:`qdsega_torch.evaluation` (Left / Ahead / Right % after the target
@@ -65,17 +67,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import torch
-import torch.distributions as D
-from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule
-from torch import nn
 
 from torchrl.collectors import Collector
-from torchrl.data import Composite, Unbounded
-from torchrl.envs import Compose, EnvCreator, ExplorationType, ParallelEnv, RewardSum, TransformedEnv
-from torchrl.envs import set_exploration_type
-from torchrl.envs.transforms import Transform
-from torchrl.modules import MLP, ProbabilisticActor, ValueOperator
+from torchrl.envs import EnvCreator, ParallelEnv, TransformedEnv
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
@@ -84,10 +78,12 @@ if str(REPO) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(REPO))
 
 from envs import LeggedRobotEnv, PostureModelEnv, PostureTransitionModel, TaskConfig  # noqa: E402
-from envs.posture import NUM_GENE_VALUES, NUM_LEGS  # noqa: E402
 from envs.task import REWARDS  # noqa: E402
 from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
-from qdsega_torch.evaluation import EpisodeLog, episode_measures, summarize  # noqa: E402
+from qdsega_torch.ppo import (  # noqa: E402
+    capture_rollout, greedy_batch_episodes, greedy_episodes, make_actor_critic, mean_of, ppo_epochs, restore_rollout,
+    seed_torch, with_task_features,
+)
 from qdsega_torch.runs import Interrupted, atomic_write_json, handle_signals, prepare_out_dir  # noqa: E402
 
 
@@ -262,43 +258,10 @@ def effective_config(args: Args) -> dict:
     return {k: v for k, v in dataclasses.asdict(args).items() if k not in RUN_ONLY}
 
 
-# ============================================================================ observation features
-class TaskFeatures(Transform):
-    """Writes ``"observation"``: posture one-hot (48), target_distance / 40, sin and cos of the
-    target bearing, step_index / max_steps: a float32 vector of 52."""
-
-    SIZE = NUM_LEGS * NUM_GENE_VALUES + 4
-
-    def __init__(self, max_steps: int):
-        super().__init__(in_keys=["posture", "target_distance", "target_bearing", "step_index"],
-                         out_keys=["observation"])
-        self.max_steps = max_steps
-
-    def features(self, td: TensorDictBase) -> torch.Tensor:
-        onehot = nn.functional.one_hot(td["posture"], NUM_GENE_VALUES).flatten(-2).float()
-        bearing = torch.deg2rad(td["target_bearing"].float())
-        return torch.cat((
-            onehot, td["target_distance"].float() / 40.0, torch.sin(bearing), torch.cos(bearing),
-            td["step_index"].float() / self.max_steps,
-        ), dim=-1)
-
-    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
-        next_tensordict.set("observation", self.features(next_tensordict))
-        return next_tensordict
-
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        return self._call(tensordict_reset)
-
-    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        observation_spec["observation"] = Unbounded(
-            shape=(*observation_spec.shape, self.SIZE), dtype=torch.float32, device=observation_spec.device)
-        return observation_spec
-
-
 # ============================================================================ envs
 def make_model_env(batch: int, model, args: Args, seed: int) -> TransformedEnv:
     env = PostureModelEnv(batch, model=model, target="moving", reward=args.reward, max_steps=args.max_steps, seed=seed)
-    return TransformedEnv(env, Compose(TaskFeatures(args.max_steps), RewardSum()))
+    return with_task_features(env, max_steps=args.max_steps)
 
 
 def _physics_env(reward: str, max_steps: int) -> LeggedRobotEnv:
@@ -307,82 +270,32 @@ def _physics_env(reward: str, max_steps: int) -> LeggedRobotEnv:
 
 def make_physics_env(args: Args, seed: int, *, parallel: int = 0) -> TransformedEnv:
     if parallel:
+        # use_buffers=False: with shared buffers TorchRL's main process spin-polls its workers and
+        # takes a core from them (recipes/bench_env.py measures both)
         creator = EnvCreator(lambda: _physics_env(args.reward, args.max_steps))
-        env = ParallelEnv(parallel, creator, mp_start_method="spawn" if os.name == "nt" else "fork")
+        env = ParallelEnv(parallel, creator, use_buffers=False, mp_start_method="spawn" if os.name == "nt" else "fork")
     else:
         env = _physics_env(args.reward, args.max_steps)
     env.set_seed(seed)
-    return TransformedEnv(env, Compose(TaskFeatures(args.max_steps), RewardSum()))
-
-
-# ============================================================================ policy and value
-class PerLegCategorical(D.Independent):
-    """12 independent 4-way categoricals from logits ``[..., 12, 4]``: samples are int64 genes ``[..., 12]``,
-    ``log_prob`` and ``entropy`` sum over the legs, the mode is the most likely gene of every leg."""
-
-    def __init__(self, logits: torch.Tensor):
-        super().__init__(D.Categorical(logits=logits), 1)
-
-    @property
-    def deterministic_sample(self) -> torch.Tensor:
-        return self.mode
-
-
-def _init(mlp: nn.Module, last_std: float) -> nn.Module:
-    linears = [m for m in mlp.modules() if isinstance(m, nn.Linear)]
-    for i, layer in enumerate(linears):
-        nn.init.orthogonal_(layer.weight, last_std if i == len(linears) - 1 else math.sqrt(2))
-        nn.init.zeros_(layer.bias)
-    return mlp
-
-
-def make_actor_critic(args: Args, action_spec, device) -> tuple[ProbabilisticActor, ValueOperator]:
-    body = MLP(in_features=TaskFeatures.SIZE, out_features=NUM_LEGS * NUM_GENE_VALUES, num_cells=[args.hidden] * 2,
-               activation_class=nn.Tanh, device=device)
-    logits = nn.Sequential(_init(body, 0.01), nn.Unflatten(-1, (NUM_LEGS, NUM_GENE_VALUES)))
-    actor = ProbabilisticActor(
-        TensorDictModule(logits, in_keys=["observation"], out_keys=["logits"]),
-        in_keys=["logits"], distribution_class=PerLegCategorical, spec=action_spec.to(device),
-        return_log_prob=True, default_interaction_type=ExplorationType.RANDOM,
-    )
-    value = MLP(in_features=TaskFeatures.SIZE, out_features=1, num_cells=[args.hidden] * 2,
-                activation_class=nn.Tanh, device=device)
-    critic = ValueOperator(_init(value, 1.0), in_keys=["observation"])
-    return actor, critic
+    return with_task_features(env, max_steps=args.max_steps)
 
 
 # ============================================================================ evaluation
-def _measures(rollout: TensorDictBase, hold_steps: int) -> dict:
-    return episode_measures(EpisodeLog.from_rollout(rollout.cpu()), hold_steps=hold_steps)
-
-
 def evaluate_physics(actor, args: Args, seed: int) -> dict:
     """``args.episodes`` greedy episodes of one full-physics robot, one after the other."""
     env = make_physics_env(args, seed)
-    hold = TaskConfig().hold_steps
-    measures = []
-    with torch.no_grad(), set_exploration_type(ExplorationType.MODE):
-        for _ in range(args.episodes):
-            rollout = env.rollout(args.max_steps, actor, break_when_any_done=True)
-            measures.append(_measures(rollout, hold))
+    summary = greedy_episodes(env, actor, episodes=args.episodes, max_steps=args.max_steps,
+                              hold_steps=TaskConfig().hold_steps)
     env.close()
-    return summarize(measures)
+    return summary
 
 
 def evaluate_model(actor, model, args: Args, seed: int) -> dict:
-    """``args.episodes`` greedy episodes on the model: that many robots in one batched env, each row cut at
-    its first episode end."""
+    """``args.episodes`` greedy episodes on the model: that many robots in one batched env."""
     env = make_model_env(args.episodes, model, args, seed)
-    hold = TaskConfig().hold_steps
-    with torch.no_grad(), set_exploration_type(ExplorationType.MODE):
-        rollout = env.rollout(args.max_steps, actor, break_when_any_done=False)
-    measures = []
-    for row in rollout.unbind(0):
-        done = row["next", "done"].reshape(-1)
-        end = int(done.nonzero()[0, 0]) + 1 if done.any() else done.shape[0]
-        measures.append(_measures(row[:end], hold))
+    summary = greedy_batch_episodes(env, actor, max_steps=args.max_steps, hold_steps=TaskConfig().hold_steps)
     env.close()
-    return summarize(measures)
+    return summary
 
 
 # ============================================================================ one seed
@@ -410,8 +323,7 @@ def train_seed(args: Args, seed: int, run_dir: str, stop=None) -> dict:
     ckpt_path = out / "checkpoint.pt"
     fp = fingerprint({**effective_config(args), "run_seed": seed})
     state = load_checkpoint(ckpt_path, config_fingerprint=fp) if ckpt_path.exists() else None
-    torch.manual_seed(seed)
-    torch.set_num_threads(1)  # same reduction order every run: a rerun gives the same numbers
+    seed_torch(seed)
     device = torch.device(args.device)
     from torch.utils.tensorboard import SummaryWriter
 
@@ -425,7 +337,10 @@ def train_seed(args: Args, seed: int, run_dir: str, stop=None) -> dict:
         train_env = make_physics_env(args, seed=iteration_seed(seed, start), parallel=args.num_envs)
     else:
         train_env = make_model_env(args.num_envs, model, args, seed=seed)
-    actor, critic = make_actor_critic(args, train_env.action_spec_unbatched, device)
+    actor, critic = make_actor_critic(train_env.action_spec_unbatched, hidden=args.hidden, device=device)
+    # model env: its generator (the target sides drawn at resets) and the collector's carrier (the robots'
+    # current state) are saved and restored; physics restarts its episodes every iteration instead
+    env_generator = None if physics else train_env.base_env.rng
     advantage = GAE(gamma=args.gamma, lmbda=args.lmbda, value_network=critic, average_gae=False, device=device)
     loss_module = ClipPPOLoss(
         actor, critic, clip_epsilon=args.clip_epsilon, entropy_coeff=args.entropy_coeff,
@@ -448,11 +363,8 @@ def train_seed(args: Args, seed: int, run_dir: str, stop=None) -> dict:
         writer.flush()
         save_checkpoint(ckpt_path, {
             "iteration": iteration, "history": history, "actor": actor.state_dict(), "critic": critic.state_dict(),
-            "loss": loss_module.state_dict(), "optim": optim.state_dict(), "torch_rng": torch.get_rng_state(),
-            "cuda_rng": torch.cuda.get_rng_state_all() if device.type == "cuda" else None,
-            # model env: its generator and the collector's carrier (the robots' current state)
-            "env_rng": None if physics else train_env.base_env.rng.get_state(),
-            "carrier": None if physics or collector is None else collector._carrier.clone(),
+            "loss": loss_module.state_dict(), "optim": optim.state_dict(),
+            **capture_rollout(None if physics else collector, env_generator=env_generator),
         }, config_fingerprint=fp)
         stop.check()
 
@@ -463,13 +375,8 @@ def train_seed(args: Args, seed: int, run_dir: str, stop=None) -> dict:
             total_frames=(iterations - start) * args.frames_per_batch, device="cpu", policy_device=device,
             auto_register_policy_transforms=False, reset_at_each_iter=physics,
         )
-        if state and not physics:
-            collector._carrier = state["carrier"]
-            train_env.base_env.rng.set_state(state["env_rng"])
         if state:
-            torch.set_rng_state(state["torch_rng"])
-            if state["cuda_rng"] is not None:
-                torch.cuda.set_rng_state_all(state["cuda_rng"])
+            restore_rollout(state, None if physics else collector, env_generator=env_generator)
         batches = iter(collector)
         try:
             for iteration in range(start, iterations):
@@ -494,23 +401,9 @@ def train_seed(args: Args, seed: int, run_dir: str, stop=None) -> dict:
                 data.set(("next", "reward"), data["next", "reward"] * args.reward_scale)  # batch keeps its own
                 with torch.no_grad():
                     advantage(data)
-                flat = data.reshape(-1)
-                sums: dict[str, float] = {}
-                steps = 0
-                for _ in range(args.ppo_epochs):
-                    for idx in torch.randperm(flat.shape[0]).split(args.minibatch_size):
-                        loss = loss_module(flat[idx.to(device)])
-                        total = loss["loss_objective"] + loss["loss_critic"] + loss["loss_entropy"]
-                        optim.zero_grad()
-                        total.backward()
-                        grad_norm = nn.utils.clip_grad_norm_(loss_module.parameters(), args.max_grad_norm)
-                        optim.step()
-                        steps += 1
-                        for key in ("loss_objective", "loss_critic", "loss_entropy", "entropy", "kl_approx",
-                                    "clip_fraction"):
-                            sums[key] = sums.get(key, 0.0) + loss[key].item()
-                        sums["grad_norm"] = sums.get("grad_norm", 0.0) + float(grad_norm)
-                last = history["last"] = {k: v / steps for k, v in sums.items()}
+                last = history["last"] = ppo_epochs(data, loss_module, optim, epochs=args.ppo_epochs,
+                                                    minibatch_size=args.minibatch_size,
+                                                    max_grad_norm=args.max_grad_norm)
                 for key, value in last.items():
                     writer.add_scalar(f"train/{key}", value, frames)
                 collector.update_policy_weights_()
@@ -583,16 +476,6 @@ def train_seed_task(seed: int, *, args: Args, out: str) -> dict:
 def seed_dir(args: Args, out, seed: int) -> str:
     """Where seed ``seed`` runs: ``out`` itself with one seed, else ``out/seed-<seed>``."""
     return str(out) if args.seeds == 1 else str(Path(out) / f"seed-{seed}")
-
-
-def mean_of(results: list[dict]) -> dict:
-    """Mean over seeds of every number in the per-seed results (same nesting; None where any is None)."""
-    first = results[0]
-    if isinstance(first, dict):
-        return {k: mean_of([r[k] for r in results]) for k in first}
-    if any(r is None or isinstance(r, bool) or not isinstance(r, (int, float)) for r in results):
-        return None
-    return round(sum(results) / len(results), 5)
 
 
 # ============================================================================ main

@@ -90,19 +90,16 @@ def test_per_leg_policy_matches_action_spec():
     import torch
     from torchrl.envs import ExplorationType, set_exploration_type
 
-    from envs import PostureModelEnv, PostureTransitionModel
+    from envs import PostureTransitionModel
+    from qdsega_torch.ppo import TaskFeatures, make_actor_critic
 
-    sys.path.insert(0, str(REPO / "recipes"))
-    try:
-        import torchrl_ppo
-    finally:
-        sys.path.remove(str(REPO / "recipes"))
+    torchrl_ppo = _recipe()
     args = torchrl_ppo.parse_args(["--preset", "smoke", "--out", "x"])
     model = PostureTransitionModel(workers=1, private_cache=True)
     env = torchrl_ppo.make_model_env(3, model, args, seed=0)
-    actor, critic = torchrl_ppo.make_actor_critic(args, env.action_spec_unbatched, "cpu")
+    actor, critic = make_actor_critic(env.action_spec_unbatched, hidden=args.hidden, device="cpu")
     td = env.reset()
-    assert td["observation"].shape == (3, torchrl_ppo.TaskFeatures.SIZE)
+    assert td["observation"].shape == (3, TaskFeatures.SIZE)
     assert td["observation"].dtype == torch.float32
     assert torch.allclose(td["observation"][:, :48].sum(-1), torch.full((3,), 12.0))
     torch.manual_seed(0)
@@ -183,12 +180,6 @@ def test_resume_takes_saved_options(tmp_path):
     (tmp_path / "config.json").write_text(json.dumps({"preset": "smoke", "config": config}))
     args = ppo.parse_args(["--resume", str(tmp_path)])
     assert ppo.effective_config(args) == config and args.out == str(tmp_path)
-
-
-def test_mean_of_seeds():
-    ppo = _recipe()
-    assert ppo.mean_of([{"a": 1, "b": {"c": 2.0, "d": None}}, {"a": 2, "b": {"c": 4.0, "d": 1}}]) == {
-        "a": 1.5, "b": {"c": 3.0, "d": None}}
 
 
 def test_cli_error_is_one_line():
