@@ -1,5 +1,6 @@
 """Physics env speed: PyBullet substeps/s, env steps/s, the share of a step spent outside PyBullet,
-and ``ParallelEnv(2)`` against one env. Part of ``recipes/benchmark.py``."""
+and ``ParallelEnv(2)`` against one env, in TorchRL's default configuration and in the fastest one
+(``FASTEST_PARALLEL``). Part of ``recipes/benchmark.py``."""
 
 from __future__ import annotations
 
@@ -60,27 +61,49 @@ def env_steps_per_s(steps: int = 100) -> tuple[float, float]:
     return steps / total, 1.0 - inner["t"] / total
 
 
-def parallel2_speedup(steps: int = 60, **parallel_kwargs) -> float:
-    """Frames/s of ``ParallelEnv(2)`` over one env, both stepping the forward gait.
+# TorchRL's default: workers write into shared-memory buffers and raise a shared-memory done flag,
+# which the main process waits for by spin-polling in Python (ParallelEnv._wait_for_workers in
+# torchrl/envs/batched_envs.py): the waiting main process keeps a core busy.
+DEFAULT_PARALLEL: dict = {}
+# The fastest supported (public-argument) configuration measured on 2 cores: results come back
+# through the pipes, and the main process waits for them in multiprocessing.connection.wait, asleep.
+FASTEST_PARALLEL: dict = {"use_buffers": False}
 
-    TorchRL's ParallelEnv with shared buffers (its default) spin-polls its workers from the main
-    process; on a 2-core machine that spinning takes one of the two cores. ``use_buffers=False``
-    waits on pipes instead (``parallel2_speedup_pipes``)."""
-    from torchrl.envs import ParallelEnv
 
-    env = _make_env()
-    env.rollout(2, _gait_policy)
+def _rate(env, steps: int) -> float:
     t0 = time.perf_counter()
     env.rollout(steps, _gait_policy, break_when_any_done=False)
-    single = steps / (time.perf_counter() - t0)
-    env.close()
+    return env.batch_size.numel() * steps / (time.perf_counter() - t0)
+
+
+def parallel2_speedup(parallel_kwargs: dict, *, steps: int = 30, rounds: int = 3) -> dict:
+    """``ParallelEnv(2, **parallel_kwargs)`` against one env in this process, both stepping the
+    forward gait.
+
+    Rollouts of the two alternate (single, parallel, single, ...) so that a change in the
+    machine's load hits both; each parallel rollout is compared with the mean of the single ones
+    beside it. Returns ``{"speedup": frames/s of the two over one (median over rounds),
+    "main_cpu_share": CPU seconds of the main process per wall second in the parallel rollouts
+    (median; a spin-polling main process shows about 1 on an idle machine), "single_steps_per_s":
+    the one env's rate (median: how busy the machine was)}``."""
+    from torchrl.envs import ParallelEnv
+
+    single_env = _make_env()
+    single_env.rollout(2, _gait_policy)
     penv = ParallelEnv(2, _make_env, **parallel_kwargs)
     penv.rollout(2, _gait_policy)
-    t0 = time.perf_counter()
-    penv.rollout(steps, _gait_policy, break_when_any_done=False)
-    parallel = 2 * steps / (time.perf_counter() - t0)
+    singles, ratios, cpu_shares = [_rate(single_env, steps)], [], []
+    for _ in range(rounds):
+        c0, t0 = time.process_time(), time.perf_counter()
+        penv.rollout(steps, _gait_policy, break_when_any_done=False)
+        wall = time.perf_counter() - t0
+        cpu_shares.append((time.process_time() - c0) / wall)
+        singles.append(_rate(single_env, steps))
+        ratios.append(2 * steps / wall / (0.5 * (singles[-2] + singles[-1])))
     penv.close()
-    return parallel / single
+    single_env.close()
+    return {"speedup": round(float(np.median(ratios)), 3), "main_cpu_share": round(float(np.median(cpu_shares)), 3),
+            "single_steps_per_s": round(float(np.median(singles)), 2)}
 
 
 def run() -> dict:
@@ -92,8 +115,9 @@ def run() -> dict:
             "physics_substeps_per_s": round(physics_substeps_per_s(), 1),
             "env_steps_per_s": round(steps_per_s, 2),
             "outside_pybullet_share": round(outside, 4),
-            "parallel2_speedup": round(parallel2_speedup(), 3),
-            "parallel2_speedup_pipes": round(parallel2_speedup(use_buffers=False), 3),
+            **{f"parallel2_{k}": v for k, v in parallel2_speedup(DEFAULT_PARALLEL).items()},
+            **{f"parallel2_{k}_fastest": v for k, v in parallel2_speedup(FASTEST_PARALLEL).items()},
+            "parallel2_fastest_kwargs": FASTEST_PARALLEL,
         }
     finally:
         torch.set_num_threads(threads)

@@ -6,7 +6,9 @@ these run on are shared and noisy).
     python recipes/benchmark.py --only env,qlearning  # some sections
 
 Sections (JSON keys):
-  env          physics_substeps_per_s, env_steps_per_s, outside_pybullet_share, parallel2_speedup
+  env          physics_substeps_per_s, env_steps_per_s, outside_pybullet_share; ParallelEnv(2) over one env:
+               parallel2_speedup, parallel2_main_cpu_share (TorchRL's default), the same *_fastest with
+               parallel2_fastest_kwargs (the fastest supported configuration, recipes/bench_env.py)
   transitions  naive_pairs_per_s, reuse_pairs_per_s, workers2_pairs_per_s   (PostureTransitionModel)
   model_env    "1", "64", "1024": PostureModelEnv robot-steps/s at B robots (cached transitions)
   qlearning    fast / reference agent-steps/s at 1, 64, 1024 experiments (n = 50), compile_s
