@@ -10,8 +10,7 @@ greedy evaluation and the exact-resume state come from :mod:`qdsega_torch.ppo`. 
 - ``--env model`` (default): a batched ``PostureModelEnv``: B robots on the posture-transition
   model; pairs not measured yet are measured in PyBullet on demand (and cached, on disk with
   ``--cache-dir``, so reruns only look them up), or
-- ``--env physics``: a ``ParallelEnv`` of full-physics ``LeggedRobotEnv`` (``use_buffers=False``, the
-  fastest configuration on few cores: ``recipes/bench_env.py``).
+- ``--env physics``: a ``ParallelEnv`` of full-physics ``LeggedRobotEnv``.
 
 After training, the greedy (mode) policy is evaluated for ``--episodes`` episodes in full physics
 and on the model with :mod:`qdsega_torch.evaluation` (Left / Ahead / Right % after the target
