@@ -41,7 +41,7 @@ from envs.posture import NUM_GENE_VALUES, NUM_LEGS
 from .evaluation import EpisodeLog, episode_measures, summarize
 
 DISTANCE_SCALE = 40.0
-"""Paper units that map ``target_distance`` to about 1 (the moving target starts 40 away)."""
+"""Paper units that map ``target_distance`` to about 1 (targets start 40 paper units away, D0)."""
 
 
 # ============================================================================ observation features
