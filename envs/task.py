@@ -24,6 +24,10 @@ from .frames import point_ahead
 
 TARGETS = ("fixed", "moving")
 REWARDS = ("progress", "adjusted")
+MOVING_PATHS = ("sweep", "arc")
+"""Paths of the moving target (``TaskConfig.moving_path``); ``sweep`` is the default."""
+PATH_DEFAULTS = {"sweep": {"hold_steps": 5, "target_speed": 0.5}, "arc": {"hold_steps": 20, "target_speed": 0.25}}
+"""Each path's documented hold (steps) and speed (units/step), for :meth:`TaskConfig.for_moving_path`."""
 
 
 @dataclass(frozen=True)
@@ -33,10 +37,25 @@ class TaskConfig:
     target_distance_m: float = 0.435
     """D0: initial distance from the robot's head to the target (m); 40 paper units.
     Calibrated: the canonical forward gait closes it in about 80 of 100 steps."""
-    hold_steps: int = 20
-    """Moving target: steps it stays at its start before it moves."""
-    target_speed: float = 0.25
-    """Moving target: speed along its path (paper units per step; the forward gait walks ~0.5)."""
+    hold_steps: int = 5
+    """Moving target: steps it stays at its start before it moves (the ``arc`` path: 20)."""
+    target_speed: float = 0.5
+    """Moving target: speed along its path (paper units per step; the forward gait walks ~0.55;
+    the ``arc`` path: 0.25)."""
+    # --- the moving target's path [ours]; docs/algorithm.md, section 0, "The moving target" ---
+    moving_path: str = "sweep"
+    """``sweep`` (default): along the circle of radius D0 about the head's start, ``sweep_deg`` to
+    its side, then it stays there. ``arc`` (the target before issue 11): along the circle of
+    radius head offset + D0 about the robot's start, without end. See :func:`target_position`."""
+    sweep_deg: float = 45.0
+    """``sweep`` path: the angle (deg, about the head's start) the target travels before it stops."""
+
+    @classmethod
+    def for_moving_path(cls, path: str, **overrides) -> "TaskConfig":
+        """The task with the moving target on ``path`` at that path's documented hold and speed
+        (``sweep``: 5 steps, 0.5 units/step; ``arc``: 20 steps, 0.25 units/step), then ``overrides``."""
+        check_choice("moving_path", path, MOVING_PATHS)
+        return cls(**{"moving_path": path, **PATH_DEFAULTS[path], **overrides})
     reach_radius: float = 1.0
     """The episode terminates when the head is this close to the target (paper units)."""
     stuck_penalty: float = -100.0
@@ -54,6 +73,10 @@ class TaskConfig:
             raise ValueError(f"TaskConfig.hold_steps must be >= 0, got {self.hold_steps}")
         if self.target_speed < 0:
             raise ValueError(f"TaskConfig.target_speed must be >= 0, got {self.target_speed}")
+        if self.moving_path not in MOVING_PATHS:
+            raise ValueError(f"TaskConfig.moving_path must be one of {', '.join(MOVING_PATHS)}, got {self.moving_path!r}")
+        if not 0 <= self.sweep_deg <= 180:
+            raise ValueError(f"TaskConfig.sweep_deg must be in [0, 180], got {self.sweep_deg}")
         if self.reach_radius < 0:
             raise ValueError(f"TaskConfig.reach_radius must be >= 0, got {self.reach_radius}")
 
@@ -68,28 +91,48 @@ def check_choice(name: str, value: str, choices: tuple[str, ...]) -> str:
 def target_position(
     step: torch.Tensor, side: torch.Tensor, head_offset_m: float, config: TaskConfig, *, kind: str
 ) -> torch.Tensor:
-    """World position ``[..., 2]`` (m) of the target at ``step`` (int, ``[...]``).
+    """World position ``[..., 2]`` (m) of the target at ``step`` (int, ``[...]``): a function of
+    ``(step, side)`` and the config alone, so Q-learning tabulates it once per call.
 
-    The robot starts at the origin facing +x, its head ``head_offset_m`` ahead. ``fixed``: the
-    target stays ``D0`` ahead of the head. ``moving``: it starts there, waits ``hold_steps``,
-    then moves at ``target_speed`` along the circle of radius ``head_offset_m + D0`` around the
-    robot's start, to the left (``side`` = +1) or to the right (``side`` = -1)::
+    The robot starts at the origin O facing +x, its head H ``head_offset_m`` ahead. ``fixed``:
+    the target stays at T, ``D0`` ahead of the head. ``moving``: it starts at T, waits
+    ``hold_steps``, then moves at ``target_speed`` to the robot's left (``side`` = +1) or right
+    (``side`` = -1) along ``config.moving_path``:
+
+    ``sweep`` (default): the circle of radius D0 about H, for ``sweep_deg`` degrees, then it stays.
+    A robot that stands still keeps its distance to it (max gain 0) and sees its bearing grow by
+    ``target_speed / 40`` rad a step, out of the 15 deg "Ahead" bin after ``10.5 / target_speed``
+    steps; to keep it ahead a robot has to turn, and to gain it has to walk::
+
+                       * <- stops at +sweep_deg (side +1)
+                     .'
+        O----H      T         |HT| = D0: the target circles the head's start
+                     '.
+                       * <- stops at -sweep_deg (side -1)
+
+    ``arc`` (the path before issue 11): the circle of radius ``head_offset_m + D0`` about O,
+    without end; at its 0.25 units/step a robot that stands still sees it Ahead most steps::
 
               side +1  .-'''-.
-                     /   ^    \\       the target slides along the arc,
-        robot start  o   |     * <- target at step 0 (D0 ahead of the head)
-                     \\         /
+                     /        \\      the target slides along the arc
+                 O  o          T     (radius |OT| = head offset + D0)
+                     \\        /
               side -1  '-...-'
     """
     check_choice("target", kind, TARGETS)
-    radius = head_offset_m + config.target_distance_m
     step = step.to(torch.get_default_dtype())
+    d0 = config.target_distance_m
     if kind == "fixed":
-        angle = torch.zeros_like(step)
+        return torch.stack((torch.full_like(step, head_offset_m + d0), torch.zeros_like(step)), dim=-1)
+    moved = (step - config.hold_steps).clamp_min(0.0) * (config.target_speed * config.unit_m)  # path length, m
+    if config.moving_path == "sweep":
+        centre, radius = head_offset_m, d0
+        angle = (moved / radius).clamp_max(math.radians(config.sweep_deg))
     else:
-        moved = (step - config.hold_steps).clamp_min(0.0) * (config.target_speed * config.unit_m)
-        angle = side.to(step.dtype) * moved / radius
-    return torch.stack((radius * torch.cos(angle), radius * torch.sin(angle)), dim=-1)
+        centre, radius = 0.0, head_offset_m + d0
+        angle = moved / radius
+    angle = side.to(step.dtype) * angle
+    return torch.stack((centre + radius * torch.cos(angle), radius * torch.sin(angle)), dim=-1)
 
 
 def sample_target_side(shape: tuple[int, ...], generator: torch.Generator | None, device=None) -> torch.Tensor:

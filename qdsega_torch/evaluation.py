@@ -149,32 +149,53 @@ def rollout_physics(env, policy, start_posture: torch.Tensor, side: int, *, fram
     return torch.stack(steps)
 
 
-def evaluate_controller(
-    population: torch.Tensor, q_table: torch.Tensor, start: int, *, physics_env, model_env_factory,
-    episodes: int, hold_steps: int, video_frames: list | None = None,
-) -> tuple[dict, dict, list, list]:
-    """Evaluate one experiment's greedy controller on the moving target.
+def evaluate_policy(
+    policy, start_genes: torch.Tensor, *, physics_env, model_env_factory, episodes: int, hold_steps: int,
+    video_frames: list | None = None, model_policy=None,
+) -> tuple[list, list, list, list]:
+    """Evaluate ``policy`` (a ``TensorDictModule`` writing ``"action"``) on the moving target.
 
-    Returns (physics measures list, model measures list, physics episode logs, model episode logs).
+    ``episodes`` episodes with the sides of :func:`alternating_sides`, each from ``start_genes``:
+    one at a time in ``physics_env`` (skipped when it is None), and all at once on the model env
+    ``model_env_factory(episodes, start_genes)``, run by ``model_policy`` (default ``policy``; a
+    policy that draws random numbers can be given a fresh copy so both start from its seed).
+    With ``video_frames``, the first physics episode's RGB frames are appended to it.
+
+    Returns (physics measures list, model measures list, physics episode logs, model episode logs),
+    the measures those of :func:`episode_measures`.
     """
     from tensordict import TensorDict
 
-    from .policy import qtable_policy
-
-    policy = qtable_policy(population, q_table)
-    start_genes = population[start]
     sides = alternating_sides(episodes)
     phys_logs, model_logs = [], []
-    for i, side in enumerate(sides):
-        frames = video_frames if (video_frames is not None and i == 0) else None
-        td = rollout_physics(physics_env, policy, start_genes, side, frames=frames)
-        phys_logs.append(EpisodeLog.from_rollout(td))
+    if physics_env is not None:
+        for i, side in enumerate(sides):
+            frames = video_frames if (video_frames is not None and i == 0) else None
+            td = rollout_physics(physics_env, policy, start_genes, side, frames=frames)
+            phys_logs.append(EpisodeLog.from_rollout(td))
     env = model_env_factory(episodes, start_genes)
     reset = env.reset(TensorDict({"target_side": torch.tensor(sides).reshape(-1, 1)}, [episodes]))
-    td = env.rollout(env.options.max_steps, policy, auto_reset=False, tensordict=reset, break_when_any_done=False,
-                     break_when_all_done=True)
+    td = env.rollout(env.options.max_steps, model_policy if model_policy is not None else policy, auto_reset=False,
+                     tensordict=reset, break_when_any_done=False, break_when_all_done=True)
     for i in range(episodes):
         model_logs.append(EpisodeLog.from_rollout(_first_done_cut(td[i])))
     phys = [episode_measures(log, hold_steps) for log in phys_logs]
     model = [episode_measures(log, hold_steps) for log in model_logs]
     return phys, model, phys_logs, model_logs
+
+
+def evaluate_controller(
+    population: torch.Tensor, q_table: torch.Tensor, start: int, *, physics_env, model_env_factory,
+    episodes: int, hold_steps: int, video_frames: list | None = None,
+) -> tuple[list, list, list, list]:
+    """Evaluate one experiment's greedy controller on the moving target from individual ``start``
+    (:func:`evaluate_policy` of :func:`~qdsega_torch.policy.qtable_policy`).
+
+    Returns (physics measures list, model measures list, physics episode logs, model episode logs).
+    """
+    from .policy import qtable_policy
+
+    return evaluate_policy(
+        qtable_policy(population, q_table), population[start], physics_env=physics_env,
+        model_env_factory=model_env_factory, episodes=episodes, hold_steps=hold_steps, video_frames=video_frames,
+    )

@@ -75,17 +75,67 @@ def test_fixed_target_starts_40_units_ahead():
     assert d.item() == pytest.approx(40.0, rel=1e-5) and b.item() == pytest.approx(0.0, abs=1e-6)
 
 
-def test_moving_target_holds_then_moves_to_its_side():
-    cfg = TaskConfig(hold_steps=5, target_speed=1.0)
-    steps = torch.arange(0, 30)
-    left = target_position(steps, torch.ones(30, dtype=torch.int64), 0.25, cfg, kind="moving")
-    right = target_position(steps, -torch.ones(30, dtype=torch.int64), 0.25, cfg, kind="moving")
-    assert torch.allclose(left[:6], left[0].expand(6, 2))              # holds for hold_steps
-    assert left[29, 1] > 0 and right[29, 1] < 0                          # moves laterally to its side
-    step_len = torch.linalg.vector_norm(left[10] - left[9]).item() / cfg.unit_m
-    assert step_len == pytest.approx(1.0, rel=1e-3)                      # at target_speed units/step
-    radius = torch.linalg.vector_norm(left, dim=-1)
-    assert torch.allclose(radius, radius[0].expand_as(radius))          # along a circle
+def _paths(cfg, steps=120, head=0.25):
+    t = torch.arange(0, steps)
+    left = target_position(t, torch.ones(steps, dtype=torch.int64), head, cfg, kind="moving").double()
+    right = target_position(t, -torch.ones(steps, dtype=torch.int64), head, cfg, kind="moving").double()
+    return left, right
+
+
+def test_sweep_target_holds_then_circles_the_heads_start_and_stops():
+    cfg = TaskConfig()
+    assert (cfg.moving_path, cfg.hold_steps, cfg.target_speed, cfg.sweep_deg) == ("sweep", 5, 0.5, 45.0)
+    head = 0.25
+    left, right = _paths(cfg, head=head)
+    start = torch.tensor([head + cfg.target_distance_m, 0.0], dtype=torch.float64)
+    assert torch.allclose(left[:6], start.expand(6, 2), atol=1e-7)              # holds for hold_steps
+    step_len = torch.linalg.vector_norm(left[6:60].diff(dim=0), dim=-1) / cfg.unit_m
+    assert torch.allclose(step_len, torch.full_like(step_len, 0.5), rtol=1e-3)   # at target_speed units/step
+    from_head = left - torch.tensor([head, 0.0], dtype=torch.float64)
+    radius = torch.linalg.vector_norm(from_head, dim=-1) / cfg.unit_m
+    assert torch.allclose(radius, torch.full_like(radius, 40.0), rtol=1e-5)      # D0 from the head's start
+    angle = torch.rad2deg(torch.atan2(from_head[:, 1], from_head[:, 0]))
+    stop = cfg.hold_steps + math.ceil(math.radians(45.0) * 40.0 / 0.5)           # step 68
+    assert angle[stop - 1] < 45.0 and torch.allclose(angle[stop:], torch.full_like(angle[stop:], 45.0), atol=1e-4)
+    assert (angle[6:].diff() >= 0).all() and angle[6] > 0                        # to its side (left = +y)
+    assert torch.equal(left[:, 0], right[:, 0]) and torch.equal(left[:, 1], -right[:, 1])  # mirror sides
+
+
+def test_sweep_target_leaves_a_still_robots_ahead_bin_and_keeps_its_distance():
+    cfg = TaskConfig()
+    left, _ = _paths(cfg, steps=101)
+    d, bearing = observe_target(torch.zeros(101, 3, dtype=torch.float64), left, 0.25, cfg)
+    assert torch.allclose(d, torch.full_like(d, 40.0), rtol=1e-5)                # a still robot gains nothing
+    ahead_after_hold = (bearing[cfg.hold_steps + 1:].abs() <= 15.0).double().mean().item()
+    assert 0.15 < ahead_after_hold < 0.25                                        # 21 of 95 steps
+
+
+def test_arc_target_is_the_earlier_path_and_still_available():
+    cfg = TaskConfig.for_moving_path("arc")
+    assert (cfg.moving_path, cfg.hold_steps, cfg.target_speed) == ("arc", 20, 0.25)
+    assert TaskConfig.for_moving_path("arc", hold_steps=3).hold_steps == 3
+    head = 0.25
+    left, right = _paths(cfg, head=head)
+    assert torch.allclose(left[:21], left[0].expand(21, 2))                      # holds for 20 steps
+    radius = torch.linalg.vector_norm(left, dim=-1)                              # about the robot's start
+    assert torch.allclose(radius, torch.full_like(radius, head + cfg.target_distance_m), rtol=1e-6)
+    step_len = torch.linalg.vector_norm(left[30] - left[29]).item() / cfg.unit_m
+    assert step_len == pytest.approx(0.25, rel=1e-3)
+    assert left[119, 1] > 0 and torch.equal(left[:, 1], -right[:, 1])
+    # the old formula, radius (head + D0) about the origin, angle = side * moved / radius
+    moved = (torch.arange(120.0) - 20).clamp_min(0) * 0.25 * cfg.unit_m
+    angle = moved / (head + cfg.target_distance_m)
+    old = (head + cfg.target_distance_m) * torch.stack((torch.cos(angle), torch.sin(angle)), -1)
+    assert torch.allclose(left.float(), old, atol=1e-7)
+
+
+def test_moving_path_is_validated_with_its_choices():
+    with pytest.raises(ValueError, match="sweep, arc"):
+        TaskConfig(moving_path="zigzag").validate()
+    with pytest.raises(ValueError, match="sweep, arc"):
+        TaskConfig.for_moving_path("zigzag")
+    with pytest.raises(ValueError, match="sweep_deg"):
+        TaskConfig(sweep_deg=-1.0).validate()
 
 
 def test_stuck_and_terminated():
