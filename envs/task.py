@@ -74,7 +74,9 @@ class TaskConfig:
         if self.target_speed < 0:
             raise ValueError(f"TaskConfig.target_speed must be >= 0, got {self.target_speed}")
         if self.moving_path not in MOVING_PATHS:
-            raise ValueError(f"TaskConfig.moving_path must be one of {', '.join(MOVING_PATHS)}, got {self.moving_path!r}")
+            raise ValueError(
+                f"TaskConfig.moving_path must be one of {', '.join(MOVING_PATHS)}, got {self.moving_path!r}"
+            )
         if not 0 <= self.sweep_deg <= 180:
             raise ValueError(f"TaskConfig.sweep_deg must be in [0, 180], got {self.sweep_deg}")
         if self.reach_radius < 0:

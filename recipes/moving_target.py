@@ -41,6 +41,7 @@ from qdsega_torch.experiment import history_entry, run_generations  # noqa: E402
 from qdsega_torch.ga import GAConfig  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
 from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
+from qdsega_torch.references import REFERENCES, evaluate_references  # noqa: E402
 from qdsega_torch.runs import (  # noqa: E402
     Interrupted, as_option_error, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
 )
@@ -240,16 +241,16 @@ def train_configuration_ray(name: str, cfg_dict: dict, config: dict, out: Path, 
 def evaluate_configuration(name: str, progress: dict, config: dict, model, out: Path, args: Args, bar) -> dict:
     """Evaluate every experiment's final greedy controller in physics and on the model."""
     cfg_dict = config["qdsega"][name]
-    task = TaskConfig()
+    task = TaskConfig(**config["task"])
     pop_all, q_all = progress["qdsega"]["population"], progress["qdsega"]["q_table"]
     from qdsega_torch.qdsega import start_individual
 
     starts = start_individual(pop_all, torch.zeros(12, dtype=torch.int64))
-    physics_env = LeggedRobotEnv(target="moving", reward=cfg_dict["reward"])
+    physics_env = LeggedRobotEnv(target="moving", reward=cfg_dict["reward"], task_config=task)
 
     def model_env(batch, start_genes):
         return PostureModelEnv(batch, model=model, target="moving", reward=cfg_dict["reward"],
-                               start_posture=start_genes.tolist(), device=args.device)
+                               start_posture=start_genes.tolist(), task_config=task, device=args.device)
 
     phys_all, model_all, phys_logs_first, frames = [], [], None, [] if args.video else None
     for b in range(pop_all.shape[0]):
@@ -296,8 +297,53 @@ def evaluate_configuration(name: str, progress: dict, config: dict, model, out: 
     return result
 
 
+def evaluate_reference_controllers(config: dict, model, args: Args, bar) -> dict:
+    """The reference controllers (``qdsega_torch.references``: stationary, straight, random, oracle)
+    on the same moving target, episodes and sides as the learned controllers, in physics and on the
+    model: ``{name: summary}``, each summary shaped like a configuration's result (physics at the
+    top, ``"model"``, ``"model_minus_physics"``). The measures do not depend on the reward; the
+    envs compute the adjusted one."""
+    task = TaskConfig(**config["task"])
+    physics_env = LeggedRobotEnv(target="moving", reward="adjusted", task_config=task)
+
+    def model_env(batch, start_genes):
+        return PostureModelEnv(batch, model=model, target="moving", reward="adjusted",
+                               start_posture=start_genes.tolist(), task_config=task, device=args.device)
+
+    bar.set_description(f"evaluate the reference controllers ({', '.join(REFERENCES)})")
+    try:
+        references = evaluate_references(physics_env=physics_env, model_env_factory=model_env,
+                                         episodes=config["episodes"], hold_steps=task.hold_steps, seed=config["seed"])
+    finally:
+        physics_env.close()
+    for r in references.values():
+        r["model_minus_physics"] = {k: round(r["model"][k] - r[k], 2) for k in (*LABELS, "max_gain")}
+    return references
+
+
 # ----------------------------------------------------------------------------- tables
-def format_tables(configs: dict) -> str:
+def _reference_rows(references: dict) -> list[str]:
+    """Table rows of the reference controllers, in the columns of the learned configurations'."""
+    rows = []
+    for name, r in references.items():
+        m = r["model"]
+        rows.append(f"| reference: {name} | {r['left']:.1f} | {r['ahead']:.1f} | {r['right']:.1f} | "
+                    f"{r['max_gain']:.2f} ± {r['max_gain_std']:.2f} | {m['left']:.1f} / {m['ahead']:.1f} / "
+                    f"{m['right']:.1f} (max gain {m['max_gain']:.2f}) |")
+    return rows
+
+
+def reference_sentence(references: dict) -> str:
+    """What the Ahead shares of a table mean: the reference controllers' Ahead and max gain."""
+    parts = "; ".join(f"{name} {r['ahead']:.1f} % Ahead, max gain {r['max_gain']:.2f}"
+                      for name, r in references.items())
+    return (f"On this target (physics), the reference controllers score: {parts}. A learned controller whose "
+            "Ahead and max gain are near the stationary row's moves little; near the straight row's, it walks "
+            "without following; the oracle is what following with the canonical gaits reaches.")
+
+
+def format_tables(configs: dict, references: dict | None = None) -> str:
+    """Tables 1 and 2 (physics; paper in brackets), each with the reference controllers' rows."""
     lines = []
     for i, method in enumerate(METHODS, start=1):
         lines.append(f"Table {i}. {method} method, moving target (physics evaluation; paper in brackets)")
@@ -310,9 +356,12 @@ def format_tables(configs: dict) -> str:
             lines.append(
                 f"| {column} | {r['left']:.1f} [{p['left']}] | {r['ahead']:.1f} [{p['ahead']}] | "
                 f"{r['right']:.1f} [{p['right']}] | {r['max_gain']:.2f} ± {r['max_gain_std']:.2f} | "
-                f"{m['left']:.1f} / {m['ahead']:.1f} / {m['right']:.1f} |"
+                f"{m['left']:.1f} / {m['ahead']:.1f} / {m['right']:.1f} (max gain {m['max_gain']:.2f}) |"
             )
+        lines += _reference_rows(references or {})
         lines.append("")  # whether "Ahead" rose: the statistics' words, which always quote max gain
+    if references:
+        lines += [reference_sentence(references), ""]
     return "\n".join(lines)
 
 
@@ -360,6 +409,9 @@ def main(argv: list[str] | None = None) -> dict:
                                                 save))
                 state["results"][name] = evaluate_configuration(name, progress, config, model, out, args, bar)
                 save()
+            if "references" not in state:
+                state["references"] = evaluate_reference_controllers(config, model, args, bar)
+                save()
         except Interrupted as exc:
             model.close()
             _ray_shutdown(args)
@@ -375,6 +427,7 @@ def main(argv: list[str] | None = None) -> dict:
         "config": config,
         "paper": PAPER,
         "configs": configs,
+        "references": state["references"],
         "run": {"elapsed_s": round(time.time() - t_start, 1), "host": host_info(), "transitions": model.stats(),
                 "out": str(out), "argv": sys.argv[1:] if argv is None else argv},
     }
@@ -383,10 +436,12 @@ def main(argv: list[str] | None = None) -> dict:
         results["run"]["ray"] = {n: state["configs"][n].get("ray", []) for n in names}
     model.close()
     _ray_shutdown(args)
-    table = format_tables(configs)
+    table = format_tables(configs, state["references"])
     if all("per_episode" in configs[m][c] for m in METHODS for c in REWARDS):  # not in runs from before it
         results["statistics"] = {where: tables_summary({m: {c: configs[m][c]["per_episode"][where] for c in REWARDS}
-                                                        for m in METHODS}, paper=PAPER, seed=config["seed"])
+                                                        for m in METHODS}, paper=PAPER, seed=config["seed"],
+                                                       references={n: r if where == "physics" else r["model"]
+                                                                   for n, r in state["references"].items()})
                                  for where in ("physics", "model")}
         table += "\n" + format_statistics(results["statistics"]["physics"])
     atomic_write_json(out / "results.json", results)

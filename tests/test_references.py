@@ -103,8 +103,8 @@ def test_evaluate_references_on_the_model_has_a_learned_controllers_structure(mo
 def test_in_physics_the_oracle_keeps_the_target_ahead_far_more_than_standing_still(model):
     env = LeggedRobotEnv(target="moving", reward="adjusted")
     factory = lambda b, start: model_env(model, b, 100, start_posture=start.tolist())  # noqa: E731
-    out = evaluate_references(physics_env=env, model_env_factory=factory, episodes=2, hold_steps=env.task_config.hold_steps,
-                              names=("stationary", "oracle"))
+    out = evaluate_references(physics_env=env, model_env_factory=factory, episodes=2,
+                              hold_steps=env.task_config.hold_steps, names=("stationary", "oracle"))
     env.close()
     stationary, oracle = out["stationary"], out["oracle"]
     assert oracle["ahead"] >= stationary["ahead"] + 40.0
