@@ -24,10 +24,6 @@ from .frames import point_ahead
 
 TARGETS = ("fixed", "moving")
 REWARDS = ("progress", "adjusted")
-MOVING_PATHS = ("sweep", "arc")
-"""Paths of the moving target (``TaskConfig.moving_path``); ``sweep`` is the default."""
-PATH_DEFAULTS = {"sweep": {"hold_steps": 5, "target_speed": 0.5}, "arc": {"hold_steps": 20, "target_speed": 0.25}}
-"""Each path's documented hold (steps) and speed (units/step), for :meth:`TaskConfig.for_moving_path`."""
 
 
 @dataclass(frozen=True)
@@ -37,25 +33,17 @@ class TaskConfig:
     target_distance_m: float = 0.435
     """D0: initial distance from the robot's head to the target (m); 40 paper units.
     Calibrated: the canonical forward gait closes it in about 80 of 100 steps."""
-    hold_steps: int = 5
-    """Moving target: steps it stays at its start before it moves (the ``arc`` path: 20)."""
-    target_speed: float = 0.5
-    """Moving target: speed along its path (paper units per step; the forward gait walks ~0.55;
-    the ``arc`` path: 0.25)."""
-    # --- the moving target's path [ours]; docs/algorithm.md, section 0, "The moving target" ---
+    # ---- the moving target [ours]: docs/algorithm.md, "The moving target and the reference controllers"
     moving_path: str = "sweep"
     """``sweep`` (default): along the circle of radius D0 about the head's start, ``sweep_deg`` to
     its side, then it stays there. ``arc`` (the target before issue 11): along the circle of
     radius head offset + D0 about the robot's start, without end. See :func:`target_position`."""
     sweep_deg: float = 45.0
     """``sweep`` path: the angle (deg, about the head's start) the target travels before it stops."""
-
-    @classmethod
-    def for_moving_path(cls, path: str, **overrides) -> "TaskConfig":
-        """The task with the moving target on ``path`` at that path's documented hold and speed
-        (``sweep``: 5 steps, 0.5 units/step; ``arc``: 20 steps, 0.25 units/step), then ``overrides``."""
-        check_choice("moving_path", path, MOVING_PATHS)
-        return cls(**{"moving_path": path, **PATH_DEFAULTS[path], **overrides})
+    hold_steps: int = 5
+    """Moving target: steps it stays at its start before it moves (the ``arc`` path: 20)."""
+    target_speed: float = 0.5
+    """Moving target: speed along its path (paper units per step; the forward gait walks ~0.5)."""
     reach_radius: float = 1.0
     """The episode terminates when the head is this close to the target (paper units)."""
     stuck_penalty: float = -100.0
@@ -65,6 +53,13 @@ class TaskConfig:
     def unit_m(self) -> float:
         """One paper unit in metres."""
         return self.target_distance_m / 40.0
+
+    @classmethod
+    def for_moving_path(cls, path: str, **overrides) -> "TaskConfig":
+        """The task with the moving target on ``path`` at that path's documented hold and speed
+        (``sweep``: 5 steps, 0.5 units/step; ``arc``: 20 steps, 0.25 units/step), then ``overrides``."""
+        check_choice("moving_path", path, MOVING_PATHS)
+        return cls(**{"moving_path": path, **PATH_DEFAULTS[path], **overrides})
 
     def validate(self) -> None:
         if self.target_distance_m <= 0:
@@ -90,6 +85,12 @@ def check_choice(name: str, value: str, choices: tuple[str, ...]) -> str:
 
 
 # ---------------------------------------------------------------- target
+MOVING_PATHS = ("sweep", "arc")
+"""Paths of the moving target (``TaskConfig.moving_path``); ``sweep`` is the default."""
+PATH_DEFAULTS = {"sweep": {"hold_steps": 5, "target_speed": 0.5}, "arc": {"hold_steps": 20, "target_speed": 0.25}}
+"""Each path's documented hold (steps) and speed (units/step), for :meth:`TaskConfig.for_moving_path`."""
+
+
 def target_position(
     step: torch.Tensor, side: torch.Tensor, head_offset_m: float, config: TaskConfig, *, kind: str
 ) -> torch.Tensor:
