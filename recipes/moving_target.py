@@ -167,7 +167,7 @@ def train_configuration(name: str, cfg_dict: dict, config: dict, model, out: Pat
     """Train one (method, reward) configuration, checkpointing after every generation."""
     cfg = QDSEGAConfig.from_dict(cfg_dict)
     runner = QDSEGA(cfg, model, experiments=config["experiments"], seed=config["seed"],
-                    backend=args.qlearning_backend, device=args.device)
+                    task_config=TaskConfig(**config["task"]), backend=args.qlearning_backend, device=args.device)
     progress = state["configs"].setdefault(name, {"history": [], "qdsega": None, "done": False})
     if progress["qdsega"] is not None:
         runner.load_state_dict(progress["qdsega"])
