@@ -75,3 +75,28 @@ def qdsega_config(args, values: dict, *, crossover: str, target: str, reward: st
 
 __all__ = ["BACKENDS", "QLEARNING_BACKENDS", "OPTION_NAMES", "as_option_error", "preset_values", "check_run_options",
            "qdsega_config"]
+
+
+PAIRS_PER_CORE_S = 50.0
+"""PyBullet transition measurement per core, pairs/s (``recipes/benchmark.py``, ``transitions`` section)."""
+NEW_PAIRS_PER_GENERATION = 0.72
+"""New pairs per generation after the first, as a share of n^2 (n = 50, paper trials: ~1,790; docs/ray.md)."""
+
+
+def run_cost(config: dict, *, configurations: int, target: str, reward: str, episodes: int = 0) -> dict:
+    """What a run will cost, printed before it starts: Q-learning hours from the rate *measured
+    now* on this machine (``qlearning.measure_rate``, half a second, at this run's n and up to 64
+    experiments), and, for ``--model physics``, the core-hours of PyBullet measurement (from the
+    measured constants above) and of physics evaluation episodes."""
+    from .qlearning import measure_rate
+
+    n, g, e = config["population"], config["generations"], config["experiments"]
+    rate = measure_rate(n=n, experiments=min(e, 64), seconds=0.5, target=target, reward=reward)
+    steps = configurations * e * g * config["trials"] * 100
+    out = {"agent_steps": steps, "measured_agent_steps_per_s": round(rate),
+           "learn_hours": round(steps / rate / 3600, 2)}
+    if config.get("model", "physics") == "physics":
+        pairs = configurations * e * n * n * (1 + (g - 1) * NEW_PAIRS_PER_GENERATION)
+        out["measure_core_hours"] = round(pairs / PAIRS_PER_CORE_S / 3600, 1)
+    out["physics_eval_core_hours"] = round(configurations * e * episodes * 100 * 0.02 / 3600, 2)
+    return out

@@ -306,4 +306,18 @@ class QDSEGA:
             g.set_state(s)
 
 
-__all__ = ["QDSEGA", "QDSEGAConfig", "SURVIVAL_MODES", "GenerationRecord", "start_individual", "experiment_generators"]
+__all__ = ["QDSEGA", "QDSEGAConfig", "SURVIVAL_MODES", "relearn_gain", "GenerationRecord", "start_individual", "experiment_generators"]
+
+
+def relearn_gain(population: torch.Tensor, model, config: QDSEGAConfig, *, seed: int, repeats: int = 4,
+                 task_config: TaskConfig | None = None) -> torch.Tensor:
+    """``[B, repeats]`` greedy gains of Q-learning run afresh (zero Q-table, new random streams) on
+    each of the ``B`` populations ``[B, n, 12]``: what a population is worth, apart from the luck of
+    one Q-learning run (the spread over ``repeats`` is that luck). One generation of ``config``'s
+    Q-learning and greedy trial, no GA."""
+    B = population.shape[0]
+    cfg = QDSEGAConfig.from_dict({**config.to_dict(), "generations": 1, "survival": "generational"})
+    ids = [1_000_000 + b * repeats + r for b in range(B) for r in range(repeats)]  # streams unused by runs
+    runner = QDSEGA(cfg, model, experiments=ids, seed=seed, task_config=task_config)
+    runner.population = population.to(runner.device).repeat_interleave(repeats, dim=0)
+    return runner.step(evolve=False).gain.view(B, repeats)

@@ -45,7 +45,7 @@ from envs.task import TaskConfig  # noqa: E402
 from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.evaluation import rollout_physics  # noqa: E402
 from qdsega_torch.experiment import run_generations  # noqa: E402
-from qdsega_torch.options import check_run_options, preset_values, qdsega_config  # noqa: E402
+from qdsega_torch.options import check_run_options, preset_values, qdsega_config, run_cost  # noqa: E402
 from qdsega_torch.policy import qtable_policy  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, start_individual  # noqa: E402
 from qdsega_torch import tensorboard as tb  # noqa: E402
@@ -157,11 +157,8 @@ def main(argv=None) -> dict:
         return done
     config = effective_config(args)
     if args.preset == "paper":
-        n, g, e = config["population"], config["generations"], config["experiments"]
-        pairs = 2 * e * (n * n + (g - 1) * 2 * n * 0.6 * n)
-        print(f"paper preset: about {pairs / 100 / 3600:.0f} core-hours of transition measurement "
-              f"(at ~100 pairs/s per core) plus {2 * e * g * config['trials'] * 100 / 2e6 / 3600:.1f} h of Q-learning",
-              flush=True)
+        cost = run_cost(config, configurations=len(METHODS), target="fixed", reward="progress", episodes=1)
+        print(f"paper preset on the {config['model']} model: estimated cost {json.dumps(cost)}", flush=True)
     out = prepare_out_dir(args.resume or args.out, default_prefix="runs/fixed_target",
                           resume=args.resume is not None, overwrite=args.overwrite)
     fp = fingerprint(config)

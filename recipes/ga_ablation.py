@@ -36,7 +36,7 @@ from envs.models import TRANSITION_MODELS, make_transition_model  # noqa: E402
 from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.experiment import run_generations  # noqa: E402
 from qdsega_torch.ga import GAConfig  # noqa: E402
-from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
+from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain  # noqa: E402
 from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
 from qdsega_torch.runs import (  # noqa: E402
     Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
@@ -53,13 +53,20 @@ VARIANTS: dict[str, dict] = {
     "keep-path": {"keep_greedy_path": True},               # the greedy controller's postures survive
     "mutate-dups": {"duplicates": "mutate"},               # duplicates become one-gene neighbours
     "keep-path+mutate-dups": {"keep_greedy_path": True, "duplicates": "mutate"},
+    "best-controller": {"survival": "best-controller"},   # go back to the best (population, Q-table)
+    "best-controller+keep-path+mutate-dups": {"survival": "best-controller", "keep_greedy_path": True,
+                                              "duplicates": "mutate"},
 }
-"""Each variant's changes to :class:`GAConfig` (all [ours]; the paper's parameters never change)."""
+"""Each variant's changes to :class:`GAConfig` (``survival``: to :class:`QDSEGAConfig`); all [ours],
+the paper's parameters never change."""
 PRESETS = {
     "smoke": dict(experiments=2, generations=3, population=8, trials=100),
     "default": dict(experiments=8, generations=100, population=50, trials=3000),
     "paper": dict(experiments=100, generations=200, population=50, trials=3000),
 }
+RELEARN_REPEATS = 4
+"""Fresh Q-learning runs per population when measuring what the initial and final populations are
+worth apart from one Q-learning run's luck (``qdsega.relearn_gain``)."""
 
 
 @dataclass
@@ -108,18 +115,23 @@ def effective_config(args: Args) -> dict:
             raise ValueError(f"--{name} must be an integer >= 1, got {value!r}")
     qdsega = {}
     for name in args.variants:
-        ga = GAConfig(population_size=values["population"], crossover=args.crossover, **VARIANTS[name])
+        changes = dict(VARIANTS[name])
+        survival = changes.pop("survival", "generational")
+        ga = GAConfig(population_size=values["population"], crossover=args.crossover, **changes)
         if ga.elites >= values["population"]:
             ga = dataclasses.replace(ga, elites=values["population"] // 2)
         cfg = QDSEGAConfig(ga=ga, qlearning=QLearningConfig(trials=values["trials"]), target="fixed",
-                           reward="progress", generations=values["generations"])
+                           reward="progress", generations=values["generations"], survival=survival)
         qdsega[name] = cfg.validate().to_dict()
     return {"preset": args.preset, **values, "seed": args.seed, "model": args.model, "crossover": args.crossover,
             "threshold": THRESHOLD, "variants": list(args.variants), "qdsega": qdsega}
 
 
-def summarize(gains: torch.Tensor, reference: torch.Tensor | None, seed: int) -> dict:
-    """``gains [G, B]`` of one variant (and of ``paper-ga``) -> the ablation table's entries."""
+def summarize(gains: torch.Tensor, reference: torch.Tensor | None, seed: int, *, proposals: torch.Tensor,
+              relearn_final: list, relearn_initial: list) -> dict:
+    """``gains [G, B]`` of one variant (and of ``paper-ga``), its proposals' gains ``[G, B]`` and the
+    fresh-Q-learning gains ``[B, repeats]`` of its final and the initial populations -> the table's
+    entries."""
     G = gains.shape[0]
     curve = gains.mean(1)
     at = {f"gain_at_{g}": mean_ci(gains[g - 1].tolist()) for g in (1, 10, 50, 100, 200) if g <= G}
@@ -130,6 +142,12 @@ def summarize(gains: torch.Tensor, reference: torch.Tensor | None, seed: int) ->
         "generations_to_mean_gain_38": generations_to_reach(curve[None], THRESHOLD)[0],
         "experiments_ever_above_38": sum(r is not None for r in generations_to_reach(gains.T, THRESHOLD)),
         "gain_curve": [round(float(x), 3) for x in curve],
+        "proposal_gain_last10": mean_ci(proposals[-min(10, G):].mean(0).tolist()),
+        # per experiment: mean over the repeats; then final - initial, paired by experiment
+        "relearn_initial": mean_ci(torch.tensor(relearn_initial).mean(1).tolist()),
+        "relearn_final": mean_ci(torch.tensor(relearn_final).mean(1).tolist()),
+        "relearn_final_vs_initial": paired_permutation_test(torch.tensor(relearn_final).mean(1).tolist(),
+                                                            torch.tensor(relearn_initial).mean(1).tolist(), seed=seed),
     }
     if reference is not None:
         ref_last = reference[-min(10, G):].mean(0)
@@ -138,10 +156,12 @@ def summarize(gains: torch.Tensor, reference: torch.Tensor | None, seed: int) ->
 
 
 def format_table(config: dict, variants: dict) -> str:
-    cols = [g for g in (10, 50, 100, 200) if g <= config["generations"]]
+    cols = [g for g in (1, 10, 50, 100, 200) if g <= config["generations"]]
     head = ("| variant | " + " | ".join(f"gain @ {g}" for g in cols)
-            + " | last 10 gens | gens to mean > 38 | experiments ever > 38 | vs paper-ga (paired p) |")
-    lines = [head, "|" + "---|" * (len(cols) + 5)]
+            + " | last 10 gens | gens to mean > 38 | experiments ever > 38 | vs paper-ga (paired p) "
+              "| new controllers, last 10 | final population relearned (initial: "
+            + f"{variants[next(iter(variants))]['relearn_initial']['mean']:.2f}) |")
+    lines = [head, "|" + "---|" * (len(cols) + 7)]
 
     def cell(ci):
         return f"{ci['mean']:.2f} [{ci['ci95'][0]:.2f}, {ci['ci95'][1]:.2f}]" if ci.get("ci95") else f"{ci['mean']:.2f}"
@@ -151,7 +171,10 @@ def format_table(config: dict, variants: dict) -> str:
         vs = f"{test['difference']:+.2f} (p = {test['p_value']:.2f})" if test else "-"
         lines.append(f"| {name} | " + " | ".join(cell(v[f"gain_at_{g}"]) for g in cols)
                      + f" | {cell(v['gain_last10'])} | {v['generations_to_mean_gain_38'] or 'not reached'}"
-                     f" | {v['experiments_ever_above_38']} / {config['experiments']} | {vs} |")
+                     f" | {v['experiments_ever_above_38']} / {config['experiments']} | {vs}"
+                     f" | {cell(v['proposal_gain_last10'])}"
+                     f" | {cell(v['relearn_final'])} ({v['relearn_final_vs_initial']['difference']:+.2f},"
+                     f" p = {v['relearn_final_vs_initial']['p_value']:.2f}) |")
     return "\n".join(lines)
 
 
@@ -182,6 +205,21 @@ def main(argv=None) -> dict:
                 if progress["qdsega"] is not None:
                     runner.load_state_dict(progress["qdsega"])
                 run_generations(runner, name=name, progress=progress, writer_dir=out / "tb" / name, bar=bar, save=save)
+            # what the populations are worth: fresh Q-learning on the initial (shared by all
+            # variants: common random numbers) and on each variant's final population
+            relearn = state.setdefault("relearn", {})
+            for name in ["initial", *config["variants"]]:
+                if name in relearn:
+                    continue
+                bar.set_description(f"relearn {name}")
+                cfg = QDSEGAConfig.from_dict(config["qdsega"][config["variants"][0] if name == "initial" else name])
+                if name == "initial":
+                    population = QDSEGA(cfg, model, experiments=config["experiments"], seed=config["seed"]).population
+                else:
+                    population = state["configs"][name]["qdsega"]["population"]
+                relearn[name] = relearn_gain(population, model, cfg, seed=config["seed"],
+                                             repeats=RELEARN_REPEATS).tolist()
+                save()
         except Interrupted as exc:
             model.close()
             print(f"\n{exc}: stopped; resume with: python recipes/ga_ablation.py --resume {out}", file=sys.stderr)
@@ -191,8 +229,11 @@ def main(argv=None) -> dict:
     gains = {name: torch.tensor([h["gain"] for h in state["configs"][name]["history"]], dtype=torch.float64)
              for name in config["variants"]}
     reference = gains.get("paper-ga")
-    variants = {name: summarize(g, None if name == "paper-ga" else reference, config["seed"])
-                for name, g in gains.items()}
+    variants = {}
+    for name, g in gains.items():
+        proposals = torch.tensor([h["proposal_gain"] for h in state["configs"][name]["history"]], dtype=torch.float64)
+        variants[name] = summarize(g, None if name == "paper-ga" else reference, config["seed"], proposals=proposals,
+                                   relearn_final=state["relearn"][name], relearn_initial=state["relearn"]["initial"])
     table = format_table(config, variants)
     results = {"config": config, "model": config["model"], "variants": variants, "table": table,
                "run": {"elapsed_s": round(time.time() - t0, 1), "host": host_info()}}
@@ -200,8 +241,12 @@ def main(argv=None) -> dict:
     (out / "results.md").write_text(
         f"# GA ablation ({config['model']} model, {config['crossover']} crossover, {config['experiments']} experiments"
         f" x {config['generations']} generations, n = {config['population']}, {config['trials']} trials)\n\n"
-        f"Mean greedy gain [95% t-interval over experiments]; the paired test compares each variant's mean gain "
-        f"over the last 10 generations with paper-ga's, experiment by experiment (common random numbers).\n\n"
+        f"Mean greedy gain [95% t-interval over experiments] of the controller each experiment holds; the paired "
+        f"test compares each variant's mean gain over the last 10 generations with paper-ga's, experiment by "
+        f"experiment (common random numbers). 'New controllers': the gain of the controllers learned in those "
+        f"generations (with survival=best-controller a worse one is rejected, so the held gain is the running "
+        f"best). 'Relearned': fresh Q-learning ({RELEARN_REPEATS} runs) on the final population, against the "
+        f"initial one (paired difference, p): whether the GA made the *postures* better.\n\n"
         f"{table}\n")
     print(table)
     print(f"results: {out / 'results.json'} ({config['model']} model)")

@@ -44,7 +44,7 @@ from envs.task import TaskConfig  # noqa: E402
 from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.evaluation import LABELS, evaluate_controller, summarize  # noqa: E402
 from qdsega_torch.experiment import run_generations  # noqa: E402
-from qdsega_torch.options import check_run_options, preset_values, qdsega_config  # noqa: E402
+from qdsega_torch.options import check_run_options, preset_values, qdsega_config, run_cost  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
 from qdsega_torch.references import REFERENCES, evaluate_references  # noqa: E402
 from qdsega_torch.runs import (  # noqa: E402
@@ -145,20 +145,6 @@ def effective_config(args: Args) -> dict:
         "robot": RobotConfig().to_dict(),
         "task": dataclasses.asdict(TaskConfig()),
     }
-
-
-def estimated_cost(config: dict, pairs_per_core_s: float = 50.0, agent_steps_per_s: float = 2.5e6) -> dict:
-    """A rough cost of the run (transition measurement dominates), from figures measured here:
-    ~50 pairs/s per core (``recipes/benchmark.py``) and ~0.72 n^2 new pairs per generation after the
-    first (n = 50, paper trials: 1,790 per generation; ``docs/ray.md``)."""
-    n, g, e = config["population"], config["generations"], config["experiments"]
-    new_pairs = n * n + (g - 1) * 0.72 * n * n
-    runs = 4 * e
-    measure_h = runs * new_pairs / pairs_per_core_s / 3600
-    learn_h = runs * g * config["trials"] * 100 / agent_steps_per_s / 3600
-    evaluate_h = runs * config["episodes"] * 100 * 0.02 / 3600
-    return {"measure_core_hours": round(measure_h, 1), "learn_hours": round(learn_h, 1),
-            "physics_eval_core_hours": round(evaluate_h, 1)}
 
 
 # ----------------------------------------------------------------------------- one configuration
@@ -328,7 +314,9 @@ def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
     config = effective_config(args)
     if args.preset == "paper":
-        print(f"paper preset: estimated cost {json.dumps(estimated_cost(config))}; "
+        cost = run_cost(config, configurations=len(METHODS) * len(REWARDS), target="moving", reward="adjusted",
+                        episodes=config["episodes"])
+        print(f"paper preset on the {config['model']} model: estimated cost {json.dumps(cost)}; "
               "consider --backend ray on a cluster (docs/ray.md)", flush=True)
     out = prepare_out_dir(args.resume or args.out, default_prefix="runs/moving_target",
                           resume=args.resume is not None, overwrite=args.overwrite)
