@@ -173,10 +173,10 @@ def main(argv=None) -> dict:
     config = effective_config(args)
     if args.preset == "paper":
         n, g, e = config["population"], config["generations"], config["experiments"]
-        pairs = 2 * e * (n * n + (g - 1) * 2 * n * 0.6 * n)
-        print(f"paper preset: about {pairs / 100 / 3600:.0f} core-hours of transition measurement "
-              f"(at ~100 pairs/s per core) plus {2 * e * g * config['trials'] * 100 / 2e6 / 3600:.1f} h of Q-learning",
-              flush=True)
+        pairs = 2 * e * (n * n + (g - 1) * 2 * n * 0.6 * n) if config["model"] == "physics" else 0  # quasi-static: none
+        print(f"paper preset ({config['model']} model): about {pairs / 100 / 3600:.0f} core-hours of transition "
+              f"measurement (at ~100 pairs/s per core) plus {2 * e * g * config['trials'] * 100 / 2e6 / 3600:.1f} h "
+              "of Q-learning", flush=True)
     out = prepare_out_dir(args.resume or args.out, default_prefix="runs/fixed_target",
                           resume=args.resume is not None, overwrite=args.overwrite)
     fp = fingerprint(config)

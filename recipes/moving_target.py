@@ -147,9 +147,10 @@ def effective_config(args: Args) -> dict:
 def estimated_cost(config: dict, pairs_per_core_s: float = 50.0, agent_steps_per_s: float = 2.5e6) -> dict:
     """A rough cost of the run (transition measurement dominates), from figures measured here:
     ~50 pairs/s per core (``recipes/benchmark.py``) and ~0.72 n^2 new pairs per generation after the
-    first (n = 50, paper trials: 1,790 per generation; ``docs/ray.md``)."""
+    first (n = 50, paper trials: 1,790 per generation; ``docs/ray.md``). The quasi-static model
+    measures nothing."""
     n, g, e = config["population"], config["generations"], config["experiments"]
-    new_pairs = n * n + (g - 1) * 0.72 * n * n
+    new_pairs = n * n + (g - 1) * 0.72 * n * n if config["model"] == "physics" else 0
     runs = 4 * e
     measure_h = runs * new_pairs / pairs_per_core_s / 3600
     learn_h = runs * g * config["trials"] * 100 / agent_steps_per_s / 3600
@@ -279,7 +280,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
     config = effective_config(args)
     if args.preset == "paper":
-        print(f"paper preset: estimated cost {json.dumps(estimated_cost(config))}; "
+        print(f"paper preset ({config['model']} model): estimated cost {json.dumps(estimated_cost(config))}; "
               "consider --backend ray on a cluster (docs/ray.md)", flush=True)
     out = prepare_out_dir(args.resume or args.out, default_prefix="runs/moving_target",
                           resume=args.resume is not None, overwrite=args.overwrite)

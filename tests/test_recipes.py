@@ -242,3 +242,57 @@ def test_quasi_static_results_say_so(tmp_path):
     assert results["model"] == results["config"]["model"] == "quasi-static"
     assert results["evaluation_model"] == "physics"  # the final replay stays physics
     assert (out / "tb" / "quasi-static" / "proposed").is_dir() and not (out / "tb" / "physics").exists()
+
+
+class StandInQuasiStaticModel:
+    """A stand-in for ``envs.quasi_static.QuasiStaticModel`` (its stated constructor and interface) until that
+    branch is merged: each leg that changes moves the body 1 cm forward; nothing is stuck or falls."""
+
+    kind = "quasi-static"
+    hits = misses = 0
+    hit_rate = 0.0
+
+    def __init__(self, robot_config=None, *, quasi_static=None, device=None):
+        from envs.robot import RobotConfig
+
+        self.config = robot_config if robot_config is not None else RobotConfig()
+
+    def __call__(self, src, dst):
+        import torch
+        from tensordict import TensorDict
+
+        moved = (src != dst).sum(-1).float()
+        delta = torch.stack((0.01 * moved, torch.zeros_like(moved), torch.zeros_like(moved)), -1)
+        never = torch.zeros(src.shape[:-1], dtype=torch.bool)
+        return TensorDict({"delta": delta, "stuck": never, "fallen": never, "belly_contact": never},
+                          batch_size=src.shape[:-1])
+
+    def table(self, population):
+        n = population.shape[-2]
+        src = population[..., :, None, :].expand(*population.shape[:-2], n, n, 12)
+        return self(src, src.transpose(-2, -3))
+
+    def stats(self):
+        return {"kind": self.kind}
+
+    def close(self):
+        pass
+
+
+@pytest.mark.slow
+def test_quasi_static_plumbing_with_a_stand_in_model(tmp_path, monkeypatch, capsys):
+    """Until envs.quasi_static is merged: --model quasi-static builds the model by its stated constructor and
+    every number it made is labelled quasi-static (the physics replay stays physics)."""
+    import types
+
+    stand_in = types.SimpleNamespace(QuasiStaticModel=StandInQuasiStaticModel)
+    monkeypatch.setitem(sys.modules, "envs.quasi_static", stand_in)
+    out = tmp_path / "qs"
+    results = load_recipe("fixed_target").main(["--preset", "smoke", "--model", "quasi-static", "--out", str(out),
+                                                "--generations", "2", "--population", "6", "--trials", "60"])
+    assert results["model"] == results["config"]["model"] == "quasi-static"
+    assert results["run"]["transitions"] == {"kind": "quasi-static"}
+    assert results["evaluation_model"] == "physics" and len(results["methods"]["proposed"]["final_physics_gain"]) == 2
+    assert (out / "tb" / "quasi-static" / "proposed").is_dir() and not (out / "tb" / "physics").exists()
+    assert "final mean gain (quasi-static)" in capsys.readouterr().out
+    assert json.loads((out / "options.json").read_text())["model"] == "quasi-static"
