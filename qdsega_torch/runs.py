@@ -89,7 +89,6 @@ def parse_dataclass_args(cls, argv=None, *, description: str = "", presets: dict
     import dataclasses
 
     names = [f.name for f in dataclasses.fields(cls)]
-    switches = set(_switches(cls))
     args = _tyro(cls, argv, description, None)
     resume = getattr(args, "resume", None)
     saved = load_options(cls, resume) if resume else None
@@ -99,7 +98,7 @@ def parse_dataclass_args(cls, argv=None, *, description: str = "", presets: dict
                 raise ValueError(f"--preset {args.preset!r} is unknown; choose one of {', '.join(presets)}")
             preset = dataclasses.replace(cls(), **presets[args.preset])
             args = _tyro(cls, argv, description, preset)
-            args = dataclasses.replace(args, **{n: getattr(args, n) or getattr(preset, n) for n in switches})
+            args = dataclasses.replace(args, **{n: getattr(args, n) or getattr(preset, n) for n in _switches(cls)})
         if resume:
             print(f"note: --resume {resume}: no {OPTIONS_FILE} there (a run from before options were saved); "
                   "resuming with the options given here", file=sys.stderr)
@@ -107,13 +106,23 @@ def parse_dataclass_args(cls, argv=None, *, description: str = "", presets: dict
                 args = dataclasses.replace(args, out=str(resume))
         return args
 
+    return _resumed(cls, argv, description, args, saved)
+
+
+def _resumed(cls, argv, description: str, args, saved: dict):
+    """The options of a resumed run (``args``: ``argv`` parsed alone): ``saved``, with the options
+    given in ``argv`` checked against them."""
+    import dataclasses
+
+    resume = args.resume
     if getattr(args, "overwrite", False):
         raise ValueError(f"--overwrite cannot be given with --resume {resume}: a resumed run continues its folder")
+    names = [f.name for f in dataclasses.fields(cls)]
     base = dataclasses.replace(cls(), **saved, resume=resume)
     if "out" in names:
         base = dataclasses.replace(base, out=str(resume))
     given = _tyro(cls, argv, description, base)
-    run_only = set(getattr(cls, "RUN_ONLY", ()))
+    run_only, switches = set(getattr(cls, "RUN_ONLY", ())), set(_switches(cls))
     disagree, final = [], {}
     for name in names:
         if name in ALWAYS_RUN_ONLY:
