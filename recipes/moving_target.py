@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -298,7 +299,8 @@ def main(argv: list[str] | None = None) -> dict:
         from qdsega_torch.distributed import ray_init
 
         ray_init(args.address)
-    model = make_transition_model(args.model, workers=args.workers, cache_dir=args.cache_dir or None)
+    model = make_transition_model(args.model, workers=args.workers or os.cpu_count() or 1,
+                                  cache_dir=args.cache_dir or None)  # --workers default: every core
     names = list(config["qdsega"])
     total = len(names) * (config["generations"] + config["experiments"])
     t_start = time.time()
