@@ -175,7 +175,7 @@ def main(argv=None) -> dict:
 
         ray_init(args.address)
     model = make_transition_model(args.model, workers=args.workers or os.cpu_count() or 1,
-                                  cache_dir=args.cache_dir or None)
+                                  cache_dir=args.cache_dir or None)  # --workers default: every core
     t0 = time.time()
     with handle_signals() as stop, progress_bar(len(METHODS) * (config["generations"] + 1)) as bar:
         def save():

@@ -335,7 +335,7 @@ def main(argv: list[str] | None = None) -> dict:
 
         ray_init(args.address)
     model = make_transition_model(args.model, workers=args.workers or os.cpu_count() or 1,
-                                  cache_dir=args.cache_dir or None)
+                                  cache_dir=args.cache_dir or None)  # --workers default: every core
     names = list(config["qdsega"])
     total = len(names) * (config["generations"] + config["experiments"])
     t_start = time.time()
