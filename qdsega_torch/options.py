@@ -18,7 +18,8 @@ from .qlearning import QLearningConfig
 BACKENDS = ("local", "ray")
 QLEARNING_BACKENDS = ("auto", "fast", "reference")
 OPTION_NAMES = {"GAConfig.k_sim": "--k-sim", "GAConfig.pc": "--pc", "GAConfig.pm": "--pm",
-                "GAConfig.population_size": "--population", "QLearningConfig.trials": "--trials"}
+                "GAConfig.population_size": "--population", "QLearningConfig.trials": "--trials",
+                "unknown survival": "unknown --survival"}
 """Config fields the recipes set from an option: a config error is re-worded with the option."""
 
 
@@ -66,6 +67,7 @@ def qdsega_config(args, values: dict, *, crossover: str, target: str, reward: st
                     pm=args.pm),
         qlearning=QLearningConfig(trials=values["trials"]),
         target=target, reward=reward, generations=values["generations"],
+        survival=getattr(args, "survival", "generational"),
     )
     try:
         return cfg.validate().to_dict()
@@ -74,7 +76,7 @@ def qdsega_config(args, values: dict, *, crossover: str, target: str, reward: st
 
 
 __all__ = ["BACKENDS", "QLEARNING_BACKENDS", "OPTION_NAMES", "as_option_error", "preset_values", "check_run_options",
-           "qdsega_config"]
+           "qdsega_config", "run_cost"]
 
 
 PAIRS_PER_CORE_S = 50.0

@@ -104,6 +104,10 @@ class Args:
     """Crossover probability per individual (the paper: 0.5)."""
     pm: float = 0.2
     """Mutation probability per individual (the paper: 0.2)."""
+    survival: str = "generational"
+    """[ours] ``generational`` (each generation starts from the GA's offspring) or ``best-controller``
+    (an experiment whose new controller is worse goes back to its best population and Q-table;
+    docs/algorithm.md, GA ablation)."""
     qlearning_backend: str = "auto"
     """Q-learning kernel: ``auto``, ``fast`` or ``reference``."""
     backend: str = "local"
