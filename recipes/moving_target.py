@@ -69,9 +69,13 @@ PAPER = {
 PRESETS = {
     # experiments, generations, population n, trials per generation, evaluation episodes
     "smoke": dict(experiments=1, generations=2, population=8, trials=100, episodes=2),
-    "default": dict(experiments=3, generations=8, population=20, trials=1000, episodes=4),
+    "default": dict(experiments=2, generations=3, population=50, trials=3000, episodes=4),
     "paper": dict(experiments=100, generations=200, population=50, trials=3000, episodes=10),
+    "reproduce": dict(experiments=100, generations=200, population=50, trials=3000, episodes=2),
 }
+PRESET_MODELS = {"reproduce": "quasi-static"}
+"""The training model of a preset when ``--model`` is not given (otherwise physics): ``reproduce``
+is the paper's protocol on the quasi-static model, every final controller evaluated in physics."""
 
 
 @dataclass
@@ -82,9 +86,12 @@ class Args:
     """Where and how the run is done, not what it computes: these may change on ``--resume``."""
 
     preset: str = "default"
-    """``smoke`` (tests, < 3 min), ``default`` (< 15 min on 2 cores) or ``paper`` (the paper's protocol)."""
-    model: str = "physics"
-    """Training model: ``physics`` (PyBullet, measured once) or ``quasi-static``; the evaluation stays physics."""
+    """``smoke`` (tests, < 3 min), ``default`` (n = 50, 3,000 trials: the paper's per-generation size, < 15 min
+    on 2 cores), ``paper`` (the paper's protocol in physics) or ``reproduce`` (the paper's protocol on the
+    quasi-static model, every final controller evaluated in physics)."""
+    model: str | None = None
+    """Training model: ``physics`` (PyBullet, measured once) or ``quasi-static`` (default: physics; the
+    ``reproduce`` preset: quasi-static); the evaluation stays physics."""
     experiments: int | None = None
     """Independent experiments per configuration (the paper: 100)."""
     generations: int | None = None
@@ -137,6 +144,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
 def effective_config(args: Args) -> dict:
     """The whole effective configuration (validated), saved with the results."""
     values = preset_values(args, PRESETS)
+    if args.model is None:
+        args.model = PRESET_MODELS.get(args.preset, "physics")
     check_run_options(args)
     qdsega = {f"{method}/{column}": qdsega_config(args, values, crossover=crossover, target="moving", reward=reward)
               for method, crossover in METHODS.items() for column, reward in REWARDS.items()}
@@ -317,10 +326,10 @@ def format_tables(configs: dict, references: dict | None = None) -> str:
 def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
     config = effective_config(args)
-    if args.preset == "paper":
+    if args.preset in ("paper", "reproduce"):
         cost = run_cost(config, configurations=len(METHODS) * len(REWARDS), target="moving", reward="adjusted",
                         episodes=config["episodes"])
-        print(f"paper preset on the {config['model']} model: estimated cost {json.dumps(cost)}; "
+        print(f"{args.preset} preset on the {config['model']} model: estimated cost {json.dumps(cost)}; "
               "consider --backend ray on a cluster (docs/ray.md)", flush=True)
     out = prepare_out_dir(args.resume or args.out, default_prefix="runs/moving_target",
                           resume=args.resume is not None, overwrite=args.overwrite)
