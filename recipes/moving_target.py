@@ -9,7 +9,8 @@ and the tables are printed beside the paper's numbers; results say which model m
 
     python recipes/moving_target.py                      # default preset (< 15 min on 2 cores)
     python recipes/moving_target.py --preset smoke       # < 3 min
-    python recipes/moving_target.py --preset paper       # the paper's protocol (prints its cost)
+    python recipes/moving_target.py --preset paper       # the paper's protocol in physics (prints its cost)
+    python recipes/moving_target.py --preset reproduce   # the same on the quasi-static model, physics evaluation
     tensorboard --logdir runs                            # watch it
 
 Outputs in ``--out`` (default ``runs/moving_target-<timestamp>``): ``results.json``,
