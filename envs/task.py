@@ -216,6 +216,47 @@ def bearing_classes(bearing_deg: torch.Tensor, config: TaskConfig = TaskConfig()
     return torch.stack((left, ~left & ~right, right), dim=-1)
 
 
+# ---------------------------------------------------------------- target sectors
+SECTOR_LABELS = {
+    1: ("any",),
+    3: BEARING_LABELS,
+    5: ("far-left", "left", "ahead", "right", "far-right"),
+}
+"""The names of the target sectors of :func:`target_sector`, by number of sectors."""
+SECTOR_COUNTS = tuple(SECTOR_LABELS)  # (1, 3, 5)
+
+
+def target_sector(bearing_deg: torch.Tensor, config: TaskConfig = TaskConfig(), *, sectors: int) -> torch.Tensor:
+    """``[...]`` int64: the sector of the target's bearing ``L_z`` (degrees), from the reward's own
+    bins (``config.ahead_bin_deg``, ``config.side_bin_deg``) at their exact boundary inequalities.
+
+    The target-aware QDSEGA state [ours] is ``(sector, posture)``; this is the one definition of
+    the sector (the C kernel classifies with the same thresholds from the same struct fields)::
+
+        sectors = 1:  0 always (the paper's posture-only state)
+        sectors = 3:  0 left   L_z > 15      1 ahead  -15 <= L_z <= 15    2 right  L_z < -15
+        sectors = 5:  0 far-left  L_z > 45       1 left   15 < L_z <= 45
+                      2 ahead     -15 <= L_z <= 15
+                      3 right     -45 <= L_z < -15    4 far-right  L_z < -45
+
+    ``sectors = 3`` is :func:`bearing_classes` as an index; ``sectors = 5`` splits its left and
+    right at the side bins' outer edge, where eq. (6)'s penalty starts.
+    """
+    if sectors not in SECTOR_COUNTS:
+        raise ValueError(f"sectors must be one of {', '.join(map(str, SECTOR_COUNTS))}, got {sectors!r}")
+    inner, outer = config.ahead_bin_deg, config.side_bin_deg
+    if sectors == 1:
+        return torch.zeros(bearing_deg.shape, dtype=torch.int64, device=bearing_deg.device)
+    ahead = (bearing_deg >= -inner) & (bearing_deg <= inner)
+    left = bearing_deg > 0
+    if sectors == 3:
+        side = torch.where(left, 0, 2)
+        return torch.where(ahead, 1, side).to(torch.int64)
+    beyond = (bearing_deg > outer) | (bearing_deg < -outer)
+    side = torch.where(left, torch.where(beyond, 0, 1), torch.where(beyond, 4, 3))
+    return torch.where(ahead, 2, side).to(torch.int64)
+
+
 # ---------------------------------------------------------------- the task step
 class StepOutcome(NamedTuple):
     """What :func:`task_step` returns; ``[...]`` is the batch shape of its inputs."""

@@ -11,14 +11,22 @@ experiment)::
 
 One trial (paper: 3000 trials of 100 steps, alpha = gamma = 0.7)::
 
-    s = start, pose = (0, 0, 0), d = distance to target_position(0)
+    s = start, pose = (0, 0, 0), d, L_z = observe target_position(0)
     for t in 0 .. steps-1:
-        a       ~ Boltzmann(Q[s, :] / T),  T = T0 * exp(1 - decay * trial)
-        pose, d', L_z, r, done = task_step(pose, target_position(t + 1), d, stuck[s, a],
-                                           fallen[s, a], delta=delta[s, a])   # envs.task
-        Q[s, a] += alpha * (r + gamma * (0 if done else max Q[a, :]) - Q[s, a])
-        s, d    = a, d'
+        x       = (sector(L_z), s)                         # the state: row sector * n + s
+        a       ~ Boltzmann(Q[x, :] / T),  T = T0 * exp(1 - decay * trial)
+        pose, d', L_z', r, done = task_step(pose, target_position(t + 1), d, stuck[s, a],
+                                            fallen[s, a], delta=delta[s, a])   # envs.task
+        x'      = (sector(L_z'), a)
+        Q[x, a] += alpha * (r + gamma * (0 if done else max Q[x', :]) - Q[x, a])
+        s, d, L_z = a, d', L_z'
         if done: break
+
+The target-aware state [ours, beyond the paper]: ``Q`` is ``[B, S*n, n]`` with ``S`` target
+sectors (:func:`envs.task.target_sector`: 1, 3 or 5, read off the table's shape), row
+``sector * n + posture``, the sector of the bearing observed *before* the action (at ``t = 0``
+from the start observation). ``S = 1`` is the paper's posture-only state, ``sector = 0``. The
+transitions stay ``[B, n, n]``: the motion depends on the postures only.
 
 Two backends run exactly this:
 
@@ -60,12 +68,14 @@ import torch
 from envs.task import (
     BEARING_LABELS,
     REWARDS,
+    SECTOR_COUNTS,
     TARGETS,
     TaskConfig,
     bearing_classes,
     check_choice,
     observe_target,
     target_position,
+    target_sector,
     task_step,
 )
 
@@ -82,6 +92,7 @@ __all__ = [
     "greedy_trial",
     "learn",
     "measure_rate",
+    "table_sectors",
 ]
 
 BACKENDS = ("auto", "fast", "reference")
@@ -139,7 +150,8 @@ class LearnResult:
     """What :func:`learn` returns. ``B`` experiments, ``n`` individuals, ``N`` trials."""
 
     q_table: torch.Tensor
-    """``[B, n, n]`` float32: the learned Q-table (the same tensor as the input, updated in place)."""
+    """``[B, S*n, n]`` float32: the learned Q-table (the same tensor as the input, updated in place);
+    ``S`` target sectors, row ``sector * n + posture`` (``S = 1``: the paper's ``[B, n, n]``)."""
     trial_return: torch.Tensor
     """``[B, N]`` float64: undiscounted sum of rewards of each trial."""
     trial_steps: torch.Tensor
@@ -149,7 +161,7 @@ class LearnResult:
     trial_terminated: torch.Tensor
     """``[B, N]`` bool: the trial ended by termination (target reached or fallen)."""
     action_counts: torch.Tensor
-    """``[B, n, n]`` int64: how often action ``a`` was taken in state ``s``, over all trials."""
+    """``[B, S*n, n]`` int64: how often action ``a`` was taken in state (row) ``x``, over all trials."""
     bearing_counts: torch.Tensor
     """``[B, 3]`` int64: steps whose bearing after the step was left / ahead / right
     (:data:`BEARING_LABELS`, :func:`envs.task.bearing_classes`)."""
@@ -160,7 +172,7 @@ class LearnResult:
 
     @property
     def state_visits(self) -> torch.Tensor:
-        """``[B, n]`` int64: steps taken from each state."""
+        """``[B, S*n]`` int64: steps taken from each state (row of the Q-table)."""
         return self.action_counts.sum(-1)
 
     @property
@@ -210,7 +222,10 @@ class GreedyResult:
     poses: torch.Tensor
     """``[B, steps+1, 3]`` float64: world poses (x, y [m], yaw [rad]), ``poses[:, 0] = 0``."""
     states: torch.Tensor
-    """``[B, steps+1]`` int64: state before step ``t`` (``states[:, 0] = start``)."""
+    """``[B, steps+1]`` int64: posture (individual) before step ``t`` (``states[:, 0] = start``)."""
+    sectors: torch.Tensor
+    """``[B, steps+1]`` int64: target sector before step ``t`` (:func:`envs.task.target_sector`;
+    all 0 for the posture-only table); the Q-table row used is ``sectors * n + states``."""
     actions: torch.Tensor
     """``[B, steps]`` int64: action of step ``t`` (``-1`` after the end)."""
     targets: torch.Tensor
@@ -244,14 +259,28 @@ class GreedyResult:
 
 
 # ------------------------------------------------------------------------------------ checks
-def _check_tables(q_table, delta, stuck, fallen, start) -> tuple[int, int]:
-    if not isinstance(q_table, torch.Tensor) or q_table.ndim != 3 or q_table.shape[1] != q_table.shape[2]:
-        raise ValueError(f"q_table must be a [B, n, n] tensor, got {getattr(q_table, 'shape', type(q_table))}")
+def table_sectors(q_table: torch.Tensor) -> int:
+    """The number ``S`` of target sectors of a ``[..., S*n, n]`` Q-table (1, 3 or 5)."""
+    if not isinstance(q_table, torch.Tensor) or q_table.ndim < 2 or q_table.shape[-1] < 1:
+        raise ValueError(f"q_table must be a [..., S*n, n] tensor, got {getattr(q_table, 'shape', type(q_table))}")
+    rows, n = q_table.shape[-2], q_table.shape[-1]
+    if rows % n or rows // n not in SECTOR_COUNTS:
+        raise ValueError(
+            f"q_table must have S*n rows for n = {n} actions and S in {', '.join(map(str, SECTOR_COUNTS))} "
+            f"target sectors, got shape {tuple(q_table.shape)}"
+        )
+    return rows // n
+
+
+def _check_tables(q_table, delta, stuck, fallen, start) -> tuple[int, int, int]:
+    if not isinstance(q_table, torch.Tensor) or q_table.ndim != 3:
+        raise ValueError(f"q_table must be a [B, S*n, n] tensor, got {getattr(q_table, 'shape', type(q_table))}")
     if q_table.dtype != torch.float32:
         raise ValueError(f"q_table must be float32, got {q_table.dtype}")
-    B, n = q_table.shape[0], q_table.shape[1]
+    B, n = q_table.shape[0], q_table.shape[2]
     if B < 1 or n < 1:
         raise ValueError(f"q_table must have B >= 1 and n >= 1, got shape {tuple(q_table.shape)}")
+    sectors = table_sectors(q_table)
     if tuple(delta.shape) != (B, n, n, 3) or not delta.dtype.is_floating_point:
         raise ValueError(
             f"delta must be a floating [B, n, n, 3] = {[B, n, n, 3]} tensor, got {delta.dtype} {tuple(delta.shape)}"
@@ -266,7 +295,7 @@ def _check_tables(q_table, delta, stuck, fallen, start) -> tuple[int, int]:
             raise ValueError(f"{name} is on {t.device} but q_table on {q_table.device}")
     if B and (int(start.min()) < 0 or int(start.max()) >= n):
         raise ValueError(f"start must be in 0..{n - 1}, got values in {int(start.min())}..{int(start.max())}")
-    return B, n
+    return B, n, sectors
 
 
 # ------------------------------------------------------------------------------------ backends
@@ -305,7 +334,9 @@ def learn(
     """Run ``config.trials`` Q-learning trials in each of ``B`` experiments (module docstring).
 
     Args:
-        q_table: ``[B, n, n]`` float32, **updated in place** (also returned as ``result.q_table``).
+        q_table: ``[B, S*n, n]`` float32, **updated in place** (also returned as ``result.q_table``);
+            ``S`` (1, 3 or 5) target sectors in the state, row ``sector * n + posture`` (module
+            docstring); ``S = 1`` is the paper's ``[B, n, n]``.
         delta, stuck, fallen: the measured transition tables (module docstring), same device;
             ``delta`` is used as float32 (converted if needed) by both backends.
         start: ``[B]`` int64 start state of every trial.
@@ -332,7 +363,9 @@ def learn(
     check_choice("reward", reward, REWARDS)
     if backend != "baseline":  # the pre-issue-12 kernel: measure_rate(kernel="baseline") only
         check_choice("backend", backend, BACKENDS)
-    B, n = _check_tables(q_table, delta, stuck, fallen, start)
+    elif q_table.shape[1] != q_table.shape[2]:
+        raise ValueError("the baseline kernel knows only the posture-only [B, n, n] Q-table")
+    B, n, sectors = _check_tables(q_table, delta, stuck, fallen, start)
     generators = list(generators)
     if len(generators) != B:
         raise ValueError(f"generators must hold one torch.Generator per experiment ({B}), got {len(generators)}")
@@ -371,7 +404,7 @@ def learn(
         torch.zeros(B, N, dtype=torch.int64, device=odev),
         torch.zeros(B, N, dtype=torch.float64, device=odev),
         torch.zeros(B, N, dtype=torch.bool, device=odev),
-        torch.zeros(B, n, n, dtype=torch.int64, device=odev),
+        torch.zeros(B, sectors * n, n, dtype=torch.int64, device=odev),
         torch.zeros(B, 3, dtype=torch.int64, device=odev),
     )
     with torch.no_grad():
@@ -402,7 +435,9 @@ def greedy_trial(
     head_offset_m: float,
     side: int | torch.Tensor | None = None,
 ) -> GreedyResult:
-    """One greedy trial per experiment: ``a = argmax Q[s, :]`` (ties: the lowest index).
+    """One greedy trial per experiment: ``a = argmax Q[x, :]`` (ties: the lowest index), with
+    ``x`` the state's row ``sector * n + s`` of a ``[B, S*n, n]`` table (:func:`learn`): the
+    sector of the bearing observed before the step.
 
     Same dynamics, observation, reward and termination as :func:`learn`, no learning. ``side``:
     the moving target's side (+1 left, -1 right), an int or a ``[B]`` tensor; ``None`` means +1.
@@ -413,7 +448,7 @@ def greedy_trial(
     check_choice("reward", reward, REWARDS)
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
-    B, n = _check_tables(q_table, delta, stuck, fallen, start)
+    B, n, sectors = _check_tables(q_table, delta, stuck, fallen, start)
     delta = delta.to(torch.float32)  # as in learn()
     dev = q_table.device
     if side is None:
@@ -432,14 +467,15 @@ def greedy_trial(
         tgt = target_position(step0, side_t, head, task, kind=target)
         d, bearing = observe_target(pose, tgt, head, task)
         d0 = d
-        poses, states, targets_, dists, bears = [pose], [s], [tgt], [d], [bearing]
+        sec = target_sector(bearing, task, sectors=sectors)
+        poses, states, sectors_, targets_, dists, bears = [pose], [s], [sec], [tgt], [d], [bearing]
         actions, rewards = [], []
         active = torch.ones(B, dtype=torch.bool, device=dev)
         counts = torch.zeros(B, n, dtype=f64, device=dev)
         taken = torch.zeros(B, dtype=torch.int64, device=dev)
         ret = torch.zeros(B, dtype=f64, device=dev)
         for t in range(steps):
-            a = q_table[bidx, s].argmax(-1)
+            a = q_table[bidx, sec * n + s].argmax(-1)
             new_tgt = target_position(step0 + (t + 1), side_t, head, task, kind=target)
             step = task_step(
                 pose, new_tgt, d, stuck[bidx, s, a], fallen[bidx, s, a], delta=delta[bidx, s, a].double(),
@@ -457,9 +493,11 @@ def greedy_trial(
             tgt = torch.where(active[:, None], new_tgt, tgt)
             d = torch.where(active, new_d, d)
             bearing = torch.where(active, new_bearing, bearing)
+            sec = target_sector(bearing, task, sectors=sectors)
             active = active & ~done
             poses.append(pose)
             states.append(s)
+            sectors_.append(sec)
             targets_.append(tgt)
             dists.append(d)
             bears.append(bearing)
@@ -468,6 +506,7 @@ def greedy_trial(
         usage=counts / taken.clamp_min(1).to(f64)[:, None],
         poses=torch.stack(poses, 1),
         states=torch.stack(states, 1),
+        sectors=torch.stack(sectors_, 1),
         actions=torch.stack(actions, 1),
         targets=torch.stack(targets_, 1),
         distances=torch.stack(dists, 1).to(f64),

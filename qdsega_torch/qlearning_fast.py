@@ -100,7 +100,7 @@ def _baseline_kernel():
 
 def _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out, threads, call):
     """The block loop shared by the kernel and the baseline: draw, then ``call(block args)``."""
-    B, n = q.shape[0], q.shape[1]
+    B = q.shape[0]
     steps, K = cfg.steps, cfg.block_trials
     # the kernel works on contiguous CPU buffers; q is copied back at the end if it is not one
     qc = q if (q.device.type == "cpu" and q.is_contiguous()) else q.detach().to("cpu").contiguous()
@@ -127,15 +127,17 @@ def _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, reward, head,
 
 def learn_fast(q, delta, stuck, fallen, start, cfg, task: TaskConfig, target, reward, head, generators, out,
                num_threads: int) -> None:
-    """Run ``cfg.trials`` trials in the C kernel (arguments as in the reference backend)."""
+    """Run ``cfg.trials`` trials in the C kernel (arguments as in the reference backend;
+    ``q [B, S*n, n]`` with ``S`` target sectors, passed as ``num_sectors``)."""
     fn = kernel()
     ret, length, gain, term, counts, bearings = out
-    B, n = q.shape[0], q.shape[1]
+    B, n = q.shape[0], q.shape[2]
+    num_sectors = q.shape[1] // n
 
     def call(qc, tables, u, side, targets, temps, k0, kb):
         delta_c, stuck_c, fallen_c, start_c = tables
         args = QLBlock(
-            B=B, n=n, K=kb, steps=cfg.steps, num_sectors=1,
+            B=B, n=n, K=kb, steps=cfg.steps, num_sectors=num_sectors,
             Q=qc.data_ptr(), delta=delta_c.data_ptr(), stuck=stuck_c.data_ptr(), fallen=fallen_c.data_ptr(),
             start=start_c.data_ptr(), u=u.data_ptr(), side=side.data_ptr(), targets=targets.data_ptr(),
             temps=temps.data_ptr(), alpha=float(cfg.alpha), gamma=float(cfg.gamma),

@@ -9,15 +9,17 @@ from __future__ import annotations
 
 import torch
 
-from envs.task import bearing_classes, observe_target, task_step
+from envs.task import bearing_classes, observe_target, target_sector, task_step
 
 from .qlearning_inputs import draw_block, target_table
 
 
 def learn_reference(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out) -> None:
-    """Run ``cfg.trials`` trials, updating ``q [B, n, n]`` in place and filling ``out`` (the
-    tensors of :class:`~qdsega_torch.qlearning.LearnResult`, on ``q``'s device)."""
-    B, n = q.shape[0], q.shape[1]
+    """Run ``cfg.trials`` trials, updating ``q [B, S*n, n]`` in place and filling ``out`` (the
+    tensors of :class:`~qdsega_torch.qlearning.LearnResult`, on ``q``'s device). ``S`` target
+    sectors (1: the paper's posture-only state): the state's row is ``sector * n + posture``."""
+    B, n = q.shape[0], q.shape[2]
+    sectors = q.shape[1] // n
     dev = q.device
     steps, K = cfg.steps, cfg.block_trials
     moving = target == "moving"
@@ -37,14 +39,15 @@ def learn_reference(q, delta, stuck, fallen, start, cfg, task, target, reward, h
             targets = targets_by_side[(side[:, j] > 0).to(torch.int64)]  # [B, steps+1, 2]
             s = start
             pose = zero_pose
-            d_prev, _ = observe_target(pose, targets[:, 0], head, task)
+            d_prev, bearing = observe_target(pose, targets[:, 0], head, task)
+            row = target_sector(bearing, task, sectors=sectors) * n + s  # the state: (sector, posture)
             d0 = d_prev
             active = torch.ones(B, dtype=torch.bool, device=dev)
             ret = torch.zeros(B, dtype=torch.float64, device=dev)
             length = torch.zeros(B, dtype=torch.int64, device=dev)
             for t in range(steps):
                 # Boltzmann action by inverse CDF
-                q_row = q[bidx, s]
+                q_row = q[bidx, row]
                 logits = (q_row.double() - q_row.amax(-1, keepdim=True).double()) / T
                 cdf = torch.cumsum(torch.exp(logits), dim=-1)
                 x = u[:, j, t : t + 1] * cdf[:, -1:]
@@ -55,21 +58,23 @@ def learn_reference(q, delta, stuck, fallen, start, cfg, task, target, reward, h
                     delta=delta[bidx, s, a].double(), head_offset_m=head, config=task, reward=reward,
                 )
                 r, done = step.reward, step.terminated
-                # one-step Q-learning
-                q_next = q[bidx, a].amax(-1).double()
-                q_sa = q[bidx, s, a]
+                # one-step Q-learning; the next state's sector is the bearing observed after the step
+                next_row = target_sector(step.bearing, task, sectors=sectors) * n + a
+                q_next = q[bidx, next_row].amax(-1).double()
+                q_sa = q[bidx, row, a]
                 q_sa_d = q_sa.double()
                 boot = torch.where(done, torch.zeros_like(q_next), q_next)
                 new_q = q_sa_d + alpha * (r + gamma * boot - q_sa_d)
-                q[bidx, s, a] = torch.where(active, new_q.to(q.dtype), q_sa)
+                q[bidx, row, a] = torch.where(active, new_q.to(q.dtype), q_sa)
                 # statistics
                 act = active.to(torch.int64)
-                counts[bidx, s, a] += act
+                counts[bidx, row, a] += act
                 bearings += bearing_classes(step.bearing, task).to(torch.int64) * act[:, None]
                 ret = ret + torch.where(active, r, torch.zeros_like(r))
                 length = length + act
                 pose = torch.where(active[:, None], step.pose, pose)
                 s = torch.where(active, a, s)
+                row = torch.where(active, next_row, row)
                 d_prev = torch.where(active, step.distance, d_prev)
                 active = active & ~done
                 if not bool(active.any()):

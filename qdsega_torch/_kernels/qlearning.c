@@ -12,8 +12,8 @@
  * Every threshold and coefficient comes from envs.task.TaskConfig through ql_block (no task
  * literals here).
  *
- * Layout (all C-contiguous):
- *   Q        float32 [B, n, n]        updated in place
+ * Layout (all C-contiguous; S = num_sectors, the target sectors in the state):
+ *   Q        float32 [B, S*n, n]      updated in place; row = sector * n + posture
  *   delta    float32 [B, n, n, 3]     body-frame (dx, dy, dyaw) of going s -> a
  *   stuck    uint8   [B, n, n]
  *   fallen   uint8   [B, n, n]
@@ -28,7 +28,7 @@
  *   gains    float64 [B, .]   d(0) - d(end), paper units
  *   term     uint8   [B, .]   1 if the trial ended by termination (reached / fallen)
  * Accumulated (+=):
- *   counts   int64 [B, n, n]  times action a was taken in state s
+ *   counts   int64 [B, S*n, n]  times action a was taken in state (row) x
  *   bearings int64 [B, 3]     steps with bearing after the step > ahead_bin_deg (left),
  *                             in [-ahead_bin_deg, ahead_bin_deg] (ahead), below (right)
  */
@@ -58,7 +58,7 @@ typedef struct ql_block {
     int64_t n;           /* individuals (states = actions) */
     int64_t K;           /* trials in this block */
     int64_t steps;       /* steps per trial */
-    int64_t num_sectors; /* target sectors in the state (1: the paper's posture-only state) */
+    int64_t num_sectors; /* target sectors in the state: 1 (the paper's posture-only state), 3 or 5 */
     /* inputs (layout in the header comment) */
     float *Q;
     const float *delta;
@@ -180,6 +180,14 @@ static inline ql_class ql_classify(double tx, double ty, double yaw, double c, d
     return k;
 }
 
+/* envs.task.target_sector from the step's classes: 3 sectors left / ahead / right, 5 sectors
+ * far-left / left / ahead / right / far-right (the side bins' outer edge splits them). */
+static inline int64_t ql_sector(ql_class k, int64_t num_sectors) {
+    if (num_sectors == 3) return k.bin == QL_AHEAD ? 1 : (k.left ? 0 : 2);
+    if (num_sectors == 5) return k.bin == QL_AHEAD ? 2 : (k.bin == QL_SIDE ? (k.left ? 1 : 3) : (k.left ? 0 : 4));
+    return 0;
+}
+
 /*
  * Per-experiment scratch: the Boltzmann weights of each row, kept between steps.
  * Within a trial T is fixed, so row s's weights w[s, a] = exp((Q[s, a] - max Q[s]) / T) and
@@ -189,11 +197,11 @@ static inline ql_class ql_classify(double tx, double ty, double yaw, double c, d
  * The numbers are the reference's, computed by the same formula in the same order.
  */
 typedef struct {
-    double *w;        /* [n, n] weights */
-    double *c;        /* [n, n] running sums */
-    float *rowmax;    /* [n] max_a Q[s, a] (valid across trials) */
-    int64_t *stamp;   /* [n] trial whose T the row's weights use (-1: none) */
-    int64_t *stale;   /* [n] running sums are valid below this index */
+    double *w;        /* [S*n, n] weights */
+    double *c;        /* [S*n, n] running sums */
+    float *rowmax;    /* [S*n] max_a Q[x, a] (valid across trials) */
+    int64_t *stamp;   /* [S*n] trial whose T the row's weights use (-1: none) */
+    int64_t *stale;   /* [S*n] running sums are valid below this index */
 } ql_scratch;
 
 /*
@@ -268,12 +276,12 @@ static float ql_row_max(const float *row, int64_t n) {
 }
 
 static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
-    const int64_t n = A->n, K = A->K, steps = A->steps;
-    float *Qb = A->Q + b * n * n;
+    const int64_t n = A->n, K = A->K, steps = A->steps, nsec = A->num_sectors, rows = nsec * n;
+    float *Qb = A->Q + b * rows * n;
     const float *Db = A->delta + b * n * n * 3;
     const uint8_t *Sb = A->stuck + b * n * n;
     const uint8_t *Fb = A->fallen + b * n * n;
-    int64_t *Cb = A->counts + b * n * n;
+    int64_t *Cb = A->counts + b * rows * n;
     int64_t *Bb = A->bearings + b * 3;
     const double alpha = A->alpha, gamma = A->gamma, head = A->head_offset_m, unit_m = A->unit_m;
     const double reach = A->reach_radius, penalty = A->stuck_penalty;
@@ -288,9 +296,9 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
     bins.co = cos(bins.outer / QL_180_PI);
     bins.so = sin(bins.outer / QL_180_PI);
 
-    for (int64_t s = 0; s < n; ++s) {
-        S->rowmax[s] = ql_row_max(Qb + s * n, n);
-        S->stamp[s] = -1;
+    for (int64_t i = 0; i < rows; ++i) {
+        S->rowmax[i] = ql_row_max(Qb + i * n, n);
+        S->stamp[i] = -1;
     }
 
     for (int64_t k = 0; k < K; ++k) {
@@ -301,9 +309,12 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
         double x = 0.0, y = 0.0, yaw = 0.0;
         double c = cos(yaw), sn = sin(yaw);
         double d_prev;
+        int64_t xs; /* the state's row: sector of the bearing observed before the action, posture s */
         {
             const double tx = tg[0] - (x + head * c), ty = tg[1] - (y + head * sn);
-            d_prev = sqrt(tx * tx + ty * ty) / unit_m;
+            const double norm = sqrt(tx * tx + ty * ty);
+            d_prev = norm / unit_m;
+            xs = ql_sector(ql_classify(tx, ty, yaw, c, sn, norm, &bins), nsec) * n + s;
         }
         const double d0 = d_prev;
         double ret = 0.0;
@@ -312,15 +323,15 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
 
         for (int64_t t = 0; t < steps; ++t) {
             /* Boltzmann over Q[s, :] / T by inverse CDF, from the row's kept weights */
-            const float *row = Qb + s * n;
-            double *ws = S->w + s * n, *cs = S->c + s * n;
-            if (S->stamp[s] != k) {
-                ql_fill_row(row, n, (double)S->rowmax[s], T, ws, cs);
-                S->stamp[s] = k;
-                S->stale[s] = n;
-            } else if (S->stale[s] < n) {
-                ql_cumsum(ws, S->stale[s], n, cs);
-                S->stale[s] = n;
+            const float *row = Qb + xs * n;
+            double *ws = S->w + xs * n, *cs = S->c + xs * n;
+            if (S->stamp[xs] != k) {
+                ql_fill_row(row, n, (double)S->rowmax[xs], T, ws, cs);
+                S->stamp[xs] = k;
+                S->stale[xs] = n;
+            } else if (S->stale[xs] < n) {
+                ql_cumsum(ws, S->stale[xs], n, cs);
+                S->stale[xs] = n;
             }
             /* a = #{a : c[a] <= u c[n-1]}, clamped to n - 1 (c is non-decreasing) */
             const double xu = ub[t] * cs[n - 1];
@@ -334,7 +345,8 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
             const int64_t a = base;
 
             /* envs.task.task_step: envs.frames.compose, then observe */
-            const int64_t sa = s * n + a;
+            const int64_t sa = s * n + a;   /* transition tables: postures only */
+            const int64_t xa = xs * n + a;  /* Q-table: the state's row */
             const double dx = (double)Db[sa * 3 + 0];
             const double dy = (double)Db[sa * 3 + 1];
             const double dyaw = (double)Db[sa * 3 + 2];
@@ -366,29 +378,30 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
             /* envs.task.is_terminated */
             const int term = (d <= reach) || (Fb[sa] != 0);
 
-            /* one-step Q-learning */
-            const double boot = term ? 0.0 : (double)S->rowmax[a];
-            const float q_old = Qb[sa];
+            /* one-step Q-learning; the next state's sector is the bearing observed after the step */
+            const int64_t xn = ql_sector(cls, nsec) * n + a;
+            const double boot = term ? 0.0 : (double)S->rowmax[xn];
+            const float q_old = Qb[xa];
             const double q = (double)q_old;
             const float q_new = (float)(q + alpha * (r + gamma * boot - q));
-            Qb[sa] = q_new;
+            Qb[xa] = q_new;
             if (q_new != q_old) {
-                const float m = S->rowmax[s];
+                const float m = S->rowmax[xs];
                 if (q_new > m) {
-                    S->rowmax[s] = q_new;
-                    S->stamp[s] = -1;
+                    S->rowmax[xs] = q_new;
+                    S->stamp[xs] = -1;
                 } else if (q_old == m) {
                     const float m2 = ql_row_max(row, n);
-                    S->rowmax[s] = m2;
-                    if (m2 != m) S->stamp[s] = -1;
+                    S->rowmax[xs] = m2;
+                    if (m2 != m) S->stamp[xs] = -1;
                 }
-                if (S->stamp[s] == k) {
-                    ws[a] = ql_exp(((double)q_new - (double)S->rowmax[s]) / T);
-                    if (a < S->stale[s]) S->stale[s] = a;
+                if (S->stamp[xs] == k) {
+                    ws[a] = ql_exp(((double)q_new - (double)S->rowmax[xs]) / T);
+                    if (a < S->stale[xs]) S->stale[xs] = a;
                 }
             }
 
-            Cb[sa] += 1;
+            Cb[xa] += 1;
             if (cls.bin == QL_AHEAD)
                 Bb[1] += 1;
             else
@@ -396,6 +409,7 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
             ret += r;
             len += 1;
             s = a;
+            xs = xn;
             x = nx;
             y = ny;
             yaw = nyaw;
@@ -419,12 +433,13 @@ static void *ql_worker(void *p) {
     ql_work *W = (ql_work *)p;
     const ql_block *A = W->A;
     const size_t n = (size_t)(A->n > 0 ? A->n : 1);
+    const size_t rows = (size_t)A->num_sectors * n; /* states: (sector, posture) */
     ql_scratch S;
-    S.w = (double *)malloc(sizeof(double) * n * n);
-    S.c = (double *)malloc(sizeof(double) * n * n);
-    S.rowmax = (float *)malloc(sizeof(float) * n);
-    S.stamp = (int64_t *)malloc(sizeof(int64_t) * n);
-    S.stale = (int64_t *)malloc(sizeof(int64_t) * n);
+    S.w = (double *)malloc(sizeof(double) * rows * n);
+    S.c = (double *)malloc(sizeof(double) * rows * n);
+    S.rowmax = (float *)malloc(sizeof(float) * rows);
+    S.stamp = (int64_t *)malloc(sizeof(int64_t) * rows);
+    S.stale = (int64_t *)malloc(sizeof(int64_t) * rows);
     if (S.w && S.c && S.rowmax && S.stamp && S.stale) {
         for (;;) {
             int64_t b = __atomic_fetch_add(&W->next, 1, __ATOMIC_RELAXED);
@@ -444,7 +459,7 @@ static void *ql_worker(void *p) {
 
 /* Returns 0 on success, -1 if scratch memory could not be allocated, -2 for bad arguments. */
 int qdsega_qlearn_block(const ql_block *A) {
-    if (A->num_sectors != 1) return -2; /* target-aware states: not implemented yet */
+    if (A->num_sectors != 1 && A->num_sectors != 3 && A->num_sectors != 5) return -2; /* envs.task.SECTOR_COUNTS */
     if (A->reward_kind != QL_REWARD_PROGRESS && A->reward_kind != QL_REWARD_ADJUSTED) return -2;
     pthread_once(&ql_exp_once, ql_exp_init);
     ql_work W = {A, 0, 0};
