@@ -156,7 +156,7 @@ def evaluate_controller(
 
     from .policy import qtable_policy
 
-    policy = qtable_policy(population, q_table)
+    policy = qtable_policy(population, q_table, task=physics_env.task_config)
     start_genes = population[start]
     sides = alternating_sides(episodes)
     phys_logs, model_logs = [], []

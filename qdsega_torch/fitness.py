@@ -17,6 +17,11 @@ with ``u(a)`` the fraction of the greedy trial's steps that chose action
 (individual) ``a``. With the default weights, ``F(a)`` mixes the best and the
 worst Q-value of the action over all states, plus a bonus for being used.
 
+The states are the rows of the table: ``N_s = n`` for the paper's posture-only
+Q-table ``[n, n]``, ``N_s = S * n`` for the target-aware one ``[S*n, n]`` [ours]
+(state = (target sector, posture)); ``Q~(., a)`` is then sorted over all
+``S * n`` rows of column ``a`` and the weights are ``FitnessConfig.weights(S * n)``.
+
 Any callable ``(q_table, usage) -> fitness`` can replace it in the GA step
 (use ``functools.partial(qdsega_fitness, config=...)`` for other parameters).
 """
@@ -31,7 +36,7 @@ import torch
 __all__ = ["FitnessConfig", "FitnessFn", "qdsega_fitness"]
 
 FitnessFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
-"""``(q_table [..., n, n], usage [..., n]) -> fitness [..., n]``."""
+"""``(q_table [..., N_s, n], usage [..., n]) -> fitness [..., n]`` (``N_s = n`` or ``S * n`` states)."""
 
 
 @dataclass(frozen=True)
@@ -103,8 +108,9 @@ def qdsega_fitness(
         F = 0.6 * [10, 5] + 0.4 * [-0.5, -2] + k_f * u
 
     Args:
-        q_table: ``[..., n_states, n_actions]`` Q-values (in QDSEGA both are
-            the ``n`` individuals).
+        q_table: ``[..., n_states, n_actions]`` Q-values (in QDSEGA the
+            actions are the ``n`` individuals and the states the ``n``
+            individuals, or ``S * n`` (target sector, individual) pairs).
         usage: ``[..., n_actions]`` fraction of the greedy trial's steps that
             chose each action.
         config: parameters, :class:`FitnessConfig` defaults if ``None``.

@@ -15,6 +15,10 @@ at 0::
         C [ ca cb cc cd ]               x [  0  0  0  0 ]
         D [ da db dc dd ]               y [  0  0  0  0 ]
 
+With the target-aware state [ours] the table is ``[S*n, n]``: ``S`` blocks of ``n`` rows, one
+per target sector (row ``sector * n + posture``); each block is restructured as above, so a
+survivor keeps its values in every sector.
+
 All functions are pure and batched over leading "many experiments" dims.
 """
 
@@ -243,23 +247,25 @@ def restructure_q_table(
 ) -> torch.Tensor:
     """Carry the Q-values of surviving individuals over to the new population.
 
-    ``new[i, j] = old[src_i, src_j]`` when both ``src_i = survivor_index[i]``
-    and ``src_j = survivor_index[j]`` are ``>= 0``; every entry involving a new
-    individual (``-1``) is 0. ``fresh=True`` zeros the whole table.
+    ``new[k*m + i, j] = old[k*n + src_i, src_j]`` in every target sector ``k`` when both
+    ``src_i = survivor_index[i]`` and ``src_j = survivor_index[j]`` are ``>= 0``; every entry
+    involving a new individual (``-1``) is 0. ``fresh=True`` zeros the whole table.
 
     Args:
-        q_table: ``[..., n, n]`` old Q-table (rows: states, cols: actions).
+        q_table: ``[..., S*n, n]`` old Q-table (rows: states ``sector * n + posture``, cols:
+            actions); ``S = 1`` is the paper's ``[..., n, n]``.
         survivor_index: ``[..., m]`` old index per new individual, or -1.
         fresh: restart every Q-value at 0.
 
     Returns:
-        ``[..., m, m]`` new Q-table, same dtype and device.
+        ``[..., S*m, m]`` new Q-table, same dtype and device.
     """
     q_table = torch.as_tensor(q_table)
     survivor_index = torch.as_tensor(survivor_index, device=q_table.device).long()
-    n = q_table.shape[-1]
-    if q_table.ndim < 2 or q_table.shape[-2] != n:
-        raise ValueError(f"q_table must have shape [..., n, n], got {tuple(q_table.shape)}")
+    n = q_table.shape[-1] if q_table.ndim >= 2 else 0
+    if q_table.ndim < 2 or n == 0 or q_table.shape[-2] % n:
+        raise ValueError(f"q_table must have shape [..., S*n, n], got {tuple(q_table.shape)}")
+    sectors = q_table.shape[-2] // n
     if survivor_index.shape[:-1] != q_table.shape[:-2]:
         raise ValueError(
             f"survivor_index must have shape [{', '.join(map(str, q_table.shape[:-2]))}, m], "
@@ -268,14 +274,16 @@ def restructure_q_table(
     m = survivor_index.shape[-1]
     if bool(((survivor_index < -1) | (survivor_index >= n)).any()):
         raise ValueError(f"survivor_index entries must be -1 or an old index in 0..{n - 1}")
+    batch = q_table.shape[:-2]
     if fresh:
-        return q_table.new_zeros((*q_table.shape[:-2], m, m))
-    src = survivor_index.clamp(min=0)
-    rows = q_table.gather(-2, src.unsqueeze(-1).expand(*src.shape, n))  # [..., m, n]
-    both = rows.gather(-1, src.unsqueeze(-2).expand(*src.shape[:-1], m, m))  # [..., m, m]
+        return q_table.new_zeros((*batch, sectors * m, m))
+    blocks = q_table.reshape(*batch, sectors, n, n)  # one [n, n] block per target sector
+    src = survivor_index.clamp(min=0).unsqueeze(-2).expand(*batch, sectors, m)  # [..., S, m]
+    rows = blocks.gather(-2, src.unsqueeze(-1).expand(*src.shape, n))  # [..., S, m, n]
+    both = rows.gather(-1, src.unsqueeze(-2).expand(*batch, sectors, m, m))  # [..., S, m, m]
     alive = survivor_index >= 0
-    keep = alive.unsqueeze(-1) & alive.unsqueeze(-2)
-    return torch.where(keep, both, torch.zeros_like(both))
+    keep = (alive.unsqueeze(-1) & alive.unsqueeze(-2)).unsqueeze(-3)  # [..., 1, m, m]
+    return torch.where(keep, both, torch.zeros_like(both)).reshape(*batch, sectors * m, m)
 
 
 class Diversity(NamedTuple):
@@ -312,7 +320,7 @@ class GAStepResult(NamedTuple):
     population: torch.Tensor
     """``[..., population_size, 12]`` new population."""
     q_table: torch.Tensor
-    """``[..., population_size, population_size]`` restructured Q-table."""
+    """``[..., S * population_size, population_size]`` restructured Q-table (``S`` target sectors)."""
     parent_index: torch.Tensor
     """``[..., population_size]`` old index of each survivor, -1 for new individuals."""
     fitness: torch.Tensor
@@ -330,6 +338,9 @@ def ga_step(
     generator: torch.Generator | None = None,
 ) -> GAStepResult:
     """Fitness -> :func:`next_generation` -> :func:`restructure_q_table`.
+
+    ``q_table``: ``[..., S*n, n]`` (``S`` target sectors, 1 for the paper's posture-only state);
+    ``usage``: ``[..., n]``.
 
     ``fitness_fn(q_table, usage) -> [..., n]`` is any fitness;
     :func:`~qdsega_torch.fitness.qdsega_fitness` with default

@@ -4,11 +4,15 @@ and the GA, for ``B`` independent experiments at once.
 One generation (``QDSEGA.step``)::
 
     population [B, n, 12] --measure once in PyBullet--> transition tables [B, n, n]
-        -> Q-learning (trials x steps, Boltzmann)         Q [B, n, n]
+        -> Q-learning (trials x steps, Boltzmann)         Q [B, S*n, n]
         -> greedy trial (argmax Q) from the start          gain [B], usage u [B, n]
         -> fitness F(a) from Q and u                       [B, n]
         -> GA (elites, selection, crossover, mutation)     new population
-        -> restructure Q (survivors keep their values)     Q [B, n, n]
+        -> restructure Q (survivors keep their values)     Q [B, S*n, n]
+
+``S = 1`` (``state="posture"``) is the paper's Q-table, the state being the posture; with
+``state="posture+target"`` [ours, beyond the paper] the state is (target sector, posture), ``S``
+sectors of the target's bearing (:func:`envs.task.target_sector`), row ``sector * n + posture``.
 
 Each experiment ``b`` owns one ``torch.Generator``; everything random it does draws from it, so
 its result does not depend on the batch it runs in.
@@ -24,12 +28,16 @@ import torch
 
 from envs.posture import NUM_LEGS, NUM_POSTURES, validate_genes
 from envs.robot import RobotConfig
-from envs.task import REWARDS, TARGETS, TaskConfig, check_choice
+from envs.task import REWARDS, SECTOR_COUNTS, TARGETS, TaskConfig, check_choice
 
 from .fitness import FitnessConfig, qdsega_fitness
 from .ga import GAConfig, diversity, ga_step
 from .operators import random_population
 from .qlearning import GreedyResult, QLearningConfig, greedy_trial, learn
+
+STATES = ("posture", "posture+target")
+"""What a Q-table state is: the posture (the paper), or the pair (target sector, posture) [ours]."""
+TARGET_SECTORS = tuple(s for s in SECTOR_COUNTS if s > 1)  # (3, 5)
 
 
 @dataclass
@@ -50,6 +58,18 @@ class QDSEGAConfig:
     """Generations per experiment (the paper: 200)."""
     start_posture: tuple[int, ...] = (0,) * NUM_LEGS
     """The env's start posture; trials start at the individual most similar to it."""
+    state: str = "posture"
+    """The Q-table's state: ``"posture"`` (the paper; Q ``[n, n]``) or ``"posture+target"``
+    [ours, beyond the paper]: (target sector, posture), Q ``[sectors * n, n]``."""
+    sectors: int = 3
+    """Target sectors of ``state="posture+target"`` (unused for ``"posture"``): 3 (left / ahead /
+    right of the reward's +/-15 deg bin) or 5 (also split at its +/-45 deg side bins);
+    :func:`envs.task.target_sector`."""
+
+    @property
+    def num_sectors(self) -> int:
+        """``S``, the target sectors in the state: 1 for ``"posture"``, else :attr:`sectors`."""
+        return 1 if self.state == "posture" else self.sectors
 
     def validate(self) -> "QDSEGAConfig":
         self.ga.validate()
@@ -57,6 +77,11 @@ class QDSEGAConfig:
         self.fitness.validate()
         check_choice("target", self.target, TARGETS)
         check_choice("reward", self.reward, REWARDS)
+        check_choice("QDSEGAConfig.state", self.state, STATES)
+        if isinstance(self.sectors, bool) or self.sectors not in TARGET_SECTORS:
+            raise ValueError(
+                f"QDSEGAConfig.sectors must be one of {', '.join(map(str, TARGET_SECTORS))}, got {self.sectors!r}"
+            )
         if isinstance(self.generations, bool) or not isinstance(self.generations, int) or self.generations < 1:
             raise ValueError(f"generations must be an integer >= 1, got {self.generations!r}")
         if self.ga.population_size > NUM_POSTURES:
@@ -78,6 +103,7 @@ class QDSEGAConfig:
             fitness=FitnessConfig(**fitness), target=data.get("target", "fixed"),
             reward=data.get("reward", "progress"), generations=data.get("generations", 200),
             start_posture=tuple(data.get("start_posture", (0,) * NUM_LEGS)),
+            state=data.get("state", "posture"), sectors=data.get("sectors", 3),
         )
 
 
@@ -114,7 +140,7 @@ class GenerationRecord:
     pairs_looked_up: int               # transition lookups this generation (all B)
     learn_steps_per_s: float
     elapsed_s: float
-    q_values: torch.Tensor             # [B, n, n] the learned table (before restructuring)
+    q_values: torch.Tensor             # [B, S*n, n] the learned table (before restructuring)
 
 
 class QDSEGA:
@@ -159,7 +185,8 @@ class QDSEGA:
         self.population = torch.stack(
             [random_population((), n, generator=g) for g in self.generators]
         ).to(self.device)
-        self.q_table = torch.zeros(len(self.generators), n, n, dtype=torch.float32, device=self.device)
+        rows = config.num_sectors * n  # states: (target sector, posture), row sector * n + posture
+        self.q_table = torch.zeros(len(self.generators), rows, n, dtype=torch.float32, device=self.device)
         self.generation = 0
         self._start_genes = torch.tensor(config.start_posture, dtype=torch.int64, device=self.device)
         if fitness_fn is None:
@@ -260,6 +287,12 @@ class QDSEGA:
             raise ValueError(
                 f"checkpoint holds experiments {state['experiment_ids']}, this run has {self.experiment_ids}"
             )
+        want = tuple(self.q_table.shape)
+        if tuple(state["q_table"].shape) != want:
+            raise ValueError(
+                f"checkpoint holds a Q-table of shape {tuple(state['q_table'].shape)}, this run needs {want} "
+                f"(QDSEGAConfig.state={self.config.state!r}, sectors={self.config.num_sectors})"
+            )
         self.population = state["population"].to(self.device)
         self.q_table = state["q_table"].to(self.device)
         self.generation = int(state["generation"])
@@ -267,4 +300,4 @@ class QDSEGA:
             g.set_state(s)
 
 
-__all__ = ["QDSEGA", "QDSEGAConfig", "GenerationRecord", "start_individual", "experiment_generators"]
+__all__ = ["QDSEGA", "QDSEGAConfig", "STATES", "TARGET_SECTORS", "GenerationRecord", "start_individual", "experiment_generators"]
