@@ -98,7 +98,7 @@ def _baseline_kernel():
         return _BASELINE
 
 
-def _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out, threads, call):
+def _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, head, generators, call):
     """The block loop shared by the kernel and the baseline: draw, then ``call(block args)``."""
     B = q.shape[0]
     steps, K = cfg.steps, cfg.block_trials
@@ -150,7 +150,7 @@ def learn_fast(q, delta, stuck, fallen, start, cfg, task: TaskConfig, target, re
         )
         return fn(ctypes.byref(args))
 
-    _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out, num_threads, call)
+    _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, head, generators, call)
 
 
 def baseline_learn(q, delta, stuck, fallen, start, cfg, task: TaskConfig, target, reward, head, generators, out,
@@ -176,4 +176,4 @@ def baseline_learn(q, delta, stuck, fallen, start, cfg, task: TaskConfig, target
             cfg.trials, counts.data_ptr(), bearings.data_ptr(), num_threads,
         )
 
-    _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out, num_threads, call)
+    _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, head, generators, call)

@@ -2,13 +2,16 @@
  * QDSEGA tabular Q-learning on measured transition tables: one block of trials for B
  * independent experiments, parallel over experiments (pthreads).
  *
- * This is the fast path of qdsega_torch.qlearning.learn(); the reference path there is
- * plain torch and calls envs.task / envs.frames. Every arithmetic operation below mirrors
- * one torch op of the reference, in the same order and precision (poses, distances,
- * rewards and the Boltzmann weights in double; the Q-table in float32, each update
- * computed in double and rounded once), so both paths agree to rounding of the libm
- * functions (exp, sin, cos, atan2: <= 1 ulp) and consume the same pre-drawn uniforms.
- * Build with -ffp-contract=off (no FMA contraction) and without -ffast-math.
+ * This is the fast path of qdsega_torch.qlearning.learn(); the reference path
+ * (qlearning_reference.py) is plain torch and calls envs.task.task_step. The arithmetic
+ * mirrors the reference's, in the same order and precision (poses, distances, rewards and
+ * the Boltzmann weights in double; the Q-table in float32, each update computed in double and
+ * rounded once), and consumes the same pre-drawn uniforms. Where it does the work differently
+ * for speed, it says so and why the result is the reference's: Boltzmann weights kept per row
+ * (ql_scratch), its own exp (ql_exp_core, < 1 ulp like torch's), bearing bins without atan2
+ * (ql_classify, exact fallback near the edges), the inverse CDF by counting.
+ * Build with -ffp-contract=off (no implicit FMA contraction; the exp's explicit fma() calls
+ * are exactly rounded) and without -ffast-math.
  * Every threshold and coefficient comes from envs.task.TaskConfig through ql_block (no task
  * literals here).
  *
@@ -190,9 +193,9 @@ static inline int64_t ql_sector(ql_class k, int64_t num_sectors) {
 
 /*
  * Per-experiment scratch: the Boltzmann weights of each row, kept between steps.
- * Within a trial T is fixed, so row s's weights w[s, a] = exp((Q[s, a] - max Q[s]) / T) and
- * their running sums c[s, a] = w[s, 0] + ... + w[s, a] (summed left to right, as torch.cumsum
- * does) change only where a step updates Q[s, a]: that entry's weight is recomputed and the
+ * Within a trial T is fixed, so row x's weights w[x, a] = exp((Q[x, a] - max Q[x]) / T) and
+ * their running sums c[x, a] = w[x, 0] + ... + w[x, a] (summed left to right, as torch.cumsum
+ * does) change only where a step updates Q[x, a] (x: the state's row): that entry's weight is recomputed and the
  * sums from a on are marked stale; if the update changes the row's max, the whole row is.
  * The numbers are the reference's, computed by the same formula in the same order.
  */
@@ -208,7 +211,8 @@ typedef struct {
  * exp for the Boltzmann weights, inlined (a libm call per weight was most of the step's time):
  * x = (128 k + j) ln2 / 128 + r with |r| <= ln2 / 256, exp(x) = 2^k 2^(j/128) e^r, with
  * 2^(j/128) from a table held as hi + lo (from long double exp2l at first use) and
- * e^r - 1 by its degree-5 Taylor polynomial (truncation < 3e-18). Error < 1 ulp; it differs
+ * e^r - 1 by its degree-5 Taylor polynomial (truncation < 3e-18), with fused multiply-adds
+ * (explicit fma(): -ffp-contract=off still holds for everything else). Error < 1 ulp; it differs
  * from glibc's (correctly rounded almost always) in about 1 case in 800, by 1 ulp, as torch's
  * SLEEF exp (<= 1 ulp), which the reference uses, does. See qlearning.py's docstring for what
  * that means for the draws. Valid for -708 <= x <= 0 (2^k normal); below, libm decides.
@@ -225,33 +229,55 @@ static void ql_exp_init(void) {
     }
 }
 
-static inline double ql_exp_core(double x) {
+/* fma() is exactly rounded wherever it runs, so the results do not depend on the clone the
+ * loader picks: the "fma" clone uses the instruction, the default one libm's fma. */
+#if defined(__x86_64__) && defined(__linux__) && defined(__GNUC__) && !defined(__clang__)
+#define QL_MULTIVERSION __attribute__((target_clones("fma", "default")))
+#else
+#define QL_MULTIVERSION
+#endif
+
+static inline __attribute__((always_inline)) double ql_exp_core(double x) {
     const double shift = 0x1.8p52;
-    const double kd_s = x * 0x1.71547652b82fep+7 + shift; /* x 128 / ln2 rounded to an integer, + shift */
+    const double kd_s = fma(x, 0x1.71547652b82fep+7, shift); /* x 128 / ln2 rounded to an integer, + shift */
     const double kd = kd_s - shift;
-    /* ln2 / 128 split so that kd * hi is exact (|kd| < 2^17, hi has 36 significant bits) */
-    const double r = (x - kd * 0x1.62e42fefa0000p-8) - kd * 0x1.cf79abc9e3b3ap-47;
+    /* r = x - kd ln2 / 128, ln2 / 128 as hi + lo */
+    const double r = fma(kd, -0x1.cf79abc9e3b3ap-47, fma(kd, -0x1.62e42fefa0000p-8, x));
     int64_t kbits, sbits;
     memcpy(&kbits, &kd_s, sizeof kbits);
     memcpy(&sbits, &shift, sizeof sbits);
     const int64_t k = kbits - sbits; /* = kd, from the low bits of kd_s */
     const int64_t j = k & (QL_EXP_N - 1);
     const double r2 = r * r;
-    const double q = r + r2 * ((0.5 + r * (1.0 / 6)) + r2 * (1.0 / 24 + r * (1.0 / 120)));
+    const double q = fma(r2, fma(r2, fma(r, 1.0 / 120, 1.0 / 24), fma(r, 1.0 / 6, 0.5)), r); /* e^r - 1 */
     const int64_t scale_bits = ((k >> 7) + 1023) << 52; /* arithmetic shift: floor(k / 128) */
     double scale;
     memcpy(&scale, &scale_bits, sizeof scale);
     const double th = ql_exp2_hi[j];
-    return (th + (th * q + ql_exp2_lo[j])) * scale;
+    return (th + fma(th, q, ql_exp2_lo[j])) * scale;
 }
 
-static inline double ql_exp(double x) { return x < QL_EXP_MIN ? exp(x) : ql_exp_core(x); }
+/* exp((q - md) / T): one weight (the reference's formula). */
+QL_MULTIVERSION
+static double ql_weight(float q, double md, double T) {
+    const double x = ((double)q - md) / T;
+    return x < QL_EXP_MIN ? exp(x) : ql_exp_core(x);
+}
 
-/* w[a] = exp((row[a] - md) / T), a = 0..n-1 (the reference's formula); the divisions first, in
- * a loop of their own (the compiler vectorises it), then the exps. */
-static void ql_fill_weights(const float *row, int64_t n, double md, double T, double *w) {
-    for (int64_t a = 0; a < n; ++a) w[a] = ((double)row[a] - md) / T;
-    for (int64_t a = 0; a < n; ++a) w[a] = ql_exp(w[a]);
+/* w[a] = exp((row[a] - md) / T) (the reference's formula) and c[a] = w[0] + ... + w[a] (left to
+ * right, torch.cumsum's order), a = 0..n-1. The divisions first, in a loop of their own (the
+ * compiler vectorises it); then the exps, with the running sum alongside (its chain of adds
+ * hides behind the exps). */
+QL_MULTIVERSION
+static void ql_fill_row(const float *row, int64_t n, double md, double T, double *w, double *c) {
+    for (int64_t a = 0; a < n; ++a) c[a] = ((double)row[a] - md) / T;
+    double cum = 0.0;
+    for (int64_t a = 0; a < n; ++a) {
+        const double x = c[a];
+        w[a] = x < QL_EXP_MIN ? exp(x) : ql_exp_core(x);
+        cum += w[a];
+        c[a] = cum;
+    }
 }
 
 /* c[a] = w[0] + ... + w[a], left to right (torch.cumsum's order). */
@@ -263,9 +289,22 @@ static void ql_cumsum(const double *w, int64_t from, int64_t n, double *c) {
     }
 }
 
-static void ql_fill_row(const float *row, int64_t n, double md, double T, double *w, double *c) {
-    ql_fill_weights(row, n, md, T, w);
-    ql_cumsum(w, 0, n, c);
+
+/* #{a : c[a] <= x}, two at a time (GCC vector extensions: a comparison gives -1 per lane). */
+typedef double ql_v2d __attribute__((vector_size(16)));
+typedef int64_t ql_v2i __attribute__((vector_size(16)));
+static inline int64_t ql_count_at_most(const double *c, int64_t n, double x) {
+    const ql_v2d xv = {x, x};
+    ql_v2i acc = {0, 0};
+    int64_t j = 0;
+    for (; j + 2 <= n; j += 2) {
+        ql_v2d v;
+        memcpy(&v, c + j, sizeof v);
+        acc -= (ql_v2i)(v <= xv);
+    }
+    int64_t count = acc[0] + acc[1];
+    for (; j < n; ++j) count += c[j] <= x;
+    return count;
 }
 
 static float ql_row_max(const float *row, int64_t n) {
@@ -335,14 +374,10 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
             }
             /* a = #{a : c[a] <= u c[n-1]}, clamped to n - 1 (c is non-decreasing) */
             const double xu = ub[t] * cs[n - 1];
-            /* branch-free binary search: the answer is in [base, base + span) */
-            int64_t base = 0, span = n;
-            while (span > 1) {
-                const int64_t half = span >> 1;
-                base = cs[base + half - 1] <= xu ? base + half : base;
-                span -= half;
-            }
-            const int64_t a = base;
+            /* counted without branches (the compiler vectorises it); c is non-decreasing, so this
+             * is the reference's searchsorted(c, xu, right=True) */
+            const int64_t below = ql_count_at_most(cs, n, xu);
+            const int64_t a = below < n - 1 ? below : n - 1;
 
             /* envs.task.task_step: envs.frames.compose, then observe */
             const int64_t sa = s * n + a;   /* transition tables: postures only */
@@ -396,7 +431,7 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
                     if (m2 != m) S->stamp[xs] = -1;
                 }
                 if (S->stamp[xs] == k) {
-                    ws[a] = ql_exp(((double)q_new - (double)S->rowmax[xs]) / T);
+                    ws[a] = ql_weight(q_new, (double)S->rowmax[xs], T);
                     if (a < S->stale[xs]) S->stale[xs] = a;
                 }
             }
