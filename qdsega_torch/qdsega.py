@@ -90,7 +90,13 @@ class QDSEGAConfig:
         return self
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The config as JSON-able dicts. The paper's state (``state="posture"`` with the default
+        ``sectors``) leaves both keys out, so configs, and the checkpoint fingerprints made from
+        them, read as they did before the option existed (:meth:`from_dict` restores them)."""
+        data = asdict(self)
+        if self.state == "posture" and self.sectors == QDSEGAConfig.sectors:
+            del data["state"], data["sectors"]
+        return data
 
     @classmethod
     def from_dict(cls, data: dict) -> "QDSEGAConfig":

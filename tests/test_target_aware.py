@@ -215,6 +215,10 @@ def test_config_round_trip_and_default_is_the_papers():
     back = QDSEGAConfig.from_dict(cfg.to_dict())
     assert back == cfg and back.num_sectors == 5
     assert QDSEGAConfig.from_dict({}).state == "posture"  # configs saved before the option
+    # the paper's config reads as before the option (same checkpoint fingerprints)
+    assert "state" not in QDSEGAConfig().to_dict() and "sectors" not in QDSEGAConfig().to_dict()
+    assert QDSEGAConfig.from_dict(QDSEGAConfig().to_dict()) == QDSEGAConfig()
+    assert QDSEGAConfig.from_dict(small(sectors=5).to_dict()) == small(sectors=5)
 
 
 def test_driver_learns_and_restructures_the_extended_table_and_checkpoints_it():
