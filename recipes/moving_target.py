@@ -1,10 +1,11 @@
 """The main job: QDSEGA on the moving target, Tables 1 and 2 of the paper.
 
 Trains QDSEGA with the conventional crossover and with the proposed (neighboring) crossover,
-each without (``progress``) and with (``adjusted``) the paper's modified reward, on the
-posture-transition model (every transition measured once in PyBullet). Every learned
-controller is then evaluated in full PyBullet physics and on the model, and the tables are
-printed beside the paper's numbers.
+each without (``progress``) and with (``adjusted``) the paper's modified reward, on a
+posture-transition model: ``--model physics`` (default; every transition measured once in
+PyBullet) or ``--model quasi-static`` (the robot as a statically stable walker, tensor math).
+Every learned controller is then evaluated in full PyBullet physics and on the training model,
+and the tables are printed beside the paper's numbers; results say which model made each number.
 
     python recipes/moving_target.py                      # default preset (< 15 min on 2 cores)
     python recipes/moving_target.py --preset smoke       # < 3 min
@@ -12,8 +13,11 @@ printed beside the paper's numbers.
     tensorboard --logdir runs                            # watch it
 
 Outputs in ``--out`` (default ``runs/moving_target-<timestamp>``): ``results.json``,
-``results.md``, ``config.json``, TensorBoard runs under ``tb/<method>-<reward>/``, trajectory
-images, and ``checkpoint.pt`` (written after every generation; ``--resume DIR`` continues).
+``results.md``, ``config.json``, ``options.json``, TensorBoard runs under
+``tb/<model>/<method>-<reward>/``, trajectory images, and ``checkpoint.pt`` (written after every
+generation). ``--resume DIR`` continues a stopped run with the options saved in
+``DIR/options.json``; options given beside it must agree (``--workers``, ``--cache-dir``,
+``--backend``, ``--address`` and ``--video`` may change).
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import torch
 
@@ -32,17 +37,19 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(ROOT))
 
-from envs import LeggedRobotEnv, PostureModelEnv, PostureTransitionModel  # noqa: E402
+from envs import LeggedRobotEnv, PostureModelEnv  # noqa: E402
+from envs.models import make_transition_model  # noqa: E402
 from envs.robot import RobotConfig  # noqa: E402
 from envs.task import TaskConfig  # noqa: E402
 from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.evaluation import LABELS, evaluate_controller, summarize  # noqa: E402
-from qdsega_torch.experiment import history_entry, run_generations  # noqa: E402
-from qdsega_torch.ga import GAConfig  # noqa: E402
+from qdsega_torch.experiment import run_generations  # noqa: E402
+from qdsega_torch.options import check_run_options, preset_values, qdsega_config, run_cost  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
-from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
+from qdsega_torch.references import REFERENCES, evaluate_references  # noqa: E402
 from qdsega_torch.runs import (  # noqa: E402
-    Interrupted, as_option_error, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
+    Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
+    atomic_write_text, resume_command, save_options,
 )
 from qdsega_torch.table_stats import episode_record, format_statistics, tables_summary  # noqa: E402
 from qdsega_torch import tensorboard as tb  # noqa: E402
@@ -62,17 +69,29 @@ PAPER = {
 PRESETS = {
     # experiments, generations, population n, trials per generation, evaluation episodes
     "smoke": dict(experiments=1, generations=2, population=8, trials=100, episodes=2),
-    "default": dict(experiments=3, generations=8, population=20, trials=1000, episodes=4),
+    "default": dict(experiments=2, generations=3, population=50, trials=3000, episodes=4),
     "paper": dict(experiments=100, generations=200, population=50, trials=3000, episodes=10),
+    "reproduce": dict(experiments=100, generations=200, population=50, trials=3000, episodes=2),
 }
+PRESET_MODELS = {"reproduce": "quasi-static"}
+"""The training model of a preset when ``--model`` is not given (otherwise physics): ``reproduce``
+is the paper's protocol on the quasi-static model, every final controller evaluated in physics."""
 
 
 @dataclass
 class Args:
     """Options of the moving-target experiment (``None`` = the preset's value)."""
 
+    RUN_ONLY: ClassVar[tuple[str, ...]] = ("workers", "cache_dir", "backend", "address", "video")
+    """Where and how the run is done, not what it computes: these may change on ``--resume``."""
+
     preset: str = "default"
-    """``smoke`` (tests, < 3 min), ``default`` (< 15 min on 2 cores) or ``paper`` (the paper's protocol)."""
+    """``smoke`` (tests, < 3 min), ``default`` (n = 50, 3,000 trials: the paper's per-generation size, < 15 min
+    on 2 cores), ``paper`` (the paper's protocol in physics) or ``reproduce`` (the paper's protocol on the
+    quasi-static model, every final controller evaluated in physics)."""
+    model: str | None = None
+    """Training model: ``physics`` (PyBullet, measured once) or ``quasi-static`` (default: physics; the
+    ``reproduce`` preset: quasi-static); the evaluation stays physics."""
     experiments: int | None = None
     """Independent experiments per configuration (the paper: 100)."""
     generations: int | None = None
@@ -90,13 +109,13 @@ class Args:
     device: str = "cpu"
     """Where populations and Q-tables live (``cpu`` or ``cuda``); transitions are measured on CPUs."""
     workers: int | None = None
-    """Processes measuring transitions in PyBullet (default: the machine's cores)."""
+    """Processes measuring transitions in PyBullet (default: the machine's cores; --model physics only)."""
     cache_dir: str | None = str(ROOT / ".cache" / "transitions")
-    """Persistent transition cache shared by runs with the same robot settings ('' to disable)."""
+    """Persistent transition cache shared by runs with the same robot settings ('' to disable; --model physics only)."""
     video: bool = False
     """Record one physics evaluation episode per configuration (TensorBoard and GIF)."""
     resume: str | None = None
-    """Continue the stopped run in this folder."""
+    """Continue the stopped run in this folder with its saved options (options given too must agree)."""
     overwrite: bool = False
     """Replace a finished or stopped run in ``--out``."""
     backend: str = "local"
@@ -109,6 +128,10 @@ class Args:
     """Crossover probability per individual (the paper: 0.5)."""
     pm: float = 0.2
     """Mutation probability per individual (the paper: 0.2)."""
+    survival: str = "generational"
+    """[ours] ``generational`` (each generation starts from the GA's offspring) or ``best-controller``
+    (an experiment whose new controller is worse goes back to its best population and Q-table;
+    docs/algorithm.md, GA ablation)."""
     qlearning_backend: str = "auto"
     """Q-learning kernel: ``auto`` (compiled C on CPU when available), ``fast`` or ``reference``."""
 
@@ -120,39 +143,15 @@ def parse_args(argv: list[str] | None = None) -> Args:
 # ----------------------------------------------------------------------------- configuration
 def effective_config(args: Args) -> dict:
     """The whole effective configuration (validated), saved with the results."""
-    if args.preset not in PRESETS:
-        raise ValueError(f"--preset {args.preset!r} is unknown; choose one of {', '.join(PRESETS)}")
-    preset = PRESETS[args.preset]
-    values = {k: (getattr(args, k) if getattr(args, k) is not None else v) for k, v in preset.items()}
-    for name, value in values.items():
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ValueError(f"--{name} must be an integer >= 1, got {value!r}")
-    if args.backend not in ("local", "ray"):
-        raise ValueError(f"--backend {args.backend!r} is unknown; choose local or ray")
-    if args.workers is not None and args.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {args.workers}")
-    if args.qlearning_backend not in ("auto", "fast", "reference"):
-        raise ValueError(f"--qlearning-backend {args.qlearning_backend!r} is unknown; choose auto, fast or reference")
-    if args.device != "cpu" and not args.device.startswith("cuda"):
-        raise ValueError(f"--device must be cpu or cuda[:i], got {args.device!r}")
-    if args.device.startswith("cuda") and not torch.cuda.is_available():
-        raise ValueError(f"--device {args.device}: CUDA is not available on this machine")
-    qdsega = {}
-    for method, crossover in METHODS.items():
-        for column, reward in REWARDS.items():
-            cfg = QDSEGAConfig(
-                ga=GAConfig(population_size=values["population"], crossover=crossover, k_sim=args.k_sim, pc=args.pc,
-                            pm=args.pm),
-                qlearning=QLearningConfig(trials=values["trials"]),
-                target="moving", reward=reward, generations=values["generations"],
-            )
-            try:
-                cfg.validate()
-            except ValueError as exc:
-                raise as_option_error(exc) from None
-            qdsega[f"{method}/{column}"] = cfg.to_dict()
+    values = preset_values(args, PRESETS)
+    if args.model is None:
+        args.model = PRESET_MODELS.get(args.preset, "physics")
+    check_run_options(args)
+    qdsega = {f"{method}/{column}": qdsega_config(args, values, crossover=crossover, target="moving", reward=reward)
+              for method, crossover in METHODS.items() for column, reward in REWARDS.items()}
     return {
         "preset": args.preset,
+        "model": args.model,
         **values,
         "seed": args.seed,
         "qdsega": qdsega,
@@ -161,95 +160,53 @@ def effective_config(args: Args) -> dict:
     }
 
 
-def estimated_cost(config: dict, pairs_per_core_s: float = 50.0, agent_steps_per_s: float = 2.5e6) -> dict:
-    """A rough cost of the run (transition measurement dominates), from figures measured here:
-    ~50 pairs/s per core (``recipes/benchmark.py``) and ~0.72 n^2 new pairs per generation after the
-    first (n = 50, paper trials: 1,790 per generation; ``docs/ray.md``)."""
-    n, g, e = config["population"], config["generations"], config["experiments"]
-    new_pairs = n * n + (g - 1) * 0.72 * n * n
-    runs = 4 * e
-    measure_h = runs * new_pairs / pairs_per_core_s / 3600
-    learn_h = runs * g * config["trials"] * 100 / agent_steps_per_s / 3600
-    evaluate_h = runs * config["episodes"] * 100 * 0.02 / 3600
-    return {"measure_core_hours": round(measure_h, 1), "learn_hours": round(learn_h, 1),
-            "physics_eval_core_hours": round(evaluate_h, 1)}
-
-
 # ----------------------------------------------------------------------------- one configuration
 def train_configuration(name: str, cfg_dict: dict, config: dict, model, out: Path, state: dict, args: Args,
                         bar, save) -> dict:
     """Train one (method, reward) configuration, checkpointing after every generation."""
     cfg = QDSEGAConfig.from_dict(cfg_dict)
     runner = QDSEGA(cfg, model, experiments=config["experiments"], seed=config["seed"],
-                    backend=args.qlearning_backend, device=args.device)
+                    task_config=TaskConfig(**config["task"]), backend=args.qlearning_backend, device=args.device)
     progress = state["configs"].setdefault(name, {"history": [], "qdsega": None, "done": False})
     if progress["qdsega"] is not None:
         runner.load_state_dict(progress["qdsega"])
-    writer_dir = out / "tb" / name.replace("/", "-")
-    run_generations(runner, name=name, progress=progress, writer_dir=writer_dir, bar=bar, save=save)
+    run_generations(runner, name=name, progress=progress, writer_dir=tb_dir(out, config, name), bar=bar, save=save)
     return progress
+
+
+def tb_dir(out: Path, config: dict, name: str) -> Path:
+    """The TensorBoard run of a configuration: ``tb/<model>/<method>-<reward>`` (the run name says the model)."""
+    return out / "tb" / config["model"] / name.replace("/", "-")
 
 
 def train_configuration_ray(name: str, cfg_dict: dict, config: dict, out: Path, state: dict, args: Args,
                             bar, save) -> dict:
-    """Train one configuration with ``--backend ray``: its experiments are split into contiguous
-    shards (one per Ray CPU, at most one per experiment), each shard trains to the last generation
-    in its own Ray task (its own transition model, ``workers=1``), and the driver merges the
-    shards' records in experiment order and logs them through the same TensorBoard / history code
-    as the local backend, so the results are the same. The checkpoint is written once the whole
-    configuration is trained (with Ray the checkpoint granularity is one configuration)."""
-    from qdsega_torch.distributed import (
-        available_cpus, map_shards, merge_records, merge_states, shard_experiments, slice_state,
-        train_shard_task,
-    )
+    """Train one configuration with ``--backend ray`` (:func:`qdsega_torch.distributed.run_generations_ray`:
+    shards of experiments in Ray tasks, merged in experiment order, so the results are the local
+    backend's; the checkpoint is written once the whole configuration is trained)."""
+    from qdsega_torch.distributed import run_generations_ray
 
     progress = state["configs"].setdefault(name, {"history": [], "qdsega": None, "done": False})
-    writer_dir = out / "tb" / name.replace("/", "-")
-    progress["writer_dir"] = str(writer_dir)
-    done = progress["qdsega"]["generation"] if progress["qdsega"] is not None else 0
-    if done >= cfg_dict["generations"]:
-        return progress
-    shards = shard_experiments(config["experiments"], available_cpus())
-    positions = iter(range(config["experiments"]))
-    starts = [None if progress["qdsega"] is None else slice_state(progress["qdsega"], [next(positions) for _ in ids])
-              for ids in shards]
-    bar.set_description(f"train {name} gens {done + 1}-{cfg_dict['generations']} "
-                        f"on Ray ({len(shards)} shards)")
-    t0 = time.perf_counter()
-    outs = map_shards(train_shard_task, list(zip(shards, starts)), config=cfg_dict, seed=config["seed"],
-                      cache_dir=str(Path(args.cache_dir).resolve()) if args.cache_dir else None,
-                      qlearning_backend=args.qlearning_backend,
-                      device=args.device)
-    progress.setdefault("ray", []).append({"shards": [len(ids) for ids in shards],
-                                           "elapsed_s": round(time.perf_counter() - t0, 2)})
-    writer = tb.open_writer(writer_dir, resume_step=done + 1)
-    try:
-        for i in range(len(outs[0]["records"])):
-            record = merge_records([o["records"][i] for o in outs])
-            hits, misses = sum(o["hits"][i] for o in outs), sum(o["misses"][i] for o in outs)
-            tb.log_generation(writer, record, cache_hit_rate=hits / (hits + misses) if hits + misses else 0.0)
-            progress["history"].append(history_entry(record))
-            bar.update(1)
-    finally:
-        writer.close()
-    progress["qdsega"] = merge_states([o["state"] for o in outs])
-    save()
+    run_generations_ray(cfg_dict, experiments=config["experiments"], seed=config["seed"], name=name, progress=progress,
+                        writer_dir=tb_dir(out, config, name), bar=bar, save=save,
+                        cache_dir=str(Path(args.cache_dir).resolve()) if args.cache_dir else None,
+                        model=config["model"], qlearning_backend=args.qlearning_backend, device=args.device)
     return progress
 
 
 def evaluate_configuration(name: str, progress: dict, config: dict, model, out: Path, args: Args, bar) -> dict:
     """Evaluate every experiment's final greedy controller in physics and on the model."""
     cfg_dict = config["qdsega"][name]
-    task = TaskConfig()
+    task = TaskConfig(**config["task"])
     pop_all, q_all = progress["qdsega"]["population"], progress["qdsega"]["q_table"]
     from qdsega_torch.qdsega import start_individual
 
     starts = start_individual(pop_all, torch.zeros(12, dtype=torch.int64))
-    physics_env = LeggedRobotEnv(target="moving", reward=cfg_dict["reward"])
+    physics_env = LeggedRobotEnv(target="moving", reward=cfg_dict["reward"], task_config=task)
 
     def model_env(batch, start_genes):
         return PostureModelEnv(batch, model=model, target="moving", reward=cfg_dict["reward"],
-                               start_posture=start_genes.tolist(), device=args.device)
+                               start_posture=start_genes.tolist(), task_config=task, device=args.device)
 
     phys_all, model_all, phys_logs_first, frames = [], [], None, [] if args.video else None
     for b in range(pop_all.shape[0]):
@@ -286,7 +243,8 @@ def evaluate_configuration(name: str, progress: dict, config: dict, model, out: 
         imageio.mimsave(out / f"episode-{name.replace('/', '-')}.gif", frames, duration=0.12)
         result["video"] = kind
     writer.add_hparams(
-        {"method": name.split("/")[0], "reward": cfg_dict["reward"], "population": config["population"],
+        {"model": config["model"], "method": name.split("/")[0], "reward": cfg_dict["reward"],
+         "population": config["population"],
          "generations": config["generations"], "trials": config["trials"], "k_sim": cfg_dict["ga"]["k_sim"]},
         {"hparam/ahead": result["ahead"], "hparam/max_gain": result["max_gain"],
          "hparam/final_gain": result["final_model_gain_mean"]},
@@ -296,8 +254,53 @@ def evaluate_configuration(name: str, progress: dict, config: dict, model, out: 
     return result
 
 
+def evaluate_reference_controllers(config: dict, model, args: Args, bar) -> dict:
+    """The reference controllers (``qdsega_torch.references``: stationary, straight, random, oracle)
+    on the same moving target, episodes and sides as the learned controllers, in physics and on the
+    model: ``{name: summary}``, each summary shaped like a configuration's result (physics at the
+    top, ``"model"``, ``"model_minus_physics"``). The measures do not depend on the reward; the
+    envs compute the adjusted one."""
+    task = TaskConfig(**config["task"])
+    physics_env = LeggedRobotEnv(target="moving", reward="adjusted", task_config=task)
+
+    def model_env(batch, start_genes):
+        return PostureModelEnv(batch, model=model, target="moving", reward="adjusted",
+                               start_posture=start_genes.tolist(), task_config=task, device=args.device)
+
+    bar.set_description(f"evaluate the reference controllers ({', '.join(REFERENCES)})")
+    try:
+        references = evaluate_references(physics_env=physics_env, model_env_factory=model_env,
+                                         episodes=config["episodes"], hold_steps=task.hold_steps, seed=config["seed"])
+    finally:
+        physics_env.close()
+    for r in references.values():
+        r["model_minus_physics"] = {k: round(r["model"][k] - r[k], 2) for k in (*LABELS, "max_gain")}
+    return references
+
+
 # ----------------------------------------------------------------------------- tables
-def format_tables(configs: dict) -> str:
+def _reference_rows(references: dict) -> list[str]:
+    """Table rows of the reference controllers, in the columns of the learned configurations'."""
+    rows = []
+    for name, r in references.items():
+        m = r["model"]
+        rows.append(f"| reference: {name} | {r['left']:.1f} | {r['ahead']:.1f} | {r['right']:.1f} | "
+                    f"{r['max_gain']:.2f} ± {r['max_gain_std']:.2f} | {m['left']:.1f} / {m['ahead']:.1f} / "
+                    f"{m['right']:.1f} (max gain {m['max_gain']:.2f}) |")
+    return rows
+
+
+def reference_sentence(references: dict) -> str:
+    """What the Ahead shares of a table mean: the reference controllers' Ahead and max gain."""
+    parts = "; ".join(f"{name} {r['ahead']:.1f} % Ahead, max gain {r['max_gain']:.2f}"
+                      for name, r in references.items())
+    return (f"On this target (physics), the reference controllers score: {parts}. A learned controller whose "
+            "Ahead and max gain are near the stationary row's moves little; near the straight row's, it walks "
+            "without following; the oracle is what following with the canonical gaits reaches.")
+
+
+def format_tables(configs: dict, references: dict | None = None) -> str:
+    """Tables 1 and 2 (physics; paper in brackets), each with the reference controllers' rows."""
     lines = []
     for i, method in enumerate(METHODS, start=1):
         lines.append(f"Table {i}. {method} method, moving target (physics evaluation; paper in brackets)")
@@ -310,9 +313,12 @@ def format_tables(configs: dict) -> str:
             lines.append(
                 f"| {column} | {r['left']:.1f} [{p['left']}] | {r['ahead']:.1f} [{p['ahead']}] | "
                 f"{r['right']:.1f} [{p['right']}] | {r['max_gain']:.2f} ± {r['max_gain_std']:.2f} | "
-                f"{m['left']:.1f} / {m['ahead']:.1f} / {m['right']:.1f} |"
+                f"{m['left']:.1f} / {m['ahead']:.1f} / {m['right']:.1f} (max gain {m['max_gain']:.2f}) |"
             )
+        lines += _reference_rows(references or {})
         lines.append("")  # whether "Ahead" rose: the statistics' words, which always quote max gain
+    if references:
+        lines += [reference_sentence(references), ""]
     return "\n".join(lines)
 
 
@@ -320,26 +326,29 @@ def format_tables(configs: dict) -> str:
 def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
     config = effective_config(args)
-    if args.preset == "paper":
-        print(f"paper preset: estimated cost {json.dumps(estimated_cost(config))}; "
+    if args.preset in ("paper", "reproduce"):
+        cost = run_cost(config, configurations=len(METHODS) * len(REWARDS), target="moving", reward="adjusted",
+                        episodes=config["episodes"])
+        print(f"{args.preset} preset on the {config['model']} model: estimated cost {json.dumps(cost)}; "
               "consider --backend ray on a cluster (docs/ray.md)", flush=True)
     out = prepare_out_dir(args.resume or args.out, default_prefix="runs/moving_target",
-                                 resume=args.resume is not None, overwrite=args.overwrite)
-    fp = fingerprint({k: v for k, v in config.items()})
+                          resume=args.resume is not None, overwrite=args.overwrite)
+    fp = fingerprint(config)
     ckpt_path = out / "checkpoint.pt"
     if args.resume is not None:
         state = load_checkpoint(ckpt_path, config_fingerprint=fp)
         print(f"resuming {out} ({sum(len(c['history']) for c in state['configs'].values())} generations done)")
     else:
         state = {"configs": {}, "results": {}, "started": time.time()}
+        save_options(out, args)
     atomic_write_json(out / "config.json", config)
 
     if args.backend == "ray":
         from qdsega_torch.distributed import ray_init
 
         ray_init(args.address)
-    cache_dir = args.cache_dir or None
-    model = PostureTransitionModel(workers=args.workers or os.cpu_count() or 1, cache_dir=cache_dir)
+    model = make_transition_model(args.model, workers=args.workers or os.cpu_count() or 1,
+                                  cache_dir=args.cache_dir or None)  # --workers default: every core
     names = list(config["qdsega"])
     total = len(names) * (config["generations"] + config["experiments"])
     t_start = time.time()
@@ -360,11 +369,14 @@ def main(argv: list[str] | None = None) -> dict:
                                                 save))
                 state["results"][name] = evaluate_configuration(name, progress, config, model, out, args, bar)
                 save()
+            if "references" not in state:
+                state["references"] = evaluate_reference_controllers(config, model, args, bar)
+                save()
         except Interrupted as exc:
             model.close()
             _ray_shutdown(args)
             print(f"\n{exc}: stopped; the last checkpoint is {ckpt_path}.\n"
-                  f"Resume with: python recipes/moving_target.py --resume {out}", file=sys.stderr)
+                  f"Resume with: {resume_command(__file__, out)}", file=sys.stderr)
             raise SystemExit(130)
     configs = {m: {c: state["results"][f"{m}/{c}"] for c in REWARDS} for m in METHODS}
     for m in METHODS:
@@ -372,9 +384,12 @@ def main(argv: list[str] | None = None) -> dict:
             configs[m][c]["gain_curve"] = [h["gain_mean"] for h in state["configs"][f"{m}/{c}"]["history"]]
     results = {
         "preset": args.preset,
+        "model": config["model"],
+        "evaluation_model": "physics",
         "config": config,
         "paper": PAPER,
         "configs": configs,
+        "references": state["references"],
         "run": {"elapsed_s": round(time.time() - t_start, 1), "host": host_info(), "transitions": model.stats(),
                 "out": str(out), "argv": sys.argv[1:] if argv is None else argv},
     }
@@ -383,19 +398,27 @@ def main(argv: list[str] | None = None) -> dict:
         results["run"]["ray"] = {n: state["configs"][n].get("ray", []) for n in names}
     model.close()
     _ray_shutdown(args)
-    table = format_tables(configs)
+    table = models_note(config["model"]) + "\n\n" + format_tables(configs, state["references"])
     if all("per_episode" in configs[m][c] for m in METHODS for c in REWARDS):  # not in runs from before it
         results["statistics"] = {where: tables_summary({m: {c: configs[m][c]["per_episode"][where] for c in REWARDS}
-                                                        for m in METHODS}, paper=PAPER, seed=config["seed"])
+                                                        for m in METHODS}, paper=PAPER, seed=config["seed"],
+                                                       references={n: r if where == "physics" else r["model"]
+                                                                   for n, r in state["references"].items()})
                                  for where in ("physics", "model")}
         table += "\n" + format_statistics(results["statistics"]["physics"])
     atomic_write_json(out / "results.json", results)
-    (out / "results.md").write_text(table + "\n")
-    with tb.open_writer(out / "tb" / "summary") as writer:
+    atomic_write_text(out / "results.md", table + "\n")
+    with tb.open_writer(out / "tb" / config["model"] / "summary") as writer:
         writer.add_text("results", table)
     print(table)
     print(f"results: {out / 'results.json'}   TensorBoard: tensorboard --logdir {out / 'tb'}")
     return results
+
+
+def models_note(model: str) -> str:
+    """Which model made which number (heads results.md and the printed tables)."""
+    return (f"Trained on the {model} transition model (per-generation gains and the 'model' columns); "
+            "Left / Ahead / Right % and max gain: the final controllers replayed in full physics (PyBullet).")
 
 
 def _ray_shutdown(args: Args) -> None:

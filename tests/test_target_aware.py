@@ -86,7 +86,9 @@ def test_table_shape_is_checked():
 
 
 # Three postures whose step depends only on the posture taken: 0 turns left, 1 walks, 2 turns right.
+# On the "arc" moving target (0.25 units/step), which their 0.15 rad turns can follow to the end.
 TURN_LEFT, WALK, TURN_RIGHT = 0, 1, 2
+ARC = TaskConfig.for_moving_path("arc")
 
 
 def toy_tables(B=1):
@@ -99,7 +101,7 @@ def toy_tables(B=1):
 
 
 def greedy(q, side, B=1):
-    return greedy_trial(q, *toy_tables(B), steps=100, task=TASK, target="moving", reward="adjusted",
+    return greedy_trial(q, *toy_tables(B), steps=100, task=ARC, target="moving", reward="adjusted",
                         head_offset_m=HEAD, side=side)
 
 
@@ -114,11 +116,11 @@ def test_greedy_controller_turns_toward_the_target_on_a_hand_made_table():
         res = greedy(q, side)
         taken = res.steps_taken.item()
         sectors, actions = res.sectors[0, :taken], res.actions[0, :taken]
-        assert torch.equal(sectors, target_sector(res.bearings[0, :taken], TASK, sectors=3))
+        assert torch.equal(sectors, target_sector(res.bearings[0, :taken], ARC, sectors=3))
         assert torch.equal(actions, torch.tensor([TURN_LEFT, WALK, TURN_RIGHT])[sectors])
         turn, other = (TURN_LEFT, TURN_RIGHT) if side == 1 else (TURN_RIGHT, TURN_LEFT)
         turns = actions[actions != WALK]
-        assert turns[0] == turn and (turns == turn).sum() > 2 * (turns == other).sum()  # (overshoots near the end)
+        assert turns[0] == turn and (turns == turn).sum() > (turns == other).sum()  # (it overshoots near the end)
         assert res.poses[0, taken, 2].item() * side > 0.3  # it turned after the target
         assert res.bearing_shares[0, 1] > 0.8 and res.gain.item() > 35
     # the posture-only controller that walks straight loses the target
@@ -135,7 +137,7 @@ def test_learning_with_the_target_in_the_state_follows_both_sides():
     results = {}
     for sectors in (1, 3):
         q = torch.zeros(B, sectors * 3, 3)
-        learn(q, *toy_tables(B), config=QLearningConfig(trials=1000), task=TASK, target="moving", reward="adjusted",
+        learn(q, *toy_tables(B), config=QLearningConfig(trials=1000), task=ARC, target="moving", reward="adjusted",
               head_offset_m=HEAD, generators=[torch.Generator().manual_seed(b) for b in range(B)])
         results[sectors] = [greedy(q, side, B) for side in (1, -1)]
     for res in results[3]:
