@@ -77,6 +77,25 @@ def test_kernel_equals_reference_on_the_extended_table(sectors, target, reward):
     assert int((visits > 0).sum()) >= 2
 
 
+@needs_fast
+def test_kernel_sectors_use_taskconfig_bins():
+    """Other bin edges move the sector boundaries in both backends alike (no literals in C)."""
+    B, n, S = 2, 5, 5
+    tables = random_tables(B, n, seed=3)
+    cfg = QLearningConfig(trials=10, steps=30, temperature_decay=0.25, block_trials=4)
+    visits = {}
+    for task in (TASK, TaskConfig(ahead_bin_deg=5.0, side_bin_deg=20.0)):
+        out = {}
+        for backend in ("fast", "reference"):
+            out[backend] = learn(torch.zeros(B, S * n, n), *tables, config=cfg, task=task, target="moving",
+                                 reward="progress", head_offset_m=HEAD, backend=backend,
+                                 generators=[torch.Generator().manual_seed(b) for b in range(B)])
+        assert torch.equal(out["fast"].action_counts, out["reference"].action_counts)
+        visits[task.ahead_bin_deg] = out["fast"].state_visits.reshape(B, S, n).sum((0, 2))
+    # narrower bins: fewer steps in the ahead sector, more in the far sectors
+    assert visits[5.0][2] < visits[15.0][2] and visits[5.0][[0, 4]].sum() > visits[15.0][[0, 4]].sum()
+
+
 def test_table_shape_is_checked():
     tables = random_tables(1, 4)
     with pytest.raises(ValueError, match=r"S\*n rows for n = 4 actions and S in 1, 3, 5"):
