@@ -190,7 +190,8 @@ def evaluate_controller(
     """
     from .policy import qtable_policy
 
+    task = physics_env.task_config if physics_env is not None else TaskConfig()  # its sectors' bins
     return evaluate_policy(
-        qtable_policy(population, q_table), population[start], physics_env=physics_env,
+        qtable_policy(population, q_table, task=task), population[start], physics_env=physics_env,
         model_env_factory=model_env_factory, episodes=episodes, hold_steps=hold_steps, video_frames=video_frames,
     )
