@@ -19,7 +19,7 @@ BACKENDS = ("local", "ray")
 QLEARNING_BACKENDS = ("auto", "fast", "reference")
 OPTION_NAMES = {"GAConfig.k_sim": "--k-sim", "GAConfig.pc": "--pc", "GAConfig.pm": "--pm",
                 "GAConfig.population_size": "--population", "QLearningConfig.trials": "--trials",
-                "unknown survival": "unknown --survival"}
+                "unknown survival": "unknown --survival", "unknown QDSEGAConfig.state": "unknown --state"}
 """Config fields the recipes set from an option: a config error is re-worded with the option."""
 
 
@@ -60,14 +60,16 @@ def check_run_options(args) -> None:
         raise ValueError(f"--device {args.device}: CUDA is not available on this machine")
 
 
-def qdsega_config(args, values: dict, *, crossover: str, target: str, reward: str) -> dict:
-    """One validated ``QDSEGAConfig`` (as a dict) from the recipe's options and preset ``values``."""
+def qdsega_config(args, values: dict, *, crossover: str, target: str, reward: str, state: str | None = None) -> dict:
+    """One validated ``QDSEGAConfig`` (as a dict) from the recipe's options and preset ``values``
+    (``state``: overrides ``args.state``, for the recipes' extra target-aware configuration)."""
     cfg = QDSEGAConfig(
         ga=GAConfig(population_size=values["population"], crossover=crossover, k_sim=args.k_sim, pc=args.pc,
                     pm=args.pm),
         qlearning=QLearningConfig(trials=values["trials"]),
         target=target, reward=reward, generations=values["generations"],
         survival=getattr(args, "survival", "generational"),
+        state=state or getattr(args, "state", "posture"),
     )
     try:
         return cfg.validate().to_dict()

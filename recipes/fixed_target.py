@@ -108,6 +108,9 @@ class Args:
     """[ours] ``generational`` (each generation starts from the GA's offspring) or ``best-controller``
     (an experiment whose new controller is worse goes back to its best population and Q-table;
     docs/algorithm.md, GA ablation)."""
+    state: str = "posture"
+    """The Q-table's state: ``posture`` (the paper) or ``posture+target`` ([ours, beyond the paper]: (target
+    sector, posture), sectors from the reward's +/-15 deg bins; docs/algorithm.md)."""
     qlearning_backend: str = "auto"
     """Q-learning kernel: ``auto``, ``fast`` or ``reference``."""
     backend: str = "local"

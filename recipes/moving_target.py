@@ -58,6 +58,8 @@ from qdsega_torch import tensorboard as tb  # noqa: E402
 METHODS = {"conventional": "uniform", "proposed": "neighboring"}
 """Method name -> crossover: the conventional QDSEGA crossover [1], the paper's neighboring one."""
 REWARDS = {"without_adjustment": "progress", "with_adjustment": "adjusted"}
+EXTENSION = "proposed/with_adjustment/target-aware"
+"""The configuration beyond the paper (``--target-aware``): the state is (target sector, posture)."""
 """Table column -> reward: ``progress`` = 100 (d(t-1) - d(t)); ``adjusted`` = the paper's eqs. (1)-(6)."""
 PAPER = {
     "conventional": {"without_adjustment": {"left": 21.7, "ahead": 50.7, "right": 27.5},
@@ -133,6 +135,12 @@ class Args:
     """[ours] ``generational`` (each generation starts from the GA's offspring) or ``best-controller``
     (an experiment whose new controller is worse goes back to its best population and Q-table;
     docs/algorithm.md, GA ablation)."""
+    state: str = "posture"
+    """The Q-table's state: ``posture`` (the paper) or ``posture+target`` ([ours, beyond the paper]: (target
+    sector, posture), sectors from the reward's +/-15 deg bins; docs/algorithm.md)."""
+    target_aware: bool = True
+    """Also run the configuration beyond the paper, proposed + adjusted reward with ``--state posture+target``,
+    beside the paper's four (``--no-target-aware`` to skip it)."""
     qlearning_backend: str = "auto"
     """Q-learning kernel: ``auto`` (compiled C on CPU when available), ``fast`` or ``reference``."""
 
@@ -150,6 +158,9 @@ def effective_config(args: Args) -> dict:
     check_run_options(args)
     qdsega = {f"{method}/{column}": qdsega_config(args, values, crossover=crossover, target="moving", reward=reward)
               for method, crossover in METHODS.items() for column, reward in REWARDS.items()}
+    if args.target_aware:  # beyond the paper: the same configuration as proposed/with_adjustment, seeing the target
+        qdsega[EXTENSION] = qdsega_config(args, values, crossover=METHODS["proposed"], target="moving",
+                                          reward=REWARDS["with_adjustment"], state="posture+target")
     return {
         "preset": args.preset,
         "model": args.model,
@@ -323,12 +334,42 @@ def format_tables(configs: dict, references: dict | None = None) -> str:
     return "\n".join(lines)
 
 
+def format_extension(posture_only: dict, extension: dict, references: dict | None) -> str:
+    """Table 3 (beyond the paper): proposed + adjusted with the target-aware state, beside the same
+    configuration with the paper's posture-only state and the reference controllers."""
+    lines = ["Table 3 (beyond the paper). proposed method, adjusted reward, state = (target sector, posture) "
+             "(physics evaluation)",
+             "| state | Left % | Ahead % | Right % | max gain | model Left/Ahead/Right |", "|---|---|---|---|---|---|"]
+    for label, r in (("posture (the paper)", posture_only), ("posture+target [ours]", extension)):
+        m = r["model"]
+        lines.append(f"| {label} | {r['left']:.1f} | {r['ahead']:.1f} | {r['right']:.1f} | {r['max_gain']:.2f} ± "
+                     f"{r['max_gain_std']:.2f} | {m['left']:.1f} / {m['ahead']:.1f} / {m['right']:.1f} "
+                     f"(max gain {m['max_gain']:.2f}) |")
+    lines += _reference_rows(references or {})
+    return "\n".join(lines) + "\n"
+
+
+def format_extension_statistics(summary: dict) -> str:
+    """The target-aware state's rows and its paired difference from the posture-only state."""
+    diff = summary["differences"]["proposed"]["target_aware"]
+    rows = summary["configs"]["proposed"]
+
+    def est(x):
+        return f"{x['estimate']:.1f}" + ("" if x["ci"] is None else f" [{x['ci'][0]:.1f}, {x['ci'][1]:.1f}]")
+
+    return (f"Target-aware minus posture-only state (physics, {diff['experiments']} experiments, paired): Ahead "
+            f"{est(diff['ahead'])} points (p = {diff['ahead']['paired_test']['p_value']:.3f}), max gain "
+            f"{est(diff['max_gain'])} (p = {diff['max_gain']['paired_test']['p_value']:.3f}); target-aware Ahead "
+            f"{est(rows['target_aware']['ahead'])} %, max gain {est(rows['target_aware']['max_gain'])} "
+            f"(95% bootstrap intervals over experiments).\n")
+
+
 # ----------------------------------------------------------------------------- main
 def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
     config = effective_config(args)
     if args.preset in ("paper", "reproduce"):
-        cost = run_cost(config, configurations=len(METHODS) * len(REWARDS), target="moving", reward="adjusted",
+        cost = run_cost(config, configurations=len(config["qdsega"]), target="moving", reward="adjusted",
                         episodes=config["episodes"])
         print(f"{args.preset} preset on the {config['model']} model: estimated cost {json.dumps(cost)}; "
               "consider --backend ray on a cluster (docs/ray.md)", flush=True)
@@ -400,6 +441,11 @@ def main(argv: list[str] | None = None) -> dict:
     model.close()
     _ray_shutdown(args)
     table = models_note(config["model"]) + "\n\n" + format_tables(configs, state["references"])
+    if EXTENSION in state["results"]:
+        extension = state["results"][EXTENSION]
+        extension["gain_curve"] = [h["gain_mean"] for h in state["configs"][EXTENSION]["history"]]
+        results["extension"] = {EXTENSION: extension}
+        table += "\n" + format_extension(configs["proposed"]["with_adjustment"], extension, state["references"])
     if all("per_episode" in configs[m][c] for m in METHODS for c in REWARDS):  # not in runs from before it
         results["statistics"] = {where: tables_summary({m: {c: configs[m][c]["per_episode"][where] for c in REWARDS}
                                                         for m in METHODS}, paper=PAPER, seed=config["seed"],
@@ -407,6 +453,13 @@ def main(argv: list[str] | None = None) -> dict:
                                                                    for n, r in state["references"].items()})
                                  for where in ("physics", "model")}
         table += "\n" + format_statistics(results["statistics"]["physics"])
+        if "extension" in results:  # target-aware minus posture-only, same seeds: paired by experiment
+            results["statistics"]["extension"] = {
+                where: tables_summary({"proposed": {"with_adjustment": configs["proposed"]["with_adjustment"][
+                    "per_episode"][where], "target_aware": results["extension"][EXTENSION]["per_episode"][where]}},
+                    baseline="with_adjustment", treatment="target_aware", seed=config["seed"])
+                for where in ("physics", "model")}
+            table += "\n" + format_extension_statistics(results["statistics"]["extension"]["physics"])
     atomic_write_json(out / "results.json", results)
     atomic_write_text(out / "results.md", table + "\n")
     with tb.open_writer(out / "tb" / config["model"] / "summary") as writer:
