@@ -19,7 +19,8 @@ BACKENDS = ("local", "ray")
 QLEARNING_BACKENDS = ("auto", "fast", "reference")
 OPTION_NAMES = {"GAConfig.k_sim": "--k-sim", "GAConfig.pc": "--pc", "GAConfig.pm": "--pm",
                 "GAConfig.population_size": "--population", "QLearningConfig.trials": "--trials",
-                "unknown survival": "unknown --survival"}
+                "unknown survival": "unknown --survival", "QDSEGAConfig.state": "--state",
+                "QDSEGAConfig.sectors": "--sectors"}
 """Config fields the recipes set from an option: a config error is re-worded with the option."""
 
 
@@ -68,6 +69,7 @@ def qdsega_config(args, values: dict, *, crossover: str, target: str, reward: st
         qlearning=QLearningConfig(trials=values["trials"]),
         target=target, reward=reward, generations=values["generations"],
         survival=getattr(args, "survival", "generational"),
+        state=getattr(args, "state", "posture"), sectors=getattr(args, "sectors", 3),
     )
     try:
         return cfg.validate().to_dict()

@@ -230,6 +230,25 @@ def test_config_validation(kwargs, pattern):
         small(**kwargs).validate()
 
 
+def test_recipe_options_reach_the_config_and_errors_name_the_option():
+    from types import SimpleNamespace
+
+    from qdsega_torch.options import qdsega_config
+
+    values = {"population": 5, "trials": 10, "generations": 1}
+    args = SimpleNamespace(k_sim=4, pc=0.5, pm=0.2, state="posture+target", sectors=5)
+    cfg = qdsega_config(args, values, crossover="neighboring", target="moving", reward="adjusted")
+    assert (cfg["state"], cfg["sectors"]) == ("posture+target", 5)
+    legacy = SimpleNamespace(k_sim=4, pc=0.5, pm=0.2)  # a recipe without the options: the paper's state
+    assert "state" not in qdsega_config(legacy, values, crossover="uniform", target="moving", reward="adjusted")
+    with pytest.raises(ValueError, match=r"^unknown --state 'target'; valid choices: posture, posture\+target$"):
+        qdsega_config(SimpleNamespace(**{**vars(args), "state": "target"}), values, crossover="uniform",
+                      target="moving", reward="adjusted")
+    with pytest.raises(ValueError, match=r"^--sectors must be one of 3, 5, got 4$"):
+        qdsega_config(SimpleNamespace(**{**vars(args), "sectors": 4}), values, crossover="uniform",
+                      target="moving", reward="adjusted")
+
+
 def test_config_round_trip_and_default_is_the_papers():
     assert QDSEGAConfig().state == "posture" and QDSEGAConfig().num_sectors == 1
     cfg = small(state="posture+target", sectors=5)
