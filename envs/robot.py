@@ -174,10 +174,6 @@ def _quat_to_yaw(q) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
-def wrap_angle(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 @dataclass
 class StepInfo:
     """What one posture step did (planar pose in the world frame)."""
