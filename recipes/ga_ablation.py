@@ -37,6 +37,7 @@ from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoin
 from qdsega_torch.experiment import run_generations  # noqa: E402
 from qdsega_torch.ga import GAConfig  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain  # noqa: E402
+from qdsega_torch.options import preset_values  # noqa: E402
 from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
 from qdsega_torch.runs import (  # noqa: E402
     Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
@@ -102,17 +103,12 @@ class Args:
 
 
 def effective_config(args: Args) -> dict:
-    if args.preset not in PRESETS:
-        raise ValueError(f"--preset {args.preset!r} is unknown; choose one of {', '.join(PRESETS)}")
+    values = preset_values(args, PRESETS)
     unknown = [v for v in args.variants if v not in VARIANTS]
     if unknown or not args.variants:
         raise ValueError(f"--variants {' '.join(unknown) or '(none)'} unknown; choose from {', '.join(VARIANTS)}")
     if args.model not in TRANSITION_MODELS:
         raise ValueError(f"--model {args.model!r} is unknown; choose one of {', '.join(TRANSITION_MODELS)}")
-    values = {k: (getattr(args, k) if getattr(args, k) is not None else v) for k, v in PRESETS[args.preset].items()}
-    for name, value in values.items():
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ValueError(f"--{name} must be an integer >= 1, got {value!r}")
     qdsega = {}
     for name in args.variants:
         changes = dict(VARIANTS[name])
