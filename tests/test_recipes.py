@@ -178,6 +178,8 @@ def test_corrupt_checkpoint_and_existing_run_are_refused(tmp_path, cache):
     (["--population", "1"], "--population must be an integer in 2..16777216"),
     (["--model", "mujoco"], "--model 'mujoco' is unknown; choose one of physics, quasi-static"),
     (["--address", "auto"], "--address auto is only used with --backend ray"),
+    (["--survival", "best"], "unknown --survival 'best'; valid choices: generational, best-controller"),
+    (["--state", "pose"], "--state"),
 ])
 @pytest.mark.parametrize("recipe", ["moving_target", "fixed_target"])
 def test_qdsega_recipes_validate_options_before_work(recipe, args, message, tmp_path):
@@ -185,6 +187,22 @@ def test_qdsega_recipes_validate_options_before_work(recipe, args, message, tmp_
         load_recipe(recipe).main([*args, "--out", str(tmp_path / "x")])
     assert message in str(exc.value)
     assert not (tmp_path / "x").exists()
+
+
+def test_moving_target_presets_pick_their_model_and_sizes():
+    """``reproduce`` is the paper's protocol on the quasi-static model; ``default`` the paper's per-generation
+    size in physics; an explicit --model wins; the target-aware configuration runs unless refused."""
+    recipe = load_recipe("moving_target")
+    reproduce = recipe.effective_config(recipe.parse_args(["--preset", "reproduce"]))
+    assert reproduce["model"] == "quasi-static"
+    assert (reproduce["experiments"], reproduce["generations"], reproduce["population"], reproduce["trials"]) == (
+        100, 200, 50, 3000)
+    default = recipe.effective_config(recipe.parse_args([]))
+    assert default["model"] == "physics" and (default["population"], default["trials"]) == (50, 3000)
+    assert recipe.effective_config(recipe.parse_args(["--preset", "reproduce", "--model", "physics"]))["model"] == "physics"
+    assert default["qdsega"][recipe.EXTENSION]["state"] == "posture+target"
+    assert all(c.get("state", "posture") == "posture" for n, c in default["qdsega"].items() if n != recipe.EXTENSION)
+    assert recipe.EXTENSION not in recipe.effective_config(recipe.parse_args(["--no-target-aware"]))["qdsega"]
 
 
 @pytest.mark.parametrize("recipe", ["moving_target.py", "fixed_target.py"])
