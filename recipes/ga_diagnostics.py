@@ -117,7 +117,7 @@ def ga_steps(model, args) -> dict:
         gains.append(record.gain)
         # the greedy path of the controller just learned (record.q_values on `before`)
         path = greedy_trial(record.q_values, tables["delta"], tables["stuck"], tables["fallen"],
-                            start_individual(before, runner._start_genes), steps=runner.config.qlearning.steps,
+                            start_individual(before, torch.tensor(runner.config.start_posture)), steps=runner.config.qlearning.steps,
                             task=runner.task, target="fixed", reward="progress", head_offset_m=runner.head_offset_m)
         for b in range(args.experiments):
             used = set(posture_index(before[b, path.states[b, : int(path.steps_taken[b]) + 1]]).tolist())
