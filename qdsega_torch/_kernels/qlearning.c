@@ -192,23 +192,8 @@ static inline int64_t ql_sector(ql_class k, int64_t num_sectors) {
 }
 
 /*
- * Per-experiment scratch: the Boltzmann weights of each row, kept between steps.
- * Within a trial T is fixed, so row x's weights w[x, a] = exp((Q[x, a] - max Q[x]) / T) and
- * their running sums c[x, a] = w[x, 0] + ... + w[x, a] (summed left to right, as torch.cumsum
- * does) change only where a step updates Q[x, a] (x: the state's row): that entry's weight is recomputed and the
- * sums from a on are marked stale; if the update changes the row's max, the whole row is.
- * The numbers are the reference's, computed by the same formula in the same order.
- */
-typedef struct {
-    double *w;        /* [S*n, n] weights */
-    double *c;        /* [S*n, n] running sums */
-    float *rowmax;    /* [S*n] max_a Q[x, a] (valid across trials) */
-    int64_t *stamp;   /* [S*n] trial whose T the row's weights use (-1: none) */
-    int64_t *stale;   /* [S*n] running sums are valid below this index */
-} ql_scratch;
-
-/*
- * exp for the Boltzmann weights, inlined (a libm call per weight was most of the step's time):
+ * The exact exp of the reference's Boltzmann weights, for the draws that need it (ql_draw_exact),
+ * inlined (a libm call per weight was most of the step's time before):
  * x = (128 k + j) ln2 / 128 + r with |r| <= ln2 / 256, exp(x) = 2^k 2^(j/128) e^r, with
  * 2^(j/128) from a table held as hi + lo (from long double exp2l at first use) and
  * e^r - 1 by its degree-5 Taylor polynomial (truncation < 3e-18), with fused multiply-adds
@@ -221,7 +206,9 @@ typedef struct {
 #define QL_EXP_N 128
 static double ql_exp2_hi[QL_EXP_N], ql_exp2_lo[QL_EXP_N];
 static pthread_once_t ql_exp_once = PTHREAD_ONCE_INIT;
+static void ql_select_approx(void);
 static void ql_exp_init(void) {
+    ql_select_approx();
     for (int j = 0; j < QL_EXP_N; ++j) {
         const long double v = exp2l((long double)j / QL_EXP_N);
         ql_exp2_hi[j] = (double)v;
@@ -257,54 +244,186 @@ static inline __attribute__((always_inline)) double ql_exp_core(double x) {
     return (th + fma(th, q, ql_exp2_lo[j])) * scale;
 }
 
-/* exp((q - md) / T): one weight (the reference's formula). */
-QL_MULTIVERSION
-static double ql_weight(float q, double md, double T) {
-    const double x = ((double)q - md) / T;
-    return x < QL_EXP_MIN ? exp(x) : ql_exp_core(x);
+/*
+ * Approximate weights, to find the drawn action fast: w~ = exp(max(x, -80)), x = (q - md) / T taken
+ * as (q - md) * (1 / T), x = k ln2 + r (|r| <= ln2 / 2), e^r by its degree-6 Taylor polynomial
+ * (Estrin's scheme: a short dependency chain). For x <= 0, |w~ - w| <= QL_APPROX_REL w +
+ * QL_APPROX_ABS: the truncation is < 1.7e-7 e^r, the roundings and 1 / T's ~1e-14 relative, the
+ * clamp < e^-80 absolute (a test checks the bound on a dense grid; the largest relative error it
+ * sees is ~1.2e-7). Which action is drawn never depends on these numbers: ql_draw only accepts an
+ * action when the sampled point is so far inside its CDF interval that the exact weights give the
+ * same one (else ql_draw_exact decides).
+ */
+#define QL_APPROX_MIN (-80.0)
+#define QL_APPROX_REL 0x1p-22
+#define QL_APPROX_ABS 0x1p-115
+#define QL_LOG2E 0x1.71547652b82fep0
+#define QL_LN2 0x1.62e42fefa39efp-1
+
+static inline double ql_approx_exp(double x) {
+    const double shift = 0x1.8p52;
+    if (!(x >= QL_APPROX_MIN)) x = QL_APPROX_MIN;
+    const double kd_s = x * QL_LOG2E + shift; /* round to nearest, + shift */
+    const double kd = kd_s - shift;
+    const double r = x - kd * QL_LN2;
+    const double r2 = r * r;
+    const double p = ((1.0 + r) + r2 * (0.5 + r * (1.0 / 6))) + (r2 * r2) * ((1.0 / 24 + r * (1.0 / 120)) + r2 * (1.0 / 720));
+    int64_t kbits, sbits;
+    memcpy(&kbits, &kd_s, sizeof kbits);
+    memcpy(&sbits, &shift, sizeof sbits);
+    const int64_t bits = (kbits - sbits + 1023) << 52;
+    double scale;
+    memcpy(&scale, &bits, sizeof scale);
+    return p * scale;
 }
 
-/* w[a] = exp((row[a] - md) / T) (the reference's formula) and c[a] = w[0] + ... + w[a] (left to
- * right, torch.cumsum's order), a = 0..n-1. The divisions first, in a loop of their own (the
- * compiler vectorises it); then the exps, with the running sum alongside (its chain of adds
- * hides behind the exps). */
+static void ql_approx_row_scalar(const float *row, int64_t n, double md, double inv_t, double *w) {
+    for (int64_t a = 0; a < n; ++a) w[a] = ql_approx_exp(((double)row[a] - md) * inv_t);
+}
+
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
+#define QL_HAVE_AVX2_PATH 1
+typedef struct {
+    __m256d shift, lowest, md, inv_t, log2e, nln2, one, c2, c3, c4, c5, c6;
+    __m256i ebias;
+} ql_approx_consts;
+
+/* ql_approx_exp on four lanes (the FMAs only make it more accurate). */
+__attribute__((target("avx2,fma"))) static inline __m256d ql_approx4(__m128 q, const ql_approx_consts *K) {
+    __m256d x = _mm256_mul_pd(_mm256_sub_pd(_mm256_cvtps_pd(q), K->md), K->inv_t);
+    x = _mm256_max_pd(x, K->lowest);
+    const __m256d kd_s = _mm256_fmadd_pd(x, K->log2e, K->shift);
+    const __m256d r = _mm256_fmadd_pd(_mm256_sub_pd(kd_s, K->shift), K->nln2, x);
+    const __m256d r2 = _mm256_mul_pd(r, r);
+    const __m256d lo = _mm256_fmadd_pd(r2, _mm256_fmadd_pd(r, K->c3, K->c2), _mm256_add_pd(r, K->one));
+    const __m256d hi = _mm256_fmadd_pd(r2, K->c6, _mm256_fmadd_pd(r, K->c5, K->c4));
+    const __m256d p = _mm256_fmadd_pd(_mm256_mul_pd(r2, r2), hi, lo);
+    const __m256i k = _mm256_sub_epi64(_mm256_castpd_si256(kd_s), _mm256_castpd_si256(K->shift));
+    return _mm256_mul_pd(p, _mm256_castsi256_pd(_mm256_slli_epi64(_mm256_add_epi64(k, K->ebias), 52)));
+}
+
+/* ql_approx_row_scalar, eight lanes per iteration (two independent vectors keep the FP units busy). */
+__attribute__((target("avx2,fma")))
+static void ql_approx_row_avx2(const float *row, int64_t n, double md, double inv_t, double *w) {
+    ql_approx_consts K;
+    K.shift = _mm256_set1_pd(0x1.8p52);
+    K.lowest = _mm256_set1_pd(QL_APPROX_MIN);
+    K.md = _mm256_set1_pd(md);
+    K.inv_t = _mm256_set1_pd(inv_t);
+    K.log2e = _mm256_set1_pd(QL_LOG2E);
+    K.nln2 = _mm256_set1_pd(-QL_LN2);
+    K.one = _mm256_set1_pd(1.0);
+    K.c2 = _mm256_set1_pd(0.5);
+    K.c3 = _mm256_set1_pd(1.0 / 6);
+    K.c4 = _mm256_set1_pd(1.0 / 24);
+    K.c5 = _mm256_set1_pd(1.0 / 120);
+    K.c6 = _mm256_set1_pd(1.0 / 720);
+    K.ebias = _mm256_set1_epi64x(1023);
+    int64_t a = 0;
+    for (; a + 8 <= n; a += 8) {
+        const __m256d w0 = ql_approx4(_mm_loadu_ps(row + a), &K);
+        const __m256d w1 = ql_approx4(_mm_loadu_ps(row + a + 4), &K);
+        _mm256_storeu_pd(w + a, w0);
+        _mm256_storeu_pd(w + a + 4, w1);
+    }
+    if (a < n) { /* the tail through a padded copy (no read past the row) */
+        float q[8];
+        double out[8];
+        for (int i = 0; i < 8; ++i) q[i] = a + i < n ? row[a + i] : (float)md;
+        _mm256_storeu_pd(out, ql_approx4(_mm_loadu_ps(q), &K));
+        _mm256_storeu_pd(out + 4, ql_approx4(_mm_loadu_ps(q + 4), &K));
+        for (int64_t i = 0; a + i < n; ++i) w[a + i] = out[i];
+    }
+}
+#endif
+
+/* Chosen once (ql_exp_init): the AVX2 path where the CPU has it. The draws are the same either way. */
+static void (*ql_approx_row)(const float *, int64_t, double, double, double *) = ql_approx_row_scalar;
+
+static void ql_select_approx(void) {
+#ifdef QL_HAVE_AVX2_PATH
+    __builtin_cpu_init();
+    if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) ql_approx_row = ql_approx_row_avx2;
+#endif
+}
+
+/*
+ * Per-experiment scratch: the approximate Boltzmann weights of each row, kept between steps.
+ * Within a trial T is fixed, so row x's weights change only where a step updates Q[x, a]
+ * (x: the state's row): that entry's weight is recomputed, with the sum of its block of
+ * QL_BLOCK weights; if the update changes the row's max, the whole row is.
+ */
+#define QL_BLOCK 8
+typedef struct {
+    double *w;        /* [S*n, n] approximate weights */
+    double *bsum;     /* [S*n, nb] sums of blocks of QL_BLOCK weights, nb = ceil(n / QL_BLOCK) */
+    double *c;        /* [n] the reference's cumsum, for the draws that need it */
+    float *rowmax;    /* [S*n] max_a Q[x, a] (valid across trials) */
+    int64_t *stamp;   /* [S*n] trial whose T the row's weights use (-1: none) */
+} ql_scratch;
+
+/* Sum of one block of weights, left to right. */
+static inline double ql_block_sum(const double *w, int64_t from, int64_t to) {
+    double s = 0.0;
+    for (int64_t a = from; a < to; ++a) s += w[a];
+    return s;
+}
+
+/* A row's approximate weights and their block sums. */
+static void ql_fill_row(const float *row, int64_t n, double md, double inv_t, double *w, double *bsum) {
+    ql_approx_row(row, n, md, inv_t, w);
+    for (int64_t j = 0, a = 0; a < n; ++j, a += QL_BLOCK) bsum[j] = ql_block_sum(w, a, a + QL_BLOCK < n ? a + QL_BLOCK : n);
+}
+
+/* The reference's draw, exactly: w[a] = exp((row[a] - md) / T), c = cumsum(w) left to right
+ * (torch.cumsum's order), a = #{a : c[a] <= u c[n-1]} clamped to n - 1 (torch.searchsorted(c,
+ * u c[n-1], right=True); c is non-decreasing). c: n doubles of scratch. */
 QL_MULTIVERSION
-static void ql_fill_row(const float *row, int64_t n, double md, double T, double *w, double *c) {
+static int64_t ql_draw_exact(const float *row, int64_t n, double md, double T, double u, double *c) {
     for (int64_t a = 0; a < n; ++a) c[a] = ((double)row[a] - md) / T;
     double cum = 0.0;
     for (int64_t a = 0; a < n; ++a) {
         const double x = c[a];
-        w[a] = x < QL_EXP_MIN ? exp(x) : ql_exp_core(x);
-        cum += w[a];
+        cum += x < QL_EXP_MIN ? exp(x) : ql_exp_core(x);
         c[a] = cum;
     }
+    const double xu = u * c[n - 1];
+    int64_t below = 0;
+    for (int64_t a = 0; a < n; ++a) below += c[a] <= xu;
+    return below < n - 1 ? below : n - 1;
 }
 
-/* c[a] = w[0] + ... + w[a], left to right (torch.cumsum's order). */
-static void ql_cumsum(const double *w, int64_t from, int64_t n, double *c) {
-    double cum = from > 0 ? c[from - 1] : 0.0;
-    for (int64_t a = from; a < n; ++a) {
-        cum += w[a];
-        c[a] = cum;
-    }
-}
-
-
-/* #{a : c[a] <= x}, two at a time (GCC vector extensions: a comparison gives -1 per lane). */
-typedef double ql_v2d __attribute__((vector_size(16)));
-typedef int64_t ql_v2i __attribute__((vector_size(16)));
-static inline int64_t ql_count_at_most(const double *c, int64_t n, double x) {
-    const ql_v2d xv = {x, x};
-    ql_v2i acc = {0, 0};
+/*
+ * The reference's draw, from the approximate weights w~ and their block sums: find the block,
+ * then the action, by partial sums. The exact weights w are <= 1 and their total S >= 1 (the
+ * row's max has weight exp(0) = 1); |w~ - w| <= rho w + alpha (QL_APPROX_REL, QL_APPROX_ABS).
+ * Any order of summing m <= n non-negative terms is within (m - 1) eps of their sum (eps = 2^-53),
+ * so each partial sum c~[a] here is within rho S + n alpha + 2 n eps S of the reference's c[a],
+ * and u c~[n-1] within that + 2 eps S of its u c[n-1]. If the sampled point lies more than
+ * g = 2 (2 rho total + 2 n alpha + (4 n + 4) eps total) (twice the sum of both bounds) inside
+ * (c~[a-1], c~[a]), the reference picks a too; else ql_draw_exact decides. That happens with
+ * probability <= 2 g (n + 1) / total ~ 8 (n + 1) rho, ~1e-4 at n = 50.
+ *
+ *   weights   | w0 .. w7 | w8 .. w15 | ... | w48 w49 |
+ *   bsum      |   b0     |    b1     | ... |   b6    |
+ *   u total   ------------------^      (b0, then w8, w9, ... until the sum passes it)
+ */
+static inline int64_t ql_draw(const double *w, const double *bsum, int64_t n, double u, const float *row,
+                              double md, double T, double *c) {
+    const int64_t nb = (n + QL_BLOCK - 1) / QL_BLOCK;
+    double total = 0.0;
+    for (int64_t j = 0; j < nb; ++j) total += bsum[j];
+    const double xu = u * total;
+    double cum = 0.0;
     int64_t j = 0;
-    for (; j + 2 <= n; j += 2) {
-        ql_v2d v;
-        memcpy(&v, c + j, sizeof v);
-        acc -= (ql_v2i)(v <= xv);
-    }
-    int64_t count = acc[0] + acc[1];
-    for (; j < n; ++j) count += c[j] <= x;
-    return count;
+    while (j < nb - 1 && cum + bsum[j] <= xu) cum += bsum[j++];
+    int64_t a = j * QL_BLOCK;
+    const int64_t last = (a + QL_BLOCK < n ? a + QL_BLOCK : n) - 1;
+    while (a < last && cum + w[a] <= xu) cum += w[a++];
+    const double g = 2.0 * ((2.0 * QL_APPROX_REL + (double)(4 * n + 4) * 0x1p-53) * total + 2.0 * (double)n * QL_APPROX_ABS);
+    if (xu - cum > g && (cum + w[a]) - xu > g) return a;
+    return ql_draw_exact(row, n, md, T, u, c);
 }
 
 static float ql_row_max(const float *row, int64_t n) {
@@ -316,6 +435,7 @@ static float ql_row_max(const float *row, int64_t n) {
 
 static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
     const int64_t n = A->n, K = A->K, steps = A->steps, nsec = A->num_sectors, rows = nsec * n;
+    const int64_t nb = (n + QL_BLOCK - 1) / QL_BLOCK;
     float *Qb = A->Q + b * rows * n;
     const float *Db = A->delta + b * n * n * 3;
     const uint8_t *Sb = A->stuck + b * n * n;
@@ -343,7 +463,7 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
     for (int64_t k = 0; k < K; ++k) {
         const double *tg = A->targets + (A->side[b * K + k] > 0 ? 1 : 0) * (steps + 1) * 2;
         const double *ub = A->u + (b * K + k) * steps;
-        const double T = A->temps[k];
+        const double T = A->temps[k], inv_t = 1.0 / T;
         int64_t s = A->start[b];
         double x = 0.0, y = 0.0, yaw = 0.0;
         double c = cos(yaw), sn = sin(yaw);
@@ -363,21 +483,12 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
         for (int64_t t = 0; t < steps; ++t) {
             /* Boltzmann over Q[s, :] / T by inverse CDF, from the row's kept weights */
             const float *row = Qb + xs * n;
-            double *ws = S->w + xs * n, *cs = S->c + xs * n;
+            double *ws = S->w + xs * n, *bs = S->bsum + xs * nb;
             if (S->stamp[xs] != k) {
-                ql_fill_row(row, n, (double)S->rowmax[xs], T, ws, cs);
+                ql_fill_row(row, n, (double)S->rowmax[xs], inv_t, ws, bs);
                 S->stamp[xs] = k;
-                S->stale[xs] = n;
-            } else if (S->stale[xs] < n) {
-                ql_cumsum(ws, S->stale[xs], n, cs);
-                S->stale[xs] = n;
             }
-            /* a = #{a : c[a] <= u c[n-1]}, clamped to n - 1 (c is non-decreasing) */
-            const double xu = ub[t] * cs[n - 1];
-            /* counted without branches (the compiler vectorises it); c is non-decreasing, so this
-             * is the reference's searchsorted(c, xu, right=True) */
-            const int64_t below = ql_count_at_most(cs, n, xu);
-            const int64_t a = below < n - 1 ? below : n - 1;
+            const int64_t a = ql_draw(ws, bs, n, ub[t], row, (double)S->rowmax[xs], T, S->c);
 
             /* envs.task.task_step: envs.frames.compose, then observe */
             const int64_t sa = s * n + a;   /* transition tables: postures only */
@@ -431,8 +542,9 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
                     if (m2 != m) S->stamp[xs] = -1;
                 }
                 if (S->stamp[xs] == k) {
-                    ws[a] = ql_weight(q_new, (double)S->rowmax[xs], T);
-                    if (a < S->stale[xs]) S->stale[xs] = a;
+                    ws[a] = ql_approx_exp(((double)q_new - (double)S->rowmax[xs]) * inv_t);
+                    const int64_t from = a - a % QL_BLOCK;
+                    bs[a / QL_BLOCK] = ql_block_sum(ws, from, from + QL_BLOCK < n ? from + QL_BLOCK : n);
                 }
             }
 
@@ -469,13 +581,14 @@ static void *ql_worker(void *p) {
     const ql_block *A = W->A;
     const size_t n = (size_t)(A->n > 0 ? A->n : 1);
     const size_t rows = (size_t)A->num_sectors * n; /* states: (sector, posture) */
+    const size_t nb = (n + QL_BLOCK - 1) / QL_BLOCK;
     ql_scratch S;
     S.w = (double *)malloc(sizeof(double) * rows * n);
-    S.c = (double *)malloc(sizeof(double) * rows * n);
+    S.bsum = (double *)malloc(sizeof(double) * rows * nb);
+    S.c = (double *)malloc(sizeof(double) * n);
     S.rowmax = (float *)malloc(sizeof(float) * rows);
     S.stamp = (int64_t *)malloc(sizeof(int64_t) * rows);
-    S.stale = (int64_t *)malloc(sizeof(int64_t) * rows);
-    if (S.w && S.c && S.rowmax && S.stamp && S.stale) {
+    if (S.w && S.bsum && S.c && S.rowmax && S.stamp) {
         for (;;) {
             int64_t b = __atomic_fetch_add(&W->next, 1, __ATOMIC_RELAXED);
             if (b >= A->B) break;
@@ -488,7 +601,7 @@ static void *ql_worker(void *p) {
     free(S.c);
     free(S.rowmax);
     free(S.stamp);
-    free(S.stale);
+    free(S.bsum);
     return NULL;
 }
 
