@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import ctypes
 import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import torch
 
@@ -22,7 +23,7 @@ from envs.task import RewardKind, TaskConfig
 
 from .qlearning_inputs import draw_block, target_table
 
-ABI_VERSION = 2
+ABI_VERSION = 3
 TASK_FIELDS = (
     "reach_radius", "stuck_penalty", "ahead_bin_deg", "side_bin_deg",
     "ahead_coef", "side_approach_coef", "side_recede_coef", "progress_coef",
@@ -99,7 +100,12 @@ def _baseline_kernel():
 
 
 def _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, head, generators, call):
-    """The block loop shared by the kernel and the baseline: draw, then ``call(block args)``."""
+    """The block loop shared by the kernel and the baseline: draw, then ``call(block args)``.
+
+    The next block's uniforms are drawn (``torch.rand`` per experiment: ~15 ns per agent-step,
+    a tenth of a 2-thread kernel step) while the kernel runs the current block in a helper thread
+    (ctypes releases the GIL), into the other of two buffers. Each generator is still read in the
+    same order, so the numbers are those of a draw-then-run loop."""
     B = q.shape[0]
     steps, K = cfg.steps, cfg.block_trials
     # the kernel works on contiguous CPU buffers; q is copied back at the end if it is not one
@@ -107,20 +113,34 @@ def _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, head, generat
     cpu = lambda t, dt: t.detach().to(device="cpu", dtype=dt).contiguous()  # noqa: E731
     tables = (cpu(delta, torch.float32), cpu(stuck, torch.bool), cpu(fallen, torch.bool), cpu(start, torch.int64))
     targets = target_table(steps, task, target, head)
-    u = torch.empty(B, K, steps, dtype=torch.float64)
-    side = torch.empty(B, K, dtype=torch.int64)
     moving = target == "moving"
-    for k0 in range(0, cfg.trials, K):
-        kb = min(K, cfg.trials - k0)
+    blocks = [(k0, min(K, cfg.trials - k0)) for k0 in range(0, cfg.trials, K)]
+    buffers = [(torch.empty(B, K, steps, dtype=torch.float64), torch.empty(B, K, dtype=torch.int64)) for _ in range(2)]
+
+    def drawn(i):
+        k0, kb = blocks[i]
+        u, side = buffers[i % 2]
         if kb != K:
-            u = torch.empty(B, kb, steps, dtype=torch.float64)
-            side = torch.empty(B, kb, dtype=torch.int64)
+            u, side = torch.empty(B, kb, steps, dtype=torch.float64), torch.empty(B, kb, dtype=torch.int64)
         draw_block(generators, kb, steps, moving, u, side)
         temps = torch.tensor([cfg.temperature(k0 + j) for j in range(kb)], dtype=torch.float64)
-        rc = call(qc, tables, u, side, targets, temps, k0, kb)
+        return u, side, temps
+
+    def check(rc):
         if rc != 0:
             raise MemoryError("qlearning kernel could not allocate its scratch memory" if rc == -1
                               else f"qlearning kernel refused its arguments (code {rc})")
+
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="qlearn") as pool:
+        inputs = drawn(0)
+        for i, (k0, kb) in enumerate(blocks):
+            u, side, temps = inputs
+            running = pool.submit(call, qc, tables, u, side, targets, temps, k0, kb)
+            try:
+                inputs = drawn(i + 1) if i + 1 < len(blocks) else None
+            finally:
+                rc = running.result()  # the block's buffers are not reused before it is done
+            check(rc)
     if qc is not q:
         q.copy_(qc)
 

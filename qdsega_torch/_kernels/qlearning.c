@@ -248,15 +248,15 @@ static inline __attribute__((always_inline)) double ql_exp_core(double x) {
  * Approximate weights, to find the drawn action fast: w~ = exp(max(x, -80)), x = (q - md) / T taken
  * as (q - md) * (1 / T), x = k ln2 + r (|r| <= ln2 / 2), e^r by its degree-6 Taylor polynomial
  * (Estrin's scheme: a short dependency chain). For x <= 0, |w~ - w| <= QL_APPROX_REL w +
- * QL_APPROX_ABS: the truncation is < 1.7e-7 e^r, the roundings and 1 / T's ~1e-14 relative, the
- * clamp < e^-80 absolute (a test checks the bound on a dense grid; the largest relative error it
- * sees is ~1.2e-7). Which action is drawn never depends on these numbers: ql_draw only accepts an
- * action when the sampled point is so far inside its CDF interval that the exact weights give the
- * same one (else ql_draw_exact decides).
+ * QL_APPROX_ABS; in double (this scalar path) the truncation is < 1.7e-7 e^r, the roundings and
+ * 1 / T's ~1e-14 relative, the clamp < e^-80 absolute; the AVX2 path's float32 is below. A test
+ * checks the bound for both paths on random rows. Which action is drawn never depends on these
+ * numbers: ql_draw only accepts an action when the sampled point is so far inside its CDF
+ * interval that the exact weights give the same one (else ql_draw_exact decides).
  */
 #define QL_APPROX_MIN (-80.0)
-#define QL_APPROX_REL 0x1p-22
-#define QL_APPROX_ABS 0x1p-115
+#define QL_APPROX_REL 0x1p-19
+#define QL_APPROX_ABS 0x1p-23
 #define QL_LOG2E 0x1.71547652b82fep0
 #define QL_LN2 0x1.62e42fefa39efp-1
 
@@ -277,74 +277,123 @@ static inline double ql_approx_exp(double x) {
     return p * scale;
 }
 
-static void ql_approx_row_scalar(const float *row, int64_t n, double md, double inv_t, double *w) {
+#define QL_BLOCK 8
+
+/*
+ * What the draw keeps of a row's weights w besides them: bsum[j], the sum of block j of
+ * QL_BLOCK weights, and P[j] = bsum[0] + ... + bsum[j] (so the CDF at a, a in block j, is
+ * P[j-1] + the weights of block j up to a, summed when a draw needs them). An update of w[a]
+ * redoes a's block sum and P from its block on.
+ */
+static inline double ql_sum_block(const double *w, int64_t a0, int64_t n) {
+    if (a0 + QL_BLOCK <= n) /* a tree: a shorter chain of adds than left to right */
+        return ((w[a0] + w[a0 + 1]) + (w[a0 + 2] + w[a0 + 3])) + ((w[a0 + 4] + w[a0 + 5]) + (w[a0 + 6] + w[a0 + 7]));
+    double s = 0.0;
+    for (int64_t a = a0; a < n; ++a) s += w[a];
+    return s;
+}
+
+static inline void ql_prefix_from(const double *w, int64_t n, int64_t j0, double *bsum, double *P) {
+    const int64_t nb = (n + QL_BLOCK - 1) / QL_BLOCK;
+    double c = j0 > 0 ? P[j0 - 1] : 0.0;
+    for (int64_t j = j0; j < nb; ++j) {
+        if (j == j0) bsum[j] = ql_sum_block(w, j * QL_BLOCK, n);
+        c += bsum[j];
+        P[j] = c;
+    }
+}
+
+/* bsum and P of a whole row. */
+static inline void ql_prefix_row(const double *w, int64_t n, double *bsum, double *P) {
+    const int64_t nb = (n + QL_BLOCK - 1) / QL_BLOCK;
+    for (int64_t j = 0; j < nb; ++j) bsum[j] = ql_sum_block(w, j * QL_BLOCK, n);
+    double c = 0.0;
+    for (int64_t j = 0; j < nb; ++j) {
+        c += bsum[j];
+        P[j] = c;
+    }
+}
+
+/* A row's approximate weights w[a]. */
+static void ql_weights_scalar(const float *row, int64_t n, double md, double inv_t, double *w) {
     for (int64_t a = 0; a < n; ++a) w[a] = ql_approx_exp(((double)row[a] - md) * inv_t);
 }
 
 #if defined(__x86_64__) && defined(__GNUC__)
 #include <immintrin.h>
 #define QL_HAVE_AVX2_PATH 1
+/*
+ * The AVX2 path computes the same approximation in float32, eight lanes per vector (twice the
+ * lanes of double for the same work): x = (q - md) * (1 / T) in float (three roundings:
+ * |x~ - x| <= 3.001 2^-24 |x|, so |e^x~ - e^x| <= 3.001 2^-24 |x| e^x <= 2^-24.2 (|x| e^x <= 1/e),
+ * within QL_APPROX_ABS), x = k ln2 + r with ln2 as Cody-Waite hi + lo (exact k hi for |k| <= 116),
+ * e^r by the same degree-6 polynomial in float with FMAs (truncation 1.7e-7, roundings a few
+ * float ulp: relative < QL_APPROX_REL = 2^-19 = 1.9e-6; the test measures ~3e-7).
+ */
 typedef struct {
-    __m256d shift, lowest, md, inv_t, log2e, nln2, one, c2, c3, c4, c5, c6;
+    __m256 shift, lowest, md, inv_t, log2e, nln2_hi, nln2_lo, one, c2, c3, c4, c5, c6;
     __m256i ebias;
 } ql_approx_consts;
 
-/* ql_approx_exp on four lanes (the FMAs only make it more accurate). */
-__attribute__((target("avx2,fma"))) static inline __m256d ql_approx4(__m128 q, const ql_approx_consts *K) {
-    __m256d x = _mm256_mul_pd(_mm256_sub_pd(_mm256_cvtps_pd(q), K->md), K->inv_t);
-    x = _mm256_max_pd(x, K->lowest);
-    const __m256d kd_s = _mm256_fmadd_pd(x, K->log2e, K->shift);
-    const __m256d r = _mm256_fmadd_pd(_mm256_sub_pd(kd_s, K->shift), K->nln2, x);
-    const __m256d r2 = _mm256_mul_pd(r, r);
-    const __m256d lo = _mm256_fmadd_pd(r2, _mm256_fmadd_pd(r, K->c3, K->c2), _mm256_add_pd(r, K->one));
-    const __m256d hi = _mm256_fmadd_pd(r2, K->c6, _mm256_fmadd_pd(r, K->c5, K->c4));
-    const __m256d p = _mm256_fmadd_pd(_mm256_mul_pd(r2, r2), hi, lo);
-    const __m256i k = _mm256_sub_epi64(_mm256_castpd_si256(kd_s), _mm256_castpd_si256(K->shift));
-    return _mm256_mul_pd(p, _mm256_castsi256_pd(_mm256_slli_epi64(_mm256_add_epi64(k, K->ebias), 52)));
+/* ql_approx_exp's approximation on eight float lanes. */
+__attribute__((target("avx2,fma"))) static inline __m256 ql_approx8(__m256 q, const ql_approx_consts *K) {
+    __m256 x = _mm256_mul_ps(_mm256_sub_ps(q, K->md), K->inv_t);
+    x = _mm256_max_ps(x, K->lowest);
+    const __m256 kd_s = _mm256_fmadd_ps(x, K->log2e, K->shift);
+    const __m256 kd = _mm256_sub_ps(kd_s, K->shift);
+    const __m256 r = _mm256_fmadd_ps(kd, K->nln2_lo, _mm256_fmadd_ps(kd, K->nln2_hi, x));
+    const __m256 r2 = _mm256_mul_ps(r, r);
+    const __m256 lo = _mm256_fmadd_ps(r2, _mm256_fmadd_ps(r, K->c3, K->c2), _mm256_add_ps(r, K->one));
+    const __m256 hi = _mm256_fmadd_ps(r2, K->c6, _mm256_fmadd_ps(r, K->c5, K->c4));
+    const __m256 p = _mm256_fmadd_ps(_mm256_mul_ps(r2, r2), hi, lo);
+    const __m256i k = _mm256_sub_epi32(_mm256_castps_si256(kd_s), _mm256_castps_si256(K->shift));
+    return _mm256_mul_ps(p, _mm256_castsi256_ps(_mm256_slli_epi32(_mm256_add_epi32(k, K->ebias), 23)));
 }
 
-/* ql_approx_row_scalar, eight lanes per iteration (two independent vectors keep the FP units busy). */
+/* Eight float weights as doubles in w[0..8). */
+__attribute__((target("avx2,fma"))) static inline void ql_store8(__m256 v, double *w) {
+    _mm256_storeu_pd(w, _mm256_cvtps_pd(_mm256_castps256_ps128(v)));
+    _mm256_storeu_pd(w + 4, _mm256_cvtps_pd(_mm256_extractf128_ps(v, 1)));
+}
+
+/* ql_weights_scalar's contract (weights within the same bounds), eight per vector. */
 __attribute__((target("avx2,fma")))
-static void ql_approx_row_avx2(const float *row, int64_t n, double md, double inv_t, double *w) {
+static void ql_weights_avx2(const float *row, int64_t n, double md, double inv_t, double *w) {
     ql_approx_consts K;
-    K.shift = _mm256_set1_pd(0x1.8p52);
-    K.lowest = _mm256_set1_pd(QL_APPROX_MIN);
-    K.md = _mm256_set1_pd(md);
-    K.inv_t = _mm256_set1_pd(inv_t);
-    K.log2e = _mm256_set1_pd(QL_LOG2E);
-    K.nln2 = _mm256_set1_pd(-QL_LN2);
-    K.one = _mm256_set1_pd(1.0);
-    K.c2 = _mm256_set1_pd(0.5);
-    K.c3 = _mm256_set1_pd(1.0 / 6);
-    K.c4 = _mm256_set1_pd(1.0 / 24);
-    K.c5 = _mm256_set1_pd(1.0 / 120);
-    K.c6 = _mm256_set1_pd(1.0 / 720);
-    K.ebias = _mm256_set1_epi64x(1023);
+    K.shift = _mm256_set1_ps(0x1.8p23f);
+    K.lowest = _mm256_set1_ps((float)QL_APPROX_MIN);
+    K.md = _mm256_set1_ps((float)md); /* md is a float (the row's max) */
+    K.inv_t = _mm256_set1_ps((float)inv_t);
+    K.log2e = _mm256_set1_ps(0x1.715476p0f);
+    K.nln2_hi = _mm256_set1_ps(-0.693359375f);
+    K.nln2_lo = _mm256_set1_ps(2.12194440e-4f);
+    K.one = _mm256_set1_ps(1.0f);
+    K.c2 = _mm256_set1_ps(0.5f);
+    K.c3 = _mm256_set1_ps(1.0f / 6);
+    K.c4 = _mm256_set1_ps(1.0f / 24);
+    K.c5 = _mm256_set1_ps(1.0f / 120);
+    K.c6 = _mm256_set1_ps(1.0f / 720);
+    K.ebias = _mm256_set1_epi32(127);
     int64_t a = 0;
-    for (; a + 8 <= n; a += 8) {
-        const __m256d w0 = ql_approx4(_mm_loadu_ps(row + a), &K);
-        const __m256d w1 = ql_approx4(_mm_loadu_ps(row + a + 4), &K);
-        _mm256_storeu_pd(w + a, w0);
-        _mm256_storeu_pd(w + a + 4, w1);
-    }
+    for (; a + 8 <= n; a += 8) ql_store8(ql_approx8(_mm256_loadu_ps(row + a), &K), w + a);
     if (a < n) { /* the tail through a padded copy (no read past the row) */
         float q[8];
         double out[8];
         for (int i = 0; i < 8; ++i) q[i] = a + i < n ? row[a + i] : (float)md;
-        _mm256_storeu_pd(out, ql_approx4(_mm_loadu_ps(q), &K));
-        _mm256_storeu_pd(out + 4, ql_approx4(_mm_loadu_ps(q + 4), &K));
+        ql_store8(ql_approx8(_mm256_loadu_ps(q), &K), out);
         for (int64_t i = 0; a + i < n; ++i) w[a + i] = out[i];
     }
 }
 #endif
 
 /* Chosen once (ql_exp_init): the AVX2 path where the CPU has it. The draws are the same either way. */
-static void (*ql_approx_row)(const float *, int64_t, double, double, double *) = ql_approx_row_scalar;
+static void (*ql_weights)(const float *, int64_t, double, double, double *) = ql_weights_scalar;
+
 
 static void ql_select_approx(void) {
 #ifdef QL_HAVE_AVX2_PATH
     __builtin_cpu_init();
-    if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) ql_approx_row = ql_approx_row_avx2;
+    if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) ql_weights = ql_weights_avx2;
 #endif
 }
 
@@ -354,27 +403,20 @@ static void ql_select_approx(void) {
  * (x: the state's row): that entry's weight is recomputed, with the sum of its block of
  * QL_BLOCK weights; if the update changes the row's max, the whole row is.
  */
-#define QL_BLOCK 8
+/* A row's approximate weights and their prefix sums. */
+static void ql_fill_row(const float *row, int64_t n, double md, double inv_t, double *w, double *bsum, double *P) {
+    ql_weights(row, n, md, inv_t, w);
+    ql_prefix_row(w, n, bsum, P);
+}
+
 typedef struct {
     double *w;        /* [S*n, n] approximate weights */
     double *bsum;     /* [S*n, nb] sums of blocks of QL_BLOCK weights, nb = ceil(n / QL_BLOCK) */
+    double *P;        /* [S*n, nb] sums of blocks 0..j */
     double *c;        /* [n] the reference's cumsum, for the draws that need it */
     float *rowmax;    /* [S*n] max_a Q[x, a] (valid across trials) */
     int64_t *stamp;   /* [S*n] trial whose T the row's weights use (-1: none) */
 } ql_scratch;
-
-/* Sum of one block of weights, left to right. */
-static inline double ql_block_sum(const double *w, int64_t from, int64_t to) {
-    double s = 0.0;
-    for (int64_t a = from; a < to; ++a) s += w[a];
-    return s;
-}
-
-/* A row's approximate weights and their block sums. */
-static void ql_fill_row(const float *row, int64_t n, double md, double inv_t, double *w, double *bsum) {
-    ql_approx_row(row, n, md, inv_t, w);
-    for (int64_t j = 0, a = 0; a < n; ++j, a += QL_BLOCK) bsum[j] = ql_block_sum(w, a, a + QL_BLOCK < n ? a + QL_BLOCK : n);
-}
 
 /* The reference's draw, exactly: w[a] = exp((row[a] - md) / T), c = cumsum(w) left to right
  * (torch.cumsum's order), a = #{a : c[a] <= u c[n-1]} clamped to n - 1 (torch.searchsorted(c,
@@ -403,26 +445,34 @@ static int64_t ql_draw_exact(const float *row, int64_t n, double md, double T, d
  * and u c~[n-1] within that + 2 eps S of its u c[n-1]. If the sampled point lies more than
  * g = 2 (2 rho total + 2 n alpha + (4 n + 4) eps total) (twice the sum of both bounds) inside
  * (c~[a-1], c~[a]), the reference picks a too; else ql_draw_exact decides. That happens with
- * probability <= 2 g (n + 1) / total ~ 8 (n + 1) rho, ~1e-4 at n = 50.
+ * probability <= 2 g (n + 1) / total ~ 8 (n + 1) (rho + n alpha / total): <= 3e-3 at n = 50, and
+ * it costs one exact row (~250 ns) when it does.
  *
- *   weights   | w0 .. w7 | w8 .. w15 | ... | w48 w49 |
- *   bsum      |   b0     |    b1     | ... |   b6    |
- *   u total   ------------------^      (b0, then w8, w9, ... until the sum passes it)
+ *   weights   | w0 .. w7   | w8 .. w15       | ... | w48 w49 |
+ *   P         |   P0       |   P1            | ... | P6      |   P6 = total
+ *   u total   ----------------------^   j = #{P_i <= u total} = 1,
+ *                                       then a = 8 + #{P0 + w8 + .. + w_a <= u total}
  */
-static inline int64_t ql_draw(const double *w, const double *bsum, int64_t n, double u, const float *row,
+static inline int64_t ql_draw(const double *w, const double *P, int64_t n, double u, const float *row,
                               double md, double T, double *c) {
     const int64_t nb = (n + QL_BLOCK - 1) / QL_BLOCK;
-    double total = 0.0;
-    for (int64_t j = 0; j < nb; ++j) total += bsum[j];
+    const double total = P[nb - 1];
     const double xu = u * total;
-    double cum = 0.0;
+    /* counted, not searched with branches (where a search stops is as random as u) */
     int64_t j = 0;
-    while (j < nb - 1 && cum + bsum[j] <= xu) cum += bsum[j++];
-    int64_t a = j * QL_BLOCK;
-    const int64_t last = (a + QL_BLOCK < n ? a + QL_BLOCK : n) - 1;
-    while (a < last && cum + w[a] <= xu) cum += w[a++];
+    for (int64_t i = 0; i < nb - 1; ++i) j += P[i] <= xu;
+    const double base = j > 0 ? P[j - 1] : 0.0;
+    const int64_t a0 = j * QL_BLOCK, m = (a0 + QL_BLOCK < n ? a0 + QL_BLOCK : n) - a0;
+    double cs[QL_BLOCK + 1]; /* cs[i]: the CDF before weight a0 + i */
+    cs[0] = base;
+    int64_t i = 0;
+    for (int64_t e = 0; e < m; ++e) {
+        cs[e + 1] = cs[e] + w[a0 + e];
+        i += e < m - 1 && cs[e + 1] <= xu;
+    }
+    const double lo = cs[i], hi = cs[i + 1];
     const double g = 2.0 * ((2.0 * QL_APPROX_REL + (double)(4 * n + 4) * 0x1p-53) * total + 2.0 * (double)n * QL_APPROX_ABS);
-    if (xu - cum > g && (cum + w[a]) - xu > g) return a;
+    if (xu - lo > g && hi - xu > g) return a0 + i;
     return ql_draw_exact(row, n, md, T, u, c);
 }
 
@@ -483,12 +533,12 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
         for (int64_t t = 0; t < steps; ++t) {
             /* Boltzmann over Q[s, :] / T by inverse CDF, from the row's kept weights */
             const float *row = Qb + xs * n;
-            double *ws = S->w + xs * n, *bs = S->bsum + xs * nb;
+            double *ws = S->w + xs * n, *bs = S->bsum + xs * nb, *Ps = S->P + xs * nb;
             if (S->stamp[xs] != k) {
-                ql_fill_row(row, n, (double)S->rowmax[xs], inv_t, ws, bs);
+                ql_fill_row(row, n, (double)S->rowmax[xs], inv_t, ws, bs, Ps);
                 S->stamp[xs] = k;
             }
-            const int64_t a = ql_draw(ws, bs, n, ub[t], row, (double)S->rowmax[xs], T, S->c);
+            const int64_t a = ql_draw(ws, Ps, n, ub[t], row, (double)S->rowmax[xs], T, S->c);
 
             /* envs.task.task_step: envs.frames.compose, then observe */
             const int64_t sa = s * n + a;   /* transition tables: postures only */
@@ -543,8 +593,7 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
                 }
                 if (S->stamp[xs] == k) {
                     ws[a] = ql_approx_exp(((double)q_new - (double)S->rowmax[xs]) * inv_t);
-                    const int64_t from = a - a % QL_BLOCK;
-                    bs[a / QL_BLOCK] = ql_block_sum(ws, from, from + QL_BLOCK < n ? from + QL_BLOCK : n);
+                    ql_prefix_from(ws, n, a / QL_BLOCK, bs, Ps);
                 }
             }
 
@@ -585,10 +634,11 @@ static void *ql_worker(void *p) {
     ql_scratch S;
     S.w = (double *)malloc(sizeof(double) * rows * n);
     S.bsum = (double *)malloc(sizeof(double) * rows * nb);
+    S.P = (double *)malloc(sizeof(double) * rows * nb);
     S.c = (double *)malloc(sizeof(double) * n);
     S.rowmax = (float *)malloc(sizeof(float) * rows);
     S.stamp = (int64_t *)malloc(sizeof(int64_t) * rows);
-    if (S.w && S.bsum && S.c && S.rowmax && S.stamp) {
+    if (S.w && S.bsum && S.P && S.c && S.rowmax && S.stamp) {
         for (;;) {
             int64_t b = __atomic_fetch_add(&W->next, 1, __ATOMIC_RELAXED);
             if (b >= A->B) break;
@@ -602,6 +652,7 @@ static void *ql_worker(void *p) {
     free(S.rowmax);
     free(S.stamp);
     free(S.bsum);
+    free(S.P);
     return NULL;
 }
 
@@ -626,8 +677,58 @@ int qdsega_qlearn_block(const ql_block *A) {
     return W.failed ? -1 : 0;
 }
 
+/*
+ * Test hooks (tests/test_qlearning_kernel.py): the draw's parts on one row, as ql_experiment
+ * uses them. vector: 1 = the AVX2 path (returns -1 if this CPU or build has none), 0 = scalar.
+ */
+int qdsega_qlearn_test_fill(const float *row, int64_t n, double md, double T, int vector, double *w, double *P) {
+    pthread_once(&ql_exp_once, ql_exp_init);
+    if (vector) {
+#ifdef QL_HAVE_AVX2_PATH
+        if (ql_weights != ql_weights_avx2) return -1;
+        ql_weights_avx2(row, n, md, 1.0 / T, w);
+#else
+        return -1;
+#endif
+    } else {
+        ql_weights_scalar(row, n, md, 1.0 / T, w);
+    }
+    double *bsum = (double *)malloc(sizeof(double) * (size_t)((n + QL_BLOCK - 1) / QL_BLOCK));
+    if (!bsum) return -2;
+    ql_prefix_row(w, n, bsum, P);
+    free(bsum);
+    return 0;
+}
+
+/* The action drawn for uniform u: exact = 1, the reference's formula (ql_draw_exact); 0, through the
+ * approximate weights (ql_draw; *fell_back = 1 if it had to defer to the exact draw). */
+int64_t qdsega_qlearn_test_draw(const float *row, int64_t n, double md, double T, double u, int exact,
+                                int *fell_back) {
+    pthread_once(&ql_exp_once, ql_exp_init);
+    const size_t nb = (size_t)((n + QL_BLOCK - 1) / QL_BLOCK);
+    double *w = (double *)malloc(sizeof(double) * ((size_t)n * 2 + 2 * nb));
+    if (!w) return -1;
+    double *c = w + n, *bsum = w + 2 * n, *P = bsum + nb;
+    int64_t a;
+    if (exact) {
+        a = ql_draw_exact(row, n, md, T, u, c);
+        *fell_back = 0;
+    } else {
+        ql_fill_row(row, n, md, 1.0 / T, w, bsum, P);
+        c[0] = -1.0; /* ql_draw_exact writes c[0] >= 0 when it runs */
+        a = ql_draw(w, P, n, u, row, md, T, c);
+        *fell_back = c[0] >= 0.0;
+    }
+    free(w);
+    return a;
+}
+
+/* The bounds the draw assumes: |w~ - w| <= rel w + abs. */
+double qdsega_qlearn_test_approx_rel(void) { return QL_APPROX_REL; }
+double qdsega_qlearn_test_approx_abs(void) { return QL_APPROX_ABS; }
+
 /* Lets the loader check that it got the library it expects. */
-int qdsega_qlearn_abi_version(void) { return 2; }
+int qdsega_qlearn_abi_version(void) { return 3; }
 
 /* sizeof(ql_block), checked against ctypes.sizeof(QLBlock) by the loader. */
 int64_t qdsega_qlearn_block_size(void) { return (int64_t)sizeof(ql_block); }
