@@ -492,6 +492,9 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
     const uint8_t *Fb = A->fallen + b * n * n;
     int64_t *Cb = A->counts + b * rows * n;
     int64_t *Bb = A->bearings + b * 3;
+    /* kept here and added at the end: experiments' counters share cache lines (3 int64 each), and
+     * adding to them every step made two threads 1.5x, not 2x, as fast as one */
+    int64_t bear[3] = {0, 0, 0};
     const double alpha = A->alpha, gamma = A->gamma, head = A->head_offset_m, unit_m = A->unit_m;
     const double reach = A->reach_radius, penalty = A->stuck_penalty;
     const double ahead_coef = A->ahead_coef, progress_coef = A->progress_coef;
@@ -598,10 +601,7 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
             }
 
             Cb[xa] += 1;
-            if (cls.bin == QL_AHEAD)
-                Bb[1] += 1;
-            else
-                Bb[cls.left ? 0 : 2] += 1;
+            bear[cls.bin == QL_AHEAD ? 1 : (cls.left ? 0 : 2)] += 1;
             ret += r;
             len += 1;
             s = a;
@@ -623,6 +623,7 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
         A->gains[o] = d0 - d_prev;
         A->term[o] = (uint8_t)terminated;
     }
+    for (int i = 0; i < 3; ++i) Bb[i] += bear[i];
 }
 
 static void *ql_worker(void *p) {
