@@ -52,20 +52,24 @@ could only differ if a uniform fell within ~1e-16 of a CDF boundary).
 
 How close the fast kernel stays to the reference (``_kernels/qlearning.c`` has the details):
 
-* Boltzmann weights: each is the reference's ``exp((Q[s, a] - max Q[s]) / T)``, summed left to
-  right; the kernel keeps them per row within a trial and recomputes only the entry a step
-  changes (the whole row when its max changes), so the sums are those of a fresh computation.
-  Its ``exp`` is its own (inlined, < 1 ulp; it differs from glibc's by 1 ulp in ~0.1 % of
-  arguments, as torch's SLEEF ``exp`` does). A weight 1 ulp off moves the CDF by <= ``n`` ulp
-  of its total, so a draw can differ only when ``u`` falls within ~``n * 1e-16`` (relative) of a
-  CDF boundary: about ``n^2 * 2e-16`` per step at worst, ~1e-12 for ``n = 50``, i.e. ~0.01
-  differing draws in the paper's whole Fig. 2 protocol (1.2e10 steps). The tests compare the
-  backends on seeds where no draw differs, bit for bit in actions and counts.
+* The draw (issue 12): the kernel finds the action from *approximate* weights, kept per row
+  within a trial (the entry a step changes is recomputed, the whole row when its max changes),
+  with sums of blocks of 8 weights: a float32 AVX2 ``exp`` (a double polynomial on CPUs without
+  AVX2) within a proven bound of the exact weight (relative 2^-19 plus absolute 2^-23). It
+  accepts the action only if ``u * total`` lies further inside that action's CDF interval than
+  the bound allows the reference's CDF to differ; otherwise (at most ~3e-3 of the draws, one
+  exact row each) it computes the reference's ``exp``/``cumsum``/``searchsorted`` for the row.
+  So the action is always the one the exact weights give, whatever the approximation does.
+* The exact weights' ``exp`` is the kernel's own (inlined, < 1 ulp; it differs from glibc's by
+  1 ulp in ~0.1 % of arguments, as torch's SLEEF ``exp`` does). A weight 1 ulp off moves the CDF
+  by <= ``n`` ulp of its total, so a draw can differ from torch's only when ``u`` falls within
+  ~``n * 1e-16`` (relative) of a CDF boundary: about ``n^2 * 2e-16`` per step at worst, ~1e-12
+  for ``n = 50``, i.e. ~0.01 differing draws in the paper's whole Fig. 2 protocol (1.2e10
+  steps). The tests compare the backends on seeds where no draw differs, bit for bit in actions
+  and counts, and the draw alone on CDF boundaries (``tests/test_qlearning_draw.py``).
 * Bearing bins: classified by cross products in the body frame; within 1e-9 rad of a bin edge
   (or of the seam behind the robot) the kernel falls back to the reference's ``atan2`` formula,
   so the classes are the reference's.
-* The inverse-CDF search is a binary search (the CDF is non-decreasing: the same index as the
-  reference's count).
 
 Action sampling by inverse CDF: ``w_a = exp((Q[s, a] - max_a Q[s, a]) / T)``, ``c = cumsum(w)``,
 ``a = #{a : c_a <= u * c_{n-1}}`` clamped to ``n - 1`` (``torch.searchsorted(c, u c_{n-1},

@@ -7,9 +7,11 @@
  * mirrors the reference's, in the same order and precision (poses, distances, rewards and
  * the Boltzmann weights in double; the Q-table in float32, each update computed in double and
  * rounded once), and consumes the same pre-drawn uniforms. Where it does the work differently
- * for speed, it says so and why the result is the reference's: Boltzmann weights kept per row
- * (ql_scratch), its own exp (ql_exp_core, < 1 ulp like torch's), bearing bins without atan2
- * (ql_classify, exact fallback near the edges), the inverse CDF by counting.
+ * for speed, it says so and why the result is the reference's: the draw from approximate weights
+ * kept per row, checked against a proven error bound, with the exact draw where the bound cannot
+ * decide (ql_draw; its exact exp ql_exp_core is < 1 ulp like torch's), bearing bins without atan2
+ * (ql_classify, exact fallback near the edges), per-experiment counters (no cache lines shared
+ * between threads).
  * Build with -ffp-contract=off (no implicit FMA contraction; the exp's explicit fma() calls
  * are exactly rounded) and without -ffast-math.
  * Every threshold and coefficient comes from envs.task.TaskConfig through ql_block (no task
@@ -416,7 +418,19 @@ typedef struct {
     double *c;        /* [n] the reference's cumsum, for the draws that need it */
     float *rowmax;    /* [S*n] max_a Q[x, a] (valid across trials) */
     int64_t *stamp;   /* [S*n] trial whose T the row's weights use (-1: none) */
+    int64_t *dirty;   /* [S*n] the entry whose weight an update left to redo (-1: none) */
 } ql_scratch;
+
+/* Redo the weight of entry e of row x (after an update of Q[x, e]) and the row's sums. A step's
+ * update leaves this to the row's next draw in the trial (rows a trial does not revisit are
+ * refilled at the next trial anyway: about half of them at the schedule's start). */
+static inline void ql_redo_entry(ql_scratch *S, int64_t x, const float *row, int64_t n, int64_t nb, double inv_t) {
+    const int64_t e = S->dirty[x];
+    double *ws = S->w + x * n;
+    ws[e] = ql_approx_exp(((double)row[e] - (double)S->rowmax[x]) * inv_t);
+    ql_prefix_from(ws, n, e / QL_BLOCK, S->bsum + x * nb, S->P + x * nb);
+    S->dirty[x] = -1;
+}
 
 /* The reference's draw, exactly: w[a] = exp((row[a] - md) / T), c = cumsum(w) left to right
  * (torch.cumsum's order), a = #{a : c[a] <= u c[n-1]} clamped to n - 1 (torch.searchsorted(c,
@@ -511,6 +525,7 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
     for (int64_t i = 0; i < rows; ++i) {
         S->rowmax[i] = ql_row_max(Qb + i * n, n);
         S->stamp[i] = -1;
+        S->dirty[i] = -1;
     }
 
     for (int64_t k = 0; k < K; ++k) {
@@ -540,6 +555,9 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
             if (S->stamp[xs] != k) {
                 ql_fill_row(row, n, (double)S->rowmax[xs], inv_t, ws, bs, Ps);
                 S->stamp[xs] = k;
+                S->dirty[xs] = -1;
+            } else if (S->dirty[xs] >= 0) {
+                ql_redo_entry(S, xs, row, n, nb, inv_t);
             }
             const int64_t a = ql_draw(ws, Ps, n, ub[t], row, (double)S->rowmax[xs], T, S->c);
 
@@ -594,9 +612,9 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
                     S->rowmax[xs] = m2;
                     if (m2 != m) S->stamp[xs] = -1;
                 }
-                if (S->stamp[xs] == k) {
-                    ws[a] = ql_approx_exp(((double)q_new - (double)S->rowmax[xs]) * inv_t);
-                    ql_prefix_from(ws, n, a / QL_BLOCK, bs, Ps);
+                if (S->stamp[xs] == k) { /* the weight is redone at the row's next draw (ql_redo_entry) */
+                    if (S->dirty[xs] >= 0 && S->dirty[xs] != a) ql_redo_entry(S, xs, row, n, nb, inv_t);
+                    S->dirty[xs] = a;
                 }
             }
 
@@ -639,7 +657,8 @@ static void *ql_worker(void *p) {
     S.c = (double *)malloc(sizeof(double) * n);
     S.rowmax = (float *)malloc(sizeof(float) * rows);
     S.stamp = (int64_t *)malloc(sizeof(int64_t) * rows);
-    if (S.w && S.bsum && S.P && S.c && S.rowmax && S.stamp) {
+    S.dirty = (int64_t *)malloc(sizeof(int64_t) * rows);
+    if (S.w && S.bsum && S.P && S.c && S.rowmax && S.stamp && S.dirty) {
         for (;;) {
             int64_t b = __atomic_fetch_add(&W->next, 1, __ATOMIC_RELAXED);
             if (b >= A->B) break;
@@ -652,6 +671,7 @@ static void *ql_worker(void *p) {
     free(S.c);
     free(S.rowmax);
     free(S.stamp);
+    free(S.dirty);
     free(S.bsum);
     free(S.P);
     return NULL;
