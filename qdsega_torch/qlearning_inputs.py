@@ -20,8 +20,11 @@ def draw_block(
     """Fill ``u_out [B, >=trials, steps]`` and ``side_out [B, >=trials]`` from each experiment's
     generator: ``rand(trials, steps, float64)``, then (moving) ``sample_target_side((trials,))``."""
     for b, g in enumerate(generators):
-        u = torch.rand(trials, steps, generator=g, dtype=torch.float64, device=g.device)
-        u_out[b, :trials].copy_(u)
+        dst = u_out[b, :trials]  # contiguous
+        if dst.device == g.device:  # straight into the buffer (the same numbers, no copy)
+            torch.rand(trials, steps, generator=g, dtype=torch.float64, out=dst)
+        else:
+            dst.copy_(torch.rand(trials, steps, generator=g, dtype=torch.float64, device=g.device))
         if moving:
             side_out[b, :trials].copy_(sample_target_side((trials,), g, device=g.device))
         else:
