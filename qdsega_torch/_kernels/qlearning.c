@@ -295,25 +295,26 @@ static inline double ql_sum_block(const double *w, int64_t a0, int64_t n) {
     return s;
 }
 
-static inline void ql_prefix_from(const double *w, int64_t n, int64_t j0, double *bsum, double *P) {
-    const int64_t nb = (n + QL_BLOCK - 1) / QL_BLOCK;
+/* P[j] = bsum[0] + ... + bsum[j] for j >= j0 (P below j0 is kept). */
+static inline void ql_block_prefix(const double *bsum, int64_t nb, int64_t j0, double *P) {
     double c = j0 > 0 ? P[j0 - 1] : 0.0;
     for (int64_t j = j0; j < nb; ++j) {
-        if (j == j0) bsum[j] = ql_sum_block(w, j * QL_BLOCK, n);
         c += bsum[j];
         P[j] = c;
     }
+}
+
+/* After an update of a weight in block j0: its block sum, and P from j0 on. */
+static inline void ql_prefix_from(const double *w, int64_t n, int64_t j0, double *bsum, double *P) {
+    bsum[j0] = ql_sum_block(w, j0 * QL_BLOCK, n);
+    ql_block_prefix(bsum, (n + QL_BLOCK - 1) / QL_BLOCK, j0, P);
 }
 
 /* bsum and P of a whole row. */
 static inline void ql_prefix_row(const double *w, int64_t n, double *bsum, double *P) {
     const int64_t nb = (n + QL_BLOCK - 1) / QL_BLOCK;
     for (int64_t j = 0; j < nb; ++j) bsum[j] = ql_sum_block(w, j * QL_BLOCK, n);
-    double c = 0.0;
-    for (int64_t j = 0; j < nb; ++j) {
-        c += bsum[j];
-        P[j] = c;
-    }
+    ql_block_prefix(bsum, nb, 0, P);
 }
 
 /* A row's approximate weights w[a]. */
@@ -391,7 +392,6 @@ static void ql_weights_avx2(const float *row, int64_t n, double md, double inv_t
 /* Chosen once (ql_exp_init): the AVX2 path where the CPU has it. The draws are the same either way. */
 static void (*ql_weights)(const float *, int64_t, double, double, double *) = ql_weights_scalar;
 
-
 static void ql_select_approx(void) {
 #ifdef QL_HAVE_AVX2_PATH
     __builtin_cpu_init();
@@ -399,18 +399,18 @@ static void ql_select_approx(void) {
 #endif
 }
 
-/*
- * Per-experiment scratch: the approximate Boltzmann weights of each row, kept between steps.
- * Within a trial T is fixed, so row x's weights change only where a step updates Q[x, a]
- * (x: the state's row): that entry's weight is recomputed, with the sum of its block of
- * QL_BLOCK weights; if the update changes the row's max, the whole row is.
- */
 /* A row's approximate weights and their prefix sums. */
 static void ql_fill_row(const float *row, int64_t n, double md, double inv_t, double *w, double *bsum, double *P) {
     ql_weights(row, n, md, inv_t, w);
     ql_prefix_row(w, n, bsum, P);
 }
 
+/*
+ * Per-experiment scratch: the approximate Boltzmann weights of each row, kept between steps.
+ * Within a trial T is fixed, so row x's weights change only where a step updates Q[x, a]
+ * (x: the state's row): that entry's weight, with its block sum and P, is redone at the row's
+ * next draw (dirty, ql_redo_entry); if the update changes the row's max, the whole row is.
+ */
 typedef struct {
     double *w;        /* [S*n, n] approximate weights */
     double *bsum;     /* [S*n, nb] sums of blocks of QL_BLOCK weights, nb = ceil(n / QL_BLOCK) */
@@ -699,7 +699,7 @@ int qdsega_qlearn_block(const ql_block *A) {
 }
 
 /*
- * Test hooks (tests/test_qlearning_kernel.py): the draw's parts on one row, as ql_experiment
+ * Test hooks (tests/test_qlearning_draw.py): the draw's parts on one row, as ql_experiment
  * uses them. vector: 1 = the AVX2 path (returns -1 if this CPU or build has none), 0 = scalar.
  */
 int qdsega_qlearn_test_fill(const float *row, int64_t n, double md, double T, int vector, double *w, double *P) {
