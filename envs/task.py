@@ -22,6 +22,7 @@ from typing import NamedTuple
 
 import torch
 
+from .fpmath import cos_sin, sqrt
 from .frames import compose, point_ahead
 
 
@@ -176,7 +177,8 @@ def target_position(
         centre, radius = 0.0, head_offset_m + d0
         angle = moved / radius
     angle = side.to(step.dtype) * angle
-    return torch.stack((centre + radius * torch.cos(angle), radius * torch.sin(angle)), dim=-1)
+    c, s = cos_sin(angle)
+    return torch.stack((centre + radius * c, radius * s), dim=-1)
 
 
 def sample_target_side(shape: tuple[int, ...], generator: torch.Generator | None, device=None) -> torch.Tensor:
@@ -191,7 +193,8 @@ def observe_target(
     """Distance from the head (paper units) and bearing ``L_z`` (degrees), each ``[...]``."""
     head = point_ahead(pose, head_offset_m)
     to_target = target_xy - head
-    distance = torch.linalg.vector_norm(to_target, dim=-1) / config.unit_m
+    tx, ty = to_target.unbind(-1)
+    distance = sqrt(tx * tx + ty * ty) / config.unit_m  # correctly rounded, as C's sqrt: the kernel's bits
     world_angle = torch.atan2(to_target[..., 1], to_target[..., 0])
     bearing = torch.remainder(world_angle - pose[..., 2] + math.pi, 2 * math.pi) - math.pi
     return distance, torch.rad2deg(bearing)

@@ -46,30 +46,29 @@ Randomness: experiment ``b`` draws only from ``generators[b]``, in fixed-size ch
 ``config.block_trials`` trials: first ``torch.rand(trials_in_block, steps, dtype=float64)`` (one
 uniform per step, used by inverse CDF; drawn even for steps a trial does not reach), then, for the
 moving target, ``sample_target_side((trials_in_block,))``. So an experiment gives the same result
-alone or inside any batch, and both backends consume the same numbers and agree up to the
-last-ulp differences of ``exp``/``sin``/``cos`` between torch and the kernel (a sampled action
-could only differ if a uniform fell within ~1e-16 of a CDF boundary).
+alone or inside any batch, and both backends consume the same numbers and give the same bits.
 
-How close the fast kernel stays to the reference (``_kernels/qlearning.c`` has the details):
+How the fast kernel stays the reference (``_kernels/qlearning.c`` has the details):
 
-* The draw (issue 12): the kernel finds the action from *approximate* weights, kept per row
-  within a trial (the entry a step changes is recomputed, the whole row when its max changes),
-  with sums of blocks of 8 weights: a float32 AVX2 ``exp`` (a double polynomial on CPUs without
-  AVX2) within a proven bound of the exact weight (relative 2^-19 plus absolute 2^-23). It
-  accepts the action only if ``u * total`` lies further inside that action's CDF interval than
-  the bound allows the reference's CDF to differ; otherwise (at most ~3e-3 of the draws, one
-  exact row each) it computes the reference's ``exp``/``cumsum``/``searchsorted`` for the row.
-  So the action is always the one the exact weights give, whatever the approximation does.
-* The exact weights' ``exp`` is the kernel's own (inlined, < 1 ulp; it differs from glibc's by
-  1 ulp in ~0.1 % of arguments, as torch's SLEEF ``exp`` does). A weight 1 ulp off moves the CDF
-  by <= ``n`` ulp of its total, so a draw can differ from torch's only when ``u`` falls within
-  ~``n * 1e-16`` (relative) of a CDF boundary: about ``n^2 * 2e-16`` per step at worst, ~1e-12
-  for ``n = 50``, i.e. ~0.01 differing draws in the paper's whole Fig. 2 protocol (1.2e10
-  steps). The tests compare the backends on seeds where no draw differs, bit for bit in actions
-  and counts, and the draw alone on CDF boundaries (``tests/test_qlearning_draw.py``).
+* The arithmetic: both use only IEEE 754's correctly rounded operations, in the same order, with
+  ``exp``, ``cos``, ``sin`` and ``sqrt`` from :mod:`envs.fpmath` (one function on every CPU; the C
+  kernel holds the same operations, ``tests/test_fpmath.py`` compares the bits). So the backends
+  agree bit for bit, on any CPU (README, Reproducibility).
+* The draw: the kernel finds the action from *approximate* weights, kept per row within a trial
+  (the entry a step changes is recomputed, the whole row when its max changes), with sums of
+  blocks of 8 weights: a float32 AVX2 ``exp`` (a double polynomial on CPUs without AVX2, or when
+  :func:`qdsega_torch.qlearning_fast.use_vector_path` asks for it) within a proven bound of the
+  exact weight (relative 2^-19 plus absolute 2^-23). It accepts the action only if ``u * total``
+  lies further inside that action's CDF interval than the bound allows the exact CDF to differ;
+  otherwise (at most ~3e-3 of the draws, one exact row each) it computes the exact weights,
+  ``cumsum`` and ``searchsorted`` for the row, as
+  :func:`qdsega_torch.qlearning_reference.boltzmann_draw` does. So the action is always the one
+  the exact weights give, whatever the approximation does (``tests/test_qlearning_draw.py``
+  puts uniforms on CDF boundaries).
 * Bearing bins: classified by cross products in the body frame; within 1e-9 rad of a bin edge
-  (or of the seam behind the robot) the kernel falls back to the reference's ``atan2`` formula,
-  so the classes are the reference's.
+  (or of the seam behind the robot) the kernel falls back to the reference's ``atan2`` formula.
+  The C library's ``atan2`` and torch's may differ in the last bit, which changes a class only
+  for a bearing within ~1e-15 rad of an edge (about 1e-15 per step).
 
 Action sampling by inverse CDF: ``w_a = exp((Q[s, a] - max_a Q[s, a]) / T)``, ``c = cumsum(w)``,
 ``a = #{a : c_a <= u * c_{n-1}}`` clamped to ``n - 1`` (``torch.searchsorted(c, u c_{n-1},
@@ -86,6 +85,7 @@ from typing import Sequence
 
 import torch
 
+from envs.fpmath import exp_scalar
 from envs.task import (
     BEARING_LABELS,
     REWARDS,
@@ -163,7 +163,7 @@ class QLearningConfig:
 
     def temperature(self, trial: int) -> float:
         """Boltzmann temperature of ``trial`` (0-based): ``T0 * exp(1 - decay * trial)``."""
-        return self.temperature0 * math.exp(1.0 - self.temperature_decay * trial)
+        return self.temperature0 * exp_scalar(1.0 - self.temperature_decay * trial)  # envs.fpmath: same bits everywhere
 
 
 # ------------------------------------------------------------------------------------ results

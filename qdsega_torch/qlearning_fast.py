@@ -85,6 +85,20 @@ def kernel():
         return fn
 
 
+def use_vector_path(enabled: bool = True) -> bool:
+    """Let the kernel's draw find actions through its AVX2 approximate weights where the CPU has
+    them (``True``, the default), or through the scalar path every CPU runs (``False``). The
+    draws, and so the results, are the same either way; this is for tests and for checking that
+    on a machine. Returns whether the AVX2 path is in use now."""
+    kernel()
+    from ._kernels import load_library
+
+    lib = load_library("qlearning")
+    lib.qdsega_qlearn_use_vector_path.restype = ctypes.c_int
+    lib.qdsega_qlearn_use_vector_path.argtypes = [ctypes.c_int]
+    return bool(lib.qdsega_qlearn_use_vector_path(int(bool(enabled))))
+
+
 def _baseline_kernel():
     global _BASELINE
     from ._kernels import load_library

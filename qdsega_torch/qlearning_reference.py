@@ -9,9 +9,26 @@ from __future__ import annotations
 
 import torch
 
+from envs.fpmath import exp as fp_exp
 from envs.task import bearing_classes, observe_target, target_sector, task_step
 
 from .qlearning_inputs import draw_block, target_table
+
+
+def boltzmann_draw(q_rows: torch.Tensor, temperature: float, u: torch.Tensor) -> torch.Tensor:
+    """The Boltzmann action of each row by inverse CDF: ``q_rows [..., n]`` (float32), ``u [...]``
+    uniforms in [0, 1) (float64) -> int64 ``[...]``::
+
+        w[a] = exp((q[a] - max q) / T)      envs.fpmath.exp: the same bits on every CPU
+        c    = cumsum(w)                    left to right
+        a    = #{a : c[a] <= u c[n-1]}      searchsorted(right=True), clamped to n - 1
+
+    The C kernel's draw is this one exactly (``tests/test_qlearning_draw.py``)."""
+    n = q_rows.shape[-1]
+    logits = (q_rows.double() - q_rows.amax(-1, keepdim=True).double()) / temperature
+    cdf = torch.cumsum(fp_exp(logits), dim=-1)
+    x = u[..., None] * cdf[..., -1:]
+    return torch.searchsorted(cdf, x, right=True).squeeze(-1).clamp_max(n - 1)
 
 
 def learn_reference(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out) -> None:
@@ -46,12 +63,7 @@ def learn_reference(q, delta, stuck, fallen, start, cfg, task, target, reward, h
             ret = torch.zeros(B, dtype=torch.float64, device=dev)
             length = torch.zeros(B, dtype=torch.int64, device=dev)
             for t in range(steps):
-                # Boltzmann action by inverse CDF
-                q_row = q[bidx, row]
-                logits = (q_row.double() - q_row.amax(-1, keepdim=True).double()) / T
-                cdf = torch.cumsum(torch.exp(logits), dim=-1)
-                x = u[:, j, t : t + 1] * cdf[:, -1:]
-                a = torch.searchsorted(cdf, x, right=True).squeeze(-1).clamp_max(n - 1)
+                a = boltzmann_draw(q[bidx, row], T, u[:, j, t])
                 # the task step: motion, observation, reward, termination
                 step = task_step(
                     pose, targets[:, t + 1], d_prev, stuck[bidx, s, a], fallen[bidx, s, a],

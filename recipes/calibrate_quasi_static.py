@@ -78,6 +78,7 @@ def calibrate(steps: int = 100, config: RobotConfig | None = None) -> dict:
     quasi_forward_m = gaits["forward"]["model_centre_distance_m"]
     return {
         "displacement_scale": scale,
+        "fitted_displacement_scale": fitted,
         "steps": steps,
         "physics_forward_m": physics_m,
         "geometric_forward_m": geometric_m,

@@ -122,11 +122,36 @@ def test_fast_matches_reference(target, reward):
     assert torch.equal(fast.trial_steps, ref.trial_steps)
     assert torch.equal(fast.trial_terminated, ref.trial_terminated)
     assert torch.equal(fast.bearing_counts, ref.bearing_counts)
-    torch.testing.assert_close(fast.q_table, ref.q_table, rtol=1e-5, atol=1e-4)
-    torch.testing.assert_close(fast.trial_return, ref.trial_return, rtol=1e-9, atol=1e-6)
-    torch.testing.assert_close(fast.trial_gain, ref.trial_gain, rtol=1e-9, atol=1e-9)
+    # same operations in the same order, and exp/cos/sin from envs.fpmath on both sides: the same bits
+    assert torch.equal(fast.q_table, ref.q_table)
+    assert torch.equal(fast.trial_return, ref.trial_return)
+    assert torch.equal(fast.trial_gain, ref.trial_gain)
     assert int(fast.action_counts.sum()) == int(fast.trial_steps.sum()) == int(fast.bearing_counts.sum())
     assert fast.agent_steps > 0 and (fast.q_table != q0).any()
+
+
+@needs_fast
+def test_scalar_kernel_path_gives_the_same_run_as_the_vector_path_and_the_reference():
+    """The scalar approximate-weights path is what a CPU without AVX2 runs; forced here so that it
+    runs on every CPU, at a temperature where the draws depend on the Q-values."""
+    from qdsega_torch.qlearning_fast import use_vector_path
+
+    tables = random_tables(4, 13, seed=3)
+    cfg = QLearningConfig(trials=40, steps=25, temperature0=5.0, temperature_decay=0.05, block_trials=16)
+    q0 = torch.randn(4, 13, 13, generator=torch.Generator().manual_seed(8)) * 10
+    had_vector = use_vector_path(True)
+    try:
+        assert not use_vector_path(False)
+        scalar = run(tables, cfg, "fast", "moving", "adjusted", q=q0.clone())
+    finally:
+        assert use_vector_path(True) == had_vector
+    vector = run(tables, cfg, "fast", "moving", "adjusted", q=q0.clone())
+    ref = run(tables, cfg, "reference", "moving", "adjusted", q=q0.clone())
+    for other in (vector, ref):
+        assert torch.equal(scalar.q_table, other.q_table)
+        assert torch.equal(scalar.action_counts, other.action_counts)
+        assert torch.equal(scalar.trial_return, other.trial_return)
+    assert len(torch.unique(scalar.action_counts.sum(1))) > 1  # the draws were not all alike
 
 
 @needs_fast
@@ -302,7 +327,7 @@ def test_fast_matches_reference_with_an_odd_n_and_changing_row_maxima():
     assert torch.equal(fast.action_counts, ref.action_counts)
     assert torch.equal(fast.bearing_counts, ref.bearing_counts)
     assert torch.equal(fast.trial_steps, ref.trial_steps)
-    torch.testing.assert_close(fast.q_table, ref.q_table, rtol=1e-5, atol=1e-4)
+    assert torch.equal(fast.q_table, ref.q_table) and torch.equal(fast.trial_return, ref.trial_return)
 
 
 @needs_fast

@@ -1,14 +1,18 @@
-"""The kernel's Boltzmann draw (issue 12): approximate weights find the action, and the action is
-always the reference's (``torch.cumsum`` + ``torch.searchsorted``), also where the sampled point
-sits on a CDF boundary and the kernel must fall back to the exact cumsum."""
+"""The kernel's Boltzmann draw: approximate weights find the action, and the action is always the
+reference's (:func:`qdsega_torch.qlearning_reference.boltzmann_draw`: ``envs.fpmath``'s exp,
+``cumsum``, ``searchsorted``), also where the sampled point sits on a CDF boundary and the kernel
+must fall back to the exact weights. The exact weights are the same bits on every CPU, so these
+hold everywhere, with or without AVX2 (both paths run where the CPU has AVX2)."""
 
 import ctypes
 
 import pytest
 import torch
 
+from envs.fpmath import exp as fp_exp
 from qdsega_torch import _kernels
 from qdsega_torch.qlearning import fast_backend_available
+from qdsega_torch.qlearning_reference import boltzmann_draw
 
 pytestmark = pytest.mark.skipif(not fast_backend_available(), reason="no working C compiler")
 
@@ -25,7 +29,20 @@ def lib():
                                             ctypes.POINTER(INT)]
     for name in ("qdsega_qlearn_test_approx_rel", "qdsega_qlearn_test_approx_abs"):
         getattr(lib, name).restype = ctypes.c_double
+    lib.qdsega_qlearn_use_vector_path.restype = INT
+    lib.qdsega_qlearn_use_vector_path.argtypes = [INT]
     return lib
+
+
+@pytest.fixture(params=[0, 1], ids=["scalar-path", "vector-path"])
+def path(lib, request):
+    """The draw's approximate weights through the scalar path (what every CPU can run) or the
+    AVX2 one (skipped where the CPU has none); the CPU's best path again afterwards."""
+    active = lib.qdsega_qlearn_use_vector_path(request.param)
+    if request.param and not active:
+        pytest.skip("no AVX2 path on this CPU")
+    yield request.param
+    lib.qdsega_qlearn_use_vector_path(1)
 
 
 def ptr(t, kind):
@@ -42,11 +59,10 @@ def random_rows(count, n, seed):
 
 
 def reference_draw(row, T, u):
-    """qlearning_reference's formula."""
-    logits = (row.double() - row.amax().double()) / T
-    cdf = torch.cumsum(torch.exp(logits), dim=-1)
-    a = torch.searchsorted(cdf, (u * cdf[-1:]).reshape(1), right=True)
-    return int(a.clamp_max(row.numel() - 1)), cdf
+    """The reference backend's draw, and the CDF it uses."""
+    a = boltzmann_draw(row, T, torch.tensor(u, dtype=torch.float64))
+    cdf = torch.cumsum(fp_exp((row.double() - row.amax().double()) / T), dim=-1)
+    return int(a), cdf
 
 
 @pytest.mark.parametrize("vector", [0, 1])
@@ -62,7 +78,7 @@ def test_approximate_weights_stay_within_the_bound_the_draw_assumes(lib, vector,
         rc = lib.qdsega_qlearn_test_fill(ptr(row, F), n, md, T, vector, ptr(w, D), ptr(bsum, D))
         if rc == -1:
             pytest.skip("no AVX2 path on this CPU")
-        exact = torch.exp((row.double() - md) / T)
+        exact = fp_exp((row.double() - md) / T)
         err = (w - exact).abs()
         assert bool((err <= rel * exact + abs_).all()), float((err / (rel * exact + abs_)).max())
         worst = max(worst, float((err / (rel * exact + abs_)).max()))
@@ -72,7 +88,7 @@ def test_approximate_weights_stay_within_the_bound_the_draw_assumes(lib, vector,
 
 
 @pytest.mark.parametrize("n", [50, 13, 1])
-def test_draw_is_the_references_for_random_uniforms(lib, n):
+def test_draw_is_the_references_for_random_uniforms(lib, path, n):
     rows, temps = random_rows(200, n, seed=100 + n)
     g = torch.Generator().manual_seed(5)
     fell = INT(0)
@@ -84,7 +100,7 @@ def test_draw_is_the_references_for_random_uniforms(lib, n):
             assert lib.qdsega_qlearn_test_draw(ptr(row, F), n, md, T, u, 0, ctypes.byref(fell)) == want
 
 
-def test_draw_on_cdf_boundaries_falls_back_and_is_still_the_references(lib):
+def test_draw_on_cdf_boundaries_falls_back_and_is_still_the_references(lib, path):
     """u chosen so that u * c[n-1] lands on (and one ulp either side of) a CDF boundary: there the
     approximate weights cannot tell the intervals apart, so the kernel must use the exact cumsum."""
     n = 50
@@ -108,7 +124,7 @@ def test_draw_on_cdf_boundaries_falls_back_and_is_still_the_references(lib):
     assert checked > 300 and fallbacks > 0.9 * checked  # these are the draws the exact path decides
 
 
-def test_draws_far_from_boundaries_do_not_fall_back(lib):
+def test_draws_far_from_boundaries_do_not_fall_back(lib, path):
     n = 50
     rows, temps = random_rows(100, n, seed=9)
     g = torch.Generator().manual_seed(1)

@@ -312,7 +312,11 @@ def test_default_displacement_scale_is_what_the_calibration_prints():
     sys.modules[spec.name] = recipe  # dataclasses look their module up there
     spec.loader.exec_module(recipe)
     result = recipe.calibrate(100)
-    assert result["displacement_scale"] == QuasiStaticConfig().displacement_scale
+    # the default is the fit rounded to DIGITS; the fit's last bits depend on the CPU (PyBullet's
+    # and torch's arithmetic), so it is compared within the rounding, not by its rounded value
+    default = QuasiStaticConfig().displacement_scale
+    assert abs(result["fitted_displacement_scale"] - default) <= 0.5 * 10.0 ** -recipe.DIGITS + 1e-12
+    assert result["displacement_scale"] == round(result["fitted_displacement_scale"], recipe.DIGITS)
     assert result["quasi_static_forward_m"] == pytest.approx(result["physics_forward_m"], rel=1e-3)
     heading = result["heading_deg"]
     assert heading["turn_left"]["physics"] > 45 and heading["turn_left"]["quasi_static"] > 45

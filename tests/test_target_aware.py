@@ -70,8 +70,7 @@ def test_kernel_equals_reference_on_the_extended_table(sectors, target, reward):
     assert torch.equal(fast.action_counts, ref.action_counts)
     assert torch.equal(fast.bearing_counts, ref.bearing_counts)
     assert torch.equal(fast.trial_steps, ref.trial_steps)
-    torch.testing.assert_close(fast.q_table, ref.q_table, rtol=1e-5, atol=1e-4)
-    torch.testing.assert_close(fast.trial_return, ref.trial_return, rtol=1e-9, atol=1e-6)
+    assert torch.equal(fast.q_table, ref.q_table) and torch.equal(fast.trial_return, ref.trial_return)
     # more than one sector was visited, so the rows really are indexed by sector
     visits = fast.state_visits.reshape(B, sectors, n).sum((0, 2))
     assert int((visits > 0).sum()) >= 2

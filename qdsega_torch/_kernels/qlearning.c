@@ -9,7 +9,7 @@
  * rounded once), and consumes the same pre-drawn uniforms. Where it does the work differently
  * for speed, it says so and why the result is the reference's: the draw from approximate weights
  * kept per row, checked against a proven error bound, with the exact draw where the bound cannot
- * decide (ql_draw; its exact exp ql_exp_core is < 1 ulp like torch's), bearing bins without atan2
+ * decide (ql_draw; the exact weights by ql_exp, envs.fpmath's exp), bearing bins without atan2
  * (ql_classify, exact fallback near the edges), per-experiment counters (no cache lines shared
  * between threads).
  * Build with -ffp-contract=off (no implicit FMA contraction; the exp's explicit fma() calls
@@ -194,57 +194,189 @@ static inline int64_t ql_sector(ql_class k, int64_t num_sectors) {
 }
 
 /*
- * The exact exp of the reference's Boltzmann weights, for the draws that need it (ql_draw_exact),
- * inlined (a libm call per weight was most of the step's time before):
- * x = (128 k + j) ln2 / 128 + r with |r| <= ln2 / 256, exp(x) = 2^k 2^(j/128) e^r, with
- * 2^(j/128) from a table held as hi + lo (from long double exp2l at first use) and
- * e^r - 1 by its degree-5 Taylor polynomial (truncation < 3e-18), with fused multiply-adds
- * (explicit fma(): -ffp-contract=off still holds for everything else). Error < 1 ulp; it differs
- * from glibc's (correctly rounded almost always) in about 1 case in 800, by 1 ulp, as torch's
- * SLEEF exp (<= 1 ulp), which the reference uses, does. See qlearning.py's docstring for what
- * that means for the draws. Valid for -708 <= x <= 0 (2^k normal); below, libm decides.
+ * envs.fpmath, operation for operation (tests/test_fpmath.py checks the bits): exp for the
+ * Boltzmann weights and (cos, sin) for the poses, from +, -, * and exact power-of-two scaling
+ * only, so that they are one function on every CPU (libm's and torch's differ in the last bit
+ * between machines and between each other). -ffp-contract=off keeps every product rounded.
+ *
+ * ql_exp: k = round(128 x / ln2), x = k ln2 / 128 + r, exp(x) = 2^floor(k/128) 2^((k mod 128)/128) e^r,
+ * 2^(j/128) as hi + lo (the table below, envs.fpmath.exp2_table()), e^r - 1 by its degree-5 Taylor
+ * polynomial.
+ * Within 1 ulp on [-708, 0]; 0 below QL_EXP_MIN.
  */
 #define QL_EXP_MIN (-708.0)
 #define QL_EXP_N 128
-static double ql_exp2_hi[QL_EXP_N], ql_exp2_lo[QL_EXP_N];
-static pthread_once_t ql_exp_once = PTHREAD_ONCE_INIT;
-static void ql_select_approx(void);
-static void ql_exp_init(void) {
-    ql_select_approx();
-    for (int j = 0; j < QL_EXP_N; ++j) {
-        const long double v = exp2l((long double)j / QL_EXP_N);
-        ql_exp2_hi[j] = (double)v;
-        ql_exp2_lo[j] = (double)(v - (long double)ql_exp2_hi[j]);
-    }
-}
+#define QL_SHIFT 0x1.8p52 /* + then - rounds a double of magnitude < 2^51 to an integer */
+static const double ql_exp2[QL_EXP_N][2] = { /* envs.fpmath.exp2_table() */
+    {0x1.0000000000000p+0, 0x0.0p+0},
+    {0x1.0163da9fb3335p+0, 0x1.b61299ab8cdb7p-54},
+    {0x1.02c9a3e778061p+0, -0x1.19083535b085dp-56},
+    {0x1.04315e86e7f85p+0, -0x1.0a31c1977c96ep-54},
+    {0x1.059b0d3158574p+0, 0x1.d73e2a475b465p-55},
+    {0x1.0706b29ddf6dep+0, -0x1.c91dfe2b13c27p-55},
+    {0x1.0874518759bc8p+0, 0x1.186be4bb284ffp-57},
+    {0x1.09e3ecac6f383p+0, 0x1.1487818316136p-54},
+    {0x1.0b5586cf9890fp+0, 0x1.8a62e4adc610bp-54},
+    {0x1.0cc922b7247f7p+0, 0x1.01edc16e24f71p-54},
+    {0x1.0e3ec32d3d1a2p+0, 0x1.03a1727c57b53p-59},
+    {0x1.0fb66affed31bp+0, -0x1.b9bedc44ebd7bp-57},
+    {0x1.11301d0125b51p+0, -0x1.6c51039449b3ap-54},
+    {0x1.12abdc06c31ccp+0, -0x1.1b514b36ca5c7p-58},
+    {0x1.1429aaea92de0p+0, -0x1.32fbf9af1369ep-54},
+    {0x1.15a98c8a58e51p+0, 0x1.2406ab9eeab0ap-55},
+    {0x1.172b83c7d517bp+0, -0x1.19041b9d78a76p-55},
+    {0x1.18af9388c8deap+0, -0x1.11023d1970f6cp-54},
+    {0x1.1a35beb6fcb75p+0, 0x1.e5b4c7b4968e4p-55},
+    {0x1.1bbe084045cd4p+0, -0x1.95386352ef607p-54},
+    {0x1.1d4873168b9aap+0, 0x1.e016e00a2643cp-54},
+    {0x1.1ed5022fcd91dp+0, -0x1.1df98027bb78cp-54},
+    {0x1.2063b88628cd6p+0, 0x1.dc775814a8495p-55},
+    {0x1.21f49917ddc96p+0, 0x1.2a97e9494a5eep-55},
+    {0x1.2387a6e756238p+0, 0x1.9b07eb6c70573p-54},
+    {0x1.251ce4fb2a63fp+0, 0x1.ac155bef4f4a4p-55},
+    {0x1.26b4565e27cddp+0, 0x1.2bd339940e9d9p-55},
+    {0x1.284dfe1f56381p+0, -0x1.a4c3a8c3f0d7ep-54},
+    {0x1.29e9df51fdee1p+0, 0x1.612e8afad1255p-55},
+    {0x1.2b87fd0dad990p+0, -0x1.10adcd6381aa4p-59},
+    {0x1.2d285a6e4030bp+0, 0x1.0024754db41d5p-54},
+    {0x1.2ecafa93e2f56p+0, 0x1.1ca0f45d52383p-56},
+    {0x1.306fe0a31b715p+0, 0x1.6f46ad23182e4p-55},
+    {0x1.32170fc4cd831p+0, 0x1.a9ce78e18047cp-55},
+    {0x1.33c08b26416ffp+0, 0x1.32721843659a6p-54},
+    {0x1.356c55f929ff1p+0, -0x1.b5cee5c4e4628p-55},
+    {0x1.371a7373aa9cbp+0, -0x1.63aeabf42eae2p-54},
+    {0x1.38cae6d05d866p+0, -0x1.e958d3c9904bdp-54},
+    {0x1.3a7db34e59ff7p+0, -0x1.5e436d661f5e3p-56},
+    {0x1.3c32dc313a8e5p+0, -0x1.efff8375d29c3p-54},
+    {0x1.3dea64c123422p+0, 0x1.ada0911f09ebcp-55},
+    {0x1.3fa4504ac801cp+0, -0x1.7d023f956f9f3p-54},
+    {0x1.4160a21f72e2ap+0, -0x1.ef3691c309278p-58},
+    {0x1.431f5d950a897p+0, -0x1.1c7dde35f7999p-55},
+    {0x1.44e086061892dp+0, 0x1.89b7a04ef80d0p-59},
+    {0x1.46a41ed1d0057p+0, 0x1.c944bd1648a76p-54},
+    {0x1.486a2b5c13cd0p+0, 0x1.3c1a3b69062f0p-56},
+    {0x1.4a32af0d7d3dep+0, 0x1.9cb62f3d1be56p-54},
+    {0x1.4bfdad5362a27p+0, 0x1.d4397afec42e2p-56},
+    {0x1.4dcb299fddd0dp+0, 0x1.8ecdbbc6a7833p-54},
+    {0x1.4f9b2769d2ca7p+0, -0x1.4b309d25957e3p-54},
+    {0x1.516daa2cf6642p+0, -0x1.f768569bd93efp-55},
+    {0x1.5342b569d4f82p+0, -0x1.07abe1db13cadp-55},
+    {0x1.551a4ca5d920fp+0, -0x1.d689cefede59bp-55},
+    {0x1.56f4736b527dap+0, 0x1.9bb2c011d93adp-54},
+    {0x1.58d12d497c7fdp+0, 0x1.295e15b9a1de8p-55},
+    {0x1.5ab07dd485429p+0, 0x1.6324c054647adp-54},
+    {0x1.5c9268a5946b7p+0, 0x1.c4b1b816986a2p-60},
+    {0x1.5e76f15ad2148p+0, 0x1.ba6f93080e65ep-54},
+    {0x1.605e1b976dc09p+0, -0x1.3e2429b56de47p-54},
+    {0x1.6247eb03a5585p+0, -0x1.383c17e40b497p-54},
+    {0x1.6434634ccc320p+0, -0x1.c483c759d8933p-55},
+    {0x1.6623882552225p+0, -0x1.bb60987591c34p-54},
+    {0x1.68155d44ca973p+0, 0x1.038ae44f73e65p-57},
+    {0x1.6a09e667f3bcdp+0, -0x1.bdd3413b26456p-54},
+    {0x1.6c012750bdabfp+0, -0x1.2895667ff0b0dp-56},
+    {0x1.6dfb23c651a2fp+0, -0x1.bbe3a683c88abp-57},
+    {0x1.6ff7df9519484p+0, -0x1.83c0f25860ef6p-55},
+    {0x1.71f75e8ec5f74p+0, -0x1.16e4786887a99p-55},
+    {0x1.73f9a48a58174p+0, -0x1.0a8d96c65d53cp-54},
+    {0x1.75feb564267c9p+0, -0x1.0245957316dd3p-54},
+    {0x1.780694fde5d3fp+0, 0x1.866b80a02162dp-54},
+    {0x1.7a11473eb0187p+0, -0x1.41577ee04992fp-55},
+    {0x1.7c1ed0130c132p+0, 0x1.f124cd1164dd6p-54},
+    {0x1.7e2f336cf4e62p+0, 0x1.05d02ba15797ep-56},
+    {0x1.80427543e1a12p+0, -0x1.27c86626d972bp-54},
+    {0x1.82589994cce13p+0, -0x1.d4c1dd41532d8p-54},
+    {0x1.8471a4623c7adp+0, -0x1.8d684a341cdfbp-55},
+    {0x1.868d99b4492edp+0, -0x1.fc6f89bd4f6bap-54},
+    {0x1.88ac7d98a6699p+0, 0x1.994c2f37cb53ap-54},
+    {0x1.8ace5422aa0dbp+0, 0x1.6e9f156864b27p-54},
+    {0x1.8cf3216b5448cp+0, -0x1.0d55e32e9e3aap-56},
+    {0x1.8f1ae99157736p+0, 0x1.5cc13a2e3976cp-55},
+    {0x1.9145b0b91ffc6p+0, -0x1.dd6792e582524p-54},
+    {0x1.93737b0cdc5e5p+0, -0x1.75fc781b57ebcp-57},
+    {0x1.95a44cbc8520fp+0, -0x1.64b7c96a5f039p-56},
+    {0x1.97d829fde4e50p+0, -0x1.d185b7c1b85d1p-54},
+    {0x1.9a0f170ca07bap+0, -0x1.173bd91cee632p-54},
+    {0x1.9c49182a3f090p+0, 0x1.c7c46b071f2bep-56},
+    {0x1.9e86319e32323p+0, 0x1.824ca78e64c6ep-56},
+    {0x1.a0c667b5de565p+0, -0x1.359495d1cd533p-54},
+    {0x1.a309bec4a2d33p+0, 0x1.6305c7ddc36abp-54},
+    {0x1.a5503b23e255dp+0, -0x1.d2f6edb8d41e1p-54},
+    {0x1.a799e1330b358p+0, 0x1.bcb7ecac563c7p-54},
+    {0x1.a9e6b5579fdbfp+0, 0x1.0fac90ef7fd31p-54},
+    {0x1.ac36bbfd3f37ap+0, -0x1.f9234cae76cd0p-55},
+    {0x1.ae89f995ad3adp+0, 0x1.7a1cd345dcc81p-54},
+    {0x1.b0e07298db666p+0, -0x1.bdef54c80e425p-54},
+    {0x1.b33a2b84f15fbp+0, -0x1.2805e3084d708p-57},
+    {0x1.b59728de5593ap+0, -0x1.c71dfbbba6de3p-54},
+    {0x1.b7f76f2fb5e47p+0, -0x1.5584f7e54ac3bp-56},
+    {0x1.ba5b030a1064ap+0, -0x1.efcd30e54292ep-54},
+    {0x1.bcc1e904bc1d2p+0, 0x1.23dd07a2d9e84p-55},
+    {0x1.bf2c25bd71e09p+0, -0x1.efdca3f6b9c73p-54},
+    {0x1.c199bdd85529cp+0, 0x1.11065895048ddp-55},
+    {0x1.c40ab5fffd07ap+0, 0x1.b4537e083c60ap-54},
+    {0x1.c67f12e57d14bp+0, 0x1.2884dff483cadp-54},
+    {0x1.c8f6d9406e7b5p+0, 0x1.1acbc48805c44p-56},
+    {0x1.cb720dcef9069p+0, 0x1.503cbd1e949dbp-56},
+    {0x1.cdf0b555dc3fap+0, -0x1.dd83b53829d72p-55},
+    {0x1.d072d4a07897cp+0, -0x1.cbc3743797a9cp-54},
+    {0x1.d2f87080d89f2p+0, -0x1.d487b719d8578p-54},
+    {0x1.d5818dcfba487p+0, 0x1.2ed02d75b3707p-55},
+    {0x1.d80e316c98398p+0, -0x1.11ec18beddfe8p-54},
+    {0x1.da9e603db3285p+0, 0x1.c2300696db532p-54},
+    {0x1.dd321f301b460p+0, 0x1.2da5778f018c3p-54},
+    {0x1.dfc97337b9b5fp+0, -0x1.1a5cd4f184b5cp-54},
+    {0x1.e264614f5a129p+0, -0x1.7b627817a1496p-54},
+    {0x1.e502ee78b3ff6p+0, 0x1.39e8980a9cc8fp-55},
+    {0x1.e7a51fbc74c83p+0, 0x1.2d522ca0c8de2p-54},
+    {0x1.ea4afa2a490dap+0, -0x1.e9c23179c2893p-54},
+    {0x1.ecf482d8e67f1p+0, -0x1.c93f3b411ad8cp-54},
+    {0x1.efa1bee615a27p+0, 0x1.dc7f486a4b6b0p-54},
+    {0x1.f252b376bba97p+0, 0x1.3a1a5bf0d8e43p-54},
+    {0x1.f50765b6e4540p+0, 0x1.9d3e12dd8a18bp-54},
+    {0x1.f7bfdad9cbe14p+0, -0x1.dbb12d006350ap-54},
+    {0x1.fa7c1819e90d8p+0, 0x1.74853f3a5931ep-55},
+    {0x1.fd3c22b8f71f1p+0, 0x1.2eb74966579e7p-57},
+};
 
-/* fma() is exactly rounded wherever it runs, so the results do not depend on the clone the
- * loader picks: the "fma" clone uses the instruction, the default one libm's fma. */
-#if defined(__x86_64__) && defined(__linux__) && defined(__GNUC__) && !defined(__clang__)
-#define QL_MULTIVERSION __attribute__((target_clones("fma", "default")))
-#else
-#define QL_MULTIVERSION
-#endif
-
-static inline __attribute__((always_inline)) double ql_exp_core(double x) {
-    const double shift = 0x1.8p52;
-    const double kd_s = fma(x, 0x1.71547652b82fep+7, shift); /* x 128 / ln2 rounded to an integer, + shift */
-    const double kd = kd_s - shift;
-    /* r = x - kd ln2 / 128, ln2 / 128 as hi + lo */
-    const double r = fma(kd, -0x1.cf79abc9e3b3ap-47, fma(kd, -0x1.62e42fefa0000p-8, x));
-    int64_t kbits, sbits;
-    memcpy(&kbits, &kd_s, sizeof kbits);
-    memcpy(&sbits, &shift, sizeof sbits);
-    const int64_t k = kbits - sbits; /* = kd, from the low bits of kd_s */
+static inline double ql_exp(double x) {
+    if (x < QL_EXP_MIN) return 0.0;
+    const double kd = (x * 0x1.71547652b82fep+7 + QL_SHIFT) - QL_SHIFT; /* x 128 / ln2, rounded */
+    const double r = (x - kd * 0x1.62e42fefa0000p-8) - kd * 0x1.cf79abc9e3b3ap-47; /* hi: k hi exact */
+    const int64_t k = (int64_t)kd;
     const int64_t j = k & (QL_EXP_N - 1);
     const double r2 = r * r;
-    const double q = fma(r2, fma(r2, fma(r, 1.0 / 120, 1.0 / 24), fma(r, 1.0 / 6, 0.5)), r); /* e^r - 1 */
+    const double q = r + r2 * (0.5 + r * (1.0 / 6 + r * (1.0 / 24 + r * (1.0 / 120)))); /* e^r - 1 */
     const int64_t scale_bits = ((k >> 7) + 1023) << 52; /* arithmetic shift: floor(k / 128) */
     double scale;
     memcpy(&scale, &scale_bits, sizeof scale);
-    const double th = ql_exp2_hi[j];
-    return (th + fma(th, q, ql_exp2_lo[j])) * scale;
+    const double th = ql_exp2[j][0];
+    return (th + (th * q + ql_exp2[j][1])) * scale;
 }
+
+/* ql_cos_sin: x = k pi/2 + r (pi/2 as a 33-bit hi, exact times k for |k| < 2^20, + lo), fdlibm's
+ * __kernel_sin / __kernel_cos polynomials on |r| <= pi/4, the quadrant k mod 4. Within 1 ulp for
+ * |x| <= 2 pi (measured); the poses' yaw is wrapped to [-pi, pi). */
+static inline void ql_cos_sin(double x, double *c, double *s) {
+    const double kd = (x * 6.36619772367581382433e-01 + QL_SHIFT) - QL_SHIFT;
+    const double r = (x - kd * 1.57079632673412561417e+00) - kd * 6.07710050650619224932e-11;
+    const double z = r * r;
+    const double ks = r + (z * r) * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03 +
+                      z * (-1.98412698298579493134e-04 + z * (2.75573137070700676789e-06 +
+                      z * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)))));
+    const double kc = 1.0 - (0.5 * z - z * (z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 +
+                      z * (2.48015872894767294178e-05 + z * (-2.75573143513906633035e-07 +
+                      z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11)))))));
+    switch ((isfinite(kd) ? (int64_t)kd : 0) & 3) {
+    case 0: *c = kc; *s = ks; break;
+    case 1: *c = -ks; *s = kc; break;
+    case 2: *c = -kc; *s = -ks; break;
+    default: *c = ks; *s = -kc; break;
+    }
+}
+
+static pthread_once_t ql_exp_once = PTHREAD_ONCE_INIT;
+static void ql_select_approx(void);
+static void ql_exp_init(void) { ql_select_approx(); }
 
 /*
  * Approximate weights, to find the drawn action fast: w~ = exp(max(x, -80)), x = (q - md) / T taken
@@ -435,13 +567,12 @@ static inline void ql_redo_entry(ql_scratch *S, int64_t x, const float *row, int
 /* The reference's draw, exactly: w[a] = exp((row[a] - md) / T), c = cumsum(w) left to right
  * (torch.cumsum's order), a = #{a : c[a] <= u c[n-1]} clamped to n - 1 (torch.searchsorted(c,
  * u c[n-1], right=True); c is non-decreasing). c: n doubles of scratch. */
-QL_MULTIVERSION
 static int64_t ql_draw_exact(const float *row, int64_t n, double md, double T, double u, double *c) {
     for (int64_t a = 0; a < n; ++a) c[a] = ((double)row[a] - md) / T;
     double cum = 0.0;
     for (int64_t a = 0; a < n; ++a) {
         const double x = c[a];
-        cum += x < QL_EXP_MIN ? exp(x) : ql_exp_core(x);
+        cum += ql_exp(x);
         c[a] = cum;
     }
     const double xu = u * c[n - 1];
@@ -534,7 +665,7 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
         const double T = A->temps[k], inv_t = 1.0 / T;
         int64_t s = A->start[b];
         double x = 0.0, y = 0.0, yaw = 0.0;
-        double c = cos(yaw), sn = sin(yaw);
+        double c = 1.0, sn = 0.0; /* ql_cos_sin(0) */
         double d_prev;
         int64_t xs; /* the state's row: sector of the bearing observed before the action, posture s */
         {
@@ -570,7 +701,8 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
             const double nx = x + c * dx - sn * dy;
             const double ny = y + sn * dx + c * dy;
             const double nyaw = ql_wrap(yaw + dyaw);
-            const double nc = cos(nyaw), ns = sin(nyaw);
+            double nc, ns;
+            ql_cos_sin(nyaw, &nc, &ns);
             const double *tgt = tg + (t + 1) * 2;
             const double tx = tgt[0] - (nx + head * nc);
             const double ty = tgt[1] - (ny + head * ns);
@@ -747,6 +879,30 @@ int64_t qdsega_qlearn_test_draw(const float *row, int64_t n, double md, double T
 /* The bounds the draw assumes: |w~ - w| <= rel w + abs. */
 double qdsega_qlearn_test_approx_rel(void) { return QL_APPROX_REL; }
 double qdsega_qlearn_test_approx_abs(void) { return QL_APPROX_ABS; }
+
+/* Which approximate-weights path the draws use: vector = 0, the scalar one (what a CPU without
+ * AVX2 runs); 1, the CPU's best. Returns 1 if the AVX2 path is now in use. The draws are the same
+ * either way (tests/test_qlearning.py runs both). */
+int qdsega_qlearn_use_vector_path(int vector) {
+    pthread_once(&ql_exp_once, ql_exp_init);
+    if (vector)
+        ql_select_approx();
+    else
+        ql_weights = ql_weights_scalar;
+#ifdef QL_HAVE_AVX2_PATH
+    return ql_weights == ql_weights_avx2;
+#else
+    return 0;
+#endif
+}
+
+/* The kernel's envs.fpmath functions on n values (tests/test_fpmath.py). */
+void qdsega_qlearn_test_exp(const double *x, int64_t n, double *out) {
+    for (int64_t i = 0; i < n; ++i) out[i] = ql_exp(x[i]);
+}
+void qdsega_qlearn_test_cos_sin(const double *x, int64_t n, double *c, double *s) {
+    for (int64_t i = 0; i < n; ++i) ql_cos_sin(x[i], c + i, s + i);
+}
 
 /* Lets the loader check that it got the library it expects. */
 int qdsega_qlearn_abi_version(void) { return 3; }

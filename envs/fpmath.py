@@ -1,0 +1,184 @@
+"""Elementary functions defined by their IEEE operations: the same bits on every CPU.
+
+``torch.exp``, ``torch.cos`` and ``torch.sin`` on float64 run whichever code the machine
+offers (Intel MKL's AVX-512 or AVX2 paths, SLEEF, the C library), and each is within an ulp
+of the true value but not the same ulp: on one AVX-512 Xeon, MKL's ``exp`` differs from
+glibc's in ~4.6 % of values and ``cos``/``sin`` in ~0.16 %. The Q-learning draw and the pose
+composition feed such values into decisions (which action a uniform falls on, which float32
+a Q-value rounds to), so a last-bit difference can change a run. The functions here are
+built only from ``+``, ``-``, ``*``, exact power-of-two scaling and constant tables: every
+one of those operations is correctly rounded by IEEE 754, so the result is one function of
+the input, on any CPU, in torch (each op its own kernel: nothing is fused into an FMA) and in
+the C kernel (``qdsega_torch/_kernels/qlearning.c``, built with ``-ffp-contract=off``, same
+operations in the same order; ``tests/test_fpmath.py`` checks the two bit for bit).
+
+Accuracy (measured against glibc through ``math``, ``tests/test_fpmath.py``): ``exp`` within
+1 ulp on ``[-708, 709]``, ``cos``/``sin`` within 1 ulp on ``|x| <= 2 pi`` (the poses' yaw is
+wrapped to ``[-pi, pi)``), ``sqrt`` correctly rounded (as IEEE 754 and C's ``sqrt``).
+
+    exp(x) = 2^e * 2^(j/128) * e^r,   x = (128 e + j) ln2/128 + r,  |r| <= ln2/256 (about)
+    cos/sin(x):  x = k pi/2 + r,  |r| <= pi/4,  fdlibm's kernel polynomials, quadrant k mod 4
+"""
+
+from __future__ import annotations
+
+import math
+from decimal import Decimal, getcontext
+from fractions import Fraction
+
+import torch
+
+__all__ = ["EXP_MIN", "EXP_MAX", "exp", "exp_scalar", "cos_sin", "sqrt", "exp2_table", "c_table"]
+
+EXP_MIN, EXP_MAX = -708.0, 709.0
+""":func:`exp`'s domain: 0 below ``EXP_MIN`` (``exp(-708) ~ 3e-308``: a Boltzmann weight that no draw
+can land on, since a row's largest weight is 1 and a uniform is 0 or >= 2^-53), inf above ``EXP_MAX``
+(where ``128 x / ln 2`` needs more than 17 bits and the reduction would no longer be exact)."""
+
+_SHIFT = float.fromhex("0x1.8p52")  # adding then subtracting it rounds a double of magnitude < 2^51 to an integer
+_N = 128
+_INV_LN2_N = float.fromhex("0x1.71547652b82fep+7")  # 128 / ln 2
+_LN2_N_HI = float.fromhex("0x1.62e42fefa0000p-8")  # ln 2 / 128, 36 significant bits: k * hi exact for |k| < 2^17
+_LN2_N_LO = float.fromhex("0x1.cf79abc9e3b3ap-47")
+
+
+def exp2_table() -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """``(hi, lo)``: ``hi[j]`` = 2^(j/128) rounded to the nearest double, ``lo[j]`` the rest
+    rounded, from 40-digit decimal arithmetic (the same numbers wherever Python runs)."""
+    getcontext().prec = 40
+    hi, lo = [], []
+    for j in range(_N):
+        v = Fraction(Decimal(2) ** (Decimal(j) / _N))
+        h = float(v)  # Fraction -> float is correctly rounded
+        hi.append(h)
+        lo.append(float(v - Fraction(h)))
+    return tuple(hi), tuple(lo)
+
+
+_EXP2_HI, _EXP2_LO = exp2_table()
+_TABLES: dict[torch.device, tuple[torch.Tensor, torch.Tensor]] = {}
+
+
+def _tables(device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    if device not in _TABLES:
+        _TABLES[device] = (torch.tensor(_EXP2_HI, dtype=torch.float64, device=device),
+                           torch.tensor(_EXP2_LO, dtype=torch.float64, device=device))
+    return _TABLES[device]
+
+
+def _pow2(e: torch.Tensor) -> torch.Tensor:
+    """2^e for int64 ``e`` in the normal range, exactly (built from its bits)."""
+    return ((e + 1023) << 52).view(torch.float64)
+
+
+def exp(x: torch.Tensor) -> torch.Tensor:
+    """``exp(x)`` on ``[EXP_MIN, EXP_MAX]`` (0 below, inf above), the same bits everywhere.
+
+    The C kernel's ``ql_exp`` is this function operation for operation (for ``x <= 0``)."""
+    if x.dtype != torch.float64:  # computed in float64, returned in x's dtype
+        return exp(x.double()).to(x.dtype)
+    xc = x.clamp(EXP_MIN, EXP_MAX)
+    kd = (xc * _INV_LN2_N + _SHIFT) - _SHIFT
+    r = (xc - kd * _LN2_N_HI) - kd * _LN2_N_LO
+    k = kd.to(torch.int64)
+    hi, lo = _tables(x.device)
+    j = k & (_N - 1)
+    th, tl = hi.take(j), lo.take(j)
+    r2 = r * r
+    q = r + r2 * (0.5 + r * (1.0 / 6 + r * (1.0 / 24 + r * (1.0 / 120))))  # e^r - 1
+    out = (th + (th * q + tl)) * _pow2(k >> 7)  # >> floors: k = 128 (k >> 7) + (k & 127)
+    out = torch.where(x > EXP_MAX, torch.full_like(out, math.inf), out)
+    return torch.where(x < EXP_MIN, torch.zeros_like(out), out)
+
+
+def exp_scalar(x: float) -> float:
+    """:func:`exp` of one Python float (the temperature schedule's)."""
+    return float(exp(torch.tensor(float(x), dtype=torch.float64)))
+
+
+# fdlibm's __kernel_sin / __kernel_cos coefficients (|r| <= pi/4)
+_S = (-1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04,
+      2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10)
+_C = (4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05,
+      -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11)
+_INV_PIO2 = 6.36619772367581382433e-01
+_PIO2_HI = 1.57079632673412561417e+00  # first 33 bits of pi/2: k * hi exact for |k| < 2^20
+_PIO2_LO = 6.07710050650619224932e-11
+COS_SIN_MAX = 1.0e6
+"""|x| up to which :func:`cos_sin`'s reduction is exact enough (``k * pi/2``'s high part is exact);
+beyond it the result is still one function of ``x``, but less accurate (not checked: a check
+would cost a device sync per step, and yaw is always wrapped)."""
+
+
+def cos_sin(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(cos x, sin x)`` for ``|x| <= COS_SIN_MAX``, the same bits everywhere.
+
+    The C kernel's ``ql_cos_sin`` is this function operation for operation."""
+    if x.dtype != torch.float64:  # computed in float64, returned in x's dtype
+        c, s = cos_sin(x.double())
+        return c.to(x.dtype), s.to(x.dtype)
+    kd = (x * _INV_PIO2 + _SHIFT) - _SHIFT
+    r = (x - kd * _PIO2_HI) - kd * _PIO2_LO
+    z = r * r
+    s1, s2, s3, s4, s5, s6 = _S
+    ks = r + (z * r) * (s1 + z * (s2 + z * (s3 + z * (s4 + z * (s5 + z * s6)))))
+    c1, c2, c3, c4, c5, c6 = _C
+    kc = 1.0 - (0.5 * z - z * (z * (c1 + z * (c2 + z * (c3 + z * (c4 + z * (c5 + z * c6)))))))
+    quadrant = kd.to(torch.int64) & 3
+    sin = torch.where(quadrant == 0, ks, torch.where(quadrant == 1, kc, torch.where(quadrant == 2, -ks, -kc)))
+    cos = torch.where(quadrant == 0, kc, torch.where(quadrant == 1, -ks, torch.where(quadrant == 2, -kc, ks)))
+    return cos, sin
+
+
+_SPLIT = 134217729.0  # 2^27 + 1: Veltkamp's split of a double into two 26-bit halves
+
+
+def _product_error(a: torch.Tensor, b: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
+    """``a * b - p`` exactly, for ``p = a * b`` rounded (Dekker's two-product, no FMA)."""
+    ca, cb = _SPLIT * a, _SPLIT * b
+    ah, bh = ca - (ca - a), cb - (cb - b)
+    al, bl = a - ah, b - bh
+    return ((ah * bh - p) + ah * bl + al * bh) + al * bl
+
+
+def _sign_of_rest(x: torch.Tensor, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """The sign of ``x - a * b``, exactly (for ``a * b`` within a factor 2 of ``x``, where
+    ``x - p`` is exact; rounding ``(x - p) - e`` keeps its sign, and it is 0 only when exact)."""
+    p = a * b
+    return torch.sign((x - p) - _product_error(a, b, p))
+
+
+SQRT_RANGE = (2.0**-900, 2.0**900)
+"""Where :func:`sqrt` corrects ``torch.sqrt`` (the exact products need no subnormals or overflow);
+outside, it is ``torch.sqrt``."""
+
+
+def sqrt(x: torch.Tensor) -> torch.Tensor:
+    """The correctly rounded square root of ``x >= 0`` (IEEE 754's, what C's ``sqrt`` returns).
+
+    ``torch.sqrt`` on float64 goes through Intel MKL where torch is built with it, which is within
+    1 ulp but not correctly rounded (about 0.7 % of values differ on one Xeon). This takes it and
+    moves it to the neighbour that Tuckerman's test picks, the products compared exactly::
+
+        y = RN(sqrt(x))  <=>  y * pred(y) < x <= y * succ(y)
+    """
+    if x.dtype != torch.float64:  # computed in float64, returned in x's dtype
+        return sqrt(x.double()).to(x.dtype)
+    y0 = torch.sqrt(x)
+    up = torch.nextafter(y0, torch.full_like(y0, math.inf))
+    down = torch.nextafter(y0, torch.zeros_like(y0))
+    y = torch.where(_sign_of_rest(x, y0, down) <= 0, down, y0)  # x <= y0 pred(y0): y0 too large
+    y = torch.where(_sign_of_rest(x, y0, up) > 0, up, y)  # x > y0 succ(y0): y0 too small
+    inside = (x >= SQRT_RANGE[0]) & (x <= SQRT_RANGE[1])
+    return torch.where(inside, y, y0)
+
+
+def c_table() -> str:
+    """The exp2 table as C initialisers (what ``qlearning.c``'s ``ql_exp2`` holds)."""
+    rows = [f"    {{{h.hex()}, {l.hex()}}}," for h, l in zip(_EXP2_HI, _EXP2_LO)]
+    return "static const double ql_exp2[QL_EXP_N][2] = { /* envs.fpmath.exp2_table() */\n" + "\n".join(rows) + "\n};"
+
+
+if __name__ == "__main__":  # python -m envs.fpmath: print the C table
+    print(c_table())
+    assert math.isclose(_EXP2_HI[64], math.sqrt(2.0))
