@@ -28,7 +28,7 @@ from fractions import Fraction
 
 import torch
 
-__all__ = ["EXP_MIN", "EXP_MAX", "exp", "exp_scalar", "cos_sin", "sqrt", "exp2_table", "c_table"]
+__all__ = ["EXP_MIN", "EXP_MAX", "exp", "exp_scalar", "cos_sin", "atan2", "sqrt", "exp2_table", "c_table"]
 
 EXP_MIN, EXP_MAX = -708.0, 709.0
 """:func:`exp`'s domain: 0 below ``EXP_MIN`` (``exp(-708) ~ 3e-308``: a Boltzmann weight that no draw
@@ -128,6 +128,71 @@ def cos_sin(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     sin = torch.where(quadrant == 0, ks, torch.where(quadrant == 1, kc, torch.where(quadrant == 2, -ks, -kc)))
     cos = torch.where(quadrant == 0, kc, torch.where(quadrant == 1, -ks, torch.where(quadrant == 2, -kc, ks)))
     return cos, sin
+
+
+# fdlibm's s_atan.c / e_atan2.c constants
+_ATAN_HI = (0.0, 4.63647609000806093515e-01, 7.85398163397448278999e-01, 9.82793723247329054082e-01,
+            1.57079632679489655800e+00)  # atan(0), atan(0.5), atan(1), atan(1.5), atan(inf); hi parts
+_ATAN_LO = (0.0, 2.26987774529616870924e-17, 3.06161699786838301793e-17, 1.39033110312309984516e-17,
+            6.12323399573676603587e-17)
+_AT = (3.33333333333329318027e-01, -1.99999999998764832476e-01, 1.42857142725034663711e-01,
+       -1.11111104054623557880e-01, 9.09088713343650656196e-02, -7.69187620504482999495e-02,
+       6.66107313738753120669e-02, -5.83357013379057348645e-02, 4.97687799461593236017e-02,
+       -3.65315727442169155270e-02, 1.62858201153657823623e-02)
+_PI, _PI_LO, _PI_O_2 = 3.1415926535897931160e+00, 1.2246467991473531772e-16, 1.5707963267948965580e+00
+_ATAN_TABLES: dict[torch.device, tuple[torch.Tensor, torch.Tensor]] = {}
+
+
+def _atan_nonnegative(r: torch.Tensor) -> torch.Tensor:
+    """fdlibm's ``atan`` for ``0 <= r <= 2^60``: ``r`` is moved next to 0, 0.5, 1, 1.5 or inf,
+    where ``atan`` is known as hi + lo, and the rest is an odd polynomial::
+
+        [0, 7/16)      atan(r)
+        [7/16, 11/16)  atan(1/2) + atan((2r - 1) / (2 + r))
+        [11/16, 19/16) atan(1)   + atan((r - 1) / (r + 1))
+        [19/16, 39/16) atan(3/2) + atan((r - 1.5) / (1 + 1.5 r))
+        [39/16, inf)   pi/2      + atan(-1 / r)
+    """
+    zone = ((r >= 0.4375).to(torch.int64) + (r >= 0.6875).to(torch.int64) + (r >= 1.1875).to(torch.int64)
+            + (r >= 2.4375).to(torch.int64))
+    one = torch.ones_like(r)
+    num = torch.where(zone == 0, r, torch.where(zone == 1, 2.0 * r - 1.0, torch.where(
+        zone == 2, r - 1.0, torch.where(zone == 3, r - 1.5, -one))))
+    den = torch.where(zone == 0, one, torch.where(zone == 1, 2.0 + r, torch.where(
+        zone == 2, r + 1.0, torch.where(zone == 3, 1.0 + 1.5 * r, r))))
+    x = num / den
+    z = x * x
+    w = z * z
+    a = _AT
+    s1 = z * (a[0] + w * (a[2] + w * (a[4] + w * (a[6] + w * (a[8] + w * a[10])))))
+    s2 = w * (a[1] + w * (a[3] + w * (a[5] + w * (a[7] + w * a[9]))))
+    if r.device not in _ATAN_TABLES:
+        _ATAN_TABLES[r.device] = (torch.tensor(_ATAN_HI, dtype=torch.float64, device=r.device),
+                                  torch.tensor(_ATAN_LO, dtype=torch.float64, device=r.device))
+    hi, lo = _ATAN_TABLES[r.device]
+    reduced = hi.take(zone) - ((x * (s1 + s2) - lo.take(zone)) - x)
+    return torch.where(zone == 0, x - x * (s1 + s2), reduced)
+
+
+def atan2(y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """``atan2(y, x)`` in ``[-pi, pi]`` for finite ``y``, ``x``, the same bits everywhere (fdlibm's
+    algorithm; ``atan2(+-0, x)`` is +-0 for ``x >= +0`` and +-pi for ``x <= -0``, 0/0 is +-0 or
+    +-pi likewise). The C kernel's ``ql_atan2`` is this function operation for operation."""
+    if y.dtype != torch.float64 or x.dtype != torch.float64:  # computed in float64
+        out_dtype = torch.promote_types(y.dtype, x.dtype)
+        return atan2(y.double(), x.double()).to(out_dtype)
+    y, x = torch.broadcast_tensors(y, x)
+    ay, ax = y.abs(), x.abs()
+    ratio = ay / torch.where(ax == 0, torch.ones_like(ax), ax)
+    steep = (ax == 0) | (ratio > 2.0**60)
+    x_negative = torch.signbit(x)
+    flat_behind = x_negative & (ratio < 2.0**-60)
+    z = _atan_nonnegative(torch.where(steep | flat_behind, torch.zeros_like(ratio), ratio))
+    z = torch.where(steep, torch.full_like(z, _PI_O_2 + 0.5 * _PI_LO), torch.where(flat_behind, torch.zeros_like(z), z))
+    behind = torch.where(x_negative & ~steep, _PI - (z - _PI_LO), z)  # x < 0: pi - atan(|y / x|)
+    out = torch.where(torch.signbit(y), -behind, behind)
+    return torch.where(ay == 0, torch.where(x_negative, torch.where(torch.signbit(y), -_PI * torch.ones_like(z),
+                                                                    _PI * torch.ones_like(z)), y), out)
 
 
 _SPLIT = 134217729.0  # 2^27 + 1: Veltkamp's split of a double into two 26-bit halves

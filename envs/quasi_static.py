@@ -90,6 +90,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
+from .fpmath import atan2, cos_sin, sqrt
 from .posture import NUM_GENE_VALUES, NUM_LEGS, lift_bits, validate_genes
 from .robot import RobotConfig, joint_targets
 from .task import is_stuck
@@ -139,18 +140,18 @@ def foot_positions(config: RobotConfig) -> torch.Tensor:
         foot = hip + Rz(swing) . Rx(lift) . (0, 0, -(leg_length - leg_radius))
     """
     foot_len = config.leg_length - config.leg_radius
-    out = np.empty((NUM_LEGS, NUM_GENE_VALUES, 2), dtype=np.float64)
+    out = torch.empty((NUM_LEGS, NUM_GENE_VALUES, 2), dtype=torch.float64)
     for gene in range(NUM_GENE_VALUES):
-        angles = joint_targets(np.full(NUM_LEGS, gene), config)  # [12, 2] (swing, lift)
-        swing, lift = angles[:, 0], angles[:, 1]
+        angles = torch.from_numpy(joint_targets(np.full(NUM_LEGS, gene), config))  # [12, 2] (swing, lift)
+        (cos_swing, sin_swing), (_, sin_lift) = cos_sin(angles[:, 0]), cos_sin(angles[:, 1])
         # Rx(lift) (0, 0, -L) = (0, L sin lift, -L cos lift); then Rz(swing) in the plane
-        ly = foot_len * np.sin(lift)
-        out[:, gene, 0] = -np.sin(swing) * ly
-        out[:, gene, 1] = np.cos(swing) * ly
+        ly = foot_len * sin_lift
+        out[:, gene, 0] = -sin_swing * ly
+        out[:, gene, 1] = cos_swing * ly
     for leg in range(NUM_LEGS):
         out[leg, :, 0] += config.hip_x(leg // 2)
         out[leg, :, 1] += (0.5 if leg % 2 == 0 else -0.5) * config.body_width
-    return torch.from_numpy(out)
+    return out
 
 
 def rigid_fit_2d(source: torch.Tensor, target: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
@@ -166,10 +167,21 @@ def rigid_fit_2d(source: torch.Tensor, target: torch.Tensor, weight: torch.Tenso
     source, target = torch.broadcast_tensors(source, target)
     w = weight.to(source.dtype).expand(source.shape[:-1])
     wx = w.unsqueeze(-1)
-    dot = (w * (source * target).sum(-1)).sum(-1)
-    cross = (w * (source[..., 0] * target[..., 1] - source[..., 1] * target[..., 0])).sum(-1)
-    return _fit_from_moments(w.sum(-1), (wx * source).sum(-2), (wx * target).sum(-2), dot, cross,
-                             (weight.expand(source.shape[:-1]) > 0).sum(-1))
+    (sx, sy), (tx, ty) = source.unbind(-1), target.unbind(-1)
+    dot = ordered_sum(w * (sx * tx + sy * ty), -1)
+    cross = ordered_sum(w * (sx * ty - sy * tx), -1)
+    return _fit_from_moments(ordered_sum(w, -1), ordered_sum(wx * source, -2), ordered_sum(wx * target, -2), dot,
+                             cross, (weight.expand(source.shape[:-1]) > 0).sum(-1))
+
+
+def ordered_sum(t: torch.Tensor, dim: int) -> torch.Tensor:
+    """``t.sum(dim)`` added strictly in index order: ``torch.sum``'s order follows the CPU's
+    vector width, so its last bit would depend on the machine (README, Reproducibility)."""
+    parts = t.unbind(dim)
+    total = parts[0]
+    for part in parts[1:]:
+        total = total + part
+    return total
 
 
 def _fit_from_moments(total, source_sum, target_sum, dot, cross, count) -> torch.Tensor:
@@ -179,8 +191,8 @@ def _fit_from_moments(total, source_sum, target_sum, dot, cross, count) -> torch
     safe = total.clamp_min(torch.finfo(total.dtype).tiny)
     sx, sy = source_sum.unbind(-1)
     tx, ty = target_sum.unbind(-1)
-    theta = torch.atan2(cross - (sx * ty - sy * tx) / safe, dot - (sx * tx + sy * ty) / safe)
-    c, s = torch.cos(theta), torch.sin(theta)
+    theta = atan2(cross - (sx * ty - sy * tx) / safe, dot - (sx * tx + sy * ty) / safe)
+    c, s = cos_sin(theta)
     out = torch.stack(((tx - (c * sx - s * sy)) / safe, (ty - (s * sx + c * sy)) / safe, theta), dim=-1)
     return torch.where((count >= 2).unsqueeze(-1), out, torch.zeros_like(out))
 
@@ -200,10 +212,13 @@ def support_distance(feet: torch.Tensor, down: torch.Tensor) -> torch.Tensor:
     k = feet.shape[-2]
     i, j = torch.triu_indices(k, k, 1, device=feet.device)
     edge = feet[..., j, :] - feet[..., i, :]  # [..., pairs, 2]
-    length = torch.linalg.vector_norm(edge, dim=-1, keepdim=True)
-    normal = torch.stack((edge[..., 1], -edge[..., 0]), dim=-1) / length.clamp_min(1e-12)
+    ex, ey = edge.unbind(-1)
+    length = sqrt(ex * ex + ey * ey).unsqueeze(-1)
+    normal = torch.stack((ey, -ex), dim=-1) / length.clamp_min(1e-12)
     normal = torch.cat((normal, -normal), dim=-2)  # both orientations: [..., 2 pairs, 2]
-    reach = normal @ feet.transpose(-1, -2)  # [..., 2 pairs, k]
+    nx, ny = normal.unsqueeze(-2).unbind(-1)  # [..., 2 pairs, 1]
+    fx, fy = feet.unsqueeze(-3).unbind(-1)  # [..., 1, k]
+    reach = nx * fx + ny * fy  # [..., 2 pairs, k]: normal . foot, no matrix product (its order is the BLAS's)
     reach = reach.masked_fill(~down.unsqueeze(-2), -math.inf).amax(-1)  # h(u)
     usable = down[..., i] & down[..., j] & (length.squeeze(-1) > 1e-12)
     usable = torch.cat((usable, usable), dim=-1)
@@ -227,25 +242,36 @@ def stance_motion(src_feet: torch.Tensor, src_down: torch.Tensor, dst_feet: torc
     return rigid_fit_2d(moved, src_feet, stance)
 
 
+def _leg_moment(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """``a @ b^T`` for ``[..., n, 12]`` operands, summed over the legs in order: ``[..., n, n]``."""
+    out = a[..., :, None, 0] * b[..., None, :, 0]
+    for k in range(1, a.shape[-1]):
+        out = out + a[..., :, None, k] * b[..., None, :, k]
+    return out
+
+
 def pairwise_stance_motion(feet: torch.Tensor, down: torch.Tensor, *, displacement_scale: float) -> torch.Tensor:
     """:func:`stance_motion` for every ordered pair of a population: ``[..., n, 12, 2]`` feet and
     ``[..., n, 12]`` down -> ``[..., n, n, 3]``, entry ``[..., i, j]`` the step ``i -> j``.
 
-    The same fit from the same moments, each a matrix product over the legs (the stance weight of
+    The same fit from the same moments, each a product summed over the legs (the stance weight of
     leg k in pair (i, j) is ``d_ik d_jk``), so no ``[n, n, 12, 2]`` tensor is built::
 
-        sum_k d_ik d_jk f(P_ik) g(Q_jk)  =  (D * f(P)) @ (D * g(Q))^T        [..., n, n]
+        sum_k d_ik d_jk f(P_ik) g(Q_jk)  =  (D * f(P)) (D * g(Q))^T        [..., n, n]
+
+    summed leg by leg in order (:func:`_leg_moment`), not by a matrix product, whose order of
+    additions is the BLAS library's and the CPU's.
     """
     s = displacement_scale
     d = down.to(feet.dtype)  # [..., n, 12]
     dp = d.unsqueeze(-1) * feet  # D * P (and D * Q: the same population)
     px, py = dp.unbind(-1)
-    mm = lambda a, b: a @ b.transpose(-1, -2)  # noqa: E731  sum over legs of a_ik b_jk
+    mm = _leg_moment  # sum over legs of a_ik b_jk, in leg order
     total = mm(d, d)
     p_sum = torch.stack((mm(px, d), mm(py, d)), dim=-1)  # sum w P (row i's feet)
     q_sum = torch.stack((mm(d, px), mm(d, py)), dim=-1)  # sum w Q (column j's feet)
     moved_sum = (1 - s) * p_sum + s * q_sum  # Q' = (1 - s) P + s Q
-    p_sq = (dp * feet).sum(-1)  # d |P|^2
+    p_sq = px * feet[..., 0] + py * feet[..., 1]  # d |P|^2
     dot = (1 - s) * mm(p_sq, d) + s * (mm(px, px) + mm(py, py))  # sum w Q'.P
     cross = s * (mm(py, px) - mm(px, py))  # sum w Q' x P (P x P = 0)
     return _fit_from_moments(total, moved_sum, p_sum, dot, cross, total.round())  # total counts the stance legs

@@ -22,7 +22,7 @@ from typing import NamedTuple
 
 import torch
 
-from .fpmath import cos_sin, sqrt
+from .fpmath import atan2, cos_sin, sqrt
 from .frames import compose, point_ahead
 
 
@@ -195,7 +195,7 @@ def observe_target(
     to_target = target_xy - head
     tx, ty = to_target.unbind(-1)
     distance = sqrt(tx * tx + ty * ty) / config.unit_m  # correctly rounded, as C's sqrt: the kernel's bits
-    world_angle = torch.atan2(to_target[..., 1], to_target[..., 0])
+    world_angle = atan2(ty, tx)
     bearing = torch.remainder(world_angle - pose[..., 2] + math.pi, 2 * math.pi) - math.pi
     return distance, torch.rad2deg(bearing)
 

@@ -10,11 +10,10 @@ It prints, and exits 1 if a check that must hold everywhere fails:
    the correctly rounded one, and the kernel's draw is the reference's on CDF boundaries.
 4. Must hold: a Q-learning run is the same bits through the kernel's vector path, its scalar path
    and the torch reference.
-5. Compared with the machine that made the committed results (:data:`REFERENCE`): the same run's
-   digest (expected equal on every CPU: the learner uses only correctly rounded operations,
-   apart from ``atan2`` within ~1e-15 rad of a bin edge), and the transition tables of both
-   robot models (the quasi-static model's tensor algebra and PyBullet's physics may round
-   differently on other CPUs; ``--physics`` measures 30 PyBullet pairs, ~10 s).
+5. Compared with the machine named in :data:`REFERENCE`: the same run's digest and the
+   quasi-static model's table digest (both expected equal on every CPU: they use only correctly
+   rounded operations and :mod:`envs.fpmath`), and with ``--physics`` a PyBullet table's (25
+   pairs, ~10 s; PyBullet's compiled C++ may round differently on another CPU or build).
 """
 
 from __future__ import annotations
@@ -37,7 +36,7 @@ from envs.task import TaskConfig
 REFERENCE = {
     "machine": "the project's CI machine: Intel Xeon, AVX-512, torch 2.13.0+cpu with MKL, pybullet 3.2.7, Linux x86-64",
     "learn": "b9eb794351b71c0a",
-    "quasi_static_table": "bf0cd34ace9a11d1",
+    "quasi_static_table": "425d91c8b3bf6484",
     "physics_table": "2827d4867e4669f5",
 }
 """What :func:`digests` gave on the machine named here (``--physics``: all three)."""
@@ -112,11 +111,16 @@ def fpmath_checks(count: int = 100_000) -> dict:
         e, c, s = torch.empty_like(neg), torch.empty_like(angle), torch.empty_like(angle)
         lib.qdsega_qlearn_test_exp.argtypes = [D, ctypes.c_int64, D]
         lib.qdsega_qlearn_test_cos_sin.argtypes = [D, ctypes.c_int64, D, D]
+        lib.qdsega_qlearn_test_atan2.argtypes = [D, D, ctypes.c_int64, D]
         lib.qdsega_qlearn_test_exp(ptr(neg), count, ptr(e))
         lib.qdsega_qlearn_test_cos_sin(ptr(angle), count, ptr(c), ptr(s))
+        yy, xx = (torch.sin(angle) * pos).contiguous(), (torch.cos(angle) * 3.0).contiguous()
+        a = torch.empty_like(yy)
+        lib.qdsega_qlearn_test_atan2(ptr(yy), ptr(xx), count, ptr(a))
         fc, fs = fpmath.cos_sin(angle)
         out["kernel_exp_is_fpmath"] = bool(torch.equal(e, fpmath.exp(neg)))
         out["kernel_cos_sin_is_fpmath"] = bool(torch.equal(c, fc) and torch.equal(s, fs))
+        out["kernel_atan2_is_fpmath"] = bool(torch.equal(a, fpmath.atan2(yy, xx)))
     return out
 
 
@@ -249,8 +253,8 @@ def main(argv=None) -> int:
     for name, same in report["same_as_reference_machine"].items():
         print(f"  {name.replace('_', ' ')}: {'same' if same else 'DIFFERENT'} ({mine[name]})")
     if not all(report["same_as_reference_machine"].values()):
-        print("  a different table digest means this machine's runs can differ from the committed results.json "
-              "(see README, Reproducibility); a different learn digest is a bug to report")
+        print("  a different physics digest means this machine's physics runs can differ from the reference "
+              "machine's (README, Reproducibility); a different learn or quasi-static digest is a bug to report")
     if args.json is not None:
         args.json.write_text(json.dumps(report, indent=2) + "\n")
     return 0 if all(report["must_hold"].values()) else 1

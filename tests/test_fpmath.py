@@ -137,3 +137,33 @@ def test_kernel_source_holds_fpmath_table():
     from qdsega_torch import _kernels
 
     assert fpmath.c_table() in _kernels.source_path("qlearning").read_text()
+
+
+def atan2_inputs() -> tuple[torch.Tensor, torch.Tensor]:
+    g = torch.Generator().manual_seed(4)
+    y = torch.cat([(torch.rand(60_000, generator=g, dtype=torch.float64) - 0.5) * 10.0 ** e for e in (-6, 0, 6)])
+    x = torch.cat([(torch.rand(60_000, generator=g, dtype=torch.float64) - 0.5) for _ in range(3)])
+    # each zone's edges of |y / x| (7/16, 11/16, 19/16, 39/16), the axes, signed zeros, extremes
+    edges = torch.tensor([0.4375, 0.6875, 1.1875, 2.4375], dtype=torch.float64)
+    ey = torch.cat([edges, torch.nextafter(edges, edges + 1), torch.nextafter(edges, edges - 1)])
+    special_y = torch.tensor([0.0, -0.0, 0.0, -0.0, 1.0, -1.0, 1.0, -1.0, 1e-300, 1e300, -1e-300, 3.0], dtype=torch.float64)
+    special_x = torch.tensor([1.0, 1.0, -1.0, -1.0, 0.0, 0.0, -0.0, -0.0, -1.0, 1e-10, -1e300, -1e-300], dtype=torch.float64)
+    y = torch.cat([y, ey, -ey, ey, special_y])
+    x = torch.cat([x, torch.ones_like(ey), torch.ones_like(ey), -torch.ones_like(ey), special_x])
+    return y.contiguous(), x.contiguous()
+
+
+def test_atan2_is_within_one_ulp_of_libm_with_its_signed_zeros_and_axes():
+    y, x = atan2_inputs()
+    got, want = fpmath.atan2(y, x), torch.tensor([math.atan2(a, b) for a, b in zip(y.tolist(), x.tolist())],
+                                                 dtype=torch.float64)
+    assert int(ulps(got, want).max()) <= 1
+    assert torch.equal(torch.signbit(got), torch.signbit(want))
+
+
+def test_kernel_atan2_is_fpmath_bit_for_bit(lib):
+    y, x = atan2_inputs()
+    out = torch.empty_like(y)
+    lib.qdsega_qlearn_test_atan2.argtypes = [D, D, ctypes.c_int64, D]
+    lib.qdsega_qlearn_test_atan2(ptr(y), ptr(x), y.numel(), ptr(out))
+    assert torch.equal(out, fpmath.atan2(y, x))

@@ -1,5 +1,6 @@
 """``python -m qdsega_torch.selfcheck``: what must hold on every CPU holds here, and the learner's
-digest is the reference machine's (the learner is one function of its inputs on every CPU)."""
+and the quasi-static model's digests are the reference machine's (each is one function of its
+inputs on every CPU, so CI on another CPU checks that claim)."""
 
 import json
 
@@ -15,6 +16,7 @@ def test_selfcheck_passes_and_the_learner_is_the_reference_machines(tmp_path, ca
     report = json.loads(out.read_text())
     assert report["must_hold"] and all(report["must_hold"].values()), report["must_hold"]
     assert report["digests"]["learn"] == selfcheck.REFERENCE["learn"]
+    assert report["digests"]["quasi_static_table"] == selfcheck.REFERENCE["quasi_static_table"]
     assert set(report["platform_functions_differ_from_libm"]) == {"exp", "cos", "sin", "sqrt", "atan2"}
     printed = capsys.readouterr().out
     assert "[ok] backends agree" in printed and "learn: same" in printed

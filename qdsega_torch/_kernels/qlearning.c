@@ -127,10 +127,12 @@ static inline double ql_wrap(double angle) {
     return ql_remainder(angle + QL_PI, QL_TWO_PI) - QL_PI;
 }
 
+static inline double ql_atan2(double y, double x); /* envs.fpmath.atan2, below */
+
 /* envs.task.observe_target's bearing (degrees) of the head-to-target vector (tx, ty) seen
  * from yaw: the reference formula, operation by operation. */
 static inline double ql_bearing_deg(double tx, double ty, double yaw) {
-    double wa = atan2(ty, tx);
+    double wa = ql_atan2(ty, tx);
     double b = ql_remainder(wa - yaw + QL_PI, QL_TWO_PI) - QL_PI;
     return b * QL_180_PI;
 }
@@ -372,6 +374,52 @@ static inline void ql_cos_sin(double x, double *c, double *s) {
     case 2: *c = -kc; *s = -ks; break;
     default: *c = ks; *s = -kc; break;
     }
+}
+
+/* ql_atan2: fdlibm's atan2 as envs.fpmath.atan2 writes it (finite arguments; within 1 ulp):
+ * atan(r) for r = |y / x| after moving r next to 0, 0.5, 1, 1.5 or inf (atan known there as hi +
+ * lo), then the quadrant from the signs. */
+static const double ql_atan_hi[5] = {0.0, 4.63647609000806093515e-01, 7.85398163397448278999e-01,
+                                     9.82793723247329054082e-01, 1.57079632679489655800e+00};
+static const double ql_atan_lo[5] = {0.0, 2.26987774529616870924e-17, 3.06161699786838301793e-17,
+                                     1.39033110312309984516e-17, 6.12323399573676603587e-17};
+#define QL_PI_LO 1.2246467991473531772e-16
+#define QL_PI_O_2 1.5707963267948965580e+00
+
+static inline double ql_atan_nonnegative(double r) {
+    const int zone = (r >= 0.4375) + (r >= 0.6875) + (r >= 1.1875) + (r >= 2.4375);
+    double num, den;
+    switch (zone) {
+    case 0: num = r; den = 1.0; break;
+    case 1: num = 2.0 * r - 1.0; den = 2.0 + r; break;
+    case 2: num = r - 1.0; den = r + 1.0; break;
+    case 3: num = r - 1.5; den = 1.0 + 1.5 * r; break;
+    default: num = -1.0; den = r; break;
+    }
+    const double x = num / den;
+    const double z = x * x, w = z * z;
+    const double s1 = z * (3.33333333333329318027e-01 + w * (1.42857142725034663711e-01 + w * (9.09088713343650656196e-02 +
+                      w * (6.66107313738753120669e-02 + w * (4.97687799461593236017e-02 + w * 1.62858201153657823623e-02)))));
+    const double s2 = w * (-1.99999999998764832476e-01 + w * (-1.11111104054623557880e-01 + w * (-7.69187620504482999495e-02 +
+                      w * (-5.83357013379057348645e-02 + w * -3.65315727442169155270e-02))));
+    if (zone == 0) return x - x * (s1 + s2);
+    return ql_atan_hi[zone] - ((x * (s1 + s2) - ql_atan_lo[zone]) - x);
+}
+
+static inline double ql_atan2(double y, double x) {
+    const double ay = fabs(y), ax = fabs(x);
+    const double ratio = ay / (ax == 0.0 ? 1.0 : ax);
+    const int steep = ax == 0.0 || ratio > 0x1p60;
+    const int x_negative = signbit(x) != 0;
+    const int flat_behind = x_negative && ratio < 0x1p-60;
+    double z = ql_atan_nonnegative(steep || flat_behind ? 0.0 : ratio);
+    if (steep)
+        z = QL_PI_O_2 + 0.5 * QL_PI_LO;
+    else if (flat_behind)
+        z = 0.0;
+    const double behind = x_negative && !steep ? QL_PI - (z - QL_PI_LO) : z;
+    if (ay == 0.0) return x_negative ? (signbit(y) ? -QL_PI : QL_PI) : y;
+    return signbit(y) ? -behind : behind;
 }
 
 static pthread_once_t ql_exp_once = PTHREAD_ONCE_INIT;
@@ -896,12 +944,15 @@ int qdsega_qlearn_use_vector_path(int vector) {
 #endif
 }
 
-/* The kernel's envs.fpmath functions on n values (tests/test_fpmath.py). */
+/* The kernel's envs.fpmath functions on n values (tests/test_fpmath.py, the self-check). */
 void qdsega_qlearn_test_exp(const double *x, int64_t n, double *out) {
     for (int64_t i = 0; i < n; ++i) out[i] = ql_exp(x[i]);
 }
 void qdsega_qlearn_test_cos_sin(const double *x, int64_t n, double *c, double *s) {
     for (int64_t i = 0; i < n; ++i) ql_cos_sin(x[i], c + i, s + i);
+}
+void qdsega_qlearn_test_atan2(const double *y, const double *x, int64_t n, double *out) {
+    for (int64_t i = 0; i < n; ++i) out[i] = ql_atan2(y[i], x[i]);
 }
 
 /* Lets the loader check that it got the library it expects. */
