@@ -55,12 +55,36 @@ def test_generation_keeps_population_distinct_and_restructures(model):
     for b in range(2):
         ids = {tuple(p) for p in q.population[b].tolist()}
         assert len(ids) == 5
-        # elites survive in front, and their Q-values moved with them
+        # elites survive in front; new individuals start at 0 (the carried values: the test below)
         old_rows = [old[b].tolist().index(p) if p in old[b].tolist() else -1 for p in q.population[b].tolist()]
         assert old_rows[0] >= 0 and old_rows[1] >= 0
         for i, oi in enumerate(old_rows):
             if oi < 0:
                 assert (learned[b, i] == 0).all() and (learned[b, :, i] == 0).all()
+
+
+@pytest.mark.parametrize("state", ["posture", "posture+target"])
+def test_survivors_carry_their_learned_q_values_into_the_next_generation(model, state):
+    """After the GA, entry (i, j) of every sector block is the learned value of the survivors' old
+    indices (matched by posture), and 0 where a new individual is involved: the learning of one
+    generation is not thrown away (a zero table handed to ``ga_step`` would make every entry 0)."""
+    q = QDSEGA(small_config(state=state), model, experiments=2, seed=3)
+    old = q.population.clone()
+    record = q.step(evolve=True)
+    learned, new, n = record.q_values, q.q_table, 5
+    sectors = learned.shape[1] // n
+    carried = 0
+    for b in range(2):
+        old_ids = old[b].tolist()
+        src = [old_ids.index(p) if p in old_ids else -1 for p in q.population[b].tolist()]
+        assert sum(s >= 0 for s in src) >= 2  # the elites at least
+        for k in range(sectors):
+            for i, si in enumerate(src):
+                for j, sj in enumerate(src):
+                    want = learned[b, k * n + si, sj].item() if si >= 0 and sj >= 0 else 0.0
+                    assert new[b, k * n + i, j].item() == want, (b, k, i, j)
+                    carried += want != 0.0
+    assert carried > 0  # the check above compared real learned values, not only zeros
 
 
 def test_start_individual_ties_to_lowest_index():
