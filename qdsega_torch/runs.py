@@ -20,7 +20,7 @@ RUN_MARKERS = ("checkpoint.pt", "results.json", "config.json", "options.json")
 OPTIONS_FILE = "options.json"
 """The parsed options of a run, saved in its folder when it starts (what ``--resume DIR`` continues with)."""
 
-ALWAYS_RUN_ONLY = ("resume", "overwrite")
+ALWAYS_RUN_ONLY = ("resume", "overwrite", "dry_run")
 """Options that belong to one invocation, never saved with a run."""
 
 

@@ -12,6 +12,7 @@ generation above 38 (its mean with a bootstrap CI, unreached experiments censore
     python recipes/fixed_target.py --preset smoke      # < 2 min
     python recipes/fixed_target.py                     # default preset (< 20 min here)
     python recipes/fixed_target.py --preset paper      # the paper's protocol (prints its cost)
+    python recipes/fixed_target.py --preset paper --dry-run   # only print the cost
     python recipes/fixed_target.py --backend ray       # experiments as Ray tasks (docs/ray.md)
 
 Outputs in ``--out``: ``results.json``, ``fig2.png``, ``config.json``, ``options.json``,
@@ -98,6 +99,8 @@ class Args:
     """Continue the stopped run in this folder with its saved options (options given too must agree)."""
     overwrite: bool = False
     """Replace a run in ``--out``."""
+    dry_run: bool = False
+    """Only print the run's estimated cost (any preset; options as given) and stop: no folder, no training."""
     k_sim: int = 4
     """Neighboring crossover: a mate shares at least this many genes at the same loci (0..12; the paper: 4)."""
     pc: float = 0.5
@@ -163,9 +166,13 @@ def main(argv=None) -> dict:
         print(f"wrote {Path(args.replot) / 'fig2.png'}")
         return done
     config = effective_config(args)
-    if args.preset == "paper":
+    if args.preset == "paper" or args.dry_run:
         cost = run_cost(config, configurations=len(METHODS), target="fixed", reward="progress", episodes=1)
-        print(f"paper preset on the {config['model']} model: estimated cost {json.dumps(cost)}", flush=True)
+        print(f"{args.preset} preset on the {config['model']} model: estimated cost {json.dumps(cost)}", flush=True)
+        if args.dry_run:
+            print(f"dry run: {len(METHODS)} methods x {config['experiments']} experiments x {config['generations']} "
+                  f"generations (n = {config['population']}, {config['trials']} trials); nothing was run")
+            return {"config": config, "cost": cost}
     out = prepare_out_dir(args.resume or args.out, default_prefix="runs/fixed_target",
                           resume=args.resume is not None, overwrite=args.overwrite)
     fp = fingerprint(config)

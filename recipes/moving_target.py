@@ -11,6 +11,7 @@ and the tables are printed beside the paper's numbers; results say which model m
     python recipes/moving_target.py --preset smoke       # < 3 min
     python recipes/moving_target.py --preset paper       # the paper's protocol in physics (prints its cost)
     python recipes/moving_target.py --preset reproduce   # the same on the quasi-static model, physics evaluation
+    python recipes/moving_target.py --preset paper --dry-run   # only print the cost
     tensorboard --logdir runs                            # watch it
 
 Outputs in ``--out`` (default ``runs/moving_target-<timestamp>``): ``results.json``,
@@ -121,6 +122,8 @@ class Args:
     """Continue the stopped run in this folder with its saved options (options given too must agree)."""
     overwrite: bool = False
     """Replace a finished or stopped run in ``--out``."""
+    dry_run: bool = False
+    """Only print the run's estimated cost (any preset; options as given) and stop: no folder, no training."""
     backend: str = "local"
     """Where the work runs: ``local`` (this machine) or ``ray`` (see docs/ray.md)."""
     address: str | None = None
@@ -368,11 +371,16 @@ def format_extension_statistics(summary: dict) -> str:
 def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
     config = effective_config(args)
-    if args.preset in ("paper", "reproduce"):
+    if args.preset in ("paper", "reproduce") or args.dry_run:
         cost = run_cost(config, configurations=len(config["qdsega"]), target="moving", reward="adjusted",
                         episodes=config["episodes"])
         print(f"{args.preset} preset on the {config['model']} model: estimated cost {json.dumps(cost)}; "
               "consider --backend ray on a cluster (docs/ray.md)", flush=True)
+        if args.dry_run:
+            print(f"dry run: {len(config['qdsega'])} configurations x {config['experiments']} experiments x "
+                  f"{config['generations']} generations (n = {config['population']}, {config['trials']} trials, "
+                  f"{config['episodes']} evaluation episodes); nothing was run")
+            return {"config": config, "cost": cost}
     out = prepare_out_dir(args.resume or args.out, default_prefix="runs/moving_target",
                           resume=args.resume is not None, overwrite=args.overwrite)
     fp = fingerprint(config)
