@@ -25,6 +25,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import torch
 
@@ -41,6 +42,7 @@ from qdsega_torch.options import preset_values  # noqa: E402
 from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
 from qdsega_torch.runs import (  # noqa: E402
     Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
+    resume_command, save_options,
 )
 from qdsega_torch.stats import generations_to_reach, mean_ci, paired_permutation_test  # noqa: E402
 
@@ -74,6 +76,9 @@ worth apart from one Q-learning run's luck (``qdsega.relearn_gain``)."""
 class Args:
     """Options of the GA ablation (``None`` = the preset's value)."""
 
+    RUN_ONLY: ClassVar[tuple[str, ...]] = ("cache_dir",)
+    """Where and how the run is done, not what it computes: these may change on ``--resume``."""
+
     preset: str = "default"
     """``smoke`` (tests), ``default`` (8 experiments x 100 generations) or ``paper`` (100 x 200)."""
     variants: list[str] = field(default_factory=lambda: list(VARIANTS))
@@ -97,7 +102,7 @@ class Args:
     cache_dir: str | None = str(ROOT / ".cache" / "transitions")
     """Persistent transition cache for ``--model physics`` ('' to disable)."""
     resume: str | None = None
-    """Continue the stopped run in this folder."""
+    """Continue the stopped run in this folder with its saved options (options given too must agree)."""
     overwrite: bool = False
     """Replace a run in ``--out``."""
 
@@ -181,7 +186,12 @@ def main(argv=None) -> dict:
                           resume=args.resume is not None, overwrite=args.overwrite)
     fp = fingerprint(config)
     ckpt = out / "checkpoint.pt"
-    state = load_checkpoint(ckpt, config_fingerprint=fp) if args.resume else {"configs": {}}
+    if args.resume:
+        state = load_checkpoint(ckpt, config_fingerprint=fp)
+        print(f"resuming {out} ({sum(len(c['history']) for c in state['configs'].values())} generations done)")
+    else:
+        state = {"configs": {}}
+        save_options(out, args)
     atomic_write_json(out / "config.json", config)
     model = make_transition_model(config["model"], cache_dir=args.cache_dir or None)
     t0 = time.time()
@@ -218,7 +228,8 @@ def main(argv=None) -> dict:
                 save()
         except Interrupted as exc:
             model.close()
-            print(f"\n{exc}: stopped; resume with: python recipes/ga_ablation.py --resume {out}", file=sys.stderr)
+            print(f"\n{exc}: stopped; the last checkpoint is {ckpt}.\nResume with: {resume_command(__file__, out)}",
+                  file=sys.stderr)
             raise SystemExit(130)
     model.close()
 
