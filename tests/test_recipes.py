@@ -40,8 +40,24 @@ def load_recipe(name):
     return module
 
 
+def stopped_at(out):
+    """Where the run in ``out`` stopped, as its resume prints it: the checkpoint's generations (QDSEGA
+    recipes: whole generations, in order, none twice) or PPO iteration."""
+    from qdsega_torch.checkpoint import load_checkpoint
+
+    state = load_checkpoint(out / "checkpoint.pt", config_fingerprint=None)
+    if "iteration" in state:  # torchrl_ppo
+        assert state["iteration"] >= 1
+        return f"at iteration {state['iteration']} of"
+    histories = [[h["generation"] for h in c["history"]] for c in state["configs"].values()]
+    assert all(h == list(range(1, len(h) + 1)) for h in histories), histories
+    assert sum(map(len, histories)) >= 1
+    return f"({sum(map(len, histories))} generations done)"
+
+
 def start_and_stop(name, out, *args, sig=signal.SIGTERM):
-    """Start recipe ``name`` into ``out``, send ``sig`` once its first checkpoint exists; returns its stderr."""
+    """Start recipe ``name`` into ``out``, send ``sig`` once its first checkpoint exists; returns its stderr
+    and where it stopped (:func:`stopped_at`)."""
     proc = subprocess.Popen([sys.executable, str(RECIPES / name), *map(str, args), "--out", str(out)], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 300
@@ -52,17 +68,18 @@ def start_and_stop(name, out, *args, sig=signal.SIGTERM):
     _, err = proc.communicate(timeout=300)
     assert proc.returncode in (130, -signal.SIGKILL), (proc.returncode, err[-2000:])
     assert not (out / "results.json").exists()
-    return err
+    return err, stopped_at(out)
 
 
-def run_printed_resume_line(stderr):
-    """Run exactly the ``Resume with: ...`` command a stopped recipe printed (from the repository root)."""
+def run_printed_resume_line(stderr, out, where):
+    """Run exactly the ``Resume with: ...`` command a stopped recipe printed (from the repository root);
+    it must say it continues ``out`` from where the checkpoint stopped (``where``: :func:`stopped_at`)."""
     (line,) = [ln for ln in stderr.splitlines() if ln.startswith("Resume with: ")]
     words = shlex.split(line[len("Resume with: "):])
     assert "--resume" in words and len(words) == 4, words  # interpreter, script, --resume DIR: nothing else
     proc = subprocess.run(words, cwd=ROOT, capture_output=True, text=True, timeout=400)
     assert proc.returncode == 0, f"{line}\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
-    assert "resuming" in proc.stdout
+    assert f"resuming {out} {where}" in proc.stdout
     return proc
 
 
@@ -125,13 +142,14 @@ def test_same_seed_same_results_and_printed_resume_line_after_sigterm_and_kill(t
 
     # SIGTERM: the recipe prints how to resume; that line, run exactly as printed, finishes the run
     term = tmp_path / "term"
-    err = start_and_stop("moving_target.py", term, "--preset", "smoke", *FAST, "--cache-dir", cache)
-    run_printed_resume_line(err)
+    err, where = start_and_stop("moving_target.py", term, "--preset", "smoke", *FAST, "--cache-dir", cache)
+    run_printed_resume_line(err, term, where)
     assert without_run(term / "results.json") == without_run(ref / "results.json")
     # SIGKILL: nothing printed; --resume DIR alone continues from the last checkpoint
     kill = tmp_path / "kill"
-    start_and_stop("moving_target.py", kill, "--preset", "smoke", *FAST, "--cache-dir", cache, sig=signal.SIGKILL)
-    run_recipe("moving_target.py", "--resume", kill)
+    _, where = start_and_stop("moving_target.py", kill, "--preset", "smoke", *FAST, "--cache-dir", cache,
+                              sig=signal.SIGKILL)
+    assert f"resuming {kill} {where}" in run_recipe("moving_target.py", "--resume", kill).stdout
     assert without_run(kill / "results.json") == without_run(ref / "results.json")
 
 
@@ -234,8 +252,8 @@ def test_fixed_target_smoke_and_printed_resume_line(tmp_path, cache):
     assert (out / "tb" / "physics" / "proposed").is_dir()
 
     stopped = tmp_path / "stopped"
-    err = start_and_stop("fixed_target.py", stopped, "--preset", "smoke", "--cache-dir", cache)
-    run_printed_resume_line(err)
+    err, where = start_and_stop("fixed_target.py", stopped, "--preset", "smoke", "--cache-dir", cache)
+    run_printed_resume_line(err, stopped, where)
     assert without_run(stopped / "results.json") == without_run(out / "results.json")
 
 
@@ -244,8 +262,8 @@ def test_torchrl_ppo_printed_resume_line(tmp_path, cache):
     four = ["--preset", "smoke", "--total-frames", "256", "--cache-dir", cache]  # 4 iterations
     run_recipe("torchrl_ppo.py", *four, "--out", tmp_path / "full")
     stopped = tmp_path / "stopped"
-    err = start_and_stop("torchrl_ppo.py", stopped, *four)
-    run_printed_resume_line(err)
+    err, where = start_and_stop("torchrl_ppo.py", stopped, *four)
+    run_printed_resume_line(err, stopped, where)
     assert without_run(stopped / "results.json") == without_run(tmp_path / "full" / "results.json")
 
 

@@ -239,14 +239,19 @@ def test_stop_and_resume_equals_uninterrupted(tmp_path, shared_cache):
     stdout, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 130, stdout[-2000:] + stderr[-2000:]
     assert f"--resume {out}" in stderr and not (out / "results.json").exists()
+    # where it stopped: the checkpoint's iteration, inside the run (1 of 4 at least done, not all)
+    from qdsega_torch.checkpoint import load_checkpoint
+
+    stopped_at = load_checkpoint(out / "checkpoint.pt", config_fingerprint=None)["iteration"]
+    assert 1 <= stopped_at < 4
     # a plain rerun into the stopped folder is refused, --resume continues it
     refused = subprocess.run([sys.executable, str(RECIPE), *FOUR, "--out", str(out)], cwd=REPO,
                              capture_output=True, text=True, timeout=120)
     assert refused.returncode == 1 and "--resume" in refused.stderr
     resumed = _run(["--resume", str(out), *cache])
-    assert "resuming" in resumed.stdout
+    assert f"resuming {out} at iteration {stopped_at} of 4" in resumed.stdout  # from the checkpoint, not before it
     assert _without_run(out / "results.json") == _without_run(tmp_path / "full" / "results.json")
-    assert json.loads((out / "results.json").read_text())["run"]["resumed_at_iteration"] >= 1
+    assert json.loads((out / "results.json").read_text())["run"]["resumed_at_iteration"] == stopped_at
     # TensorBoard: the same steps once each, with the same values
     for tag in ("train/reward", "train/loss_objective"):
         assert _scalars(out, tag) == _scalars(tmp_path / "full", tag)
