@@ -88,9 +88,22 @@ def test_python_blocks_are_found_and_bash_blocks_left_out():
 
 README_BLOCKS = python_blocks(README.read_text(encoding="utf-8"))
 
+EXPECTED_STDOUT = {
+    # the TorchRL block: a 3-step rollout's reward of 8 model robots, then target_bearing of 2 physics envs
+    "StepCounter()).rollout(3)": "torch.Size([8, 3, 1])\ntorch.Size([2, 3, 1])\n",
+}
+"""What a README block prints (its distinct lines), by a line of its code: running is not enough."""
+
+
+def expected_stdout(code: str) -> str:
+    (expected,) = [out for snippet, out in EXPECTED_STDOUT.items() if snippet in code]
+    return expected
+
 
 def test_the_readme_has_python_blocks():
     assert README_BLOCKS, "README.md has no ```python block: the block test below would check nothing"
+    for _, code in README_BLOCKS:  # each block says what it prints
+        assert expected_stdout(code)
 
 
 @pytest.mark.slow
@@ -120,3 +133,6 @@ def test_readme_python_block_runs(line, code, tmp_path):
             f"--- stderr (last 4000 chars) ---\n{stderr[-4000:]}\n--- stdout (last 1000 chars) ---\n{stdout[-1000:]}",
             pytrace=False,
         )
+    # PyBullet's own lines aside; worker processes re-run an unguarded top (so lines may repeat)
+    printed = {ln for ln in stdout.splitlines() if not ln.startswith(("pybullet build time", "argv[0]="))}
+    assert printed == set(expected_stdout(code).splitlines()), f"README.md block at line {line} printed:\n{stdout}"
