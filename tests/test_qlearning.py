@@ -199,7 +199,8 @@ def test_q_table_updated_in_place_and_stats_shapes():
     assert torch.equal(res.state_visits.sum(-1), res.trial_steps.sum(-1))
     torch.testing.assert_close(res.bearing_shares.sum(-1), torch.ones(2, dtype=torch.float64))
     assert res.block_mean(block=3).shape == (2, 3)
-    assert res.steps_per_s > 0
+    assert res.steps_per_s == pytest.approx(res.agent_steps / res.elapsed_s) and res.agent_steps == int(res.trial_steps.sum())
+    assert 0 < res.elapsed_s < 60
 
 
 # --------------------------------------------------------------------------- learning
@@ -334,8 +335,10 @@ def test_fast_matches_reference_with_an_odd_n_and_changing_row_maxima():
 def test_measure_rate_runs_the_kernel_and_checks_its_options():
     from qdsega_torch.qlearning import measure_rate
 
-    assert measure_rate(n=8, experiments=2, seconds=0.05, steps=10) > 0
-    assert measure_rate(n=8, experiments=2, seconds=0.05, steps=10, kernel="baseline", schedule="start") > 0
+    # agent-steps per second: more than the plain-torch reference could do (~1e4 on a CPU for B = 2),
+    # less than one step per clock cycle
+    assert 1e4 < measure_rate(n=8, experiments=2, seconds=0.05, steps=10) < 1e10
+    assert 1e4 < measure_rate(n=8, experiments=2, seconds=0.05, steps=10, kernel="baseline", schedule="start") < 1e10
     with pytest.raises(ValueError, match=r"kernel.*'gpu'.*fast, baseline, reference"):
         measure_rate(kernel="gpu")
     with pytest.raises(ValueError, match=r"schedule.*'late'"):
