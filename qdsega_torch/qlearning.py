@@ -51,7 +51,7 @@ alone or inside any batch, and both backends consume the same numbers and give t
 How the fast kernel stays the reference (``_kernels/qlearning.c`` has the details):
 
 * The arithmetic: both use only IEEE 754's correctly rounded operations, in the same order, with
-  ``exp``, ``cos``, ``sin`` and ``sqrt`` from :mod:`envs.fpmath` (one function on every CPU; the C
+  ``exp``, ``cos``, ``sin``, ``atan2`` and ``sqrt`` from :mod:`envs.fpmath` (one function on every CPU; the C
   kernel holds the same operations, ``tests/test_fpmath.py`` compares the bits). So the backends
   agree bit for bit, on any CPU (README, Reproducibility).
 * The draw: the kernel finds the action from *approximate* weights, kept per row within a trial
@@ -66,9 +66,8 @@ How the fast kernel stays the reference (``_kernels/qlearning.c`` has the detail
   the exact weights give, whatever the approximation does (``tests/test_qlearning_draw.py``
   puts uniforms on CDF boundaries).
 * Bearing bins: classified by cross products in the body frame; within 1e-9 rad of a bin edge
-  (or of the seam behind the robot) the kernel falls back to the reference's ``atan2`` formula.
-  The C library's ``atan2`` and torch's may differ in the last bit, which changes a class only
-  for a bearing within ~1e-15 rad of an edge (about 1e-15 per step).
+  (or of the seam behind the robot) the kernel falls back to the reference's formula, with
+  :func:`envs.fpmath.atan2`, so the classes are the reference's everywhere.
 
 Action sampling by inverse CDF: ``w_a = exp((Q[s, a] - max_a Q[s, a]) / T)``, ``c = cumsum(w)``,
 ``a = #{a : c_a <= u * c_{n-1}}`` clamped to ``n - 1`` (``torch.searchsorted(c, u c_{n-1},
