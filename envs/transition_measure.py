@@ -48,6 +48,7 @@ import heapq
 import math
 import multiprocessing as _mp
 import os
+import signal
 import sys
 import time
 from concurrent.futures.process import BrokenProcessPool
@@ -116,6 +117,9 @@ _WORKER_ROBOT: LeggedRobot | None = None
 
 def _worker_init(config: RobotConfig) -> None:
     global _WORKER_ROBOT
+    # Ctrl-C reaches the whole foreground process group; the parent decides when to stop (the
+    # recipes finish the generation and checkpoint), and a worker killed by it would break the pool
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _WORKER_ROBOT = LeggedRobot(config)
 
 

@@ -454,3 +454,42 @@ def test_workers_from_an_unguarded_script_fail_at_once_saying_what_to_do(tmp_pat
     assert "BrokenProcessPool" not in done.stderr
     assert "script.py" in done.stderr and "line 6" in done.stderr, done.stderr
     assert 'if __name__ == "__main__":' in done.stderr and "workers=1" in done.stderr
+
+
+@pytest.mark.slow
+def test_ctrl_c_to_the_process_group_leaves_the_measurement_workers_running(tmp_path):
+    """Ctrl-C reaches every process of the foreground group. The recipes turn it into "stop at the
+    next checkpoint", so the workers must ignore it and finish what the parent asks for (else the
+    pool breaks and the run ends in a traceback instead of a checkpoint)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    script = f"""
+import signal, sys, torch
+if __name__ == "__main__":
+    stopped = []
+    signal.signal(signal.SIGINT, lambda *a: stopped.append(1))
+    from envs import PostureTransitionModel
+    model = PostureTransitionModel(workers=2, private_cache=True, cache_dir={str(tmp_path)!r})
+    model.start()
+    print("ready", flush=True)
+    sys.stdin.readline()  # the test sends SIGINT to the group, then a line
+    table = model.table(torch.randint(0, 4, (4, 12), generator=torch.Generator().manual_seed(0)))
+    print("measured", model.misses, "stopped", len(stopped), flush=True)
+    model.close()
+"""
+    proc = subprocess.Popen([sys.executable, "-c", script], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        while (line := proc.stdout.readline()) and line.strip() != "ready":  # PyBullet prints argv[0]=
+            pass
+        assert line.strip() == "ready", proc.stderr.read()[-2000:]
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate("go\n", timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err[-2000:]
+    assert "measured 16 stopped 1" in out, (out, err[-2000:])
