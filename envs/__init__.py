@@ -8,7 +8,7 @@
 - :func:`make_transition_model`: a transition model by name (``TRANSITION_MODELS``: physics, quasi-static).
 """
 
-from .gaits import forward_cycle, gait_sequence, turn_left_cycle, turn_right_cycle
+from .gaits import fastest_cycle, forward_cycle, gait_sequence, turn_left_cycle, turn_right_cycle, wave_cycle
 from .posture import bits_to_genes, genes_to_bits, posture_from_index, posture_index, validate_genes
 from .robot import LeggedRobot, RobotConfig
 from .task import TaskConfig
@@ -16,7 +16,7 @@ from .task import TaskConfig
 __all__ = [
     "LeggedRobotEnv", "PostureModelEnv", "PostureTransitionModel", "QuasiStaticModel", "QuasiStaticConfig",
     "LeggedRobot", "RobotConfig", "TaskConfig",
-    "forward_cycle", "turn_left_cycle", "turn_right_cycle", "gait_sequence",
+    "forward_cycle", "turn_left_cycle", "turn_right_cycle", "gait_sequence", "wave_cycle", "fastest_cycle",
     "genes_to_bits", "bits_to_genes", "posture_index", "posture_from_index", "validate_genes",
     "TRANSITION_MODELS", "make_transition_model",
 ]

@@ -9,13 +9,19 @@ The forward cycle (4 postures, repeated)::
 Inverting the swing bit on the left legs makes the left side step backwards while the
 right side steps forwards: the robot turns left (counter-clockwise). Inverting it on the
 right legs turns it right. These gaits are also the physics and fidelity test fixtures.
+
+Wave gaits (:func:`wave_cycle`) are the family the fastest gait was searched in
+(:mod:`envs.gait_search`, ``recipes/gait_search.py``): ``k`` postures, each leg running the same
+``k``-step cycle of genes with its own phase. :func:`fastest_cycle` is the fastest one found.
 """
 
 from __future__ import annotations
 
 import torch
 
-from .posture import DOWN_BACK, DOWN_FRONT, NUM_LEGS, UP_BACK, UP_FRONT
+from collections.abc import Callable, Sequence
+
+from .posture import DOWN_BACK, DOWN_FRONT, NUM_GENE_VALUES, NUM_LEGS, UP_BACK, UP_FRONT, leg_row, leg_side
 
 _GROUP_A = torch.tensor([(leg // 2 + leg % 2) % 2 == 0 for leg in range(NUM_LEGS)])
 _LEFT = torch.tensor([leg % 2 == 0 for leg in range(NUM_LEGS)])
@@ -48,11 +54,81 @@ def turn_right_cycle() -> torch.Tensor:
     return _invert_swing(forward_cycle(), ~_LEFT)
 
 
-GAITS = {"forward": forward_cycle, "turn_left": turn_left_cycle, "turn_right": turn_right_cycle}
+PhaseMap = tuple[int, int, int] | Callable[[int, int], int]
+"""A leg-to-phase map: ``(a, b, c)`` for ``phase = (a * row + b * side + c) mod k``, or a function
+``(row, side) -> int`` (taken mod ``k``)."""
+
+
+def wave_cycle(*, phases: int, phase_map: PhaseMap, leg_cycle: Sequence[int]) -> torch.Tensor:
+    """A wave gait: ``[k, 12]`` int64 postures, ``k = phases``.
+
+    Every leg runs the same ``k``-step cycle of genes, ``leg_cycle``, shifted by its phase::
+
+        gene of leg l in posture t = leg_cycle[(t + phase(row(l), side(l))) mod k]
+
+    e.g. the 3-phase wave (``phases=3, phase_map=(1, 1, 0), leg_cycle=(0, 1, 2)``): every leg goes
+    down-front -> down-back -> up-front, and the legs of a phase push together, a third at a time::
+
+        posture t:                     0       1       2
+        phase 0 (legs 0, 5, 6, 11):    0 DF    1 DB    2 UF
+        phase 1 (legs 1, 2, 7, 8):     1 DB    2 UF    0 DF
+        phase 2 (legs 3, 4, 9, 10):    2 UF    0 DF    1 DB
+
+    The canonical forward gait is ``phases=4, phase_map=(2, 2, 0), leg_cycle=(0, 1, 3, 2)``.
+    ``c`` in ``(a, b, c)`` only rotates the cycle (starts it elsewhere).
+    """
+    if isinstance(phases, bool) or not isinstance(phases, int) or phases < 1:
+        raise ValueError(f"phases must be an int >= 1, got {phases!r}")
+    genes = torch.as_tensor(list(leg_cycle), dtype=torch.int64)
+    if genes.shape != (phases,):
+        raise ValueError(f"leg_cycle must have phases = {phases} genes, got {len(genes)}")
+    if bool(((genes < 0) | (genes >= NUM_GENE_VALUES)).any()):
+        raise ValueError(f"leg_cycle genes must be in 0..3 (0 down-front, 1 down-back, 2 up-front, 3 up-back), "
+                         f"got {genes.tolist()}")
+    if callable(phase_map):
+        phase = [int(phase_map(leg_row(leg), leg_side(leg))) for leg in range(NUM_LEGS)]
+    else:
+        if len(phase_map) != 3:
+            raise ValueError(f"phase_map must be (a, b, c) or a function (row, side) -> phase, got {phase_map!r}")
+        a, b, c = (int(v) for v in phase_map)
+        phase = [a * leg_row(leg) + b * leg_side(leg) + c for leg in range(NUM_LEGS)]
+    phase = torch.tensor(phase, dtype=torch.int64)
+    t = torch.arange(phases).unsqueeze(1)
+    return genes[(t + phase) % phases]
+
+
+_FASTEST = (  # wave_cycle(phases=4, phase_map=(3, 2, 0), leg_cycle=(1, 3, 3, 2)), rotated (canonical_cycle)
+    (2, 3, 3, 1, 3, 2, 1, 3, 2, 3, 3, 1),
+    (1, 3, 2, 3, 3, 1, 3, 2, 1, 3, 2, 3),
+    (3, 2, 1, 3, 2, 3, 3, 1, 3, 2, 1, 3),
+    (3, 1, 3, 2, 1, 3, 2, 3, 3, 1, 3, 2),
+)
+
+
+def fastest_cycle() -> torch.Tensor:
+    """The fastest straight gait found, ``[4, 12]`` int64 postures: 1.485 m forward in 100 steps of full
+    physics from all-down-front (yaw +0.8 deg, never stuck), 2.7x the canonical gait's 0.544 m and
+    faster than the 3-phase wave (0.963 m) and QDSEGA's learned gaits (docs/robot.md, "The fastest gaits").
+
+    Found by ``python recipes/gait_search.py`` (a 4-phase wave gait, rank 1 of 1,164): every leg runs
+    ``down-back -> up-back -> up-back -> up-front`` with phase ``(3 row + 2 side) mod 4``::
+
+        leg cycle:  1 DB  ->  3 UB  ->  3 UB  ->  2 UF  -> (lands swinging back) 1 DB ...
+
+    so only 3 legs are down in any posture and every step's push is a *landing* stroke (up-front ->
+    down-back in one step). The quasi-static model moves the body by its stance legs only and
+    calls this gait still (0.011 m); the physics-measured transition model gives 1.432 m.
+    """
+    return torch.tensor(_FASTEST, dtype=torch.int64)
+
+
+GAITS = {"forward": forward_cycle, "turn_left": turn_left_cycle, "turn_right": turn_right_cycle,
+         "fastest": fastest_cycle}
 
 
 def gait_sequence(name: str, steps: int) -> torch.Tensor:
-    """``[steps, 12]`` postures of the named gait (``forward``, ``turn_left``, ``turn_right``), cycled."""
+    """``[steps, 12]`` postures of the named gait (``forward``, ``turn_left``, ``turn_right``,
+    ``fastest``), cycled."""
     if name not in GAITS:
         raise ValueError(f"unknown gait {name!r}; choose one of {sorted(GAITS)}")
     cycle = GAITS[name]()
