@@ -1,0 +1,242 @@
+"""The fastest straight gait: a wave-gait search in full physics, and what QDSEGA finds with the target out of reach.
+
+1. *The search* (:func:`envs.gait_search.search_gaits`): every wave gait with ``k`` in ``--phases``
+   (``k`` postures; leg ``l`` in row ``r``, side ``s`` runs a ``k``-step cycle of genes shifted by
+   ``(a r + b s) mod k``; 1,164 distinct gaits for k = 2, 3, 4), walked 100 steps on ``--screen``
+   (default the physics-measured transition model; ``quasi-static`` is instant but ranks most
+   gaits that push on every step alike), the ``--measure`` best then in full physics, ranked by
+   distance among the straight ones (``|yaw| <= --max-yaw-deg``, never stuck).
+2. *QDSEGA with the target out of reach*: ``--qdsega-experiments`` runs of the paper's QDSEGA
+   (n, trials, GA as the paper; ``--qdsega-crossover``) on ``--qdsega-model`` with the fixed target
+   ``--qdsega-target-m`` ahead (default 2.0 m, beyond any 100-step walk) and today's paper unit,
+   so the reward is the same scale as the default task's and only "stop at the target" is gone.
+   Each final greedy controller's posture sequence is replayed in full physics (from its start
+   individual, as ``recipes/fixed_target.py`` replays), and the cycle its path ends in
+   (:func:`envs.gait_search.periodic_part`) is walked like a searched gait.
+3. The canonical gait, the 3-phase wave, ``envs.gaits.fastest_cycle()`` and the learned cycles on
+   both transition models beside physics.
+
+Distances are the body centre's straight-line displacement in 100 steps from the start posture
+(all legs down-front), yaw the total turn; ``results.json`` has the forward and lateral parts too.
+
+    python recipes/gait_search.py                       # about 15 min on one core (cache cold)
+    python recipes/gait_search.py --qdsega-experiments 0 --measure 80
+    python recipes/gait_search.py --phases 2 --measure 2 --qdsega-model quasi-static --qdsega-population 8 \\
+        --qdsega-trials 50 --qdsega-generations 1 --qdsega-experiments 1       # smallest (tests), < 1 min
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from envs.gait_search import (  # noqa: E402
+    DEFAULT_PHASES, compact, measure_cycle, measure_sequence, model_cycle, periodic_part, search_gaits,
+)
+from envs.gaits import fastest_cycle, forward_cycle, wave_cycle  # noqa: E402
+from envs.models import make_transition_model  # noqa: E402
+from envs.quasi_static import QuasiStaticModel  # noqa: E402
+from envs.robot import LeggedRobot  # noqa: E402
+from envs.task import TaskConfig  # noqa: E402
+from envs.transition_model import PostureTransitionModel  # noqa: E402
+from qdsega_torch.ga import GAConfig  # noqa: E402
+from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
+from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
+from qdsega_torch.runs import atomic_write_json, cli, host_info, parse_dataclass_args, prepare_out_dir, save_options  # noqa: E402
+
+MODELS = ("physics", "quasi-static")
+CROSSOVERS = ("uniform", "neighboring")
+
+
+@dataclass(frozen=True)
+class FarTargetTask(TaskConfig):
+    """The fixed target ``target_distance_m`` ahead with the paper unit kept at ``unit_override_m``
+    (``TaskConfig.unit_m`` is D0 / 40; moving D0 away would also shrink every reward)."""
+
+    unit_override_m: float = TaskConfig().unit_m
+    """One paper unit (m): today's default task's."""
+
+    @property
+    def unit_m(self) -> float:
+        return self.unit_override_m
+
+
+@dataclass
+class Args:
+    """Options of the gait search."""
+
+    out: str | None = None
+    """Output folder (default ``runs/gait_search-<timestamp>``)."""
+    overwrite: bool = False
+    """Replace a run in ``--out``."""
+    phases: tuple[int, ...] = DEFAULT_PHASES
+    """Cycle lengths k of the wave-gait family (each in 2..6; k = 5, 6 are 25,600 and 147,456 candidates)."""
+    screen: str = "physics"
+    """Model the whole family is screened on: ``physics`` (the physics-measured transitions; ~2 min
+    cold for k = 2, 3, 4) or ``quasi-static`` (instant)."""
+    measure: int = 40
+    """Gaits measured in full physics, the screen's best first (~2.5 s each)."""
+    steps: int = 100
+    """Steps per walk."""
+    max_yaw_deg: float = 15.0
+    """A gait is straight when it turns at most this much in ``--steps`` (and is never stuck)."""
+    cache_dir: str = str(ROOT / ".cache" / "transitions")
+    """Persistent cache of the physics-measured transitions ('' for none)."""
+    qdsega_experiments: int = 2
+    """QDSEGA experiments with the target out of reach (0 = none)."""
+    qdsega_generations: int = 5
+    """Their GA generations."""
+    qdsega_model: str = "physics"
+    """Their transition model: ``physics`` (measured, ~55 pairs/s, ~1,800 new pairs a generation) or ``quasi-static``."""
+    qdsega_population: int = 50
+    """Their population size n (the paper: 50)."""
+    qdsega_trials: int = 3000
+    """Their Q-learning trials per generation (the paper: 3000)."""
+    qdsega_crossover: str = "uniform"
+    """Their crossover: ``uniform`` (the paper's conventional) or ``neighboring``."""
+    qdsega_target_m: float = 2.0
+    """The fixed target's distance (m) from the head; the unit stays today's (``FarTargetTask``)."""
+    seed: int = 17
+    """Base seed of the QDSEGA experiments (the search draws nothing)."""
+    top: int = 15
+    """Rows of the printed table."""
+
+    def validate(self) -> "Args":
+        for name, allowed in (("screen", MODELS), ("qdsega_model", MODELS), ("qdsega_crossover", CROSSOVERS)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"--{name.replace('_', '-')} must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")
+        for name in ("measure", "qdsega_experiments"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}")
+        for name in ("steps", "qdsega_generations", "qdsega_trials", "top"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+        if self.qdsega_target_m <= 0:
+            raise ValueError(f"--qdsega-target-m must be > 0, got {self.qdsega_target_m}")
+        return self
+
+
+def both_models(cycle, measured, quasi, steps: int) -> dict:
+    """``cycle`` on the physics-measured and on the quasi-static model."""
+    return {"physics_model": model_cycle(cycle, measured, steps), "quasi_static": model_cycle(cycle, quasi, steps)}
+
+
+def qdsega_far_target(args: Args, model, measured, quasi, robot: LeggedRobot, log) -> dict:
+    """QDSEGA with the target out of reach; each final greedy controller replayed in physics and the
+    cycle its path ends in walked from the start posture (physics and both models)."""
+    cfg = QDSEGAConfig(ga=GAConfig(population_size=args.qdsega_population, crossover=args.qdsega_crossover),
+                       qlearning=QLearningConfig(trials=args.qdsega_trials), target="fixed", reward="progress",
+                       generations=args.qdsega_generations)
+    task = FarTargetTask(target_distance_m=args.qdsega_target_m)
+    runner = QDSEGA(cfg, model, experiments=args.qdsega_experiments, seed=args.seed, task_config=task)
+    gains = []
+    t0 = time.perf_counter()
+    for gen in range(args.qdsega_generations):
+        record = runner.step(evolve=gen < args.qdsega_generations - 1)
+        gains.append([round(float(g), 2) for g in record.gain])
+        log(f"qdsega generation {gen + 1}/{args.qdsega_generations}: gain {gains[-1]} "
+            f"({record.pairs_measured} pairs measured, {time.perf_counter() - t0:.0f} s)")
+    greedy = runner.greedy(runner.transition_tables())
+    out = []
+    for b in range(runner.experiments):
+        n = int(greedy.steps_taken[b])
+        states = greedy.states[b, : n + 1].tolist()
+        postures = runner.population[b, states].cpu()  # [n + 1, 12], row 0 the start individual
+        start, period = periodic_part(states)
+        entry = {
+            "experiment": b, "model_gain_units": round(float(greedy.gain[b]), 2), "steps": n,
+            "model_distance_m": float(torch.linalg.vector_norm(greedy.poses[b, n, :2])),
+            "start_individual": postures[0].tolist(),
+            "replay": measure_sequence(postures[1:], start=postures[0].tolist(), robot=robot),
+            "periodic_from_step": start, "period": period,
+        }
+        entry["replay"]["gain_units"] = None  # filled below: distance closed toward the target
+        if period:
+            cycle = postures[start: start + period]
+            entry["cycle"] = cycle.tolist()
+            entry["cycle_physics"] = measure_cycle(cycle, args.steps, robot=robot)
+            entry.update(both_models(cycle, measured, quasi, args.steps))
+        entry["replay"]["gain_units"] = round(entry["replay"]["forward_m"] / task.unit_m, 2)
+        out.append(entry)
+        log(f"qdsega {b}: model {entry['model_gain_units']} units, replay {entry['replay']['distance_m']:.3f} m "
+            f"(yaw {entry['replay']['yaw_deg']:+.1f} deg); its {period}-cycle "
+            + (f"{entry['cycle_physics']['distance_m']:.3f} m" if period else "-"))
+    return {"config": cfg.to_dict(), "task": {**dataclasses.asdict(task), "unit_m": task.unit_m},
+            "model": model.kind, "gain_by_generation": gains, "experiments": out,
+            "seconds": time.perf_counter() - t0}
+
+
+def table(rows: list[dict]) -> list[str]:
+    head = f"{'gait':<16} {'k':>2} {'physics m':>9} {'yaw':>6} {'model m':>8} {'yaw':>6} {'q-s m':>6}  genes"
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        p, m, q = r["physics"], r["physics_model"], r["quasi_static"]
+        lines.append(f"{r['name'][:16]:<16} {len(r['cycle']):>2} {p['distance_m']:9.3f} {p['yaw_deg']:+6.1f} "
+                     f"{m['distance_m']:8.3f} {m['yaw_deg']:+6.1f} {q['distance_m']:6.3f}  {compact(torch.tensor(r['cycle']))}")
+    return lines
+
+
+def main(argv=None) -> dict:
+    args = parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0]).validate()
+    torch.set_num_threads(1)
+    out = prepare_out_dir(args.out, default_prefix="runs/gait_search", resume=False, overwrite=args.overwrite)
+    save_options(out, args)
+    log = lambda msg: print(msg, flush=True)  # noqa: E731
+    measured = PostureTransitionModel(workers=1, cache_dir=args.cache_dir or None)
+    quasi = QuasiStaticModel()
+    t0 = time.perf_counter()
+    references = {"forward": forward_cycle(), "wave3": wave_cycle(phases=3, phase_map=(1, 1, 0), leg_cycle=(0, 1, 2)),
+                  "fastest_cycle": fastest_cycle()}
+    search = search_gaits(phases=args.phases, screen_model=measured if args.screen == "physics" else quasi,
+                          measure=args.measure, steps=args.steps, max_yaw_deg=args.max_yaw_deg, extra=references,
+                          log=log)
+    for g in search["gaits"]:
+        g.update(both_models(torch.tensor(g["cycle"]), measured, quasi, args.steps))
+    results = {"options": dataclasses.asdict(args), "host": host_info(), "search": search}
+    robot = LeggedRobot()
+    try:
+        if args.qdsega_experiments:
+            model = measured if args.qdsega_model == "physics" else quasi
+            results["qdsega"] = qdsega_far_target(args, model, measured, quasi, robot, log)
+    finally:
+        robot.close()
+    results["seconds"] = time.perf_counter() - t0
+    named = {g.get("alias", g["name"]): g for g in search["gaits"]}
+    results["summary"] = {
+        "best": {k: search["gaits"][0][k] for k in ("name", "cycle", "physics")},
+        "fastest_cycle_physics": named["fastest_cycle"]["physics"],
+        "forward_physics": named["forward"]["physics"],
+        "wave3_physics": named["wave3"]["physics"],
+    }
+    atomic_write_json(out / "results.json", results)
+    rows = search["gaits"][: args.top]
+    for name in references:
+        if all(r.get("alias", r["name"]) != name for r in rows):
+            rows.append(named[name])
+    log("")
+    log(f"{search['family_size']} wave gaits (k in {tuple(args.phases)}) screened on {search['screen_model']}, "
+        f"{args.measure} measured in physics; {args.steps} steps from all-down-front:")
+    for line in table([{**r, "name": r.get("alias", r["name"])} for r in rows]):
+        log(line)
+    for e in results.get("qdsega", {}).get("experiments", []):
+        log(f"QDSEGA {e['experiment']} ({results['qdsega']['model']}, target {args.qdsega_target_m} m): model "
+            f"{e['model_gain_units']} units ({e['model_distance_m']:.3f} m); physics replay {e['replay']['distance_m']:.3f} m "
+            f"yaw {e['replay']['yaw_deg']:+.1f}; its {e['period']}-cycle from step {e['periodic_from_step']}: "
+            + (f"{e['cycle_physics']['distance_m']:.3f} m yaw {e['cycle_physics']['yaw_deg']:+.1f} "
+               f"[{compact(torch.tensor(e['cycle']))}]" if e["period"] else "none"))
+    log(f"wrote {out / 'results.json'} ({results['seconds']:.0f} s)")
+    measured.close()
+    return results
+
+
+if __name__ == "__main__":
+    cli(main, "gait_search")
