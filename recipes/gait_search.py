@@ -3,9 +3,9 @@
 1. *The search* (:func:`envs.gait_search.search_gaits`): every wave gait with ``k`` in ``--phases``
    (``k`` postures; leg ``l`` in row ``r``, side ``s`` runs a ``k``-step cycle of genes shifted by
    ``(a r + b s) mod k``; 1,164 distinct gaits for k = 2, 3, 4), walked 100 steps on ``--screen``
-   (default the physics-measured transition model; ``quasi-static`` is instant but ranks most
-   gaits that push on every step alike), the ``--measure`` best then in full physics, ranked by
-   distance among the straight ones (``|yaw| <= --max-yaw-deg``, never stuck).
+   (default the physics-measured transition model; ``quasi-static`` is instant but calls the
+   fastest gaits, which push with landing legs, still), the ``--measure`` best then in full physics, ranked by
+   forward distance among the straight ones (``|yaw| <= --max-yaw-deg``, never stuck).
 2. *QDSEGA with the target out of reach*: ``--qdsega-experiments`` runs of the paper's QDSEGA
    (n, trials, GA as the paper; ``--qdsega-crossover``) on ``--qdsega-model`` with the fixed target
    ``--qdsega-target-m`` ahead (default 2.0 m, beyond any 100-step walk) and today's paper unit,
