@@ -1,12 +1,10 @@
 """recipes/fidelity.py and envs/fidelity.py: the error computations (synthetic poses), per-pair agreement,
 the report's quasi-static part and its cache handling, and model-vs-physics agreement (slow)."""
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import pytest
+from recipe_helpers import load_recipe
 import torch
 
 from tensordict import TensorDict
@@ -18,19 +16,7 @@ from envs.quasi_static import QuasiStaticModel
 from envs.robot import RobotConfig
 from envs.transition_model import PostureTransitionModel
 
-def _load_recipe():
-    # recipes/ is not an installed package: load the file (as `python recipes/fidelity.py` does)
-    if "recipes.fidelity" in sys.modules:
-        return sys.modules["recipes.fidelity"]
-    path = Path(__file__).resolve().parents[1] / "recipes" / "fidelity.py"
-    spec = importlib.util.spec_from_file_location("recipes.fidelity", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-fidelity = _load_recipe()
+fidelity = load_recipe("fidelity")
 CANONICAL_GAITS, HEADING_TARGET_DEG, POSITION_TARGET_PCT = (
     fidelity.CANONICAL_GAITS, fidelity.HEADING_TARGET_DEG, fidelity.POSITION_TARGET_PCT)
 default_denominator, measure_fidelity, parse_variants = (

@@ -2,12 +2,10 @@
 against the canonical gait (quasi-static model, full physics, physics-measured transitions), the
 recipe end to end (slow)."""
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
 
 import pytest
+from recipe_helpers import load_recipe
 import torch
 
 from envs.fidelity import model_rollout
@@ -148,17 +146,8 @@ def test_fastest_cycle_beats_the_canonical_gait_on_measured_transitions(tmp_path
     assert abs(fastest["yaw_deg"]) < 5 and fastest["stuck_steps"] == 0
 
 
-def _load_recipe():
-    path = Path(__file__).resolve().parents[1] / "recipes" / "gait_search.py"
-    spec = importlib.util.spec_from_file_location("recipes.gait_search", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_recipe_rejects_bad_options(tmp_path):
-    recipe = _load_recipe()
+    recipe = load_recipe("gait_search")
     with pytest.raises(ValueError, match="--screen must be one of physics, quasi-static"):
         recipe.main(["--out", str(tmp_path / "x"), "--screen", "exact"])
     with pytest.raises(ValueError, match="--qdsega-target-m must be > 0"):
@@ -167,7 +156,7 @@ def test_recipe_rejects_bad_options(tmp_path):
 
 @pytest.mark.slow
 def test_recipe_end_to_end_smallest(tmp_path, capsys):
-    recipe = _load_recipe()
+    recipe = load_recipe("gait_search")
     out = tmp_path / "run"
     res = recipe.main(["--out", str(out), "--phases", "2", "--measure", "2", "--qdsega-model", "quasi-static",
                        "--qdsega-population", "8", "--qdsega-trials", "50", "--qdsega-generations", "1",

@@ -13,39 +13,20 @@ import os
 import shlex
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
 from qdsega_torch.checkpoint import load_checkpoint
+from recipe_helpers import ROOT, load_recipe, recipe_cmd, run_recipe, without_run
 
-ROOT = Path(__file__).resolve().parents[1]
-RECIPES = ROOT / "recipes"
 QS = ["--preset", "smoke", "--model", "quasi-static", "--experiments", "1", "--generations", "3",
       "--population", "6", "--trials", "60", "--cache-dir", ""]
 """fixed_target.py in seconds: 2 methods x 3 generations."""
 GENERATIONS = 2 * 3
 ABLATION = ["--preset", "smoke", "--variants", "paper-ga", "fresh-q", "--experiments", "2", "--generations", "6",
             "--population", "6", "--trials", "60", "--seed", "5"]  # seed 5: not the default, so resume must know it
-
-
-def recipe_cmd(name, *args):
-    return [sys.executable, str(RECIPES / name), *map(str, args)]
-
-
-def run(name, *args, check=True, timeout=400):
-    proc = subprocess.run(recipe_cmd(name, *args), cwd=ROOT, capture_output=True, text=True, timeout=timeout)
-    if check and proc.returncode != 0:
-        raise AssertionError(f"{name} failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
-    return proc
-
-
-def without_run(path):
-    data = json.loads(Path(path).read_text())
-    data.pop("run")
-    return data
 
 
 def generations_done(out):
@@ -99,19 +80,19 @@ def resume(words, out, done, *extra, check=True):
 def reference(tmp_path_factory):
     """An uninterrupted fixed_target run (seed 0)."""
     out = tmp_path_factory.mktemp("reference") / "run"
-    run("fixed_target.py", *QS, "--out", out)
+    run_recipe("fixed_target.py", *QS, "--out", out)
     return out
 
 
 @pytest.mark.slow
 def test_overwrite_replaces_the_run(tmp_path, reference):
     out = tmp_path / "run"
-    run("fixed_target.py", *QS, "--seed", "1", "--out", out)
+    run_recipe("fixed_target.py", *QS, "--seed", "1", "--out", out)
     (out / "stale.txt").write_text("left by the old run")
     seed1 = without_run(out / "results.json")
-    refused = run("fixed_target.py", *QS, "--out", out, check=False)
+    refused = run_recipe("fixed_target.py", *QS, "--out", out, check=False)
     assert refused.returncode == 1 and "--overwrite to replace it" in refused.stderr
-    run("fixed_target.py", *QS, "--out", out, "--overwrite")
+    run_recipe("fixed_target.py", *QS, "--out", out, "--overwrite")
     assert not (out / "stale.txt").exists()  # the old folder's content is gone ...
     assert json.loads((out / "options.json").read_text())["seed"] == 0  # ... its options replaced
     assert without_run(out / "results.json") == without_run(reference / "results.json") != seed1
@@ -169,7 +150,7 @@ def test_resume_under_ray_ends_as_the_local_run(tmp_path, reference):
 @pytest.mark.slow
 def test_ga_ablation_resumes_with_its_printed_line(tmp_path):
     full = tmp_path / "full"
-    run("ga_ablation.py", *ABLATION, "--out", full)
+    run_recipe("ga_ablation.py", *ABLATION, "--out", full)
     out = tmp_path / "stopped"
     err, done = stop("ga_ablation.py", out, *ABLATION)
     assert sum(len(h) for h in done.values()) >= 1
@@ -182,7 +163,7 @@ def test_replot_redraws_the_figure_from_results_json(reference):
     figure = reference / "fig2.png"
     drawn, results = figure.read_bytes(), (reference / "results.json").read_bytes()
     figure.unlink()
-    proc = run("fixed_target.py", "--replot", reference, timeout=120)
+    proc = run_recipe("fixed_target.py", "--replot", reference, timeout=120)
     assert f"wrote {figure}" in proc.stdout
     assert figure.read_bytes() == drawn  # the same figure, from the results alone
     assert (reference / "results.json").read_bytes() == results
@@ -197,7 +178,7 @@ def test_replot_draws_what_results_json_says(tmp_path, reference):
     for curve in data["fig2"]["methods"].values():
         curve["mean_curve"] = [40.0 - g for g in curve["mean_curve"]]
     (other / "results.json").write_text(json.dumps(data))
-    run("fixed_target.py", "--replot", other, timeout=120)
+    run_recipe("fixed_target.py", "--replot", other, timeout=120)
     assert (other / "fig2.png").read_bytes() != (reference / "fig2.png").read_bytes()
     assert sorted(p.name for p in other.iterdir()) == ["fig2.png", "results.json"]  # nothing else written
 
@@ -218,7 +199,7 @@ def check_learn_hours(cost):
 @pytest.mark.slow
 def test_dry_run_prints_the_paper_cost_and_does_nothing_else(tmp_path):
     out = tmp_path / "never"
-    proc = run("fixed_target.py", "--preset", "paper", "--dry-run", "--out", out, timeout=200)
+    proc = run_recipe("fixed_target.py", "--preset", "paper", "--dry-run", "--out", out, timeout=200)
     cost = printed_cost(proc.stdout, "paper", "physics")
     # 2 methods x 100 experiments x 200 generations x 3,000 trials x 100 steps
     assert cost["agent_steps"] == 2 * 100 * 200 * 3000 * 100
@@ -231,7 +212,6 @@ def test_dry_run_prints_the_paper_cost_and_does_nothing_else(tmp_path):
 
 
 def test_dry_run_cost_follows_the_options(capsys, tmp_path):
-    from test_recipes import load_recipe
 
     moving = load_recipe("moving_target")
     result = moving.main(["--preset", "reproduce", "--experiments", "10", "--generations", "20", "--dry-run",

@@ -6,38 +6,11 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
+from recipe_helpers import RECIPES, ROOT, load_recipe, run_recipe, without_run
 
-ROOT = Path(__file__).resolve().parents[1]
-RECIPES = ROOT / "recipes"
 FAST = ["--experiments", "1", "--generations", "3", "--population", "6", "--trials", "60", "--episodes", "1"]
-
-
-def run_recipe(name, *args, check=True, timeout=400, env=None):
-    proc = subprocess.run([sys.executable, str(RECIPES / name), *map(str, args)], cwd=ROOT, capture_output=True,
-                          text=True, timeout=timeout, env=env)
-    if check and proc.returncode != 0:
-        raise AssertionError(f"{name} failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
-    return proc
-
-
-def without_run(path):
-    data = json.loads(Path(path).read_text())
-    data.pop("run")
-    return data
-
-
-def load_recipe(name):
-    """Import ``recipes/<name>.py`` as a module (its ``main(argv)`` runs in this process)."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location(f"recipe_{name}", RECIPES / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses and tyro look the module up by name
-    spec.loader.exec_module(module)
-    return module
 
 
 def stopped_at(out):
