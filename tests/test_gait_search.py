@@ -25,7 +25,7 @@ def test_wave_cycle_is_the_documented_formula():
     assert cycle.shape == (3, 12) and cycle.dtype == torch.int64
     for t in range(3):
         for leg in range(12):
-            assert int(cycle[t, leg]) == (t + leg // 2 + leg % 2) % 3  # the 3-phase gait
+            assert int(cycle[t, leg]) == (t + leg // 2 + leg % 2) % 3  # the 3-phase wave, phase row + side
     # the canonical forward gait is a 4-phase wave; a function phase map equals its (a, b, c) form
     assert torch.equal(wave_cycle(phases=4, phase_map=(2, 2, 0), leg_cycle=(0, 1, 3, 2)), forward_cycle())
     assert torch.equal(wave_cycle(phases=3, phase_map=lambda r, s: 2 * r + s + 1, leg_cycle=(0, 1, 2)),
@@ -130,7 +130,7 @@ def test_quasi_static_model_cannot_see_the_fastest_gaits_push():
 def test_fastest_cycle_beats_the_canonical_gait_in_physics():
     fastest, forward = measure_cycle(fastest_cycle()), measure_cycle(forward_cycle())
     assert forward["forward_m"] == pytest.approx(0.544, abs=0.01)
-    assert fastest["forward_m"] >= 0.948  # the 3-phase gait
+    assert fastest["forward_m"] >= 0.948  # the 3-phase wave, phase row + side
     assert fastest["forward_m"] > 2.5 * forward["forward_m"]
     assert abs(fastest["yaw_deg"]) < 5 and fastest["stuck_steps"] == 0
 
