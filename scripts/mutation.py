@@ -40,9 +40,11 @@ MODULES: dict[str, tuple[str, list[str], list[str], list[str] | None]] = {
     "ga": ("qdsega_torch/ga.py", ["tests/test_ga.py", "tests/test_ga_properties.py", "tests/test_restructur*.py"],
            [], None),
     "fitness": ("qdsega_torch/fitness.py", ["tests/test_fitness*.py"], [], None),
-    # test_qdsega's fast tests run Q-learning on the quasi-static model (about 10 s for the
-    # whole file), so every mutant of QDSEGA.step costs seconds: all mutants, these tests only.
-    "qdsega": ("qdsega_torch/qdsega.py", ["tests/test_qdsega*.py"], ["-m", "not slow"], None),
+    # test_qdsega's fast tests run Q-learning on the quasi-static model: ~10 s per mutant, and the
+    # file has 613 mutants. A sample: the survival rule, the start individual and the seeding.
+    "qdsega": ("qdsega_torch/qdsega.py", ["tests/test_qdsega*.py"], ["-m", "not slow"],
+               ["qdsega_torch.qdsega.xǁQDSEGAǁ_keep_best__mutmut_*", "qdsega_torch.qdsega.x_start_individual__mutmut_*",
+                "qdsega_torch.qdsega.x_experiment_generators__mutmut_*"]),
     "task": ("envs/task.py", ["tests/test_task*.py"], [], None),
     "checkpoint": ("qdsega_torch/checkpoint.py", ["tests/test_checkpoint*.py"], [], None),
 }
@@ -109,11 +111,25 @@ def _mutmut(work: Path, *args: str, capture: bool = False) -> subprocess.Complet
                           capture_output=capture)
 
 
-def run_module(name: str) -> dict:
+def _sha256(path: Path) -> str:
+    import hashlib
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def run_module(name: str, previous: dict | None = None) -> dict:
     source, patterns, extra, only = MODULES[name]
     tests = _files(patterns)
-    record = {"module": name, "source": source, "tests": tests, "pytest_args": extra,
-              "mutants": only or "all"}
+    record = {"module": name, "source": source, "source_sha256": _sha256(ROOT / source), "tests": tests,
+              "pytest_args": extra, "mutants": only or "all"}
+    if previous is not None and previous.get("source_sha256") == record["source_sha256"] and previous.get("total"):
+        # the source is unchanged and tests were only added: a killed mutant stays killed, so
+        # rerun only the previous survivors and add the previous kills
+        record["rechecked"] = f"the {len(previous['survivors'])} survivors of the previous run"
+        if not previous["survivors"]:
+            record.update({k: previous[k] for k in ("killed", "survived", "timeout", "no_tests", "suspicious",
+                                                     "total", "score")}, survivors=[])
+            return record
+        only = previous["survivors"]
     if not tests:
         print(f"[{name}] no tests match {patterns}: every mutant would survive; skipped")
         record.update(killed=0, survived=None, timeout=0, no_tests=None, total=None, score=0.0,
@@ -139,6 +155,10 @@ def run_module(name: str) -> dict:
             if key:
                 stats[key] += 1
         stats["total"] = len(rows)
+    if "rechecked" in record:
+        stats["killed"] += previous["killed"]
+        stats["timeout"] += previous["timeout"]
+        stats["total"] = previous["total"]
     survivors = [r[0] for r in rows if r[1] in ("survived", "no tests")]
     with open(work / "survivors.txt", "w") as fh:
         for mutant in survivors:
@@ -159,6 +179,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("modules", nargs="*", metavar="module", help=f"some of {', '.join(MODULES)} (default: all)")
     parser.add_argument("--json", type=Path, help="also write the per-module summary to this file")
+    parser.add_argument("--recheck", type=Path, metavar="JSON",
+                        help="a previous --json summary: for each module whose source is unchanged, run only "
+                             "its survivors (after adding tests) and count its kills as they were")
     args = parser.parse_args()
     names = args.modules or list(MODULES)
     unknown = [n for n in names if n not in MODULES]
@@ -168,7 +191,8 @@ def main() -> None:
                             text=True).stdout.strip()
     dirty = bool(subprocess.run(["git", "status", "--porcelain", *COPY], cwd=ROOT, capture_output=True,
                                 text=True).stdout.strip())
-    records = [run_module(name) for name in names]
+    previous = json.loads(args.recheck.read_text())["modules"] if args.recheck else {}
+    records = [run_module(name, previous.get(name)) for name in names]
     print()
     print(f"{'module':<12}{'killed':>8}{'survived':>10}{'timeout':>9}{'no tests':>10}{'total':>7}{'score':>8}")
     for r in records:
@@ -177,7 +201,8 @@ def main() -> None:
     if args.json:
         import mutmut
         summary = {"commit": commit + ("+dirty" if dirty else ""), "tool": f"mutmut {mutmut.__version__}",
-                   "command": "scripts/mutation.sh " + " ".join(names),
+                   "command": "scripts/mutation.sh " + (f"--recheck {args.recheck} " if args.recheck else "")
+                   + " ".join(names),
                    "score": "(killed + timeout) / (total - skipped); no-tests mutants count as surviving",
                    "modules": {r.pop("module"): r for r in records}}
         args.json.parent.mkdir(parents=True, exist_ok=True)
