@@ -37,22 +37,14 @@ WORK = ROOT / ".mutation"
 #                 mutant-name globs to run (None: every mutant of the file))
 MODULES: dict[str, tuple[str, list[str], list[str], list[str] | None]] = {
     "operators": ("qdsega_torch/operators.py", ["tests/test_operators*.py"], [], None),
-    # ga and task: the behaviour, not the config validation (mostly error-message strings) nor
-    # diversity (a logged statistic), to keep a run within minutes on one core
-    "ga": ("qdsega_torch/ga.py", ["tests/test_ga.py", "tests/test_ga_properties.py"], [],
-           [f"qdsega_torch.ga.x_{f}__mutmut_*" for f in ("match_survivors", "next_generation",
-                                                          "restructure_q_table", "ga_step")]),
+    "ga": ("qdsega_torch/ga.py", ["tests/test_ga.py", "tests/test_ga_properties.py"], [], None),
     "fitness": ("qdsega_torch/fitness.py", ["tests/test_fitness*.py"], [], None),
     # test_qdsega's fast tests run Q-learning on the quasi-static model: ~10 s per mutant, and the
     # file has 613 mutants. A sample: the survival rule, the start individual and the seeding.
     "qdsega": ("qdsega_torch/qdsega.py", ["tests/test_qdsega*.py"], ["-m", "not slow"],
                ["qdsega_torch.qdsega.xǁQDSEGAǁ_keep_best__mutmut_*", "qdsega_torch.qdsega.x_start_individual__mutmut_*",
                 "qdsega_torch.qdsega.x_experiment_generators__mutmut_*"]),
-    "task": ("envs/task.py", ["tests/test_task*.py"], [],
-             [f"envs.task.x_{f}__mutmut_*" for f in ("target_position", "observe_target", "progress_reward",
-                                                      "adjusted_reward", "reward_function", "is_stuck",
-                                                      "is_terminated", "bearing_classes", "target_sector",
-                                                      "task_step")]),
+    "task": ("envs/task.py", ["tests/test_task*.py"], [], None),
     "checkpoint": ("qdsega_torch/checkpoint.py", ["tests/test_checkpoint*.py"], [], None),
 }
 
