@@ -130,9 +130,11 @@ def run_module(name: str, previous: dict | None = None) -> dict:
             return record
         only = previous["survivors"]
     if not tests:
-        print(f"[{name}] no tests match {patterns}: every mutant would survive; skipped")
-        record.update(killed=0, survived=None, timeout=0, no_tests=None, total=None, score=0.0,
-                      note="no test file exercises this module")
+        from mutmut.mutation.file_mutation import mutate_file_contents  # count them, run nothing
+        total = len(mutate_file_contents(source, (ROOT / source).read_text()).mutant_names)
+        print(f"[{name}] no tests match {patterns}: all {total} mutants survive (not run)")
+        record.update(killed=0, survived=0, timeout=0, no_tests=total, suspicious=0, total=total, score=0.0,
+                      survivors=[], note=f"no test file matches {patterns}")
         return record
     work = _prepare(name, tests, extra)
     print(f"[{name}] mutating {source} with {' '.join(tests)} {' '.join(extra)}", flush=True)
