@@ -161,9 +161,16 @@ def run_module(name: str, previous: dict | None = None) -> dict:
         stats["timeout"] += previous["timeout"]
         stats["total"] = previous["total"]
     survivors = [r[0] for r in rows if r[1] in ("survived", "no tests")]
-    with open(work / "survivors.txt", "w") as fh:
-        for mutant in survivors:
-            fh.write(_mutmut(work, "show", mutant, capture=True).stdout + "\n")
+    # the diffs of all survivors from one process (``mutmut show`` once per mutant takes ~1 s each)
+    show = ("import sys\nfrom mutmut.__main__ import find_mutant, get_diff_for_mutant, status_by_exit_code\n"
+            "for name in sys.argv[1:]:\n    m = find_mutant(name)\n"
+            "    print(f'# {name}: {status_by_exit_code[m.exit_code_by_key[name]]}')\n"
+            "    print(get_diff_for_mutant(name, path=m.path))\n")
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    env.pop("PYTHONPATH", None)
+    diffs = subprocess.run([sys.executable, "-c", show, *survivors], cwd=work, env=env, text=True,
+                           capture_output=True)
+    (work / "survivors.txt").write_text(diffs.stdout + diffs.stderr)
     detected = stats["killed"] + stats["timeout"] + stats.get("segfault", 0)
     counted = stats["total"] - stats.get("skipped", 0)
     score = round(100.0 * detected / counted, 1) if counted else 0.0
