@@ -380,3 +380,105 @@ def test_population_shape_errors_name_the_argument():
         select_parents(torch.zeros(0), num=1)
     with pytest.raises(ValueError, match=r"cannot have \d+ distinct postures; there are only 16777216"):
         deduplicate(torch.zeros(1, 12, dtype=torch.int64).expand(NUM_POSTURES + 1, 12))  # a view: no memory
+
+
+# --------------------------------------------------------------------------- defaults, batches, inputs
+# (from the second reading of the survivors: defaults never exercised, batch-only code paths)
+
+
+def test_documented_defaults():
+    pop = random_population((), 30, generator=gen(0))
+    assert torch.equal(crossover(pop, pc=1.0, generator=gen(1)),
+                       crossover(pop, method="neighboring", pc=1.0, k_sim=4, swap_prob=0.5, generator=gen(1)))
+    fitness = torch.randn(30, generator=gen(2))
+    assert torch.equal(select_parents(fitness, num=20, generator=gen(3)),
+                       select_parents(fitness, num=20, method="tournament", tournament_size=2, generator=gen(3)))
+    assert torch.equal(mutate(pop, pm=0.5, generator=gen(4)), mutate(pop, pm=0.5, per="individual", generator=gen(4)))
+
+
+def test_uniform_crossover_info_is_per_experiment():
+    pop = random_population((3,), 5, generator=gen(0))
+    _, info = crossover(pop, method="uniform", pc=0.5, generator=gen(1), return_info=True)
+    assert info.had_mate.shape == info.crossed.shape == info.mate.shape == (3, 5)
+    assert bool(info.had_mate.all())
+
+
+def test_operators_take_nested_lists_and_name_their_argument():
+    rows = [[0] * 12, [1] * 12, [0] * 11 + [1]]
+    assert similarity(rows).tolist() == [[12, 0, 11], [0, 12, 1], [11, 1, 12]]
+    assert mutate(rows, pm=0.0).tolist() == rows
+    with pytest.raises(ValueError, match=r"^parents: leg 3 has gene 7"):
+        crossover([[0, 0, 0, 7] + [0] * 8], pc=0.5)
+    with pytest.raises(ValueError, match=r"^genomes: leg 0 has gene 4"):
+        deduplicate([[4] + [0] * 11])
+
+
+@pytest.mark.parametrize(
+    "call, pattern",
+    [
+        (lambda p: crossover(p, pc=1.5), r"^pc must be a probability"),
+        (lambda p: crossover(p, pc=0.5, swap_prob=-1.0), r"^swap_prob must be a probability"),
+        (lambda p: crossover(p, pc=0.5, k_sim=13), r"^k_sim must be an integer in 0\.\.12"),
+        (lambda p: crossover(p, pc=0.5, method="two-point"), r"^unknown crossover method 'two-point'; valid"),
+        (lambda p: mutate(p, pm=2.0), r"^pm must be a probability"),
+        (lambda p: mutate(p, pm=0.5, per="leg"), r"^unknown mutation mode \(per\) 'leg'; valid"),
+        (lambda p: select_parents(torch.zeros(3), num=-1), r"^num must be an integer in >= 0, got -1"),
+        (lambda p: select_parents(torch.zeros(3), num=1, tournament_size=0), r"^tournament_size must be an integer"),
+        (lambda p: select_parents(torch.zeros(3), num=1, method="rank"), r"^unknown selection method 'rank'"),
+        (lambda p: select_parents(torch.zeros(()), num=1), r"^fitness must have shape \[\.\.\., n\] .* got shape \(\)$"),
+        (lambda p: deduplicate(p, replace="keep"), r"^unknown deduplicate replace 'keep'"),
+        (lambda p: random_population((2, -1), 3), r"^batch_shape entry must be an integer in >= 0, got -1"),
+        (lambda p: random_population(2, -1), r"^n must be an integer in 0\.\.16777216, got -1"),
+    ],
+)
+def test_each_operator_names_its_bad_argument(call, pattern):
+    with pytest.raises(ValueError, match=pattern):
+        call(torch.zeros(2, 12, dtype=torch.int64))
+
+
+def test_selection_of_integer_fitness():
+    fitness = torch.tensor([1, 2, 3])
+    roulette = select_parents(fitness, num=50, method="roulette", generator=gen(0))
+    assert roulette.dtype == torch.int64 and 0 not in roulette.tolist()
+    assert select_parents(fitness, num=5, tournament_size=50, generator=gen(0)).tolist() == [2] * 5
+
+
+def test_random_population_without_a_generator():
+    pop = random_population(2, 5)
+    assert pop.shape == (2, 5, 12) and pop.device.type == "cpu"
+    assert all(len(set(ids_of(p))) == 5 for p in pop)
+    assert random_population((), 3, device="cpu").shape == (3, 12)
+
+
+def test_deduplicate_fallback_is_per_experiment(monkeypatch):
+    monkeypatch.setattr(operators, "_DEDUP_RANDOM_ROUNDS", 0)
+    pop = posture_from_index(torch.tensor([[1, 1, 0, 1], [5, 0, 5, 5]]))
+    out, replaced = deduplicate(pop, return_replaced=True)
+    assert posture_index(out).tolist() == [[1, 2, 0, 3], [5, 0, 1, 2]]
+    assert replaced.tolist() == [[False, True, False, True], [False, False, True, True]]
+
+
+def reference_mutate_round(pop, dup_rows, seed):
+    """One round of replace="mutate": a leg and an offset drawn for every row, applied to dups."""
+    g = gen(seed)
+    *batch, n, _ = pop.shape
+    leg = torch.randint(0, 12, (*batch, n), generator=g)
+    offset = torch.randint(1, 4, (*batch, n), generator=g)
+    out = pop.clone()
+    for index in dup_rows:
+        out[index + (leg[index],)] = (pop[index + (leg[index],)] + offset[index]) % 4
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_deduplicate_mutate_is_one_round_of_one_gene_mutants(seed):
+    base = random_population((2,), 4, generator=gen(100 + seed))
+    pop = base.clone()
+    pop[0, 2] = pop[0, 0]  # experiment 0: row 2 copies row 0
+    pop[1, 1] = pop[1, 3]  # experiment 1: row 1 copies row 3, which is protected
+    protect = torch.tensor([[False] * 4, [False, False, False, True]])
+    out, replaced = deduplicate(pop, protect=protect, replace="mutate", return_replaced=True, generator=gen(seed))
+    want = reference_mutate_round(pop, [(0, 2), (1, 1)], seed)
+    if all(len(set(ids_of(w))) == 4 for w in want):  # the mutants collide with nothing: one round
+        assert torch.equal(out, want)
+    assert replaced.tolist() == [[False, False, True, False], [False, True, False, False]]
