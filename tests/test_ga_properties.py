@@ -267,3 +267,69 @@ def test_ga_config_names_the_bad_option(kwargs, pattern):
     with pytest.raises(ValueError, match=pattern):
         GAConfig(**kwargs).validate()
     assert GAConfig().validate() == GAConfig()
+
+
+# --------------------------------------------------------------------------- second reading of the survivors
+
+
+def test_ga_step_is_fitness_then_next_generation_then_restructure():
+    pop = random_population((), 6, generator=gen(8))
+    q = torch.randn(6, 6, generator=gen(9))
+    usage = torch.tensor([0.0, 0.5, 0.0, 0.25, 0.25, 0.0])
+    cfg = GAConfig(population_size=6, elites=1)
+    seen = []
+
+    def fitness_fn(q_, u_):
+        seen.append((q_, u_))
+        return q_.sum(0) + 10 * u_
+
+    out = ga_step(pop, q, usage, cfg, fitness_fn=fitness_fn, generator=gen(10))
+    assert len(seen) == 1 and seen[0][0] is q and seen[0][1] is usage
+    assert torch.equal(out.fitness, q.sum(0) + 10 * usage)
+    new, parent, info = next_generation(pop, out.fitness, cfg, generator=gen(10), return_info=True)
+    assert torch.equal(out.population, new) and torch.equal(out.parent_index, parent)
+    assert torch.equal(out.info.selected, info.selected) and torch.equal(out.info.replaced, info.replaced)
+    assert torch.equal(out.q_table, restructure_q_table(q, parent))
+
+
+def test_keep_counts_the_most_kept_in_one_experiment_not_the_total():
+    pop = random_population((2,), 6, generator=gen(0))
+    fitness = torch.arange(12.0).view(2, 6)
+    keep = torch.zeros(2, 6, dtype=torch.bool)
+    keep[0, 1] = keep[1, 2] = True  # one each: 1 elite, not 2
+    _, _, info = next_generation(pop, fitness, GAConfig(population_size=6, elites=0), generator=gen(1),
+                                 keep=keep, return_info=True)
+    assert info.elite_index.tolist() == [[1], [2]]
+
+
+def test_nan_fitness_is_never_an_elite_and_integer_fitness_ranks():
+    pop = random_population((), 4, generator=gen(0))
+    cfg = GAConfig(population_size=4, elites=2, pc=0.0, pm=0.0)
+    _, _, info = next_generation(pop, torch.tensor([float("nan"), 1.0, float("nan"), 0.0]), cfg,
+                                 generator=gen(1), return_info=True)
+    assert info.elite_index.tolist() == [1, 3]
+    _, _, info = next_generation(pop, torch.tensor([3, 1, 4, 2]), cfg, generator=gen(1), return_info=True)
+    assert info.elite_index.tolist() == [2, 0]
+    _, _, info = next_generation(pop, torch.tensor([3, 1, 4, 2]), cfg, generator=gen(1), return_info=True,
+                                 keep=torch.tensor([False, True, False, False]))
+    assert info.elite_index.tolist() == [1, 2]
+
+
+def test_all_individuals_may_be_elites():
+    pop = random_population((), 3, generator=gen(0))
+    new, parent = next_generation(pop, torch.tensor([1.0, 3.0, 2.0]), GAConfig(population_size=3, elites=3),
+                                  generator=gen(1))
+    assert parent.tolist() == [1, 2, 0] and torch.equal(new, pop[[1, 2, 0]])
+
+
+def test_restructure_rejects_a_scalar_and_ga_config_names_duplicates():
+    with pytest.raises(ValueError, match=r"q_table must have shape \[\.\.\., S\*n, n\], got \(\)"):
+        restructure_q_table(torch.tensor(1.0), torch.tensor([0]))
+    with pytest.raises(ValueError, match=r"^unknown GAConfig.duplicates 'copy'"):
+        GAConfig(duplicates="copy").validate()
+
+
+def test_match_survivors_batched_with_no_old_individual():
+    new = random_population((2,), 3, generator=gen(0))
+    assert match_survivors(new, new[:, :0]).tolist() == [[-1] * 3] * 2
+    assert match_survivors(new, new.flip(1)).tolist() == [[2, 1, 0]] * 2
