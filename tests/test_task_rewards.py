@@ -19,6 +19,7 @@ from envs.task import (
     observe_target,
     progress_reward,
     reward_function,
+    sample_target_side,
     target_position,
     target_sector,
     task_step,
@@ -187,3 +188,63 @@ def test_task_step_is_move_observe_reward_terminate():
     assert out.pose[0].tolist() == pytest.approx([0.05, 0.0, 0.0])
     # the first robot's head ends 0.25 m out, 0.1 m short of the target: d = 0.1 / unit
     assert float(out.distance[0]) == pytest.approx(0.1 / ODD.unit_m)
+
+
+# --------------------------------------------------------------------------- sides, validation
+
+
+def test_sample_target_side_is_plus_or_minus_one_from_the_generator():
+    g = torch.Generator().manual_seed(4)
+    side = sample_target_side((2, 500), g)
+    assert side.shape == (2, 500) and side.dtype == torch.int64
+    assert set(side.unique().tolist()) == {-1, 1} and abs(float(side.float().mean())) < 0.15
+    want = torch.randint(0, 2, (2, 500), generator=torch.Generator().manual_seed(4)) * 2 - 1
+    assert torch.equal(side, want)
+    assert sample_target_side((3,), None).shape == (3,)
+
+
+@pytest.mark.parametrize(
+    "kwargs, pattern",
+    [
+        ({"target_distance_m": 0.0}, r"^TaskConfig.target_distance_m must be > 0, got 0.0$"),
+        ({"hold_steps": -1}, r"^TaskConfig.hold_steps must be >= 0, got -1$"),
+        ({"target_speed": -0.5}, r"^TaskConfig.target_speed must be >= 0, got -0.5$"),
+        ({"moving_path": "loop"}, r"^TaskConfig.moving_path must be one of sweep, arc, got 'loop'$"),
+        ({"sweep_deg": -1.0}, r"^TaskConfig.sweep_deg must be in \[0, 180\], got -1.0$"),
+        ({"sweep_deg": 180.5}, r"^TaskConfig.sweep_deg must be in \[0, 180\], got 180.5$"),
+        ({"reach_radius": -0.1}, r"^TaskConfig.reach_radius must be >= 0, got -0.1$"),
+        ({"ahead_bin_deg": -1.0}, r"^TaskConfig.ahead_bin_deg and side_bin_deg must satisfy 0 <= ahead_bin_deg "
+                                  r"<= side_bin_deg <= 180, got -1.0 and 45.0$"),
+        ({"ahead_bin_deg": 50.0}, r"must satisfy 0 <= ahead_bin_deg <= side_bin_deg <= 180, got 50.0 and 45.0$"),
+        ({"side_bin_deg": 180.5}, r"must satisfy 0 <= ahead_bin_deg <= side_bin_deg <= 180, got 15.0 and 180.5$"),
+        ({"ahead_coef": math.inf}, r"^TaskConfig.ahead_coef must be a finite number, got inf$"),
+        ({"stuck_penalty": math.nan}, r"^TaskConfig.stuck_penalty must be a finite number, got nan$"),
+    ],
+)
+def test_task_config_validation_names_the_field_and_value(kwargs, pattern):
+    with pytest.raises(ValueError, match=pattern):
+        TaskConfig(**kwargs).validate()
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"hold_steps": 0}, {"target_speed": 0.0}, {"sweep_deg": 0.0}, {"sweep_deg": 180.0}, {"reach_radius": 0.0},
+        {"reach_radius": 0.5}, {"ahead_bin_deg": 0.0}, {"ahead_bin_deg": 0.5}, {"ahead_bin_deg": 45.0},
+        {"side_bin_deg": 180.0}, {"ahead_bin_deg": 180.0, "side_bin_deg": 180.0},
+        {"target_distance_m": 1e-3},
+    ],
+)
+def test_task_config_accepts_its_boundaries(kwargs):
+    TaskConfig(**kwargs).validate()
+
+
+def test_choices_are_named_in_errors():
+    with pytest.raises(ValueError, match=r"^unknown moving_path 'loop'; valid choices: sweep, arc$"):
+        TaskConfig.for_moving_path("loop")
+    with pytest.raises(ValueError, match=r"^unknown reward 'shaped'; valid choices: progress, adjusted$"):
+        reward_function("shaped")
+    with pytest.raises(ValueError, match=r"^unknown target 'orbit'; valid choices: fixed, moving$"):
+        target_position(torch.tensor(0), torch.tensor(1), 0.2, TaskConfig(), kind="orbit")
+    arc = TaskConfig.for_moving_path("arc", sweep_deg=10.0)
+    assert (arc.moving_path, arc.hold_steps, arc.target_speed, arc.sweep_deg) == ("arc", 20, 0.25, 10.0)
