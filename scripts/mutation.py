@@ -39,11 +39,12 @@ MODULES: dict[str, tuple[str, list[str], list[str], list[str] | None]] = {
     "operators": ("qdsega_torch/operators.py", ["tests/test_operators*.py"], [], None),
     "ga": ("qdsega_torch/ga.py", ["tests/test_ga.py", "tests/test_ga_properties.py"], [], None),
     "fitness": ("qdsega_torch/fitness.py", ["tests/test_fitness*.py"], [], None),
-    # test_qdsega's fast tests run Q-learning on the quasi-static model: ~10 s per mutant, and the
-    # file has 613 mutants. A sample: the survival rule, the start individual and the seeding.
+    # test_qdsega's fast tests run Q-learning on the quasi-static model: seconds per mutant, and
+    # the file has 613 mutants. A sample: one generation (QDSEGA.step, with the Q-table carry-over),
+    # the best-controller survival rule, the start individual and the per-experiment seeding.
     "qdsega": ("qdsega_torch/qdsega.py", ["tests/test_qdsega*.py"], ["-m", "not slow"],
-               ["qdsega_torch.qdsega.xǁQDSEGAǁ_keep_best__mutmut_*", "qdsega_torch.qdsega.x_start_individual__mutmut_*",
-                "qdsega_torch.qdsega.x_experiment_generators__mutmut_*"]),
+               [f"qdsega_torch.qdsega.{f}__mutmut_*" for f in ("xǁQDSEGAǁstep", "xǁQDSEGAǁ_keep_best",
+                                                             "x_start_individual", "x_experiment_generators")]),
     "task": ("envs/task.py", ["tests/test_task*.py"], [], None),
     "checkpoint": ("qdsega_torch/checkpoint.py", ["tests/test_checkpoint*.py"], [], None),
 }
@@ -115,7 +116,7 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def run_module(name: str, previous: dict | None = None) -> dict:
+def run_module(name: str, previous: dict | None = None, collect: bool = False) -> dict:
     source, patterns, extra, only = MODULES[name]
     tests = _files(patterns)
     record = {"module": name, "source": source, "source_sha256": _sha256(ROOT / source), "tests": tests,
@@ -136,12 +137,17 @@ def run_module(name: str, previous: dict | None = None) -> dict:
         record.update(killed=0, survived=0, timeout=0, no_tests=total, suspicious=0, total=total, score=0.0,
                       survivors=[], note=f"no test file matches {patterns}")
         return record
-    work = _prepare(name, tests, extra)
-    print(f"[{name}] mutating {source} with {' '.join(tests)} {' '.join(extra)}", flush=True)
-    proc = _mutmut(work, "run", "--max-children", "1", *(only or []), capture=True)
-    (work / "run.log").write_text(proc.stdout + proc.stderr)
-    if proc.returncode != 0:
-        sys.exit(f"[{name}] mutmut run failed ({proc.returncode}); see {work / 'run.log'}")
+    if collect:  # the results of an earlier (e.g. interrupted multi-module) run, as they are
+        work = WORK / name
+        if not (work / "mutants").is_dir():
+            sys.exit(f"[{name}] nothing to collect in {work}")
+    else:
+        work = _prepare(name, tests, extra)
+        print(f"[{name}] mutating {source} with {' '.join(tests)} {' '.join(extra)}", flush=True)
+        proc = _mutmut(work, "run", "--max-children", "1", *(only or []), capture=True)
+        (work / "run.log").write_text(proc.stdout + proc.stderr)
+        if proc.returncode != 0:
+            sys.exit(f"[{name}] mutmut run failed ({proc.returncode}); see {work / 'run.log'}")
     _mutmut(work, "export-cicd-stats", capture=True)
     stats = json.loads((work / "mutants" / "mutmut-cicd-stats.json").read_text())
     results = _mutmut(work, "results", "--all", "true", capture=True).stdout
@@ -187,6 +193,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("modules", nargs="*", metavar="module", help=f"some of {', '.join(MODULES)} (default: all)")
     parser.add_argument("--json", type=Path, help="also write the per-module summary to this file")
+    parser.add_argument("--collect", action="store_true",
+                        help="run nothing: summarise the results already in .mutation/<module>/")
     parser.add_argument("--recheck", type=Path, metavar="JSON",
                         help="a previous --json summary: for each module whose source is unchanged, run only "
                              "its survivors (after adding tests) and count its kills as they were")
@@ -200,7 +208,7 @@ def main() -> None:
     dirty = bool(subprocess.run(["git", "status", "--porcelain", *COPY], cwd=ROOT, capture_output=True,
                                 text=True).stdout.strip())
     previous = json.loads(args.recheck.read_text())["modules"] if args.recheck else {}
-    records = [run_module(name, previous.get(name)) for name in names]
+    records = [run_module(name, previous.get(name), args.collect) for name in names]
     print()
     print(f"{'module':<12}{'killed':>8}{'survived':>10}{'timeout':>9}{'no tests':>10}{'total':>7}{'score':>8}")
     for r in records:
