@@ -482,3 +482,37 @@ def test_deduplicate_mutate_is_one_round_of_one_gene_mutants(seed):
     if all(len(set(ids_of(w))) == 4 for w in want):  # the mutants collide with nothing: one round
         assert torch.equal(out, want)
     assert replaced.tolist() == [[False, False, True, False], [False, True, False, False]]
+
+
+# --------------------------------------------------------------------------- third reading: batch-wide vs per experiment
+
+
+def test_roulette_takes_each_experiments_own_minimum():
+    fitness = torch.tensor([[0.0, 1.0, 3.0], [5.0, 6.0, 8.0]])  # the same weights 0 : 1 : 3 in both
+    got = select_parents(fitness, num=300, method="roulette", generator=gen(0))
+    assert 0 not in got[0].tolist() and 0 not in got[1].tolist()
+
+
+def test_deduplicate_counts_free_ids_per_experiment():
+    # experiment 0 keeps 1 id, experiment 1 keeps 2: k is drawn modulo each one's own free count
+    pop = posture_from_index(torch.tensor([[9, 9, 9], [4, 7, 4]]))
+    out = deduplicate(pop, generator=gen(5))
+    raw = torch.randint(0, 2**48, (2, 3), generator=gen(5))
+    k0 = (raw[0] % (NUM_POSTURES - 1)).tolist()
+    k1 = int(raw[1, 2] % (NUM_POSTURES - 2))
+    free0 = [k + (k >= 9) for k in k0[1:]]
+    free1 = k1 + (k1 >= 4) + (k1 + (k1 >= 4) >= 7)
+    if len(set(free0)) == 2:
+        assert posture_index(out).tolist() == [[9, *free0], [4, 7, free1]]
+
+
+def test_random_population_resolves_drawn_duplicates_with_its_generator():
+    # seed 1 draws the same posture twice among 3000: the replacement comes from the generator too
+    ids = torch.randint(0, NUM_POSTURES, (1, 3000), generator=gen(1))
+    assert ids.unique().numel() < 3000
+    a = random_population(1, 3000, generator=gen(1))
+    torch.manual_seed(0)
+    b = random_population(1, 3000, generator=gen(1))
+    torch.manual_seed(1)
+    c = random_population(1, 3000, generator=gen(1))
+    assert torch.equal(a, b) and torch.equal(b, c) and len(set(ids_of(a[0]))) == 3000
