@@ -305,9 +305,9 @@ def test_keep_counts_the_most_kept_in_one_experiment_not_the_total():
 def test_nan_fitness_is_never_an_elite_and_integer_fitness_ranks():
     pop = random_population((), 4, generator=gen(0))
     cfg = GAConfig(population_size=4, elites=2, pc=0.0, pm=0.0)
-    _, _, info = next_generation(pop, torch.tensor([float("nan"), 1.0, float("nan"), 0.0]), cfg,
+    _, _, info = next_generation(pop, torch.tensor([float("nan"), -1.0, float("nan"), -2.0]), cfg,
                                  generator=gen(1), return_info=True)
-    assert info.elite_index.tolist() == [1, 3]
+    assert info.elite_index.tolist() == [1, 3]  # NaN is the worst, below any negative fitness
     _, _, info = next_generation(pop, torch.tensor([3, 1, 4, 2]), cfg, generator=gen(1), return_info=True)
     assert info.elite_index.tolist() == [2, 0]
     _, _, info = next_generation(pop, torch.tensor([3, 1, 4, 2]), cfg, generator=gen(1), return_info=True,
@@ -333,3 +333,26 @@ def test_match_survivors_batched_with_no_old_individual():
     new = random_population((2,), 3, generator=gen(0))
     assert match_survivors(new, new[:, :0]).tolist() == [[-1] * 3] * 2
     assert match_survivors(new, new.flip(1)).tolist() == [[2, 1, 0]] * 2
+
+
+def test_errors_name_the_population_and_the_batch_shape():
+    pop = random_population((2,), 4, generator=gen(0))
+    with pytest.raises(ValueError, match=r"fitness must have shape \(2, 4\) \(one value per individual\), got \(3,\)"):
+        next_generation(pop, torch.zeros(3), GAConfig(population_size=4))
+    with pytest.raises(ValueError, match=r"keep must have shape \(2, 4\), got \(4,\)"):
+        next_generation(pop, torch.zeros(2, 4), GAConfig(population_size=4), keep=torch.ones(4, dtype=torch.bool))
+    bad = pop.clone()
+    bad[1, 2, 5] = 9
+    with pytest.raises(ValueError, match=r"^population: leg 5 has gene 9"):
+        next_generation(bad, torch.zeros(2, 4), GAConfig(population_size=4))
+    with pytest.raises(ValueError, match=r"^population: leg 5 has gene 9"):
+        diversity(bad)
+    with pytest.raises(ValueError, match=r"survivor_index must have shape \[2, 3, m\], got \(2, 4\)"):
+        restructure_q_table(torch.zeros(2, 3, 4, 4), torch.zeros(2, 4, dtype=torch.int64))
+
+
+def test_an_empty_batch_of_experiments_with_keep():
+    pop = random_population((0,), 4)
+    new, parent = next_generation(pop, torch.zeros(0, 4), GAConfig(population_size=4),
+                                  keep=torch.zeros(0, 4, dtype=torch.bool))
+    assert new.shape == (0, 4, 12) and parent.shape == (0, 4)
