@@ -248,3 +248,14 @@ def test_choices_are_named_in_errors():
         target_position(torch.tensor(0), torch.tensor(1), 0.2, TaskConfig(), kind="orbit")
     arc = TaskConfig.for_moving_path("arc", sweep_deg=10.0)
     assert (arc.moving_path, arc.hold_steps, arc.target_speed, arc.sweep_deg) == ("arc", 20, 0.25, 10.0)
+
+
+def test_narrow_ahead_bin_and_batched_classes():
+    # with a 0.5 deg ahead bin, a target 0.7 deg to the left is "left" (the split is at 0, not 1)
+    narrow = TaskConfig(ahead_bin_deg=0.5)
+    b = torch.tensor([0.7, 0.3, -0.7])
+    assert target_sector(b, narrow, sectors=3).tolist() == [0, 1, 2]
+    assert target_sector(b, narrow, sectors=5).tolist() == [1, 2, 3]
+    classes = bearing_classes(torch.tensor([[20.0, 0.0], [-20.0, 5.0]]))
+    assert classes.shape == (2, 2, 3)
+    assert classes.long().tolist() == [[[1, 0, 0], [0, 1, 0]], [[0, 0, 1], [0, 1, 0]]]
