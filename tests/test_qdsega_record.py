@@ -122,3 +122,10 @@ def test_step_keeps_tables_float32_and_contiguous(evolve):
     runner.step(evolve=evolve)
     assert runner.q_table.dtype == torch.float32 and runner.q_table.is_contiguous()
     assert runner.q_table.shape == (2, 6, 6) and runner.population.shape == (2, 6, 12)
+
+
+def test_step_evolves_by_default():
+    runner = make(pc=1.0, pm=1.0, elites=0)
+    old = runner.population.clone()
+    record = runner.step()
+    assert record.crossover_attempted.tolist() == [6, 6] and not torch.equal(runner.population, old)
