@@ -356,3 +356,16 @@ def test_an_empty_batch_of_experiments_with_keep():
     new, parent = next_generation(pop, torch.zeros(0, 4), GAConfig(population_size=4),
                                   keep=torch.zeros(0, 4, dtype=torch.bool))
     assert new.shape == (0, 4, 12) and parent.shape == (0, 4)
+
+
+def test_next_generation_uses_the_configured_crossover_method():
+    pop = random_population((), 12, generator=gen(3))  # distinct postures
+    for method in ("uniform", "neighboring"):
+        cfg = GAConfig(population_size=12, elites=2, pc=1.0, pm=0.0, k_sim=12, crossover=method)
+        _, _, info = next_generation(pop, torch.arange(12.0), cfg, generator=gen(4), return_info=True)
+        sel = info.selected.tolist()
+        # k_sim = 12: a neighbouring mate must be the same posture, i.e. a parent selected twice
+        twice = [sel.count(i) > 1 for i in sel]
+        want = [True] * 10 if method == "uniform" else twice
+        assert info.crossover.crossed.tolist() == want
+    assert not all(twice)
