@@ -99,6 +99,12 @@ def test_a_value_is_the_same_alone_and_inside_a_batch():
     e = exp_inputs()[:3000]
     assert torch.equal(torch.cat([fpmath.exp(e[i : i + 1]) for i in range(0, 3000, 7)]),
                        fpmath.exp(e)[::7])
+    # torch.atan2 itself differs between an element alone and inside a batch (its vector and
+    # scalar code paths); fpmath.atan2 is elementwise arithmetic, the same either way
+    y, xx = atan2_inputs()
+    y, xx = y[:3000], xx[:3000]
+    assert torch.equal(torch.cat([fpmath.atan2(y[i : i + 1], xx[i : i + 1]) for i in range(0, 3000, 7)]),
+                       fpmath.atan2(y, xx)[::7])
 
 
 # --------------------------------------------------------------------------- the kernel's copy
