@@ -1,29 +1,32 @@
 """Elementary functions defined by their IEEE operations: the same bits on every CPU.
 
-``torch.exp``, ``torch.cos`` and ``torch.sin`` on float64 run whichever code the machine
-offers (Intel MKL's AVX-512 or AVX2 paths, SLEEF, the C library), and each is within an ulp
-of the true value but not the same ulp: on one AVX-512 Xeon, MKL's ``exp`` differs from
-glibc's in ~4.6 % of values and ``cos``/``sin`` in ~0.16 %. The Q-learning draw and the pose
-composition feed such values into decisions (which action a uniform falls on, which float32
-a Q-value rounds to), so a last-bit difference can change a run. The functions here are
-built only from ``+``, ``-``, ``*``, exact power-of-two scaling and constant tables: every
-one of those operations is correctly rounded by IEEE 754, so the result is one function of
-the input, on any CPU, in torch (each op its own kernel: nothing is fused into an FMA) and in
-the C kernel (``qdsega_torch/_kernels/qlearning.c``, built with ``-ffp-contract=off``, same
-operations in the same order; ``tests/test_fpmath.py`` checks the two bit for bit).
+``torch.exp``, ``cos``, ``sin``, ``atan2`` and ``sqrt`` on float64 run whichever code the
+machine offers (Intel MKL's AVX-512 or AVX2 paths, SLEEF, the C library), and each is within an
+ulp of the true value but not the same ulp: on one AVX-512 Xeon, MKL's ``exp`` differs from
+glibc's in ~4.6 % of values, ``atan2`` in ~2.6 %, ``cos``/``sin`` in ~0.16 %, and MKL's
+``sqrt`` is not correctly rounded in ~0.7 %. The Q-learning draw, the pose, the distance and
+the bearing feed such values into decisions (which action a uniform falls on, which float32 a
+Q-value rounds to, which bin a bearing is in), so a last-bit difference can change a run. The
+functions here are built only from ``+``, ``-``, ``*``, ``/``, comparisons, exact
+power-of-two scaling and constant tables: IEEE 754 rounds each of those correctly, so the
+result is one function of the input, on any CPU, in torch (each op its own kernel: nothing is
+fused into an FMA) and in the C kernel (``qdsega_torch/_kernels/qlearning.c``, built with
+``-ffp-contract=off``, the same operations in the same order; ``tests/test_fpmath.py`` checks
+the two bit for bit). :func:`sqrt` starts from ``torch.sqrt`` and corrects it exactly.
 
 Accuracy (measured against glibc through ``math``, ``tests/test_fpmath.py``): ``exp`` within
 1 ulp on ``[-708, 709]``, ``cos``/``sin`` within 1 ulp on ``|x| <= 2 pi`` (the poses' yaw is
-wrapped to ``[-pi, pi)``), ``sqrt`` correctly rounded (as IEEE 754 and C's ``sqrt``).
+wrapped to ``[-pi, pi)``), ``atan2`` within 1 ulp, ``sqrt`` correctly rounded (as C's).
 
     exp(x) = 2^e * 2^(j/128) * e^r,   x = (128 e + j) ln2/128 + r,  |r| <= ln2/256 (about)
     cos/sin(x):  x = k pi/2 + r,  |r| <= pi/4,  fdlibm's kernel polynomials, quadrant k mod 4
+    atan2(y, x): atan(|y/x|) next to 0, 1/2, 1, 3/2 or inf (fdlibm), then the quadrant
 """
 
 from __future__ import annotations
 
 import math
-from decimal import Decimal, getcontext
+from decimal import Decimal, localcontext
 from fractions import Fraction
 
 import torch
@@ -45,13 +48,14 @@ _LN2_N_LO = float.fromhex("0x1.cf79abc9e3b3ap-47")
 def exp2_table() -> tuple[tuple[float, ...], tuple[float, ...]]:
     """``(hi, lo)``: ``hi[j]`` = 2^(j/128) rounded to the nearest double, ``lo[j]`` the rest
     rounded, from 40-digit decimal arithmetic (the same numbers wherever Python runs)."""
-    getcontext().prec = 40
     hi, lo = [], []
-    for j in range(_N):
-        v = Fraction(Decimal(2) ** (Decimal(j) / _N))
-        h = float(v)  # Fraction -> float is correctly rounded
-        hi.append(h)
-        lo.append(float(v - Fraction(h)))
+    with localcontext() as ctx:  # not the caller's decimal context
+        ctx.prec = 40
+        for j in range(_N):
+            v = Fraction(Decimal(2) ** (Decimal(j) / _N))
+            h = float(v)  # Fraction -> float is correctly rounded
+            hi.append(h)
+            lo.append(float(v - Fraction(h)))
     return tuple(hi), tuple(lo)
 
 
