@@ -60,14 +60,15 @@ def exp2_table() -> tuple[tuple[float, ...], tuple[float, ...]]:
 
 
 _EXP2_HI, _EXP2_LO = exp2_table()
-_TABLES: dict[torch.device, tuple[torch.Tensor, torch.Tensor]] = {}
+_CONSTANTS: dict[tuple[int, torch.device], torch.Tensor] = {}
 
 
-def _tables(device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
-    if device not in _TABLES:
-        _TABLES[device] = (torch.tensor(_EXP2_HI, dtype=torch.float64, device=device),
-                           torch.tensor(_EXP2_LO, dtype=torch.float64, device=device))
-    return _TABLES[device]
+def _constant(values: tuple[float, ...], device: torch.device) -> torch.Tensor:
+    """A module-level table of floats as a float64 tensor on ``device`` (made once per device)."""
+    key = (id(values), device)
+    if key not in _CONSTANTS:
+        _CONSTANTS[key] = torch.tensor(values, dtype=torch.float64, device=device)
+    return _CONSTANTS[key]
 
 
 def _pow2(e: torch.Tensor) -> torch.Tensor:
@@ -85,7 +86,7 @@ def exp(x: torch.Tensor) -> torch.Tensor:
     kd = (xc * _INV_LN2_N + _SHIFT) - _SHIFT
     r = (xc - kd * _LN2_N_HI) - kd * _LN2_N_LO
     k = kd.to(torch.int64)
-    hi, lo = _tables(x.device)
+    hi, lo = _constant(_EXP2_HI, x.device), _constant(_EXP2_LO, x.device)
     j = k & (_N - 1)
     th, tl = hi.take(j), lo.take(j)
     r2 = r * r
@@ -144,7 +145,6 @@ _AT = (3.33333333333329318027e-01, -1.99999999998764832476e-01, 1.42857142725034
        6.66107313738753120669e-02, -5.83357013379057348645e-02, 4.97687799461593236017e-02,
        -3.65315727442169155270e-02, 1.62858201153657823623e-02)
 _PI, _PI_LO, _PI_O_2 = 3.1415926535897931160e+00, 1.2246467991473531772e-16, 1.5707963267948965580e+00
-_ATAN_TABLES: dict[torch.device, tuple[torch.Tensor, torch.Tensor]] = {}
 
 
 def _atan_nonnegative(r: torch.Tensor) -> torch.Tensor:
@@ -170,10 +170,7 @@ def _atan_nonnegative(r: torch.Tensor) -> torch.Tensor:
     a = _AT
     s1 = z * (a[0] + w * (a[2] + w * (a[4] + w * (a[6] + w * (a[8] + w * a[10])))))
     s2 = w * (a[1] + w * (a[3] + w * (a[5] + w * (a[7] + w * a[9]))))
-    if r.device not in _ATAN_TABLES:
-        _ATAN_TABLES[r.device] = (torch.tensor(_ATAN_HI, dtype=torch.float64, device=r.device),
-                                  torch.tensor(_ATAN_LO, dtype=torch.float64, device=r.device))
-    hi, lo = _ATAN_TABLES[r.device]
+    hi, lo = _constant(_ATAN_HI, r.device), _constant(_ATAN_LO, r.device)
     reduced = hi.take(zone) - ((x * (s1 + s2) - lo.take(zone)) - x)
     return torch.where(zone == 0, x - x * (s1 + s2), reduced)
 

@@ -39,7 +39,8 @@ REFERENCE = {
     "quasi_static_table": "425d91c8b3bf6484",
     "physics_table": "2827d4867e4669f5",
 }
-"""What :func:`digests` gave on the machine named here (``--physics``: all three)."""
+"""The digests ``main`` reports (``"digests"`` of its ``--json``) on the machine named here
+(``--physics``: all three)."""
 
 
 def _digest(*tensors: torch.Tensor) -> str:
@@ -218,11 +219,6 @@ def model_digests(physics: bool) -> dict:
                 t = model.table(population[:5])  # 25 pairs, the 5 self-pairs included
                 out["physics_table"] = _digest(t["delta"], t["stuck"], t["fallen"])
     return out
-
-
-def digests(physics: bool = True) -> dict:
-    """What :data:`REFERENCE` holds, computed on this machine."""
-    return {"learn": learn_check()["reference"], **model_digests(physics)}
 
 
 def main(argv=None) -> int:
