@@ -46,11 +46,23 @@ def test_default_config_is_valid_and_paper_values():
         ({"elites": 51}, r"elites.*0\.\.50.*51"),
         ({"tournament_size": 0}, r"tournament_size"),
         ({"fresh_q_table": "yes"}, r"fresh_q_table"),
+        # the messages name the option as GAConfig.<field> and the allowed values in full
+        ({"population_size": 1}, r"GAConfig.population_size must be an integer in 2\.\.16777216, got 1"),
+        ({"pc": 1.5}, r"GAConfig.pc must be a probability"),
+        ({"pm": -0.1}, r"GAConfig.pm must be a probability"),
+        ({"k_sim": 13}, r"GAConfig.k_sim must be an integer in 0\.\.12"),
+        ({"crossover": "x"}, r"unknown GAConfig.crossover 'x'"),
+        ({"population_size": 4, "elites": 5}, r"GAConfig.elites must be an integer in 0\.\.4, got 5"),
+        ({"selection": "x"}, r"unknown GAConfig.selection 'x'"),
+        ({"tournament_size": 0}, r"GAConfig.tournament_size must be an integer in >= 1"),
+        ({"mutation": "x"}, r"unknown GAConfig.mutation 'x'"),
+        ({"fresh_q_table": 0}, r"GAConfig.fresh_q_table must be a bool, got 0"),
     ],
 )
 def test_config_validation(kwargs, pattern):
     with pytest.raises(ValueError, match=pattern):
         GAConfig(**kwargs).validate()
+    assert GAConfig().validate() == GAConfig()
 
 
 # --------------------------------------------------------------------------- next_generation
