@@ -16,7 +16,7 @@ from torchrl.envs import EnvBase
 
 from .posture import NUM_GENE_VALUES, NUM_LEGS, validate_genes
 from .robot import RobotConfig
-from .task import REWARDS, TARGETS, TaskConfig, check_choice, is_stuck, observe_target, target_position, task_step
+from .task import REWARDS, TARGETS, TaskConfig, check_choice, default_task, is_stuck, observe_target, target_position, task_step
 
 
 @dataclass(frozen=True)
@@ -146,9 +146,11 @@ def as_tensordict(entries: dict[str, torch.Tensor], batch_size, device) -> Tenso
     return TensorDict(entries, batch_size=batch_size, device=device)
 
 
-def default_configs(robot: RobotConfig | None, task: TaskConfig | None) -> tuple[RobotConfig, TaskConfig]:
+def default_configs(robot: RobotConfig | None, task: TaskConfig | None, target: str) -> tuple[RobotConfig, TaskConfig]:
+    """The robot and the task, defaults filled in (the task's default depends on the target:
+    :func:`envs.task.default_task`), both validated."""
     robot = robot or RobotConfig()
-    task = task or TaskConfig()
+    task = task or default_task(target)
     robot.validate()
     task.validate()
     return robot, task

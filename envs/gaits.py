@@ -122,13 +122,22 @@ def fastest_cycle() -> torch.Tensor:
     return torch.tensor(_FASTEST, dtype=torch.int64)
 
 
+def wave3_cycle() -> torch.Tensor:
+    """The 3-phase wave, ``[3, 12]`` int64: ``wave_cycle(phases=3, phase_map=(1, 0, 0), leg_cycle=(0, 1, 2))``,
+    phase = row mod 3, so every leg goes down-front -> down-back -> up-front and a third of the legs push on
+    each step. 0.963 m in 100 steps of full physics (yaw 0.0 deg): the fastest gait of the search that pushes
+    with *stance* legs, so the fastest one the quasi-static model can walk (docs/robot.md, "The fastest
+    gaits"); with :func:`forward_cycle` it is what the quasi-static slip is fitted on."""
+    return wave_cycle(phases=3, phase_map=(1, 0, 0), leg_cycle=(0, 1, 2))
+
+
 GAITS = {"forward": forward_cycle, "turn_left": turn_left_cycle, "turn_right": turn_right_cycle,
-         "fastest": fastest_cycle}
+         "fastest": fastest_cycle, "wave3": wave3_cycle}
 
 
 def gait_sequence(name: str, steps: int) -> torch.Tensor:
     """``[steps, 12]`` postures of the named gait (``forward``, ``turn_left``, ``turn_right``,
-    ``fastest``), cycled."""
+    ``fastest``, ``wave3``), cycled."""
     if name not in GAITS:
         raise ValueError(f"unknown gait {name!r}; choose one of {sorted(GAITS)}")
     cycle = GAITS[name]()

@@ -70,7 +70,7 @@ class PostureModelEnv(EnvBase):
 
             model = PostureTransitionModel(robot_config, workers=workers, cache_dir=cache_dir)
         self.model = model
-        self.robot_config, self.task_config = default_configs(model.config, task_config)
+        self.robot_config, self.task_config = default_configs(model.config, task_config, target)
         super().__init__(device=device or "cpu", batch_size=batch)
         self.head_offset_m = self.robot_config.head_offset
         self._start = torch.tensor(self.options.start_posture, dtype=torch.int64, device=self.device)

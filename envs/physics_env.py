@@ -59,7 +59,7 @@ class LeggedRobotEnv(EnvBase):
         render_mode: str | None = None,
     ):
         self.options = make_options(target, reward, max_steps, start_posture)
-        self.robot_config, self.task_config = default_configs(robot_config, task_config)
+        self.robot_config, self.task_config = default_configs(robot_config, task_config, target)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         super().__init__(device=device or "cpu", batch_size=torch.Size([]))

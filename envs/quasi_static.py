@@ -42,8 +42,14 @@ Legs that lift or land during the step do not move the body.
 
 ``displacement_scale`` is the one free parameter: in physics the feet slip, and the canonical
 forward gait covers 0.544 m in 100 steps where the geometry alone (scale 1) gives 1.232 m.
-Its default is calibrated on physics by ``recipes/calibrate_quasi_static.py``
-(see :class:`QuasiStaticConfig`).
+Its default is calibrated on physics by ``recipes/calibrate_quasi_static.py`` on the forward gait
+and the 3-phase wave together (see :class:`QuasiStaticConfig`).
+
+What this model cannot walk: gaits that push with *landing* legs (up in ``src``, down in ``dst``,
+touching down while they swing back). The fastest gait found, :func:`envs.gaits.fastest_cycle`
+(3 legs down per posture, every push a landing stroke), walks 1.485 m in 100 physics steps and
+0.010 m here. So the quasi-static model's gains in the ``fastest-gait`` unit stay below 40: its own
+fastest straight gait of the search is the 3-phase wave, about 27 units (docs/robot.md).
 
 Support. The destination is statically stable when at least 3 legs are down in ``dst`` and
 the centre of mass lies inside the convex hull of their feet (the support polygon) by more than
@@ -107,12 +113,15 @@ count as inside by 1e-17 m."""
 class QuasiStaticConfig:
     """The free parameters of the quasi-static model (see the module's "Model semantics")."""
 
-    displacement_scale: float = 0.4414
+    displacement_scale: float = 0.4145
     """Fraction of a stance foot's geometric swing displacement that moves the body (the rest is
     foot slip), in (0, 1]. The default is what ``python recipes/calibrate_quasi_static.py`` printed
-    for ``RobotConfig()``: the physics forward gait covers 0.5436 m in 100 steps, the geometry alone
-    1.2316 m. At this value the turning gaits turn +109.1 / -109.1 deg (physics +103.9 / -104.6).
-    Recalibrate after changing the robot."""
+    for ``RobotConfig()``, fitted (relative least squares) on two gaits of 100 steps: the canonical
+    forward gait (physics 0.5436 m, here 0.5105 m, -6.1 %) and the 3-phase wave ``wave3`` (physics
+    0.9635 m, here 1.0159 m, +5.4 %); one factor cannot fit both, as slip depends on how many legs
+    stand. The turning gaits turn +102.4 / -102.4 deg (physics +103.9 / -104.6). The fastest gait,
+    which pushes with landing legs, moves 0.010 m here (physics 1.485 m). Before issue 17 the factor
+    was fitted on the forward gait alone (``--fit forward``: 0.4414). Recalibrate after changing the robot."""
     support_margin: float = 0.0
     """How far (m) the centre of mass must lie inside the support polygon for a posture to stand,
     >= 0 (0: anywhere strictly inside)."""

@@ -4,10 +4,14 @@ One implementation serves both the physics env (:class:`envs.LeggedRobotEnv`) an
 model env (:class:`envs.PostureModelEnv`), and QDSEGA's tensor Q-learning: every function
 here is batched tensor math over leading dims.
 
-Distances are in *paper units*: one unit is ``D0 / 40``, so the fixed target starts
-40 units ahead of the robot's head, the paper's "maximum gain". ``D0`` is calibrated so
-that the canonical forward gait closes the distance in about 80 of 100 steps
-(``recipes/calibrate_target.py``).
+Distances are in *paper units*: one unit is ``D0 / 40`` (unless ``TaskConfig.unit_length_m`` sets
+it), so the fixed target starts 40 units ahead of the robot's head, the paper's "maximum gain of
+the problem ... during the allotted time". Two calibrations of ``D0`` are named
+(:data:`CALIBRATIONS`, :meth:`TaskConfig.for_calibration`; ``recipes/calibrate_target.py`` measures
+both): ``fastest-gait``, the default, where 40 units are what the fastest gait found
+(:func:`envs.gaits.fastest_cycle`) walks in 100 steps of full physics, and ``canonical-80``, the
+calibration before issue 17, where the canonical forward gait closes D0 in 80 of 100 steps. The
+moving target keeps ``canonical-80`` (:func:`default_task`).
 
 Bearing ``L_z`` (degrees) is the direction of the target seen from the robot's head:
 0 straight ahead, positive to the robot's left (counter-clockwise), negative to its right.
@@ -46,9 +50,14 @@ BEARING_LABELS = ("left", "ahead", "right")
 class TaskConfig:
     """Target and reward settings (paper units unless noted)."""
 
-    target_distance_m: float = 0.435
-    """D0: initial distance from the robot's head to the target (m); 40 paper units.
-    Calibrated: the canonical forward gait closes it in about 80 of 100 steps."""
+    target_distance_m: float = 1.4851
+    """D0: initial distance from the robot's head to the target (m); 40 paper units. Calibrated
+    (``fastest-gait``, :data:`CALIBRATIONS`): the fastest gait found, :func:`envs.gaits.fastest_cycle`,
+    brings the head this much closer to a target straight ahead in 100 steps of full physics."""
+    unit_length_m: float | None = None
+    """One paper unit (m), the unit of distances, gains and the reward's ``g``. ``None`` (default):
+    ``target_distance_m / 40``, so the target starts 40 units away. Set it to keep a unit while moving
+    the target (the task-sensitivity study, ``recipes/task_sensitivity.py``) [ours]."""
     # ---- the moving target [ours]: docs/algorithm.md, "The moving target and the reference controllers"
     moving_path: str = "sweep"
     """``sweep`` (default): along the circle of radius D0 about the head's start, ``sweep_deg`` to
@@ -85,8 +94,26 @@ class TaskConfig:
 
     @property
     def unit_m(self) -> float:
-        """One paper unit in metres."""
-        return self.target_distance_m / 40.0
+        """One paper unit in metres: ``unit_length_m``, or ``target_distance_m / 40`` when it is ``None``."""
+        return self.target_distance_m / 40.0 if self.unit_length_m is None else self.unit_length_m
+
+    @property
+    def calibration(self) -> str:
+        """The name in :data:`CALIBRATIONS` whose ``D0`` and unit this task has, else ``"custom"``:
+        what every result records beside the task."""
+        for name, d0 in CALIBRATIONS.items():
+            if self.target_distance_m == d0 and self.unit_length_m in (None, d0 / 40.0):
+                return name
+        return "custom"
+
+    @classmethod
+    def for_calibration(cls, name: str, **overrides) -> "TaskConfig":
+        """The task at the named calibration's ``D0`` (:data:`CALIBRATIONS`), then ``overrides``::
+
+            TaskConfig.for_calibration("canonical-80")   # D0 = 0.435 m, unit 10.875 mm (before issue 17)
+        """
+        check_choice("calibration", name, tuple(CALIBRATIONS))
+        return cls(**{"target_distance_m": CALIBRATIONS[name], **overrides})
 
     @classmethod
     def for_moving_path(cls, path: str, **overrides) -> "TaskConfig":
@@ -96,8 +123,11 @@ class TaskConfig:
         return cls(**{"moving_path": path, **PATH_DEFAULTS[path], **overrides})
 
     def validate(self) -> None:
-        if self.target_distance_m <= 0:
+        if not self.target_distance_m > 0:
             raise ValueError(f"TaskConfig.target_distance_m must be > 0, got {self.target_distance_m}")
+        if self.unit_length_m is not None and not (math.isfinite(self.unit_length_m) and self.unit_length_m > 0):
+            raise ValueError(f"TaskConfig.unit_length_m must be None or a finite number > 0 (m), "
+                             f"got {self.unit_length_m}")
         if self.hold_steps < 0:
             raise ValueError(f"TaskConfig.hold_steps must be >= 0, got {self.hold_steps}")
         if self.target_speed < 0:
@@ -118,6 +148,26 @@ class TaskConfig:
         for name in ("stuck_penalty", "ahead_coef", "side_approach_coef", "side_recede_coef", "progress_coef"):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"TaskConfig.{name} must be a finite number, got {getattr(self, name)}")
+
+
+CALIBRATIONS = {"fastest-gait": 1.4851, "canonical-80": 0.435}
+"""The named calibrations of the target distance D0 (m; the unit is D0 / 40), each measured by
+``recipes/calibrate_target.py --calibration NAME``:
+
+- ``fastest-gait`` (default since issue 17): 40 units = the head's progress of
+  :func:`envs.gaits.fastest_cycle` in 100 steps of full physics from all-down-front, the paper's
+  "maximum gain of the problem ... during the allotted time" (unit 37.13 mm);
+- ``canonical-80`` (before): the canonical forward gait closes D0 in 80 of 100 steps (unit 10.875 mm);
+  the moving target keeps it (:func:`default_task`).
+"""
+
+
+def default_task(target: str) -> "TaskConfig":
+    """The task an env or runner gets when none is given: ``TaskConfig()`` (``fastest-gait``) for the
+    fixed target; ``canonical-80`` for the moving target, whose path, speed and reference controllers
+    were derived in that unit (docs/algorithm.md, "The moving target")."""
+    check_choice("target", target, TARGETS)
+    return TaskConfig() if target == "fixed" else TaskConfig.for_calibration("canonical-80")
 
 
 def check_choice(name: str, value: str, choices: tuple[str, ...]) -> str:

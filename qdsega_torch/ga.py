@@ -93,6 +93,11 @@ class GAConfig:
     keep_greedy_path: bool = False
     """[ours] If True, every individual the greedy controller used (usage > 0) survives unchanged,
     as an elite, besides the ``elites`` fittest: the learned gait is never taken apart."""
+    keep_start: bool = False
+    """[ours] If True, the start individual (the one every trial starts from: the individual most
+    like the start posture, ``qdsega.start_individual``) survives unchanged, as an elite, so the
+    trial's first state and its Q-values carry over. Off, the paper's GA may replace it (it did in
+    194 of 232 generation transitions, issue 17); docs/algorithm.md, "The start individual"."""
 
     def validate(self) -> "GAConfig":
         """Raise a ValueError naming the bad option, its value and what is allowed."""
@@ -106,7 +111,7 @@ class GAConfig:
         check_int("GAConfig.tournament_size", self.tournament_size, 1)
         check_choice("GAConfig.mutation", self.mutation, MUTATION_MODES)
         check_choice("GAConfig.duplicates", self.duplicates, DUPLICATE_MODES)
-        for name in ("fresh_q_table", "keep_greedy_path"):
+        for name in ("fresh_q_table", "keep_greedy_path", "keep_start"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"GAConfig.{name} must be a bool, got {getattr(self, name)!r}")
         return self
@@ -336,6 +341,7 @@ def ga_step(
     *,
     fitness_fn: FitnessFn | None = None,
     generator: torch.Generator | None = None,
+    start: torch.Tensor | None = None,
 ) -> GAStepResult:
     """Fitness -> :func:`next_generation` -> :func:`restructure_q_table`.
 
@@ -345,12 +351,21 @@ def ga_step(
     ``fitness_fn(q_table, usage) -> [..., n]`` is any fitness;
     :func:`~qdsega_torch.fitness.qdsega_fitness` with default
     :class:`~qdsega_torch.fitness.FitnessConfig` if ``None``.
+
+    ``start``: ``[...]`` int64 index of the start individual, required with ``config.keep_start``
+    (which keeps it, as ``keep_greedy_path`` keeps the used ones).
     """
     if fitness_fn is None:
         fitness = qdsega_fitness(q_table, usage, FitnessConfig())
     else:
         fitness = fitness_fn(q_table, usage)
     keep = usage > 0 if config.keep_greedy_path else None
+    if config.keep_start:
+        if start is None:
+            raise ValueError("GAConfig.keep_start needs ga_step(..., start=<index of the start individual>)")
+        start = torch.as_tensor(start, device=population.device)
+        is_start = torch.arange(population.shape[-2], device=population.device) == start.unsqueeze(-1)
+        keep = is_start if keep is None else keep | is_start
     new_population, parent_index, info = next_generation(
         population, fitness, config, generator=generator, return_info=True, keep=keep
     )

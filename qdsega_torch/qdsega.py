@@ -28,7 +28,7 @@ import torch
 
 from envs.posture import NUM_LEGS, NUM_POSTURES, validate_genes
 from envs.robot import RobotConfig
-from envs.task import REWARDS, SECTOR_COUNTS, TARGETS, TaskConfig, check_choice
+from envs.task import REWARDS, SECTOR_COUNTS, TARGETS, TaskConfig, check_choice, default_task
 
 from .fitness import FitnessConfig, qdsega_fitness
 from .ga import GAConfig, diversity, ga_step
@@ -173,7 +173,8 @@ class QDSEGA:
         experiments: B, or a list of experiment ids (their seeds; ``[3]`` reproduces experiment 3
             of a batch alone).
         seed: the base seed.
-        task_config: the task (default ``TaskConfig()``).
+        task_config: the task (default :func:`envs.task.default_task` of ``config.target``: the
+            ``fastest-gait`` calibration for the fixed target, ``canonical-80`` for the moving one).
         backend: Q-learning backend (``"auto"``, ``"fast"``, ``"reference"``).
         device: where populations and Q-tables live (transitions are measured on the CPU).
     """
@@ -192,7 +193,7 @@ class QDSEGA:
     ):
         self.config = config.validate()
         self.model = model
-        self.task = task_config or TaskConfig()
+        self.task = task_config or default_task(self.config.target)
         self.task.validate()
         self.robot_config: RobotConfig = model.config
         self.head_offset_m = self.robot_config.head_offset
@@ -267,10 +268,11 @@ class QDSEGA:
         crossed = torch.zeros(self.experiments, dtype=torch.int64)
         if evolve:
             new_pop, new_q = [], []
+            starts = self.start_index()
             for b, g in enumerate(self.generators):  # per experiment: its own generator
                 out = ga_step(
                     self.population[b], self.q_table[b], usage[b].to(self.q_table.dtype), self.config.ga,
-                    fitness_fn=lambda q, u, b=b: fitness[b], generator=g,
+                    fitness_fn=lambda q, u, b=b: fitness[b], generator=g, start=starts[b],
                 )
                 new_pop.append(out.population)
                 new_q.append(out.q_table)

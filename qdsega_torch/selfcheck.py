@@ -177,7 +177,7 @@ def learn_check() -> dict:
     """One moving-target run (adjusted reward, 3 sectors) through every backend and path."""
     from .qlearning import QLearningConfig, fast_backend_available, learn
 
-    task, B, n = TaskConfig(), 3, 10
+    task, B, n = TaskConfig.for_calibration("canonical-80"), 3, 10  # the unit the digests were made in
     tables = _tables(B, n, 7, task)
     cfg = QLearningConfig(trials=60, steps=40, temperature0=20.0, temperature_decay=0.05, block_trials=16)
     q0 = (torch.rand(B, 3 * n, n, generator=torch.Generator().manual_seed(8)) - 0.5) * 40

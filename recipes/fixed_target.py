@@ -135,7 +135,8 @@ def effective_config(args: Args) -> dict:
     qdsega = {method: qdsega_config(args, values, crossover=crossover, target="fixed", reward="progress")
               for method, crossover in METHODS.items()}
     return {"preset": args.preset, "model": args.model, **values, "seed": args.seed, "threshold": THRESHOLD,
-            "qdsega": qdsega, "robot": RobotConfig().to_dict(), "task": dataclasses.asdict(TaskConfig())}
+            "qdsega": qdsega, "robot": RobotConfig().to_dict(), "task": dataclasses.asdict(TaskConfig()),
+            "calibration": TaskConfig().calibration}
 
 
 def physics_gains(population: torch.Tensor, q_table: torch.Tensor) -> list[float]:

@@ -42,7 +42,7 @@ if str(ROOT) not in sys.path:  # run from a checkout without installing
 from envs import LeggedRobotEnv, PostureModelEnv  # noqa: E402
 from envs.models import make_transition_model  # noqa: E402
 from envs.robot import RobotConfig  # noqa: E402
-from envs.task import TaskConfig  # noqa: E402
+from envs.task import TaskConfig, default_task  # noqa: E402
 from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.evaluation import LABELS, evaluate_controller, summarize  # noqa: E402
 from qdsega_torch.experiment import run_generations  # noqa: E402
@@ -171,7 +171,8 @@ def effective_config(args: Args) -> dict:
         "seed": args.seed,
         "qdsega": qdsega,
         "robot": RobotConfig().to_dict(),
-        "task": dataclasses.asdict(TaskConfig()),
+        "task": dataclasses.asdict(default_task("moving")),
+        "calibration": default_task("moving").calibration,  # the moving target keeps canonical-80 (envs.task)
     }
 
 

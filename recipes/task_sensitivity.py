@@ -1,0 +1,267 @@
+"""What the fixed-target task's calibration does to QDSEGA: target distance D0 x reward unit.
+
+The unit and D0 are [ours] (the paper defines only "the maximum gain of the problem was 40 during
+the allotted time"), so before choosing them this recipe measures them: QDSEGA at the paper's
+settings on the quasi-static model (``envs.QuasiStaticModel``, a labelled kinematic model; not
+physics), each cell of the grid below with both crossovers, experiment b of every run starting from
+the same population and seed (common random numbers). Cells (``CELLS``):
+
+    D0 \\ unit              10.875 mm (canonical-80)     D0 / 40
+    0.435 m (canonical-80)  canonical-80                 (the same cell)
+    1.4851 m (fastest-gait) fastest-D0,old-unit          fastest-gait (the default)  [+ keep-start]
+    2.0 m (out of reach)    far,old-unit                 far,own-unit
+
+Every gain is reported in the default's units (``TaskConfig().unit_m``: 40 = what the fastest gait
+walks in 100 physics steps), whatever unit the cell learned in, so the cells compare in metres.
+Per cell and crossover: the mean greedy gain at generations 1 / 10 / 50 / 100 (95% t-intervals),
+the mean over the last 10 generations, fresh Q-learning on the final population minus on the
+initial one (``qdsega.relearn_gain``, paired by experiment), and the neighboring-minus-conventional
+difference of the last-10-generation gain with a paired permutation test.
+
+    python recipes/task_sensitivity.py --preset smoke     # seconds
+    python recipes/task_sensitivity.py                    # 16 experiments x 100 generations a run (~15 min here)
+    python recipes/task_sensitivity.py --resume runs/task_sensitivity-<stamp>
+
+Outputs in ``--out``: ``results.json``, ``results.md`` (the table), ``config.json``,
+``options.json``, ``checkpoint.pt`` (after every generation) and TensorBoard runs under ``tb/``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import ClassVar
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from envs.models import make_transition_model  # noqa: E402
+from envs.task import CALIBRATIONS, TaskConfig  # noqa: E402
+from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
+from qdsega_torch.experiment import run_generations  # noqa: E402
+from qdsega_torch.ga import GAConfig  # noqa: E402
+from qdsega_torch.options import preset_values  # noqa: E402
+from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain  # noqa: E402
+from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
+from qdsega_torch.runs import (  # noqa: E402
+    Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
+    resume_command, save_options,
+)
+from qdsega_torch.stats import mean_ci, paired_permutation_test  # noqa: E402
+
+OLD_UNIT_M = CALIBRATIONS["canonical-80"] / 40.0  # 10.875 mm
+CELLS: dict[str, dict] = {
+    "canonical-80": {"target_distance_m": CALIBRATIONS["canonical-80"]},
+    "fastest-D0,old-unit": {"target_distance_m": CALIBRATIONS["fastest-gait"], "unit_length_m": OLD_UNIT_M},
+    "fastest-gait": {"target_distance_m": CALIBRATIONS["fastest-gait"]},
+    "far,old-unit": {"target_distance_m": 2.0, "unit_length_m": OLD_UNIT_M},
+    "far,own-unit": {"target_distance_m": 2.0},
+    "fastest-gait+keep-start": {"target_distance_m": CALIBRATIONS["fastest-gait"], "keep_start": True},
+}
+"""Each cell's :class:`TaskConfig` fields (``keep_start``: :class:`GAConfig`'s [ours] option)."""
+CROSSOVERS = {"conventional": "uniform", "proposed": "neighboring"}
+GENERATIONS_REPORTED = (1, 10, 50, 100, 200)
+PRESETS = {
+    "smoke": dict(experiments=2, generations=3, population=8, trials=100),
+    "default": dict(experiments=16, generations=100, population=50, trials=3000),
+}
+RELEARN_REPEATS = 4
+"""Fresh Q-learning runs per population for the relearned gains (``qdsega.relearn_gain``)."""
+
+
+@dataclass
+class Args:
+    """Options of the task-sensitivity study (``None`` = the preset's value)."""
+
+    RUN_ONLY: ClassVar[tuple[str, ...]] = ()
+
+    preset: str = "default"
+    """``smoke`` (tests) or ``default`` (16 experiments x 100 generations per cell and crossover)."""
+    cells: list[str] = field(default_factory=lambda: list(CELLS))
+    """Cells to run (names of ``CELLS``)."""
+    experiments: int | None = None
+    """Experiments per cell and crossover."""
+    generations: int | None = None
+    """GA generations."""
+    population: int | None = None
+    """Individuals n (the paper: 50)."""
+    trials: int | None = None
+    """Q-learning trials per generation (the paper: 3000)."""
+    seed: int = 17
+    """Base seed (experiment b of every run shares it)."""
+    out: str | None = None
+    """Output folder (default ``runs/task_sensitivity-<timestamp>``)."""
+    resume: str | None = None
+    """Continue the stopped run in this folder with its saved options (options given too must agree)."""
+    overwrite: bool = False
+    """Replace a run in ``--out``."""
+
+
+def cell_task(name: str) -> TaskConfig:
+    fields = {k: v for k, v in CELLS[name].items() if k != "keep_start"}
+    return TaskConfig(**fields)
+
+
+def effective_config(args: Args) -> dict:
+    values = preset_values(args, PRESETS)
+    unknown = [c for c in args.cells if c not in CELLS]
+    if unknown or not args.cells:
+        raise ValueError(f"--cells {' '.join(unknown) or '(none)'} unknown; choose from {', '.join(CELLS)}")
+    runs = {}
+    for cell in args.cells:
+        for method, crossover in CROSSOVERS.items():
+            ga = GAConfig(population_size=values["population"], crossover=crossover,
+                          keep_start=CELLS[cell].get("keep_start", False))
+            cfg = QDSEGAConfig(ga=ga, qlearning=QLearningConfig(trials=values["trials"]), target="fixed",
+                               reward="progress", generations=values["generations"])
+            runs[f"{cell}/{method}"] = cfg.validate().to_dict()
+    tasks = {cell: {**dataclasses.asdict(cell_task(cell)), "unit_m": cell_task(cell).unit_m,
+                    "calibration": cell_task(cell).calibration} for cell in args.cells}
+    return {"preset": args.preset, **values, "seed": args.seed, "model": "quasi-static", "cells": list(args.cells),
+            "report_unit_m": TaskConfig().unit_m, "tasks": tasks, "qdsega": runs}
+
+
+def summarize_cell(gains: dict[str, torch.Tensor], relearn: dict[str, list], seed: int) -> dict:
+    """``gains[method]``: ``[G, B]`` in report units; ``relearn``: ``[B, repeats]`` gains (report units) of
+    the initial and each method's final population -> the cell's table entries."""
+    out = {}
+    last = {}
+    initial = torch.tensor(relearn["initial"]).mean(1)
+    for method, g in gains.items():
+        G = g.shape[0]
+        last[method] = g[-min(10, G):].mean(0)
+        final = torch.tensor(relearn[method]).mean(1)
+        out[method] = {
+            **{f"gain_at_{k}": mean_ci(g[k - 1].tolist()) for k in GENERATIONS_REPORTED if k <= G},
+            "gain_last10": mean_ci(last[method].tolist()),
+            "gain_curve": [round(float(x), 3) for x in g.mean(1)],
+            "relearn_final": mean_ci(final.tolist()),
+            "relearn_final_minus_initial": {**mean_ci((final - initial).tolist()),
+                                            "paired": paired_permutation_test(final.tolist(), initial.tolist(),
+                                                                              seed=seed)},
+        }
+    out["relearn_initial"] = mean_ci(initial.tolist())
+    if set(CROSSOVERS) <= set(gains):
+        diff = last["proposed"] - last["conventional"]
+        out["proposed_minus_conventional_last10"] = {
+            **mean_ci(diff.tolist()),
+            "paired": paired_permutation_test(last["proposed"].tolist(), last["conventional"].tolist(), seed=seed),
+            "proposed_ahead": int((diff > 0).sum()), "experiments": int(diff.numel())}
+    return out
+
+
+def format_table(config: dict, cells: dict) -> str:
+    cols = [k for k in GENERATIONS_REPORTED if k <= config["generations"]]
+
+    def ci(c):
+        return f"{c['mean']:.2f} [{c['ci95'][0]:.2f}, {c['ci95'][1]:.2f}]" if c.get("ci95") else f"{c['mean']:.2f}"
+
+    lines = ["| cell | D0 (m) | unit (mm) | crossover | " + " | ".join(f"gain @ {k}" for k in cols)
+             + " | last 10 | relearned final - initial (p) | proposed - conventional, last 10 (p; ahead) |",
+             "|" + "---|" * (len(cols) + 7)]
+    for cell, c in cells.items():
+        task = config["tasks"][cell]
+        for method in CROSSOVERS:
+            if method not in c:
+                continue
+            m = c[method]
+            rl = m["relearn_final_minus_initial"]
+            cmp = "-"
+            if method == "proposed" and "proposed_minus_conventional_last10" in c:
+                d = c["proposed_minus_conventional_last10"]
+                cmp = (f"{ci(d)} (p = {d['paired']['p_value']:.3f}; {d['proposed_ahead']} of "
+                       f"{d['experiments']})")
+            lines.append(f"| {cell} | {task['target_distance_m']:.4g} | {1000 * task['unit_m']:.3f} | {method} | "
+                         + " | ".join(ci(m[f"gain_at_{k}"]) for k in cols)
+                         + f" | {ci(m['gain_last10'])} | {rl['mean']:+.2f} (p = {rl['paired']['p_value']:.3f}) | {cmp} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> dict:
+    args = parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0])
+    config = effective_config(args)
+    out = prepare_out_dir(args.resume or args.out, default_prefix="runs/task_sensitivity",
+                          resume=args.resume is not None, overwrite=args.overwrite)
+    fp = fingerprint(config)
+    ckpt = out / "checkpoint.pt"
+    if args.resume:
+        state = load_checkpoint(ckpt, config_fingerprint=fp)
+        print(f"resuming {out} ({sum(len(c['history']) for c in state['configs'].values())} generations done)")
+    else:
+        state = {"configs": {}, "relearn": {}}
+        save_options(out, args)
+    atomic_write_json(out / "config.json", config)
+    model = make_transition_model("quasi-static")
+    report = config["report_unit_m"]
+    t0 = time.time()
+    with handle_signals() as stop, progress_bar(len(config["qdsega"]) * config["generations"]) as bar:
+        def save():
+            save_checkpoint(ckpt, state, config_fingerprint=fp)
+            stop.check()
+
+        bar.update(sum(len(c["history"]) for c in state["configs"].values()))
+        try:
+            for run, cfg in config["qdsega"].items():
+                cell = run.split("/")[0]
+                progress = state["configs"].setdefault(run, {"history": [], "qdsega": None})
+                if len(progress["history"]) < config["generations"]:
+                    runner = QDSEGA(QDSEGAConfig.from_dict(cfg), model, experiments=config["experiments"],
+                                    seed=config["seed"], task_config=cell_task(cell))
+                    if progress["qdsega"] is not None:
+                        runner.load_state_dict(progress["qdsega"])
+                    run_generations(runner, name=run, progress=progress, writer_dir=out / "tb" / run, bar=bar,
+                                    save=save)
+                for name in (f"{cell}/initial", run):  # fresh Q-learning: initial (once a cell) and final
+                    if name in state["relearn"]:
+                        continue
+                    bar.set_description(f"relearn {name}")
+                    qcfg = QDSEGAConfig.from_dict(cfg)
+                    if name.endswith("/initial"):
+                        population = QDSEGA(qcfg, model, experiments=config["experiments"],
+                                            seed=config["seed"]).population
+                    else:
+                        population = progress["qdsega"]["population"]
+                    gains = relearn_gain(population, model, qcfg, seed=config["seed"], repeats=RELEARN_REPEATS,
+                                         task_config=cell_task(cell))
+                    state["relearn"][name] = (gains * (cell_task(cell).unit_m / report)).tolist()
+                    save()
+        except Interrupted as exc:
+            print(f"\n{exc}: stopped; the last checkpoint is {ckpt}.\nResume with: {resume_command(__file__, out)}",
+                  file=sys.stderr)
+            raise SystemExit(130)
+
+    cells = {}
+    for cell in config["cells"]:
+        scale = cell_task(cell).unit_m / report  # cell units -> report units
+        gains = {m: torch.tensor([h["gain"] for h in state["configs"][f"{cell}/{m}"]["history"]],
+                                 dtype=torch.float64) * scale for m in CROSSOVERS}
+        relearn = {"initial": state["relearn"][f"{cell}/initial"],
+                   **{m: state["relearn"][f"{cell}/{m}"] for m in CROSSOVERS}}
+        cells[cell] = summarize_cell(gains, relearn, config["seed"])
+    table = format_table(config, cells)
+    results = {"config": config, "model": "quasi-static", "report_unit_m": report, "cells": cells, "table": table,
+               "run": {"elapsed_s": round(time.time() - t0, 1), "host": host_info()}}
+    atomic_write_json(out / "results.json", results)
+    (out / "results.md").write_text(
+        f"# Task sensitivity (quasi-static model, {config['experiments']} experiments x {config['generations']} "
+        f"generations, n = {config['population']}, {config['trials']} trials, seed {config['seed']})\n\n"
+        f"Gains in units of {1000 * report:.3f} mm (40 = the fastest gait's 100 physics steps), whatever unit the "
+        f"cell learned in. Mean [95% t-interval over experiments]. 'Relearned': fresh Q-learning "
+        f"({RELEARN_REPEATS} runs) on the final population minus on the initial one, paired by experiment "
+        f"(permutation p). The last column: the neighboring crossover's last-10-generation gain minus the "
+        f"conventional one's, paired by experiment (common random numbers).\n\n{table}\n")
+    print(table)
+    print(f"results: {out / 'results.json'} (quasi-static model)")
+    return results
+
+
+if __name__ == "__main__":
+    from qdsega_torch.runs import cli
+
+    cli(main, "task_sensitivity")
