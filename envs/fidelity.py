@@ -38,9 +38,10 @@ HEADING_TARGET_DEG = 10.0
 
 
 def default_denominator(name: str) -> str:
-    """The headline denominator of a sequence: ``centre_distance`` for forward walking, ``head_path``
-    for turning on the spot (the centre barely moves) and for anything else (random walks)."""
-    if name.startswith("forward"):
+    """The headline denominator of a sequence: ``centre_distance`` for straight walking (``forward``,
+    ``wave3``, ``fastest``), ``head_path`` for turning on the spot (the centre barely moves) and for
+    anything else (random walks)."""
+    if name.startswith("forward") or name in ("wave3", "fastest"):
         return "centre_distance"
     return "head_path"
 

@@ -36,7 +36,7 @@ from envs.task import TaskConfig
 REFERENCE = {
     "machine": "the project's CI machine: Intel Xeon, AVX-512, torch 2.13.0+cpu with MKL, pybullet 3.2.7, Linux x86-64",
     "learn": "b9eb794351b71c0a",
-    "quasi_static_table": "425d91c8b3bf6484",
+    "quasi_static_table": "d1f5e7f384e10e34",
     "physics_table": "2827d4867e4669f5",
 }
 """The digests ``main`` reports (``"digests"`` of its ``--json``) on the machine named here

@@ -1,16 +1,25 @@
 """Calibrate the targets: D0 (the fixed target's initial distance, 40 paper units), and what the
 reference controllers score on the moving target (how its path was chosen; docs/algorithm.md).
 
-D0 is chosen so that the canonical forward gait, in full physics from rest, brings the
-robot's head D0 closer to a target straight ahead in ``--steps`` (default 80) of 100 steps.
-That keeps the paper's reward constants (50, 100, 200, -100) and its Boltzmann temperature
-on the scale they were written for. Prints the value to put in ``TaskConfig.target_distance_m``.
+D0 is the head's progress toward a target straight ahead, in full physics from rest
+(all-down-front), of a named gait after a number of steps: the calibrations of
+``envs.task.CALIBRATIONS``, chosen by ``--calibration``:
+
+- ``fastest-gait`` (the default task): ``envs.gaits.fastest_cycle()`` after 100 steps, the allotted
+  time, so 40 units are the most a controller is known to gain in it (the paper: "the maximum gain
+  of the problem was 40 during the allotted time");
+- ``canonical-80`` (before issue 17; the moving target keeps it): the canonical forward gait after
+  80 of 100 steps.
+
+Prints the value, which ``TaskConfig.for_calibration(NAME).target_distance_m`` holds (rounded to
+0.1 mm; ``canonical-80`` to the millimetre; ``"matches_task_config"`` says whether it does).
 
 With ``--references``, prints instead the Left / Ahead / Right shares and max gain of the reference
 controllers (``qdsega_torch.references``) on the moving target ``--path`` (``sweep``, the default,
 or ``arc``, the earlier one), on the posture-transition model and, with ``--physics``, in PyBullet.
 
     python recipes/calibrate_target.py
+    python recipes/calibrate_target.py --calibration canonical-80
     python recipes/calibrate_target.py --references --episodes 4 --physics --cache-dir .cache/transitions
 """
 
@@ -33,14 +42,20 @@ from envs.robot import LeggedRobot, RobotConfig  # noqa: E402
 from envs.task import MOVING_PATHS, TaskConfig  # noqa: E402
 
 
-def head_progress(steps: int = 100, config: RobotConfig | None = None) -> list[float]:
-    """Head x (m, along the start heading) after each step of the forward gait."""
+CALIBRATION_GAITS = {"fastest-gait": ("fastest", 100), "canonical-80": ("forward", 80)}
+"""Each calibration's (gait of ``envs.gaits.GAITS``, steps): D0 is that gait's head progress after them."""
+DIGITS = 4
+"""Decimals of the printed D0 (m), as ``envs.task.CALIBRATIONS`` holds it."""
+
+
+def head_progress(steps: int = 100, config: RobotConfig | None = None, gait: str = "forward") -> list[float]:
+    """Head x (m, along the start heading) after each step of the named gait."""
     config = config or RobotConfig()
     robot = LeggedRobot(config)
     robot.reset(np.zeros(12, dtype=np.int64))
     x0, _, _ = robot.pose()
     heads = []
-    for genes in gait_sequence("forward", steps).tolist():
+    for genes in gait_sequence(gait, steps).tolist():
         robot.step_posture(genes)
         x, _, yaw = robot.pose()
         heads.append(x - x0 + config.head_offset * (math.cos(yaw) - 1.0))
@@ -80,7 +95,8 @@ def reference_scores(path: str, *, episodes: int, physics: bool, cache_dir: str 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=80, help="steps the gait should need to close D0")
+    parser.add_argument("--calibration", default="fastest-gait", choices=tuple(CALIBRATION_GAITS),
+                        help="which D0 to measure (envs.task.CALIBRATIONS)")
     parser.add_argument("--references", action="store_true", help="score the reference controllers instead")
     parser.add_argument("--path", default="sweep", choices=MOVING_PATHS, help="the moving target's path")
     parser.add_argument("--episodes", type=int, default=4, help="episodes per controller (sides alternate)")
@@ -93,11 +109,18 @@ def main() -> None:
         scores = reference_scores(args.path, episodes=args.episodes, physics=args.physics, cache_dir=args.cache_dir)
         print(json.dumps(scores, indent=2))
         return
-    heads = head_progress(100)
-    d0 = heads[args.steps - 1]
-    print(json.dumps({"target_distance_m": round(d0, 4), "head_progress_100_steps_m": round(heads[-1], 4),
-                      "unit_m": round(d0 / 40, 5)}, indent=2))
+    print(json.dumps(calibrate(args.calibration), indent=2))
 
+
+def calibrate(name: str) -> dict:
+    """The named calibration measured: D0 (m), its unit, and whether ``envs.task.CALIBRATIONS`` holds it."""
+    gait, steps = CALIBRATION_GAITS[name]
+    heads = head_progress(100, gait=gait)
+    d0 = round(heads[steps - 1], DIGITS)
+    return {"calibration": name, "gait": gait, "steps": steps, "target_distance_m": d0,
+            "unit_m": round(d0 / 40, DIGITS + 2), "head_progress_100_steps_m": round(heads[-1], DIGITS),
+            # within 0.5 mm: canonical-80 was stored to the millimetre (0.435 m), fastest-gait to 0.1 mm
+            "matches_task_config": abs(d0 - TaskConfig.for_calibration(name).target_distance_m) <= 5e-4}
 
 if __name__ == "__main__":
     main()

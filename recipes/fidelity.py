@@ -79,12 +79,16 @@ from envs.robot import LeggedRobot, RobotConfig
 from qdsega_torch.runs import atomic_write_json, cli, parse_dataclass_args
 
 __all__ = [
-    "Args", "CANONICAL_GAITS", "DEFAULT_VARIANTS", "DEFAULT_CACHE_DIR", "POSITION_TARGET_PCT", "HEADING_TARGET_DEG",
+    "Args", "CANONICAL_GAITS", "SPEED_GAITS", "DEFAULT_VARIANTS", "DEFAULT_CACHE_DIR", "POSITION_TARGET_PCT", "HEADING_TARGET_DEG",
     "default_denominator", "sequence_metrics", "measure_fidelity", "random_walks", "quasi_static_pairs",
     "fidelity_report", "walking_requirements", "parse_variants", "trade_off", "main",
 ]
 
 CANONICAL_GAITS = ("forward", "turn_left", "turn_right")
+SPEED_GAITS = ("wave3", "fastest")
+"""Reported beside the canonical gaits, without targets (issue 17): the 3-phase wave (the fastest gait
+the quasi-static model walks; its slip is fitted on it and the forward gait) and the fastest gait
+found (``envs.gaits.fastest_cycle``, 40 units of the default task), which pushes with landing legs."""
 RANDOM_POPULATION = 50
 DEFAULT_VARIANTS = "default;substeps=30;substeps=45;global_cfm=8e-3;solver_iterations=30"
 """Default ``--variants`` of ``--trade-off`` (5 variants, ~15 s each)."""
@@ -251,11 +255,11 @@ def fidelity_report(steps: int = 100, walks: int = 5, seed: int = 0, config: Rob
     config = config or RobotConfig()
     quasi = QuasiStaticModel(config)
     pairs = quasi_static_pairs(quasi, cache_dir)
-    gaits = canonical_sequences(steps)
+    gaits = {**canonical_sequences(steps), **{name: gait_sequence(name, steps) for name in SPEED_GAITS}}
     rw = random_walks(walks, steps, seed)
     res = measure_fidelity({**gaits, **rw}, config, workers=workers, cache_dir=cache_dir, quasi_static=quasi)
     qs = {name: res[name].pop("quasi_static") for name in res}
-    report = {name: res[name] for name in CANONICAL_GAITS}
+    report = {name: res[name] for name in CANONICAL_GAITS + SPEED_GAITS}
     report["random_walks"] = _walks_summary([dict(name=name, **res[name]) for name in rw], walks, steps, seed)
     report["targets"] = {"position_error_pct_max": POSITION_TARGET_PCT, "heading_error_deg_max": HEADING_TARGET_DEG,
                          "applies_to": list(CANONICAL_GAITS)}
@@ -264,7 +268,7 @@ def fidelity_report(steps: int = 100, walks: int = 5, seed: int = 0, config: Rob
         "kind": quasi.kind,
         "config": quasi.quasi_static.to_dict(),
         "digest": quasi.digest,
-        **{name: qs[name] for name in CANONICAL_GAITS},
+        **{name: qs[name] for name in CANONICAL_GAITS + SPEED_GAITS},
         "random_walks": _walks_summary([dict(name=name, **qs[name]) for name in rw], walks, steps, seed),
         "pairs": pairs,
     }
@@ -288,6 +292,9 @@ def _fmt_table(report: dict, *, targeted: bool) -> list[str]:
     lines = [head, "-" * len(head)]
     for g in CANONICAL_GAITS:
         lines.append(_fmt_row(g, report[g], targeted))
+    for g in SPEED_GAITS:
+        if g in report:  # reports from before issue 17 have none
+            lines.append(_fmt_row(g, report[g], targeted=False))
     rw = report["random_walks"]
     for w in rw["walks"]:
         lines.append(_fmt_row(w["name"].replace("random_walk_", "walk "), w, targeted=False))

@@ -34,6 +34,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from envs.models import TRANSITION_MODELS, make_transition_model  # noqa: E402
+from envs.task import TaskConfig  # noqa: E402
 from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.experiment import run_generations  # noqa: E402
 from qdsega_torch.ga import GAConfig  # noqa: E402
@@ -54,6 +55,7 @@ VARIANTS: dict[str, dict] = {
     "roulette": {"selection": "roulette"},
     "elites-25": {"elites": 25},
     "keep-path": {"keep_greedy_path": True},               # the greedy controller's postures survive
+    "keep-start": {"keep_start": True},                    # the start individual survives
     "mutate-dups": {"duplicates": "mutate"},               # duplicates become one-gene neighbours
     "keep-path+mutate-dups": {"keep_greedy_path": True, "duplicates": "mutate"},
     "best-controller": {"survival": "best-controller"},   # go back to the best (population, Q-table)
@@ -125,7 +127,8 @@ def effective_config(args: Args) -> dict:
                            reward="progress", generations=values["generations"], survival=survival)
         qdsega[name] = cfg.validate().to_dict()
     return {"preset": args.preset, **values, "seed": args.seed, "model": args.model, "crossover": args.crossover,
-            "threshold": THRESHOLD, "variants": list(args.variants), "qdsega": qdsega}
+            "threshold": THRESHOLD, "variants": list(args.variants), "qdsega": qdsega,
+            "task": dataclasses.asdict(TaskConfig()), "calibration": TaskConfig().calibration}
 
 
 def summarize(gains: torch.Tensor, reference: torch.Tensor | None, seed: int, *, proposals: torch.Tensor,

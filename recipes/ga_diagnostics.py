@@ -9,8 +9,9 @@ settings (n = 50, 3,000 trials of 100 steps), the fixed target:
 2. *How much of a generation's gain is luck*: the same populations, Q-learning run with
    ``--repeats`` different random streams: the spread of the greedy gain per population.
 3. *Does Q-learning use a better gait when the population holds one*: the canonical forward gait
-   (0.5 units per step, straight) put into the populations; the gain and the share of the greedy
-   trial's steps that use the gait, with the paper's gamma = 0.7 and with 0.95.
+   (straight) put into the populations; the gain and the share of the greedy trial's steps that use
+   the gait, with the paper's gamma = 0.7 and with 0.95; and the 3-phase wave ``wave3`` (the fastest
+   gait the quasi-static model walks) at gamma = 0.7.
 4. *What a GA step does to the greedy controller*: for ``--generations`` generations of the
    paper's GA, how many of the postures the greedy controller used are still in the next
    population, and how often the next generation's controller gains less.
@@ -31,8 +32,9 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from envs.gaits import forward_cycle  # noqa: E402
+from envs.gaits import GAITS  # noqa: E402
 from envs.models import make_transition_model  # noqa: E402
+from envs.task import TaskConfig  # noqa: E402
 from envs.posture import posture_index  # noqa: E402
 from qdsega_torch.ga import GAConfig  # noqa: E402
 from qdsega_torch.operators import deduplicate  # noqa: E402
@@ -91,19 +93,21 @@ def luck(model, args) -> dict:
             "std_of_population_means": round(float(gains.mean(1).std()), 2)}
 
 
-def with_gait(model, args, gamma: float) -> dict:
+def with_gait(model, args, gamma: float, gait: str = "forward") -> dict:
     runner = QDSEGA(config(gamma=gamma), model, experiments=args.experiments, seed=args.seed)
     population = runner.population.clone()
-    population[:, 1:5] = forward_cycle()
-    protect = torch.arange(population.shape[1]) < 5
+    cycle = GAITS[gait]()
+    k = cycle.shape[0]
+    population[:, 1:k + 1] = cycle
+    protect = torch.arange(population.shape[1]) < k + 1
     runner.population = torch.stack([deduplicate(p, generator=torch.Generator().manual_seed(b), protect=protect)
                                      for b, p in enumerate(population)])
     tables = runner.transition_tables()
     record = runner.step(evolve=False)
     greedy = runner.greedy(tables)
-    gait = (greedy.states[:, 1:] >= 1) & (greedy.states[:, 1:] <= 4)
-    return {"gamma": gamma, "gain": mean_ci(record.gain.tolist()),
-            "gait_share_of_steps": [round(float(s), 2) for s in gait.double().mean(1)]}
+    used = (greedy.states[:, 1:] >= 1) & (greedy.states[:, 1:] <= k)
+    return {"gait": gait, "gamma": gamma, "gain": mean_ci(record.gain.tolist()),
+            "gait_share_of_steps": [round(float(s), 2) for s in used.double().mean(1)]}
 
 
 def ga_steps(model, args) -> dict:
@@ -134,10 +138,12 @@ def main(argv=None) -> dict:
     args = parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0])
     torch.set_num_threads(2)
     model = make_transition_model(args.model)
-    out = {"model": args.model, "experiments": args.experiments, "seed": args.seed}
+    out = {"model": args.model, "experiments": args.experiments, "seed": args.seed,
+           "calibration": TaskConfig().calibration, "unit_m": TaskConfig().unit_m}
     for name, fn in (("1_trajectories", lambda: trajectories(model, args)), ("2_luck", lambda: luck(model, args)),
                      ("3_gait_gamma_0.7", lambda: with_gait(model, args, 0.7)),
                      ("3_gait_gamma_0.95", lambda: with_gait(model, args, 0.95)),
+                     ("3_wave3_gamma_0.7", lambda: with_gait(model, args, 0.7, "wave3")),
                      ("4_ga_steps", lambda: ga_steps(model, args))):
         out[name] = fn()
         print(name, json.dumps(out[name]), flush=True)

@@ -8,8 +8,9 @@
    forward distance among the straight ones (``|yaw| <= --max-yaw-deg``, never stuck).
 2. *QDSEGA with the target out of reach*: ``--qdsega-experiments`` runs of the paper's QDSEGA
    (n, trials, GA as the paper; ``--qdsega-crossover``) on ``--qdsega-model`` with the fixed target
-   ``--qdsega-target-m`` ahead (default 2.0 m, beyond any 100-step walk) and today's paper unit,
-   so the reward is the same scale as the default task's and only "stop at the target" is gone.
+   ``--qdsega-target-m`` ahead (default 2.0 m, beyond any 100-step walk) in the unit
+   ``--qdsega-unit-m`` (default the ``canonical-80`` unit, 10.875 mm, the committed run's), so only
+   "stop at the target" is gone.
    Each final greedy controller's posture sequence is replayed in full physics (from its start
    individual, as ``recipes/fixed_target.py`` replays), and the cycle its path ends in
    (:func:`envs.gait_search.periodic_part`) is walked like a searched gait.
@@ -43,10 +44,9 @@ from envs.gait_search import (  # noqa: E402
     DEFAULT_PHASES, compact, measure_cycle, measure_sequence, model_cycle, periodic_part, search_gaits,
 )
 from envs.gaits import fastest_cycle, forward_cycle, wave_cycle  # noqa: E402
-from envs.models import make_transition_model  # noqa: E402
 from envs.quasi_static import QuasiStaticModel  # noqa: E402
 from envs.robot import LeggedRobot  # noqa: E402
-from envs.task import TaskConfig  # noqa: E402
+from envs.task import CALIBRATIONS, TaskConfig  # noqa: E402
 from envs.transition_model import PostureTransitionModel  # noqa: E402
 from qdsega_torch.ga import GAConfig  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
@@ -55,19 +55,6 @@ from qdsega_torch.runs import atomic_write_json, cli, host_info, parse_dataclass
 
 MODELS = ("physics", "quasi-static")
 CROSSOVERS = ("uniform", "neighboring")
-
-
-@dataclass(frozen=True)
-class FarTargetTask(TaskConfig):
-    """The fixed target ``target_distance_m`` ahead with the paper unit kept at ``unit_override_m``
-    (``TaskConfig.unit_m`` is D0 / 40; moving D0 away would also shrink every reward)."""
-
-    unit_override_m: float = TaskConfig().unit_m
-    """One paper unit (m): today's default task's."""
-
-    @property
-    def unit_m(self) -> float:
-        return self.unit_override_m
 
 
 @dataclass
@@ -104,7 +91,11 @@ class Args:
     qdsega_crossover: str = "uniform"
     """Their crossover: ``uniform`` (the paper's conventional) or ``neighboring``."""
     qdsega_target_m: float = 2.0
-    """The fixed target's distance (m) from the head; the unit stays today's (``FarTargetTask``)."""
+    """The fixed target's distance (m) from the head (out of reach of every gait found)."""
+    qdsega_unit_m: float = CALIBRATIONS["canonical-80"] / 40
+    """Their unit (m) of distance and reward, kept while the target moves away
+    (``TaskConfig.unit_length_m``; default the ``canonical-80`` unit, 10.875 mm, that the committed
+    run used)."""
     seed: int = 17
     """Base seed of the QDSEGA experiments (the search draws nothing)."""
     top: int = 15
@@ -120,8 +111,9 @@ class Args:
         for name in ("steps", "qdsega_generations", "qdsega_trials", "top"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
-        if self.qdsega_target_m <= 0:
-            raise ValueError(f"--qdsega-target-m must be > 0, got {self.qdsega_target_m}")
+        for name in ("qdsega_target_m", "qdsega_unit_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"--{name.replace('_', '-')} must be > 0, got {getattr(self, name)}")
         return self
 
 
@@ -136,7 +128,7 @@ def qdsega_far_target(args: Args, model, measured, quasi, robot: LeggedRobot, lo
     cfg = QDSEGAConfig(ga=GAConfig(population_size=args.qdsega_population, crossover=args.qdsega_crossover),
                        qlearning=QLearningConfig(trials=args.qdsega_trials), target="fixed", reward="progress",
                        generations=args.qdsega_generations)
-    task = FarTargetTask(target_distance_m=args.qdsega_target_m)
+    task = TaskConfig(target_distance_m=args.qdsega_target_m, unit_length_m=args.qdsega_unit_m)
     runner = QDSEGA(cfg, model, experiments=args.qdsega_experiments, seed=args.seed, task_config=task)
     gains = []
     t0 = time.perf_counter()
@@ -170,7 +162,8 @@ def qdsega_far_target(args: Args, model, measured, quasi, robot: LeggedRobot, lo
         log(f"qdsega {b}: model {entry['model_gain_units']} units, replay {entry['replay']['distance_m']:.3f} m "
             f"(yaw {entry['replay']['yaw_deg']:+.1f} deg); its {period}-cycle "
             + (f"{entry['cycle_physics']['distance_m']:.3f} m" if period else "-"))
-    return {"config": cfg.to_dict(), "task": {**dataclasses.asdict(task), "unit_m": task.unit_m},
+    return {"config": cfg.to_dict(), "task": {**dataclasses.asdict(task), "unit_m": task.unit_m,
+                                              "calibration": task.calibration},
             "model": model.kind, "gain_by_generation": gains, "experiments": out,
             "seconds": time.perf_counter() - t0}
 

@@ -183,7 +183,12 @@ def test_report_covers_both_models(tmp_path):
         assert report[g]["heading_physics_deg"] == qs[g]["heading_physics_deg"]  # the same physics rollout
         assert qs[g]["heading_model_deg"] != report[g]["heading_model_deg"]
     assert len(qs["random_walks"]["walks"]) == 1
+    for g in fidelity.SPEED_GAITS:  # the speed gaits on both models, without targets
+        assert report[g]["headline_denominator"] == "centre_distance" and g not in report["targets"]["applies_to"]
+        assert report[g]["centre_distance_m"] == qs[g]["centre_distance_m"]  # the same physics rollout
+    assert qs["fastest"]["position_error_m"] > 0.5 * qs["fastest"]["centre_distance_m"]  # the model cannot walk it
     text = fidelity.format_report(report)
+    assert all(f"\n{g} " in text for g in fidelity.SPEED_GAITS)
     assert "quasi-static model" in text and "per pair: no measured pairs" in text
     again = fidelity.fidelity_report(steps=8, walks=1, cache_dir=str(tmp_path))
     assert again["quasi_static"]["pairs"]["pairs"] > 0  # now the first run's pairs are in the cache

@@ -237,3 +237,39 @@ def test_new_ga_options_validated():
         GAConfig(duplicates="copy").validate()
     with pytest.raises(ValueError, match="keep_greedy_path must be a bool"):
         GAConfig(keep_greedy_path=1).validate()
+
+
+def test_keep_start_keeps_the_start_individual_and_its_q_values():
+    pop = random_population((), 12, generator=gen(4))
+    fitness = torch.arange(12, dtype=torch.float32)  # row 0 is the least fit: the GA would drop it
+    q = torch.randn(12, 12, generator=gen(5))
+    cfg = GAConfig(population_size=12, elites=0, pc=1.0, pm=1.0, keep_start=True)
+    out = ga_step(pop, q, torch.zeros(12), cfg, fitness_fn=lambda q_, u: fitness, generator=gen(), start=0)
+    assert torch.equal(out.population[0], pop[0]) and out.parent_index[0] == 0
+    assert torch.equal(out.q_table[0, 0], q[0, 0])  # its Q-value to itself carries over
+    # batched: each experiment keeps its own start
+    pops = torch.stack([pop, pop.flip(0)])
+    both = ga_step(pops, torch.stack([q, q]), torch.zeros(2, 12), cfg, fitness_fn=lambda q_, u: fitness.expand(2, 12),
+                   generator=gen(), start=torch.tensor([0, 5]))
+    assert torch.equal(both.population[0, 0], pop[0]) and torch.equal(both.population[1, 0], pop.flip(0)[5])
+    off = ga_step(pop, q, torch.zeros(12), GAConfig(population_size=12, elites=0, pc=1.0, pm=1.0),
+                  fitness_fn=lambda q_, u: fitness, generator=gen(), start=0)
+    assert 0 not in off.parent_index.tolist()  # without the option the least fit start is gone
+    with pytest.raises(ValueError, match="keep_start needs ga_step"):
+        ga_step(pop, q, torch.zeros(12), cfg, fitness_fn=lambda q_, u: fitness, generator=gen())
+    with pytest.raises(ValueError, match="keep_start must be a bool"):
+        GAConfig(keep_start="yes").validate()
+
+
+def test_qdsega_with_keep_start_never_loses_the_start_individual():
+    from envs.quasi_static import QuasiStaticModel
+    from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
+    from qdsega_torch.qlearning import QLearningConfig
+
+    cfg = QDSEGAConfig(ga=GAConfig(population_size=8, pc=1.0, pm=1.0, keep_start=True),
+                       qlearning=QLearningConfig(trials=30), generations=6)
+    runner = QDSEGA(cfg, QuasiStaticModel(), experiments=3, seed=2)
+    for _ in range(5):
+        start = runner.population[torch.arange(3), runner.start_index()].clone()
+        runner.step(evolve=True)
+        assert ((runner.population == start[:, None]).all(-1).any(-1)).all()

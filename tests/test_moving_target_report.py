@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from envs.task import TaskConfig
+from envs.task import TaskConfig, default_task
 
 RECIPE = Path(__file__).resolve().parents[1] / "recipes" / "moving_target.py"
 
@@ -45,5 +45,6 @@ def test_every_table_lists_the_references_and_the_sentence_quotes_them(recipe):
 
 def test_the_run_config_rebuilds_the_task_it_was_made_with(recipe):
     config = recipe.effective_config(recipe.parse_args(["--preset", "smoke"]))
-    assert TaskConfig(**config["task"]) == TaskConfig()
+    assert TaskConfig(**config["task"]) == default_task("moving") == TaskConfig.for_calibration("canonical-80")
+    assert config["calibration"] == "canonical-80"  # the moving target keeps the calibration it was derived in
     assert config["task"]["moving_path"] == "sweep"

@@ -113,7 +113,8 @@ def test_policy_replays_in_physics_and_on_the_model(model):
 @pytest.mark.slow
 def test_qlearning_finds_the_gait_when_the_population_holds_it(model):
     """With the canonical forward cycle among 8 individuals, one generation of Q-learning on the
-    measured transitions yields a greedy controller that reaches the fixed target (gain > 38)."""
+    measured transitions yields a greedy controller that walks it: the gait walks 0.544 m in 100
+    physics steps, 14.6 units of the default (fastest-gait) calibration; random postures gain ~0."""
     from envs import forward_cycle
 
     cfg = QDSEGAConfig(ga=GAConfig(population_size=8), qlearning=QLearningConfig(trials=300), generations=1)
@@ -123,7 +124,7 @@ def test_qlearning_finds_the_gait_when_the_population_holds_it(model):
     pop[0, 1:5] = forward_cycle()
     q.population = pop
     record = q.step(evolve=False)
-    assert record.gain.item() > 38.0
+    assert record.gain.item() > 12.0
 
 
 def _qs_runner(survival, experiments=4, seed=1):

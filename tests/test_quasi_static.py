@@ -259,12 +259,13 @@ def test_qdsega_runs_on_the_quasi_static_model():
     q = QDSEGA(cfg, model, experiments=2, seed=0)
     pop = q.population.clone()
     pop[0, 0] = 0
-    pop[0, 1:5] = forward_cycle()  # experiment 0 holds the forward gait: it must reach the target
+    pop[0, 1:5] = forward_cycle()  # experiment 0 holds the forward gait: it must walk at its speed
     q.population = pop
     first = q.step(evolve=True)
     second = q.step(evolve=False)
     assert first.pairs_measured == 0 and first.pairs_looked_up == 2 * 8 * 8
-    assert first.gain[0].item() > 38.0
+    # the forward gait walks 0.51 m in 100 steps on this model, 13.7 units of the fastest-gait calibration
+    assert first.gain[0].item() > 12.0
     assert torch.isfinite(second.gain).all() and q.generation == 2
     again = QDSEGA(cfg, QuasiStaticModel(), experiments=2, seed=0)
     again.population = pop.clone()
@@ -317,7 +318,15 @@ def test_default_displacement_scale_is_what_the_calibration_prints():
     default = QuasiStaticConfig().displacement_scale
     assert abs(result["fitted_displacement_scale"] - default) <= 0.5 * 10.0 ** -recipe.DIGITS + 1e-12
     assert result["displacement_scale"] == round(result["fitted_displacement_scale"], recipe.DIGITS)
-    assert result["quasi_static_forward_m"] == pytest.approx(result["physics_forward_m"], rel=1e-3)
+    d = result["distance_m"]
+    assert result["fit"] == ["forward", "wave3"]
+    # one factor, two gaits: the relative errors straddle zero and balance (least squares), each within 7 %
+    assert d["forward"]["error_pct"] < 0 < d["wave3"]["error_pct"] and max(abs(d[g]["error_pct"]) for g in
+                                                                          ("forward", "wave3")) < 7
+    assert d["forward"]["error_pct"] / 100 * (1 + d["forward"]["error_pct"] / 100) + d["wave3"]["error_pct"] / 100 * (
+        1 + d["wave3"]["error_pct"] / 100) == pytest.approx(0, abs=2e-3)
+    # what the model cannot walk: the fastest gait pushes with landing legs
+    assert d["fastest"]["physics"] > 1.4 and d["fastest"]["quasi_static"] < 0.05
     heading = result["heading_deg"]
     assert heading["turn_left"]["physics"] > 45 and heading["turn_left"]["quasi_static"] > 45
     assert heading["turn_right"]["physics"] < -45 and heading["turn_right"]["quasi_static"] < -45

@@ -53,10 +53,16 @@ def test_calibrate_target_prints_the_configured_target_distance():
     from envs.task import TaskConfig
 
     result = printed_json(run("calibrate_target.py", timeout=300).stdout)
-    # the value TaskConfig.target_distance_m was set from (the forward gait's head progress in 80 of 100 steps)
-    assert result["target_distance_m"] == pytest.approx(TaskConfig().target_distance_m, abs=0.005)
-    assert result["unit_m"] == pytest.approx(result["target_distance_m"] / 40, abs=1e-5)
-    assert result["target_distance_m"] < result["head_progress_100_steps_m"] < 2 * result["target_distance_m"]
+    # the default task: 40 units = the fastest gait's head progress in 100 physics steps (within 2 %)
+    assert result["calibration"] == "fastest-gait" and result["matches_task_config"] is True
+    assert TaskConfig().unit_m * 40 == pytest.approx(result["target_distance_m"], rel=0.02)
+    assert result["target_distance_m"] == pytest.approx(TaskConfig().target_distance_m, abs=5e-4)
+    assert result["unit_m"] == pytest.approx(result["target_distance_m"] / 40, abs=1e-6)
+    old = printed_json(run("calibrate_target.py", "--calibration", "canonical-80", timeout=300).stdout)
+    # today's calibration by name: the forward gait's head progress in 80 of 100 steps
+    assert old["matches_task_config"] is True and old["gait"] == "forward" and old["steps"] == 80
+    assert old["target_distance_m"] < old["head_progress_100_steps_m"] < 2 * old["target_distance_m"]
+    assert TaskConfig.for_calibration("canonical-80").unit_m == pytest.approx(old["target_distance_m"] / 40, abs=2e-5)
 
 
 @pytest.mark.slow
@@ -95,8 +101,11 @@ def test_calibrate_quasi_static_prints_and_writes_the_fit(tmp_path):
     scale = result["displacement_scale"]
     assert f"displacement_scale = {scale:.4f}" in proc.stdout and f"wrote {out}" in proc.stdout
     assert 0.0 < scale <= 1.0 and result["steps"] == 20
-    # the fit: the quasi-static forward gait at the printed scale covers the physics distance
-    assert scale == pytest.approx(result["physics_forward_m"] / result["geometric_forward_m"], abs=1e-4)
-    assert result["quasi_static_forward_m"] == pytest.approx(result["physics_forward_m"], rel=1e-3)
+    # the fit: sum r / sum r^2 of the geometric / physics distance ratios of the fitted gaits
+    r = [result["distance_m"][g]["geometric"] / result["distance_m"][g]["physics"] for g in result["fit"]]
+    assert scale == pytest.approx(sum(r) / sum(x * x for x in r), abs=1e-4)
+    for g in result["fit"]:
+        assert result["distance_m"][g]["quasi_static"] == pytest.approx(scale * result["distance_m"][g]["geometric"],
+                                                                         rel=2e-3)
     assert result["quasi_static_config"]["displacement_scale"] == scale
     assert set(QuasiStaticConfig().__dataclass_fields__) == set(result["quasi_static_config"])

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from envs import LeggedRobotEnv, PostureModelEnv, QuasiStaticModel, forward_cycle, turn_left_cycle, turn_right_cycle
-from envs.task import SECTOR_LABELS, TaskConfig, bearing_classes, target_sector
+from envs.task import SECTOR_LABELS, TaskConfig, bearing_classes, default_task, target_sector
 from qdsega_torch.evaluation import rollout_physics
 from qdsega_torch.fitness import FitnessConfig, qdsega_fitness
 from qdsega_torch.ga import GAConfig, ga_step, restructure_q_table
@@ -18,7 +18,7 @@ from qdsega_torch.policy import qtable_policy
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
 from qdsega_torch.qlearning import QLearningConfig, fast_backend_available, greedy_trial, learn, table_sectors
 
-TASK = TaskConfig()
+TASK = default_task("moving")  # the moving target's calibration (canonical-80)
 UNIT = TASK.unit_m
 HEAD = 0.15
 needs_fast = pytest.mark.skipif(not fast_backend_available(), reason="no working C compiler")

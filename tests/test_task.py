@@ -151,3 +151,77 @@ def test_compose_forward_after_quarter_turn():
     assert moved[0].item() == pytest.approx(1.0) and moved[1].item() == pytest.approx(2.1)
     assert torch.allclose(relative(pose, moved), T([0.1, 0.0, math.pi / 2], dtype=torch.float64).new_tensor(
         [0.0, 0.1, math.pi / 2]))
+
+
+# ---------------------------------------------------------------- calibrations (issue 17)
+def test_default_task_is_the_fastest_gait_calibration():
+    from envs.task import CALIBRATIONS
+
+    task = TaskConfig()
+    assert task.calibration == "fastest-gait" and task.target_distance_m == CALIBRATIONS["fastest-gait"]
+    assert task.unit_m * 40 == task.target_distance_m == 1.4851  # 40 units = the fastest gait's 100 steps
+    assert TaskConfig.for_calibration("fastest-gait") == task
+
+
+def test_canonical_80_is_todays_calibration_by_name():
+    old = TaskConfig.for_calibration("canonical-80", hold_steps=7)
+    assert old.target_distance_m == 0.435 and old.unit_m == 0.435 / 40 and old.hold_steps == 7
+    assert old.calibration == "canonical-80"
+    with pytest.raises(ValueError, match="unknown calibration 'fast'; valid choices: fastest-gait, canonical-80"):
+        TaskConfig.for_calibration("fast")
+
+
+def test_unit_length_sets_the_unit_apart_from_the_target_distance():
+    far = TaskConfig(target_distance_m=2.0, unit_length_m=0.010875)
+    assert far.unit_m == 0.010875 and far.calibration == "custom"
+    xy = target_position(T(0), T(1), 0.25, far, kind="fixed")
+    d, _ = observe_target(torch.zeros(3, dtype=torch.float64), xy.double(), 0.25, far)
+    assert d.item() == pytest.approx(2.0 / 0.010875, rel=1e-12)  # the distance in the set unit
+    # the unit D0 / 40 given explicitly is still the named calibration
+    assert TaskConfig(unit_length_m=1.4851 / 40).calibration == "fastest-gait"
+    assert TaskConfig(target_distance_m=0.5).calibration == "custom"
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="TaskConfig.unit_length_m must be None or a finite number > 0"):
+            TaskConfig(unit_length_m=bad).validate()
+
+
+def test_the_moving_target_keeps_its_calibration():
+    from envs.task import default_task
+
+    assert default_task("fixed") == TaskConfig()
+    assert default_task("moving") == TaskConfig.for_calibration("canonical-80")
+    with pytest.raises(ValueError, match="unknown target 'still'"):
+        default_task("still")
+
+
+def test_envs_and_runner_default_to_the_targets_calibration():
+    from envs import PostureModelEnv
+    from envs.quasi_static import QuasiStaticModel
+    from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
+
+    model = QuasiStaticModel()
+    for target, name in (("fixed", "fastest-gait"), ("moving", "canonical-80")):
+        env = PostureModelEnv(1, model=model, target=target, reward="progress")
+        assert env.task_config.calibration == name
+        assert float(env.reset()["target_distance"].squeeze()) == pytest.approx(40.0, rel=1e-6)  # float32 obs
+        runner = QDSEGA(QDSEGAConfig(target=target, reward="progress"), model, experiments=1)
+        assert runner.task.calibration == name
+
+
+def test_canonical_80_reproduces_the_runs_made_before_the_new_calibration():
+    """A quasi-static run at canonical-80 and the slip of then (0.4414) gives the bits commit 8e365b5
+    gave (before issue 17's calibration): the old calibration is kept, not approximated."""
+    from envs.quasi_static import QuasiStaticConfig, QuasiStaticModel
+    from qdsega_torch.ga import GAConfig
+    from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
+    from qdsega_torch.qlearning import QLearningConfig
+
+    model = QuasiStaticModel(quasi_static=QuasiStaticConfig(displacement_scale=0.4414))
+    cfg = QDSEGAConfig(ga=GAConfig(population_size=10), qlearning=QLearningConfig(trials=200), generations=3)
+    runner = QDSEGA(cfg, model, experiments=3, seed=5, task_config=TaskConfig.for_calibration("canonical-80"))
+    gains = [[float(x).hex() for x in runner.step(evolve=g < 2).gain] for g in range(3)]
+    assert gains == [  # printed by commit 8e365b5 with TaskConfig() (then D0 = 0.435 m)
+        ["0x1.d8d17427a4d48p+2", "-0x1.19e3f8e11e7c0p+2", "-0x1.b79ddb07a76dap+4"],
+        ["-0x1.1211d1397f185p+5", "0x1.00db3487c8a9ep+5", "-0x1.3d26fac2b1f77p+5"],
+        ["-0x1.3878ee9767eddp+5", "-0x1.70a969cd09680p+3", "-0x1.998453118acc5p+5"],
+    ]

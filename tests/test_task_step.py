@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from envs import PostureModelEnv, RobotConfig
-from envs.task import TaskConfig, task_step
+from envs.task import TaskConfig, default_task, task_step
 from qdsega_torch.qlearning import greedy_trial
 
 N = 6
@@ -51,7 +51,7 @@ def test_model_env_and_greedy_trial_agree(target, reward, side):
     steps = 60
     head = model.config.head_offset
     greedy = greedy_trial(q, delta[None], (belly | fallen)[None], fallen[None], torch.tensor([start]), steps=steps,
-                          task=TaskConfig(), target=target, reward=reward, head_offset_m=head, side=side)
+                          task=default_task(target), target=target, reward=reward, head_offset_m=head, side=side)
 
     env = PostureModelEnv(1, model=model, target=target, reward=reward, max_steps=steps,
                           start_posture=tuple(population[start].tolist()))
