@@ -28,7 +28,7 @@ import numpy as np
 import scipy.stats
 import torch
 
-from .stats import rounded, bootstrap_ci, generations_to_reach, paired_permutation_test, permutation_test
+from .stats import bootstrap_ci, generations_to_reach, mean_ci, paired_permutation_test, permutation_test, rounded
 
 THRESHOLD = 38.0
 """The gain (of 40) whose crossing Fig. 2's text reports."""
@@ -93,6 +93,8 @@ def fig2_summary(
         {"threshold", "confidence", "seed", "band", "censoring",     (how things were computed, in words)
          "methods": {m: method_summary(...)},
          "comparison": {"methods", "difference", "two_sample", "paired"} | None,
+         "final_gain_comparison": {"methods", "statistic", "<m>_last10", "difference", "paired"} | None,
+                                      (the gain itself: what a speed task compares when few cross the threshold)
          "paper": {m: {"paper", "ours_first_above_mean", "ours_mean_curve_first_above"}, "difference", "reading"}}
     """
     if not gains_by_method:
@@ -117,6 +119,21 @@ def fig2_summary(
                                                                               seed=seed)}
                        if len(ca) == len(cb) else None),
         }
+    final = None
+    if a in methods and b in methods:
+        last = {m: gains_by_method[m][:, -min(10, gains_by_method[m].shape[1]):].double().mean(1) for m in (a, b)}
+        final = {
+            "methods": [b, a],
+            "statistic": f"mean gain over the last {min(10, gains_by_method[a].shape[1])} generations, {b} minus {a}",
+            **{f"{m}_last10": mean_ci(last[m].tolist(), confidence=confidence) for m in (a, b)},
+            "difference": (mean_ci((last[b] - last[a]).tolist(), confidence=confidence)
+                           if len(last[a]) == len(last[b]) else None),
+            "paired": ({"test": "two-sided paired (sign-flip) permutation test, experiment b of both methods sharing "
+                                "its seed", **paired_permutation_test(last[b].tolist(), last[a].tolist(),
+                                                                      permutations=permutations, seed=seed),
+                        "ahead": int((last[b] > last[a]).sum()), "experiments": len(last[a])}
+                       if len(last[a]) == len(last[b]) else None),
+        }
     paper_entry = {m: {"paper": paper[m], "ours_first_above_mean": methods[m]["first_above_mean"]["estimate"],
                        "ours_mean_curve_first_above": methods[m]["mean_curve_first_above"]}
                    for m in methods if m in paper}
@@ -134,6 +151,7 @@ def fig2_summary(
         "intervals": f"{confidence:.0%} percentile bootstrap over experiments ({n_resamples} resamples)",
         "methods": methods,
         "comparison": comparison,
+        "final_gain_comparison": final,
         "paper": paper_entry,
     }
 
@@ -158,4 +176,10 @@ def fig2_lines(summary: dict) -> list[str]:
         lines.append(f"{c['methods'][0]} - {c['methods'][1]}: {c['difference']:+g} generations "
                      f"(paper: {summary['paper'].get('difference', 'n/a')}); two-sample permutation p = "
                      f"{c['two_sample']['p_value']:.3g}{paired}")
+    f = summary.get("final_gain_comparison")  # results from before it have none
+    if f is not None and f["paired"] is not None:
+        d = f["difference"]
+        ci = "" if d["ci95"] is None else f" [{d['ci95'][0]:g}, {d['ci95'][1]:g}]"
+        lines.append(f"{f['statistic']}: {d['mean']:+g}{ci}; paired p = {f['paired']['p_value']:.3g} "
+                     f"({f['methods'][0]} ahead in {f['paired']['ahead']} of {f['paired']['experiments']})")
     return lines

@@ -63,6 +63,16 @@ def test_fig2_summary_compares_the_methods_beside_the_paper():
     assert summary["paper"]["difference"] == pytest.approx(52.3)
     assert summary == fig2_summary({"conventional": slow, "proposed": fast}, seed=3)  # deterministic
     assert any("paper: 108.5" in line for line in fig2_lines(summary))
+    # the gain itself, last 10 generations: proposed minus conventional, experiment by experiment
+    f = summary["final_gain_comparison"]
+    gap = float((fast[:, -10:] - slow[:, -10:]).mean())
+    assert f["methods"] == ["proposed", "conventional"] and f["difference"]["mean"] == pytest.approx(gap, abs=1e-4)
+    assert f["paired"]["p_value"] < 0.01 and f["paired"]["ahead"] == 12 == f["paired"]["experiments"]
+    assert f["conventional_last10"]["mean"] == pytest.approx(float(slow[:, -10:].mean()), abs=1e-4)
+    assert any(line.startswith("mean gain over the last 10 generations, proposed minus conventional: +")
+               for line in fig2_lines(summary))
+    unpaired = fig2_summary({"conventional": slow, "proposed": fast[:5]}, permutations=99, n_resamples=99)
+    assert unpaired["final_gain_comparison"]["paired"] is None and unpaired["final_gain_comparison"]["difference"] is None
 
 
 def test_plot_fig2_writes_a_png(tmp_path):
