@@ -118,9 +118,11 @@ class TaskConfig:
     @classmethod
     def for_moving_path(cls, path: str, **overrides) -> "TaskConfig":
         """The task with the moving target on ``path`` at that path's documented hold and speed
-        (``sweep``: 5 steps, 0.5 units/step; ``arc``: 20 steps, 0.25 units/step), then ``overrides``."""
+        (``sweep``: 5 steps, 0.5 units/step; ``arc``: 20 steps, 0.25 units/step) in the moving
+        target's calibration (``canonical-80``, :func:`default_task`), then ``overrides``."""
         check_choice("moving_path", path, MOVING_PATHS)
-        return cls(**{"moving_path": path, **PATH_DEFAULTS[path], **overrides})
+        return cls(**{"target_distance_m": CALIBRATIONS["canonical-80"], "moving_path": path, **PATH_DEFAULTS[path],
+                      **overrides})
 
     def validate(self) -> None:
         if not self.target_distance_m > 0:

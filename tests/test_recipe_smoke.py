@@ -29,7 +29,8 @@ def test_ga_diagnostics_reports_its_four_measurements(tmp_path):
     proc = run("ga_diagnostics.py", "--experiments", "2", "--repeats", "2", "--generations", "2", "--json", out)
     result = json.loads(out.read_text())
     printed = dict(line.split(" ", 1) for line in proc.stdout.splitlines() if line[:2] in ("1_", "2_", "3_", "4_"))
-    assert list(printed) == ["1_trajectories", "2_luck", "3_gait_gamma_0.7", "3_gait_gamma_0.95", "4_ga_steps"]
+    assert list(printed) == ["1_trajectories", "2_luck", "3_gait_gamma_0.7", "3_gait_gamma_0.95", "3_wave3_gamma_0.7",
+                             "4_ga_steps"]
     assert all(json.loads(text) == result[name] for name, text in printed.items())  # the JSON is what was printed
     assert result["model"] == "quasi-static" and result["experiments"] == 2
     t = result["1_trajectories"]

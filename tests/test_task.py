@@ -114,6 +114,7 @@ def test_arc_target_is_the_earlier_path_and_still_available():
     cfg = TaskConfig.for_moving_path("arc")
     assert (cfg.moving_path, cfg.hold_steps, cfg.target_speed) == ("arc", 20, 0.25)
     assert TaskConfig.for_moving_path("arc", hold_steps=3).hold_steps == 3
+    assert cfg.calibration == TaskConfig.for_moving_path("sweep").calibration == "canonical-80"  # the moving unit
     head = 0.25
     left, right = _paths(cfg, head=head)
     assert torch.allclose(left[:21], left[0].expand(21, 2))                      # holds for 20 steps
