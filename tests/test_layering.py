@@ -1,0 +1,123 @@
+"""The layering holds: no module imports a layer above its own.
+
+recipes -> qdsega_torch -> envs, and inside ``qdsega_torch`` the algorithm (the GA, Q-learning,
+the generation loop) never reaches into the run plumbing (run folders, options, checkpoints,
+the training loop, TensorBoard, Ray, plots). Every import counts, the lazy ones inside functions
+too, because a lazy import still ties the lower layer to the upper one.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("envs", "qdsega_torch")
+
+ALGORITHM = (
+    "qdsega_torch.operators", "qdsega_torch.fitness", "qdsega_torch.ga", "qdsega_torch.qdsega",
+    "qdsega_torch.qlearning", "qdsega_torch.qlearning_fast", "qdsega_torch.qlearning_reference",
+    "qdsega_torch.qlearning_inputs", "qdsega_torch._kernels",
+)
+RUN_PLUMBING = (
+    "qdsega_torch.runs", "qdsega_torch.options", "qdsega_torch.checkpoint", "qdsega_torch.experiment",
+    "qdsega_torch.tensorboard", "qdsega_torch.distributed", "qdsega_torch.plots",
+)
+
+RULES: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...] = (
+    # (modules the rule applies to, module prefixes they must not import)
+    (("envs",), ("qdsega_torch", "recipes")),
+    (("qdsega_torch",), ("recipes",)),
+    (ALGORITHM, RUN_PLUMBING),
+)
+
+
+def _within(name: str, prefix: str) -> bool:
+    return name == prefix or name.startswith(prefix + ".")
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def imported_modules(source: str, module: str, is_package: bool) -> set[str]:
+    """Every module ``source`` (the text of ``module``) imports, relative imports resolved."""
+    package = module if is_package else module.rpartition(".")[0]
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - (node.level - 1)]
+                stem = ".".join(base + ([node.module] if node.module else []))
+            else:
+                stem = node.module or ""
+            found.add(stem)
+            # ``from pkg import sub`` may import the submodule ``pkg.sub``
+            found.update(f"{stem}.{alias.name}" for alias in node.names if alias.name != "*")
+    return found
+
+
+def violations(module: str, imports: set[str]) -> list[str]:
+    out = []
+    for applies_to, forbidden in RULES:
+        if not any(_within(module, p) for p in applies_to):
+            continue
+        for name in sorted(imports):
+            hit = next((f for f in forbidden if _within(name, f)), None)
+            if hit is not None:
+                out.append(f"{module} imports {name} (a module under {hit}, a layer above it)")
+    return out
+
+
+def package_modules() -> list[Path]:
+    return sorted(p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py"))
+
+
+def test_the_walk_finds_the_packages_modules():
+    names = {module_name(p) for p in package_modules()}
+    assert {"envs", "envs.task", "qdsega_torch", "qdsega_torch.qdsega"} <= names
+    for group in (ALGORITHM, RUN_PLUMBING):
+        for prefix in group:
+            assert any(_within(n, prefix) for n in names), f"{prefix} names no module: update the rules"
+
+
+@pytest.mark.parametrize("path", package_modules(), ids=lambda p: module_name(p))
+def test_no_module_imports_upward(path):
+    module = module_name(path)
+    imports = imported_modules(path.read_text(), module, path.name == "__init__.py")
+    assert violations(module, imports) == []
+
+
+def test_relative_imports_are_resolved_against_the_package():
+    src = "from . import a\nfrom .b import c\nfrom ..d import e\nimport f.g\n"
+    assert imported_modules(src, "pkg.sub.mod", is_package=False) == {
+        "pkg.sub", "pkg.sub.a", "pkg.sub.b", "pkg.sub.b.c", "pkg.d", "pkg.d.e", "f.g"}
+    assert "pkg.sub.mod.a" in imported_modules("from . import a\n", "pkg.sub.mod", is_package=True)
+
+
+@pytest.mark.parametrize("module, source", [
+    ("envs.task", "from qdsega_torch.qdsega import QDSEGA\n"),
+    ("envs.posture", "def f():\n    import recipes.fixed_target\n"),
+    ("qdsega_torch.qdsega", "from .runs import RunFolder\n"),
+    ("qdsega_torch.qdsega", "def f():\n    from . import tensorboard\n"),
+    ("qdsega_torch.evaluation", "import recipes\n"),
+])
+def test_an_upward_import_is_caught(module, source):
+    assert violations(module, imported_modules(source, module, is_package=False))
+
+
+@pytest.mark.parametrize("module, source", [
+    ("qdsega_torch.qdsega", "from envs.task import TaskConfig\n"),
+    ("qdsega_torch.runs", "from .qdsega import QDSEGA\n"),
+    ("qdsega_torch.operators", "from envs.posture import NUM_LEGS\n"),
+])
+def test_a_downward_import_is_allowed(module, source):
+    assert violations(module, imported_modules(source, module, is_package=False)) == []
