@@ -11,7 +11,7 @@ import torch
 
 from envs.models import check_model_kind
 
-from .ga import GAConfig
+from .ga.generation import GAConfig
 from .qdsega import QDSEGAConfig
 from .qlearning import QLearningConfig
 

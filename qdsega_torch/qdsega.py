@@ -30,9 +30,9 @@ from envs.posture import NUM_LEGS, NUM_POSTURES, validate_genes
 from envs.robot import RobotConfig
 from envs.task import REWARDS, SECTOR_COUNTS, TARGETS, TaskConfig, check_choice, default_task
 
-from .fitness import FitnessConfig, qdsega_fitness
-from .ga import GAConfig, diversity, ga_step
-from .operators import random_population
+from .ga.fitness import FitnessConfig, qdsega_fitness
+from .ga.generation import GAConfig, diversity, ga_step
+from .ga.operators import random_population
 from .qlearning import GreedyResult, QLearningConfig, greedy_trial, learn
 
 STATES = ("posture", "posture+target")

@@ -218,7 +218,7 @@ def quasi_static_pairs(quasi_static: QuasiStaticModel, cache_dir: str | None) ->
 def random_walks(count: int, steps: int, seed: int = 0, population: int = RANDOM_POPULATION) -> dict[str, torch.Tensor]:
     """``count`` walks of ``steps`` postures, each picking uniformly random individuals of one random
     ``population``-individual population (``random_population`` with a seeded generator)."""
-    from qdsega_torch.operators import random_population
+    from qdsega_torch.ga.operators import random_population
 
     gen = torch.Generator().manual_seed(seed)
     pop = random_population((), population, generator=gen)  # [population, 12]

@@ -37,7 +37,7 @@ from envs.models import TRANSITION_MODELS, make_transition_model  # noqa: E402
 from envs.task import TaskConfig  # noqa: E402
 from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.experiment import run_generations  # noqa: E402
-from qdsega_torch.ga import GAConfig  # noqa: E402
+from qdsega_torch.ga.generation import GAConfig  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain  # noqa: E402
 from qdsega_torch.options import preset_values  # noqa: E402
 from qdsega_torch.qlearning import QLearningConfig  # noqa: E402

@@ -36,8 +36,8 @@ from envs.gaits import GAITS  # noqa: E402
 from envs.models import make_transition_model  # noqa: E402
 from envs.task import TaskConfig  # noqa: E402
 from envs.posture import posture_index  # noqa: E402
-from qdsega_torch.ga import GAConfig  # noqa: E402
-from qdsega_torch.operators import deduplicate  # noqa: E402
+from qdsega_torch.ga.generation import GAConfig  # noqa: E402
+from qdsega_torch.ga.operators import deduplicate  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain, start_individual  # noqa: E402
 from qdsega_torch.qlearning import QLearningConfig, greedy_trial  # noqa: E402
 from qdsega_torch.runs import atomic_write_json, parse_dataclass_args  # noqa: E402

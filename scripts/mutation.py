@@ -36,9 +36,9 @@ WORK = ROOT / ".mutation"
 # module name -> (source file, test files (globs, from the repo root), extra pytest args,
 #                 mutant-name globs to run (None: every mutant of the file))
 MODULES: dict[str, tuple[str, list[str], list[str], list[str] | None]] = {
-    "operators": ("qdsega_torch/operators.py", ["tests/test_operators*.py"], [], None),
-    "ga": ("qdsega_torch/ga.py", ["tests/test_ga.py", "tests/test_ga_properties.py"], [], None),
-    "fitness": ("qdsega_torch/fitness.py", ["tests/test_fitness*.py"], [], None),
+    "operators": ("qdsega_torch/ga/operators.py", ["tests/test_operators*.py"], [], None),
+    "ga": ("qdsega_torch/ga/generation.py", ["tests/test_ga.py", "tests/test_ga_properties.py"], [], None),
+    "fitness": ("qdsega_torch/ga/fitness.py", ["tests/test_fitness*.py"], [], None),
     # test_qdsega's fast tests run Q-learning on the quasi-static model: seconds per mutant, and
     # the file has 613 mutants. A sample: one generation (QDSEGA.step, with the Q-table carry-over),
     # the best-controller survival rule, the start individual and the per-experiment seeding.

@@ -5,7 +5,7 @@ import functools
 import pytest
 import torch
 
-from qdsega_torch.fitness import FitnessConfig, qdsega_fitness
+from qdsega_torch.ga.fitness import FitnessConfig, qdsega_fitness
 
 
 def test_hand_computed_3x3():

@@ -1,10 +1,10 @@
-"""Edge cases of the fitness reconstruction that the mutation run of ``qdsega_torch/fitness.py``
+"""Edge cases of the fitness reconstruction that the mutation run of ``qdsega_torch/ga/fitness.py``
 found untested: which values count as penalties, dtypes, n = 0, and validation."""
 
 import pytest
 import torch
 
-from qdsega_torch.fitness import FitnessConfig, qdsega_fitness
+from qdsega_torch.ga.fitness import FitnessConfig, qdsega_fitness
 
 
 def test_only_negative_q_values_are_scaled_by_p():

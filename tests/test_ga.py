@@ -4,8 +4,8 @@ import pytest
 import torch
 
 from envs.posture import posture_from_index, posture_index
-from qdsega_torch.fitness import qdsega_fitness
-from qdsega_torch.ga import (
+from qdsega_torch.ga.fitness import qdsega_fitness
+from qdsega_torch.ga.generation import (
     GAConfig,
     diversity,
     ga_step,
@@ -13,7 +13,7 @@ from qdsega_torch.ga import (
     next_generation,
     restructure_q_table,
 )
-from qdsega_torch.operators import random_population
+from qdsega_torch.ga.operators import random_population
 
 
 def gen(seed: int = 0) -> torch.Generator:

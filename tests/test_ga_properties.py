@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from envs.posture import posture_index
-from qdsega_torch.ga import (
+from qdsega_torch.ga.generation import (
     GAConfig,
     diversity,
     ga_step,
@@ -18,7 +18,7 @@ from qdsega_torch.ga import (
     next_generation,
     restructure_q_table,
 )
-from qdsega_torch.operators import crossover, deduplicate, mutate, random_population, select_parents
+from qdsega_torch.ga.operators import crossover, deduplicate, mutate, random_population, select_parents
 
 PROPS = settings(max_examples=30, derandomize=True, deadline=None, database=None)
 seeds = st.integers(0, 2**31 - 1)

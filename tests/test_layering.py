@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("envs", "qdsega_torch")
 
 ALGORITHM = (
-    "qdsega_torch.operators", "qdsega_torch.fitness", "qdsega_torch.ga", "qdsega_torch.qdsega",
+    "qdsega_torch.ga.operators", "qdsega_torch.ga.fitness", "qdsega_torch.ga.generation", "qdsega_torch.qdsega",
     "qdsega_torch.qlearning", "qdsega_torch.qlearning_fast", "qdsega_torch.qlearning_reference",
     "qdsega_torch.qlearning_inputs", "qdsega_torch._kernels",
 )
@@ -117,7 +117,7 @@ def test_an_upward_import_is_caught(module, source):
 @pytest.mark.parametrize("module, source", [
     ("qdsega_torch.qdsega", "from envs.task import TaskConfig\n"),
     ("qdsega_torch.runs", "from .qdsega import QDSEGA\n"),
-    ("qdsega_torch.operators", "from envs.posture import NUM_LEGS\n"),
+    ("qdsega_torch.ga.operators", "from envs.posture import NUM_LEGS\n"),
 ])
 def test_a_downward_import_is_allowed(module, source):
     assert violations(module, imported_modules(source, module, is_package=False)) == []

@@ -1,11 +1,11 @@
-"""Behaviour of the GA operators in qdsega_torch.operators."""
+"""Behaviour of the GA operators in qdsega_torch.ga.operators."""
 
 import pytest
 import torch
 
 from envs.posture import genes_to_bits, posture_from_index, posture_index
-from qdsega_torch import operators
-from qdsega_torch.operators import (
+from qdsega_torch.ga import operators
+from qdsega_torch.ga.operators import (
     crossover,
     deduplicate,
     mutate,

@@ -12,8 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from envs.posture import NUM_POSTURES, genes_to_bits, posture_from_index, posture_index
-from qdsega_torch import operators
-from qdsega_torch.operators import (
+from qdsega_torch.ga import operators
+from qdsega_torch.ga.operators import (
     check_choice,
     check_int,
     check_probability,

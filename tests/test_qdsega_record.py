@@ -8,7 +8,7 @@ import torch
 
 from envs.quasi_static import QuasiStaticModel
 from qdsega_torch import qdsega as qdsega_module
-from qdsega_torch.ga import GAConfig, diversity
+from qdsega_torch.ga.generation import GAConfig, diversity
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
 from qdsega_torch.qlearning import QLearningConfig
 

@@ -5,7 +5,7 @@ surviving mutants of ``scripts/mutation.sh qdsega`` (docs/testing.md)."""
 import torch
 
 from envs.robot import RobotConfig
-from qdsega_torch.ga import GAConfig
+from qdsega_torch.ga.generation import GAConfig
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, experiment_generators, start_individual
 
 

@@ -250,7 +250,7 @@ def test_bad_configs_and_inputs_raise_clear_errors():
 
 
 def test_qdsega_runs_on_the_quasi_static_model():
-    from qdsega_torch.ga import GAConfig
+    from qdsega_torch.ga.generation import GAConfig
     from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
     from qdsega_torch.qlearning import QLearningConfig
 

@@ -38,7 +38,7 @@ def test_ray_init_without_ray_says_how_to_install(monkeypatch):
 @pytest.mark.slow
 def test_shards_merge_to_the_batched_run():
     """Training experiments [0] and [1] apart and merging equals training [0, 1] together (no Ray needed)."""
-    from qdsega_torch.ga import GAConfig
+    from qdsega_torch.ga.generation import GAConfig
     from qdsega_torch.qdsega import QDSEGAConfig
     from qdsega_torch.qlearning import QLearningConfig
 

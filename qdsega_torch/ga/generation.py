@@ -349,8 +349,8 @@ def ga_step(
     ``usage``: ``[..., n]``.
 
     ``fitness_fn(q_table, usage) -> [..., n]`` is any fitness;
-    :func:`~qdsega_torch.fitness.qdsega_fitness` with default
-    :class:`~qdsega_torch.fitness.FitnessConfig` if ``None``.
+    :func:`~qdsega_torch.ga.fitness.qdsega_fitness` with default
+    :class:`~qdsega_torch.ga.fitness.FitnessConfig` if ``None``.
 
     ``start``: ``[...]`` int64 index of the start individual, required with ``config.keep_start``
     (which keeps it, as ``keep_greedy_path`` keeps the used ones).
