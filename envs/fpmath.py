@@ -10,7 +10,7 @@ Q-value rounds to, which bin a bearing is in), so a last-bit difference can chan
 functions here are built only from ``+``, ``-``, ``*``, ``/``, comparisons, exact
 power-of-two scaling and constant tables: IEEE 754 rounds each of those correctly, so the
 result is one function of the input, on any CPU, in torch (each op its own kernel: nothing is
-fused into an FMA) and in the C kernel (``qdsega_torch/_kernels/qlearning.c``, built with
+fused into an FMA) and in the C kernel (``qdsega_torch/learning/_kernels/qlearning.c``, built with
 ``-ffp-contract=off``, the same operations in the same order; ``tests/test_fpmath.py`` checks
 the two bit for bit). :func:`sqrt` starts from ``torch.sqrt`` and corrects it exactly.
 

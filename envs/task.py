@@ -32,7 +32,7 @@ from .frames import compose, point_ahead
 
 class RewardKind(enum.IntEnum):
     """The rewards by number, as the C kernel knows them (``enum ql_reward`` in
-    ``qdsega_torch/_kernels/qlearning.c``; a test checks that both agree)."""
+    ``qdsega_torch/learning/_kernels/qlearning.c``; a test checks that both agree)."""
 
     PROGRESS = 0
     """The paper's reward "without adjustment" (:func:`progress_reward`)."""

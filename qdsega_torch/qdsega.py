@@ -33,7 +33,7 @@ from envs.task import REWARDS, SECTOR_COUNTS, TARGETS, TaskConfig, check_choice,
 from .ga.fitness import FitnessConfig, qdsega_fitness
 from .ga.generation import GAConfig, diversity, ga_step
 from .ga.operators import random_population
-from .qlearning import GreedyResult, QLearningConfig, greedy_trial, learn
+from .learning.qlearning import GreedyResult, QLearningConfig, greedy_trial, learn
 
 STATES = ("posture", "posture+target")
 """What a Q-table state is: the posture (the paper), or the pair (target sector, posture) [ours]."""

@@ -68,11 +68,11 @@ def machine() -> dict:
         "torch_mkl": bool(torch.backends.mkl.is_available()),
         "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
     }
-    from .qlearning import fast_backend_available
+    from .learning.qlearning import fast_backend_available
 
     info["kernel"] = "compiled" if fast_backend_available() else "unavailable (reference backend only)"
     if fast_backend_available():
-        from .qlearning_fast import use_vector_path
+        from .learning.qlearning_fast import use_vector_path
 
         info["kernel_draw_path"] = "avx2" if use_vector_path(True) else "scalar"
     return info
@@ -102,10 +102,10 @@ def fpmath_checks(count: int = 100_000) -> dict:
     neg = (-torch.rand(count, generator=g, dtype=torch.float64) * 708).contiguous()
     pos = torch.rand(count, generator=g, dtype=torch.float64) * 100
     out = {"sqrt_is_correctly_rounded": bool(torch.equal(fpmath.sqrt(pos), torch.tensor([math.sqrt(v) for v in pos.tolist()], dtype=torch.float64)))}
-    from .qlearning import fast_backend_available
+    from .learning.qlearning import fast_backend_available
 
     if fast_backend_available():
-        from ._kernels import load_library
+        from .learning._kernels import load_library
 
         lib, D = load_library("qlearning"), ctypes.POINTER(ctypes.c_double)
         ptr = lambda t: ctypes.cast(t.data_ptr(), D)  # noqa: E731
@@ -128,13 +128,13 @@ def fpmath_checks(count: int = 100_000) -> dict:
 def draw_check(rows: int = 30, n: int = 50) -> dict:
     """The kernel's draw (its approximate weights, both paths) against the reference's with the
     uniform put on CDF boundaries and one ulp either side, where only exact weights decide."""
-    from .qlearning import fast_backend_available
-    from .qlearning_reference import boltzmann_draw
+    from .learning.qlearning import fast_backend_available
+    from .learning.qlearning_reference import boltzmann_draw
 
     if not fast_backend_available():
         return {}
-    from ._kernels import load_library
-    from .qlearning_fast import use_vector_path
+    from .learning._kernels import load_library
+    from .learning.qlearning_fast import use_vector_path
 
     lib, F, INT = load_library("qlearning"), ctypes.POINTER(ctypes.c_float), ctypes.c_int
     draw = lib.qdsega_qlearn_test_draw
@@ -175,7 +175,7 @@ def _tables(B: int, n: int, seed: int, task: TaskConfig):
 
 def learn_check() -> dict:
     """One moving-target run (adjusted reward, 3 sectors) through every backend and path."""
-    from .qlearning import QLearningConfig, fast_backend_available, learn
+    from .learning.qlearning import QLearningConfig, fast_backend_available, learn
 
     task, B, n = TaskConfig.for_calibration("canonical-80"), 3, 10  # the unit the digests were made in
     tables = _tables(B, n, 7, task)
@@ -190,7 +190,7 @@ def learn_check() -> dict:
 
     out = {"reference": run("reference")}
     if fast_backend_available():
-        from .qlearning_fast import use_vector_path
+        from .learning.qlearning_fast import use_vector_path
 
         had = use_vector_path(True)
         out["fast_vector_path" if had else "fast_best_path"] = run("fast")

@@ -1,6 +1,6 @@
-"""Throughput of QDSEGA's Q-learning (:func:`qdsega_torch.qlearning.learn`), agent-steps per second.
+"""Throughput of QDSEGA's Q-learning (:func:`qdsega_torch.learning.qlearning.learn`), agent-steps per second.
 
-Each figure is the best of ``REPEATS`` runs of :func:`qdsega_torch.qlearning.measure_rate`
+Each figure is the best of ``REPEATS`` runs of :func:`qdsega_torch.learning.qlearning.measure_rate`
 (random transition tables with a forward bias, 2 % stuck, no falls, so most trials run all 100
 steps) of about ``SECONDS`` each, with ``torch.get_num_threads()`` kernel threads (at most B).
 Every point is measured for ``fast`` (today's kernel, ``_kernels/qlearning.c``) and ``baseline``
@@ -33,8 +33,8 @@ from pathlib import Path
 
 import torch
 
-from qdsega_torch import _kernels
-from qdsega_torch.qlearning import fast_backend_available, measure_rate
+from qdsega_torch.learning import _kernels
+from qdsega_torch.learning.qlearning import fast_backend_available, measure_rate
 
 SECONDS = 0.4
 REPEATS = 3

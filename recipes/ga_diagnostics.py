@@ -39,7 +39,7 @@ from envs.posture import posture_index  # noqa: E402
 from qdsega_torch.ga.generation import GAConfig  # noqa: E402
 from qdsega_torch.ga.operators import deduplicate  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain, start_individual  # noqa: E402
-from qdsega_torch.qlearning import QLearningConfig, greedy_trial  # noqa: E402
+from qdsega_torch.learning.qlearning import QLearningConfig, greedy_trial  # noqa: E402
 from qdsega_torch.runs import atomic_write_json, parse_dataclass_args  # noqa: E402
 from qdsega_torch.stats import mean_ci  # noqa: E402
 

@@ -48,7 +48,7 @@ from qdsega_torch.experiment import run_generations  # noqa: E402
 from qdsega_torch.ga.generation import GAConfig  # noqa: E402
 from qdsega_torch.options import preset_values  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain  # noqa: E402
-from qdsega_torch.qlearning import QLearningConfig  # noqa: E402
+from qdsega_torch.learning.qlearning import QLearningConfig  # noqa: E402
 from qdsega_torch.runs import (  # noqa: E402
     Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
     resume_command, save_options,

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from envs import fpmath
-from qdsega_torch.qlearning import fast_backend_available
+from qdsega_torch.learning.qlearning import fast_backend_available
 
 D = ctypes.POINTER(ctypes.c_double)
 LN2_128 = math.log(2.0) / 128
@@ -112,7 +112,7 @@ def test_a_value_is_the_same_alone_and_inside_a_batch():
 def lib():
     if not fast_backend_available():
         pytest.skip("no working C compiler")
-    from qdsega_torch import _kernels
+    from qdsega_torch.learning import _kernels
 
     lib = _kernels.load_library("qlearning")
     lib.qdsega_qlearn_test_exp.argtypes = [D, ctypes.c_int64, D]
@@ -140,7 +140,7 @@ def test_kernel_cos_sin_are_fpmath_bit_for_bit(lib):
 
 
 def test_kernel_source_holds_fpmath_table():
-    from qdsega_torch import _kernels
+    from qdsega_torch.learning import _kernels
 
     assert fpmath.c_table() in _kernels.source_path("qlearning").read_text()
 

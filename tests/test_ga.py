@@ -264,7 +264,7 @@ def test_keep_start_keeps_the_start_individual_and_its_q_values():
 def test_qdsega_with_keep_start_never_loses_the_start_individual():
     from envs.quasi_static import QuasiStaticModel
     from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
-    from qdsega_torch.qlearning import QLearningConfig
+    from qdsega_torch.learning.qlearning import QLearningConfig
 
     cfg = QDSEGAConfig(ga=GAConfig(population_size=8, pc=1.0, pm=1.0, keep_start=True),
                        qlearning=QLearningConfig(trials=30), generations=6)

@@ -18,8 +18,8 @@ PACKAGES = ("envs", "qdsega_torch")
 
 ALGORITHM = (
     "qdsega_torch.ga.operators", "qdsega_torch.ga.fitness", "qdsega_torch.ga.generation", "qdsega_torch.qdsega",
-    "qdsega_torch.qlearning", "qdsega_torch.qlearning_fast", "qdsega_torch.qlearning_reference",
-    "qdsega_torch.qlearning_inputs", "qdsega_torch._kernels",
+    "qdsega_torch.learning.qlearning", "qdsega_torch.learning.qlearning_fast", "qdsega_torch.learning.qlearning_reference",
+    "qdsega_torch.learning.qlearning_inputs", "qdsega_torch.learning._kernels",
 )
 RUN_PLUMBING = (
     "qdsega_torch.runs", "qdsega_torch.options", "qdsega_torch.checkpoint", "qdsega_torch.experiment",

@@ -7,7 +7,7 @@ from envs import LeggedRobotEnv, PostureModelEnv, PostureTransitionModel
 from qdsega_torch.ga.generation import GAConfig
 from qdsega_torch.policy import qtable_policy
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, start_individual
-from qdsega_torch.qlearning import QLearningConfig
+from qdsega_torch.learning.qlearning import QLearningConfig
 
 
 def small_config(**kw):

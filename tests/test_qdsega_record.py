@@ -10,7 +10,7 @@ from envs.quasi_static import QuasiStaticModel
 from qdsega_torch import qdsega as qdsega_module
 from qdsega_torch.ga.generation import GAConfig, diversity
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
-from qdsega_torch.qlearning import QLearningConfig
+from qdsega_torch.learning.qlearning import QLearningConfig
 
 
 class CountingModel(QuasiStaticModel):

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from envs.task import TaskConfig, observe_target, target_position
-from qdsega_torch.qlearning import (
+from qdsega_torch.learning.qlearning import (
     QLearningConfig,
     fast_backend_available,
     greedy_trial,
@@ -134,7 +134,7 @@ def test_fast_matches_reference(target, reward):
 def test_scalar_kernel_path_gives_the_same_run_as_the_vector_path_and_the_reference():
     """The scalar approximate-weights path is what a CPU without AVX2 runs; forced here so that it
     runs on every CPU, at a temperature where the draws depend on the Q-values."""
-    from qdsega_torch.qlearning_fast import use_vector_path
+    from qdsega_torch.learning.qlearning_fast import use_vector_path
 
     tables = random_tables(4, 13, seed=3)
     cfg = QLearningConfig(trials=40, steps=25, temperature0=5.0, temperature_decay=0.05, block_trials=16)
@@ -298,7 +298,7 @@ def test_auto_falls_back_to_reference_and_warns_once(tmp_path):
     code = """
 import warnings, torch
 from envs.task import TaskConfig
-from qdsega_torch.qlearning import QLearningConfig, learn
+from qdsega_torch.learning.qlearning import QLearningConfig, learn
 args = (torch.zeros(1, 3, 3), torch.zeros(1, 3, 3, 3), torch.zeros(1, 3, 3, dtype=torch.bool),
         torch.zeros(1, 3, 3, dtype=torch.bool), torch.zeros(1, dtype=torch.long))
 with warnings.catch_warnings(record=True) as caught:
@@ -333,7 +333,7 @@ def test_fast_matches_reference_with_an_odd_n_and_changing_row_maxima():
 
 @needs_fast
 def test_measure_rate_runs_the_kernel_and_checks_its_options():
-    from qdsega_torch.qlearning import measure_rate
+    from qdsega_torch.learning.qlearning import measure_rate
 
     # agent-steps per second: more than the plain-torch reference could do (~1e4 on a CPU for B = 2),
     # less than one step per clock cycle

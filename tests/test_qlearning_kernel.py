@@ -8,9 +8,9 @@ import pytest
 import torch
 
 from envs.task import RewardKind, TaskConfig
-from qdsega_torch import _kernels
-from qdsega_torch.qlearning import QLearningConfig, fast_backend_available, learn
-from qdsega_torch.qlearning_fast import QLBlock, TASK_FIELDS
+from qdsega_torch.learning import _kernels
+from qdsega_torch.learning.qlearning import QLearningConfig, fast_backend_available, learn
+from qdsega_torch.learning.qlearning_fast import QLBlock, TASK_FIELDS
 
 SOURCE = _kernels.source_path("qlearning").read_text()
 needs_fast = pytest.mark.skipif(not fast_backend_available(), reason="no working C compiler")

@@ -252,7 +252,7 @@ def test_bad_configs_and_inputs_raise_clear_errors():
 def test_qdsega_runs_on_the_quasi_static_model():
     from qdsega_torch.ga.generation import GAConfig
     from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
-    from qdsega_torch.qlearning import QLearningConfig
+    from qdsega_torch.learning.qlearning import QLearningConfig
 
     model = QuasiStaticModel()
     cfg = QDSEGAConfig(ga=GAConfig(population_size=8), qlearning=QLearningConfig(trials=300), generations=2)

@@ -40,7 +40,7 @@ def test_shards_merge_to_the_batched_run():
     """Training experiments [0] and [1] apart and merging equals training [0, 1] together (no Ray needed)."""
     from qdsega_torch.ga.generation import GAConfig
     from qdsega_torch.qdsega import QDSEGAConfig
-    from qdsega_torch.qlearning import QLearningConfig
+    from qdsega_torch.learning.qlearning import QLearningConfig
 
     cfg = QDSEGAConfig(ga=GAConfig(population_size=6), qlearning=QLearningConfig(trials=40),
                        target="moving", reward="adjusted", generations=2).to_dict()

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from qdsega_torch import selfcheck
-from qdsega_torch.qlearning import fast_backend_available
+from qdsega_torch.learning.qlearning import fast_backend_available
 
 
 def test_selfcheck_passes_and_the_learner_is_the_reference_machines(tmp_path, capsys):

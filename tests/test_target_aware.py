@@ -16,7 +16,7 @@ from qdsega_torch.ga.fitness import FitnessConfig, qdsega_fitness
 from qdsega_torch.ga.generation import GAConfig, ga_step, restructure_q_table
 from qdsega_torch.policy import qtable_policy
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
-from qdsega_torch.qlearning import QLearningConfig, fast_backend_available, greedy_trial, learn, table_sectors
+from qdsega_torch.learning.qlearning import QLearningConfig, fast_backend_available, greedy_trial, learn, table_sectors
 
 TASK = default_task("moving")  # the moving target's calibration (canonical-80)
 UNIT = TASK.unit_m

@@ -214,7 +214,7 @@ def test_canonical_80_reproduces_the_runs_made_before_the_new_calibration():
     from envs.quasi_static import QuasiStaticConfig, QuasiStaticModel
     from qdsega_torch.ga.generation import GAConfig
     from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
-    from qdsega_torch.qlearning import QLearningConfig
+    from qdsega_torch.learning.qlearning import QLearningConfig
 
     model = QuasiStaticModel(quasi_static=QuasiStaticConfig(displacement_scale=0.4414))
     cfg = QDSEGAConfig(ga=GAConfig(population_size=10), qlearning=QLearningConfig(trials=200), generations=3)

@@ -6,7 +6,7 @@ import torch
 
 from envs import PostureModelEnv, RobotConfig
 from envs.task import TaskConfig, default_task, task_step
-from qdsega_torch.qlearning import greedy_trial
+from qdsega_torch.learning.qlearning import greedy_trial
 
 N = 6
 

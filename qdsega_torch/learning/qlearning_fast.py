@@ -8,7 +8,7 @@ types; the loader compares ``sizeof``). Every threshold and coefficient of the t
 
 ``_kernels/qlearning_baseline.c`` is the kernel as it was before issue 12, kept only so that
 ``recipes/bench_qlearning.py`` can measure the speed-up in one run (:func:`baseline_learn`);
-:func:`qdsega_torch.qlearning.learn` never uses it.
+:func:`qdsega_torch.learning.qlearning.learn` never uses it.
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ _LOCK = threading.Lock()
 
 def kernel():
     """The loaded kernel function ``qdsega_qlearn_block`` (compiled on first use); raises
-    :class:`~qdsega_torch._kernels.KernelUnavailable`."""
+    :class:`~qdsega_torch.learning._kernels.KernelUnavailable`."""
     global _KERNEL, _KERNEL_ERROR
     from ._kernels import KernelUnavailable, load_library
 

@@ -1,7 +1,7 @@
 /*
  * BENCHMARK-ONLY BASELINE. This is qlearning.c as it was at commit 2e2d343 (before issue 12),
  * kept verbatim so that recipes/bench_qlearning.py can measure the new kernel's speed-up in
- * the same run, on the same machine. learn() never uses it (qdsega_torch.qlearning_fast
+ * the same run, on the same machine. learn() never uses it (qdsega_torch.learning.qlearning_fast
  * loads it only for qlearning_fast.baseline_rate). It hard-codes the paper's coefficients
  * (15/45 deg, 50/100/200): run it only with the default TaskConfig.
  */
@@ -9,7 +9,7 @@
  * QDSEGA tabular Q-learning on measured transition tables: one block of trials for B
  * independent experiments, parallel over experiments (pthreads).
  *
- * This is the fast path of qdsega_torch.qlearning.learn(); the reference path there is
+ * This is the fast path of qdsega_torch.learning.qlearning.learn(); the reference path there is
  * plain torch and calls envs.task / envs.frames. Every arithmetic operation below mirrors
  * one torch op of the reference, in the same order and precision (poses, distances,
  * rewards and the Boltzmann weights in double; the Q-table in float32, each update

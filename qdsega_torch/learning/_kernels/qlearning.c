@@ -2,7 +2,7 @@
  * QDSEGA tabular Q-learning on measured transition tables: one block of trials for B
  * independent experiments, parallel over experiments (pthreads).
  *
- * This is the fast path of qdsega_torch.qlearning.learn(); the reference path
+ * This is the fast path of qdsega_torch.learning.qlearning.learn(); the reference path
  * (qlearning_reference.py) is plain torch and calls envs.task.task_step. The arithmetic
  * mirrors the reference's, in the same order and precision (poses, distances, rewards and
  * the Boltzmann weights in double; the Q-table in float32, each update computed in double and
@@ -53,7 +53,7 @@ enum ql_reward { QL_REWARD_PROGRESS = 0, QL_REWARD_ADJUSTED = 1 };
 
 /*
  * All arguments of qdsega_qlearn_block, mirrored field by field (same names, same order) by
- * qdsega_torch.qlearning_fast.QLBlock (a ctypes.Structure; a test parses this struct and
+ * qdsega_torch.learning.qlearning_fast.QLBlock (a ctypes.Structure; a test parses this struct and
  * compares it, and qdsega_qlearn_block_size() lets the loader check sizeof).
  * Types used here: int64_t, double, pointers (one field per line).
  */

@@ -1,7 +1,7 @@
 """What both Q-learning backends consume: the pre-drawn random numbers and the target table.
 
-Kept apart so that :mod:`qdsega_torch.qlearning_reference` and :mod:`qdsega_torch.qlearning_fast`
-provably read the same numbers (the randomness contract is in :mod:`qdsega_torch.qlearning`).
+Kept apart so that :mod:`qdsega_torch.learning.qlearning_reference` and :mod:`qdsega_torch.learning.qlearning_fast`
+provably read the same numbers (the randomness contract is in :mod:`qdsega_torch.learning.qlearning`).
 """
 
 from __future__ import annotations

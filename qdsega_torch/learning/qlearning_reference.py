@@ -1,7 +1,7 @@
 """The plain-torch Q-learning backend: one step of all ``B`` experiments at a time.
 
-The definition of what :func:`qdsega_torch.qlearning.learn` computes (its module docstring
-gives the trial and the randomness contract); the C kernel (:mod:`qdsega_torch.qlearning_fast`)
+The definition of what :func:`qdsega_torch.learning.qlearning.learn` computes (its module docstring
+gives the trial and the randomness contract); the C kernel (:mod:`qdsega_torch.learning.qlearning_fast`)
 must agree with it. Works on any device; slow on the CPU (about 1 ms per step of the batch).
 """
 
@@ -33,7 +33,7 @@ def boltzmann_draw(q_rows: torch.Tensor, temperature: float, u: torch.Tensor) ->
 
 def learn_reference(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out) -> None:
     """Run ``cfg.trials`` trials, updating ``q [B, S*n, n]`` in place and filling ``out`` (the
-    tensors of :class:`~qdsega_torch.qlearning.LearnResult`, on ``q``'s device). ``S`` target
+    tensors of :class:`~qdsega_torch.learning.qlearning.LearnResult`, on ``q``'s device). ``S`` target
     sectors (1: the paper's posture-only state): the state's row is ``sector * n + posture``."""
     B, n = q.shape[0], q.shape[2]
     sectors = q.shape[1] // n

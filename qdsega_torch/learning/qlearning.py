@@ -30,14 +30,14 @@ transitions stay ``[B, n, n]``: the motion depends on the postures only.
 
 Two backends run exactly this:
 
-* ``"reference"`` (:mod:`qdsega_torch.qlearning_reference`): plain batched torch (one step of
+* ``"reference"`` (:mod:`qdsega_torch.learning.qlearning_reference`): plain batched torch (one step of
   all ``B`` experiments at a time, a Python loop over steps), calling the one task step
   :func:`envs.task.task_step`; works on any device. The target positions ``target_position(t,
   side)`` are computed once per call for ``t = 0..steps`` and both sides, and shared with the
   fast backend. Slow on the CPU (about 1 ms per step of the batch; torch's intra-op threads make
   it much slower on a busy machine): meant for checks and for GPUs.
-* ``"fast"`` (:mod:`qdsega_torch.qlearning_fast`): a C kernel (``_kernels/qlearning.c``,
-  compiled at first use, see :mod:`qdsega_torch._kernels`) that runs a whole block of trials,
+* ``"fast"`` (:mod:`qdsega_torch.learning.qlearning_fast`): a C kernel (``_kernels/qlearning.c``,
+  compiled at first use, see :mod:`qdsega_torch.learning._kernels`) that runs a whole block of trials,
   parallel over experiments. It mirrors the reference operation by operation (poses, distances,
   rewards and Boltzmann weights in float64; Q in float32, each update computed in float64 and
   rounded once), with every threshold and coefficient taken from :class:`envs.task.TaskConfig`.
@@ -57,12 +57,12 @@ How the fast kernel stays the reference (``_kernels/qlearning.c`` has the detail
 * The draw: the kernel finds the action from *approximate* weights, kept per row within a trial
   (the entry a step changes is recomputed, the whole row when its max changes), with sums of
   blocks of 8 weights: a float32 AVX2 ``exp`` (a double polynomial on CPUs without AVX2, or when
-  :func:`qdsega_torch.qlearning_fast.use_vector_path` asks for it) within a proven bound of the
+  :func:`qdsega_torch.learning.qlearning_fast.use_vector_path` asks for it) within a proven bound of the
   exact weight (relative 2^-19 plus absolute 2^-23). It accepts the action only if ``u * total``
   lies further inside that action's CDF interval than the bound allows the exact CDF to differ;
   otherwise (at most ~3e-3 of the draws, one exact row each) it computes the exact weights,
   ``cumsum`` and ``searchsorted`` for the row, as
-  :func:`qdsega_torch.qlearning_reference.boltzmann_draw` does. So the action is always the one
+  :func:`qdsega_torch.learning.qlearning_reference.boltzmann_draw` does. So the action is always the one
   the exact weights give, whatever the approximation does (``tests/test_qlearning_draw.py``
   puts uniforms on CDF boundaries).
 * Bearing bins: classified by cross products in the body frame; within 1e-9 rad of a bin edge
@@ -476,7 +476,7 @@ def learn(
                 if not _WARNED:
                     _WARNED = True
                     warnings.warn(
-                        f"qdsega_torch.qlearning: fast backend unavailable, using the reference ({exc})",
+                        f"qdsega_torch.learning.qlearning: fast backend unavailable, using the reference ({exc})",
                         RuntimeWarning, stacklevel=2,
                     )
                 backend = "reference"
