@@ -17,7 +17,7 @@ flat feature vector of the task's observation::
 - :func:`seed_torch`, :func:`capture_rollout` / :func:`restore_rollout`: what makes a run
   repeatable and a resumed run continue exactly (the RNGs and the collector's carrier).
 - :func:`greedy_episodes`, :func:`greedy_batch_episodes`: the greedy (mode) policy's episodes,
-  summarised by :mod:`qdsega_torch.evaluation`.
+  summarised by :mod:`qdsega_torch.evaluation.measures`.
 - :func:`mean_of`: the mean over seeds of nested results.
 """
 
@@ -38,7 +38,7 @@ from torchrl.modules import MLP, ProbabilisticActor, ValueOperator
 
 from envs.posture import NUM_GENE_VALUES, NUM_LEGS
 
-from .evaluation import EpisodeLog, episode_measures, summarize
+from .evaluation.measures import EpisodeLog, episode_measures, summarize
 
 DISTANCE_SCALE = 40.0
 """Paper units that map ``target_distance`` to about 1 (targets start 40 paper units away, D0)."""
@@ -255,7 +255,7 @@ def _episode_measures(rollout: TensorDictBase, hold_steps: int) -> dict:
 
 def greedy_episodes(env: EnvBase, actor, *, episodes: int, max_steps: int, hold_steps: int) -> dict:
     """``episodes`` episodes of the greedy (mode) ``actor`` on an unbatched ``env``, one after
-    the other (each stops at its end), summarised by :func:`qdsega_torch.evaluation.summarize`."""
+    the other (each stops at its end), summarised by :func:`qdsega_torch.evaluation.measures.summarize`."""
     measures = []
     with torch.no_grad(), set_exploration_type(ExplorationType.MODE):
         for _ in range(episodes):

@@ -24,7 +24,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .evaluation import LABELS
+from .evaluation.measures import LABELS
 from .stats import cluster_bootstrap_ci, paired_label_permutation_test, rounded
 
 BASELINE = "without_adjustment"

@@ -15,7 +15,7 @@ Prints the value, which ``TaskConfig.for_calibration(NAME).target_distance_m`` h
 0.1 mm; ``canonical-80`` to the millimetre; ``"matches_task_config"`` says whether it does).
 
 With ``--references``, prints instead the Left / Ahead / Right shares and max gain of the reference
-controllers (``qdsega_torch.references``) on the moving target ``--path`` (``sweep``, the default,
+controllers (``qdsega_torch.evaluation.references``) on the moving target ``--path`` (``sweep``, the default,
 or ``arc``, the earlier one), on the posture-transition model and, with ``--physics``, in PyBullet.
 
     python recipes/calibrate_target.py
@@ -66,7 +66,7 @@ def head_progress(steps: int = 100, config: RobotConfig | None = None, gait: str
 def reference_scores(path: str, *, episodes: int, physics: bool, cache_dir: str | None) -> dict:
     """``{controller: {"model": shares and max gain, "physics": ...}}`` on the moving target ``path``."""
     from envs import LeggedRobotEnv, PostureModelEnv, PostureTransitionModel
-    from qdsega_torch.references import evaluate_references
+    from qdsega_torch.evaluation.references import evaluate_references
 
     task = TaskConfig.for_moving_path(path)
     model = PostureTransitionModel(workers=1, cache_dir=cache_dir)

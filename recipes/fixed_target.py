@@ -44,10 +44,10 @@ from envs.models import make_transition_model  # noqa: E402
 from envs.robot import RobotConfig  # noqa: E402
 from envs.task import TaskConfig  # noqa: E402
 from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
-from qdsega_torch.evaluation import rollout_physics  # noqa: E402
+from qdsega_torch.evaluation.measures import rollout_physics  # noqa: E402
 from qdsega_torch.experiment import run_generations  # noqa: E402
 from qdsega_torch.options import check_run_options, preset_values, qdsega_config, run_cost  # noqa: E402
-from qdsega_torch.policy import qtable_policy  # noqa: E402
+from qdsega_torch.evaluation.policy import qtable_policy  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, start_individual  # noqa: E402
 from qdsega_torch import tensorboard as tb  # noqa: E402
 from qdsega_torch.runs import (  # noqa: E402

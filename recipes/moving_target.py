@@ -44,11 +44,11 @@ from envs.models import make_transition_model  # noqa: E402
 from envs.robot import RobotConfig  # noqa: E402
 from envs.task import TaskConfig, default_task  # noqa: E402
 from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
-from qdsega_torch.evaluation import LABELS, evaluate_controller, summarize  # noqa: E402
+from qdsega_torch.evaluation.measures import LABELS, evaluate_controller, summarize  # noqa: E402
 from qdsega_torch.experiment import run_generations  # noqa: E402
 from qdsega_torch.options import check_run_options, preset_values, qdsega_config, run_cost  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
-from qdsega_torch.references import REFERENCES, evaluate_references  # noqa: E402
+from qdsega_torch.evaluation.references import REFERENCES, evaluate_references  # noqa: E402
 from qdsega_torch.runs import (  # noqa: E402
     Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
     atomic_write_text, resume_command, save_options,
@@ -271,7 +271,7 @@ def evaluate_configuration(name: str, progress: dict, config: dict, model, out: 
 
 
 def evaluate_reference_controllers(config: dict, model, args: Args, bar) -> dict:
-    """The reference controllers (``qdsega_torch.references``: stationary, straight, random, oracle)
+    """The reference controllers (``qdsega_torch.evaluation.references``: stationary, straight, random, oracle)
     on the same moving target, episodes and sides as the learned controllers, in physics and on the
     model: ``{name: summary}``, each summary shaped like a configuration's result (physics at the
     top, ``"model"``, ``"model_minus_physics"``). The measures do not depend on the reward; the

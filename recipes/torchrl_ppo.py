@@ -14,7 +14,7 @@ greedy evaluation and the exact-resume state come from :mod:`qdsega_torch.ppo`. 
 - ``--env physics``: a ``ParallelEnv`` of full-physics ``LeggedRobotEnv``.
 
 After training, the greedy (mode) policy is evaluated for ``--episodes`` episodes in full physics
-and on the model with :mod:`qdsega_torch.evaluation` (Left / Ahead / Right % after the target
+and on the model with :mod:`qdsega_torch.evaluation.measures` (Left / Ahead / Right % after the target
 starts moving, and the max gain), as in the QDSEGA recipe.
 
 Outputs in ``--out`` (default ``runs/torchrl_ppo-<timestamp>``): TensorBoard events

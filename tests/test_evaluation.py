@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from qdsega_torch.evaluation import (
+from qdsega_torch.evaluation.measures import (
     EpisodeLog, alternating_sides, bearing_classes, episode_measures, max_gain_after, percentages,
     position_counts, summarize,
 )

@@ -108,7 +108,7 @@ def test_relative_imports_are_resolved_against_the_package():
     ("envs.posture", "def f():\n    import recipes.fixed_target\n"),
     ("qdsega_torch.qdsega", "from .runs import RunFolder\n"),
     ("qdsega_torch.qdsega", "def f():\n    from . import tensorboard\n"),
-    ("qdsega_torch.evaluation", "import recipes\n"),
+    ("qdsega_torch.evaluation.measures", "import recipes\n"),
 ])
 def test_an_upward_import_is_caught(module, source):
     assert violations(module, imported_modules(source, module, is_package=False))

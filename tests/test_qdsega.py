@@ -5,7 +5,7 @@ import torch
 
 from envs import LeggedRobotEnv, PostureModelEnv, PostureTransitionModel
 from qdsega_torch.ga.generation import GAConfig
-from qdsega_torch.policy import qtable_policy
+from qdsega_torch.evaluation.policy import qtable_policy
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, start_individual
 from qdsega_torch.learning.qlearning import QLearningConfig
 

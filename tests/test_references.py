@@ -6,7 +6,7 @@ from tensordict import TensorDict
 
 from envs import LeggedRobotEnv, PostureModelEnv, PostureTransitionModel
 from envs.gaits import forward_cycle, turn_left_cycle, turn_right_cycle
-from qdsega_torch.references import REFERENCES, OracleActor, evaluate_references, reference_policy
+from qdsega_torch.evaluation.references import REFERENCES, OracleActor, evaluate_references, reference_policy
 
 ZERO = torch.zeros(12, dtype=torch.int64)
 

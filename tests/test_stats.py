@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from qdsega_torch.evaluation import summarize
+from qdsega_torch.evaluation.measures import summarize
 from qdsega_torch.fig2_stats import fig2_lines, fig2_summary, gain_band
 from qdsega_torch.stats import (
     bootstrap_ci, cluster_bootstrap_ci, generations_to_reach, paired_permutation_test, permutation_test,

@@ -11,10 +11,10 @@ import torch
 
 from envs import LeggedRobotEnv, PostureModelEnv, QuasiStaticModel, forward_cycle, turn_left_cycle, turn_right_cycle
 from envs.task import SECTOR_LABELS, TaskConfig, bearing_classes, default_task, target_sector
-from qdsega_torch.evaluation import rollout_physics
+from qdsega_torch.evaluation.measures import rollout_physics
 from qdsega_torch.ga.fitness import FitnessConfig, qdsega_fitness
 from qdsega_torch.ga.generation import GAConfig, ga_step, restructure_q_table
-from qdsega_torch.policy import qtable_policy
+from qdsega_torch.evaluation.policy import qtable_policy
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
 from qdsega_torch.learning.qlearning import QLearningConfig, fast_backend_available, greedy_trial, learn, table_sectors
 

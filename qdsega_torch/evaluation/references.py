@@ -40,7 +40,7 @@ from torch import nn
 from envs.gaits import forward_cycle, turn_left_cycle, turn_right_cycle
 from envs.posture import NUM_GENE_VALUES, NUM_LEGS
 
-from .evaluation import evaluate_policy, summarize
+from .measures import evaluate_policy, summarize
 
 REFERENCES = ("stationary", "straight", "random", "oracle")
 """The reference controllers, in the order tables list them."""
@@ -147,12 +147,12 @@ def evaluate_references(
 ) -> dict[str, dict]:
     """Evaluate the reference controllers ``names`` on the moving target, like a learned controller.
 
-    Each runs ``episodes`` episodes with the sides of :func:`~qdsega_torch.evaluation.alternating_sides`
+    Each runs ``episodes`` episodes with the sides of :func:`~qdsega_torch.evaluation.measures.alternating_sides`
     from the all-0 start posture, in physics (``physics_env``, a ``LeggedRobotEnv``; ``None`` to
     skip physics) and on the model (``model_env_factory(batch, start_genes)`` -> ``PostureModelEnv``).
 
     Returns ``{name: summary}``, each summary the structure a learned configuration's result has:
-    :func:`~qdsega_torch.evaluation.summarize` of the physics episodes (``left``, ``ahead``,
+    :func:`~qdsega_torch.evaluation.measures.summarize` of the physics episodes (``left``, ``ahead``,
     ``right`` in percent, ``max_gain`` mean / std / min / max, ``episodes``) with the model's
     summary under ``"model"``; without physics only ``{"model": ...}``. The ``random``
     controller's generator is seeded with ``seed`` for physics and again for the model.

@@ -184,7 +184,7 @@ def evaluate_controller(
     episodes: int, hold_steps: int, video_frames: list | None = None,
 ) -> tuple[list, list, list, list]:
     """Evaluate one experiment's greedy controller on the moving target from individual ``start``
-    (:func:`evaluate_policy` of :func:`~qdsega_torch.policy.qtable_policy`).
+    (:func:`evaluate_policy` of :func:`~qdsega_torch.evaluation.policy.qtable_policy`).
 
     Returns (physics measures list, model measures list, physics episode logs, model episode logs).
     """
