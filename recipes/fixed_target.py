@@ -7,7 +7,7 @@ quasi-static`` and reports the per-generation mean gain (on that model) with a 9
 generation at which each method's mean gain first exceeds 38 of 40, the per-experiment first
 generation above 38 (its mean with a bootstrap CI, unreached experiments censored; the paper:
 108.5 conventional vs 56.2 proposed), two-sample and paired permutation tests between the methods
-(``qdsega_torch.fig2_stats``), and the final controllers' gains replayed in full physics.
+(``qdsega_torch.stats.fig2``), and the final controllers' gains replayed in full physics.
 
     python recipes/fixed_target.py --preset smoke      # < 2 min
     python recipes/fixed_target.py                     # default preset (< 20 min here)
@@ -54,8 +54,8 @@ from qdsega_torch.runs import (  # noqa: E402
     Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
     resume_command, save_options,
 )
-from qdsega_torch.fig2_stats import PAPER_GENERATIONS, fig2_lines, fig2_summary  # noqa: E402
-from qdsega_torch.plots import plot_fig2  # noqa: E402
+from qdsega_torch.stats.fig2 import PAPER_GENERATIONS, fig2_lines, fig2_summary  # noqa: E402
+from qdsega_torch.stats.plots import plot_fig2  # noqa: E402
 
 METHODS = {"conventional": "uniform", "proposed": "neighboring"}
 THRESHOLD = 38.0

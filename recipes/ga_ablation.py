@@ -45,7 +45,7 @@ from qdsega_torch.runs import (  # noqa: E402
     Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
     resume_command, save_options,
 )
-from qdsega_torch.stats import generations_to_reach, mean_ci, paired_permutation_test  # noqa: E402
+from qdsega_torch.stats.resampling import generations_to_reach, mean_ci, paired_permutation_test  # noqa: E402
 
 THRESHOLD = 38.0
 VARIANTS: dict[str, dict] = {

@@ -41,7 +41,7 @@ from qdsega_torch.ga.operators import deduplicate  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain, start_individual  # noqa: E402
 from qdsega_torch.learning.qlearning import QLearningConfig, greedy_trial  # noqa: E402
 from qdsega_torch.runs import atomic_write_json, parse_dataclass_args  # noqa: E402
-from qdsega_torch.stats import mean_ci  # noqa: E402
+from qdsega_torch.stats.resampling import mean_ci  # noqa: E402
 
 
 @dataclass

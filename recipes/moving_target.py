@@ -53,7 +53,7 @@ from qdsega_torch.runs import (  # noqa: E402
     Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
     atomic_write_text, resume_command, save_options,
 )
-from qdsega_torch.table_stats import episode_record, format_statistics, tables_summary  # noqa: E402
+from qdsega_torch.stats.tables import episode_record, format_statistics, tables_summary  # noqa: E402
 from qdsega_torch import tensorboard as tb  # noqa: E402
 
 METHODS = {"conventional": "uniform", "proposed": "neighboring"}

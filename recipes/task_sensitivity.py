@@ -53,7 +53,7 @@ from qdsega_torch.runs import (  # noqa: E402
     Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
     resume_command, save_options,
 )
-from qdsega_torch.stats import mean_ci, paired_permutation_test  # noqa: E402
+from qdsega_torch.stats.resampling import mean_ci, paired_permutation_test  # noqa: E402
 
 OLD_UNIT_M = CALIBRATIONS["canonical-80"] / 40.0  # 10.875 mm
 CELLS: dict[str, dict] = {

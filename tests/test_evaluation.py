@@ -7,7 +7,7 @@ from qdsega_torch.evaluation.measures import (
     EpisodeLog, alternating_sides, bearing_classes, episode_measures, max_gain_after, percentages,
     position_counts, summarize,
 )
-from qdsega_torch.stats import generations_to_reach, mean_ci, permutation_test
+from qdsega_torch.stats.resampling import generations_to_reach, mean_ci, permutation_test
 
 
 def test_bearing_classes_at_the_boundaries():

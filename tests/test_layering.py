@@ -23,7 +23,7 @@ ALGORITHM = (
 )
 RUN_PLUMBING = (
     "qdsega_torch.runs", "qdsega_torch.options", "qdsega_torch.checkpoint", "qdsega_torch.experiment",
-    "qdsega_torch.tensorboard", "qdsega_torch.distributed", "qdsega_torch.plots",
+    "qdsega_torch.tensorboard", "qdsega_torch.distributed", "qdsega_torch.stats.plots",
 )
 
 RULES: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...] = (

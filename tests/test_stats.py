@@ -7,11 +7,11 @@ import pytest
 import torch
 
 from qdsega_torch.evaluation.measures import summarize
-from qdsega_torch.fig2_stats import fig2_lines, fig2_summary, gain_band
-from qdsega_torch.stats import (
+from qdsega_torch.stats.fig2 import fig2_lines, fig2_summary, gain_band
+from qdsega_torch.stats.resampling import (
     bootstrap_ci, cluster_bootstrap_ci, generations_to_reach, paired_permutation_test, permutation_test,
 )
-from qdsega_torch.table_stats import direction_words, episode_record, format_statistics, tables_summary
+from qdsega_torch.stats.tables import direction_words, episode_record, format_statistics, tables_summary
 
 PAPER = {m: {"without_adjustment": {"left": 21.0, "ahead": 50.6, "right": 28.2},
              "with_adjustment": {"left": 21.9, "ahead": 63.3, "right": 14.8}} for m in ("conventional", "proposed")}
@@ -66,7 +66,7 @@ def test_fig2_summary_compares_the_methods_beside_the_paper():
 
 
 def test_plot_fig2_writes_a_png(tmp_path):
-    from qdsega_torch.plots import plot_fig2
+    from qdsega_torch.stats.plots import plot_fig2
 
     gains = torch.tensor([[30.0, 37.0, 39.0], [31.0, 38.5, 39.0]])
     summary = fig2_summary({"conventional": gains, "proposed": gains + 1}, permutations=99, n_resamples=99)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 
 def plot_fig2(summary: dict, path: str | Path, *, model: str, title: str | None = None) -> Path:
-    """Draw Fig. 2 from ``fig2_stats.fig2_summary(...)`` into ``path`` (PNG).
+    """Draw Fig. 2 from ``fig2.fig2_summary(...)`` into ``path`` (PNG).
 
     Each method: its mean gain curve over the generations and, where there are two or more
     experiments, its band (the summary's ``band``); the threshold as a dashed line; a filled

@@ -28,7 +28,7 @@ import numpy as np
 import scipy.stats
 import torch
 
-from .stats import rounded, bootstrap_ci, generations_to_reach, paired_permutation_test, permutation_test
+from .resampling import rounded, bootstrap_ci, generations_to_reach, paired_permutation_test, permutation_test
 
 THRESHOLD = 38.0
 """The gain (of 40) whose crossing Fig. 2's text reports."""

@@ -1,6 +1,6 @@
 """Statistics primitives for the results, on ``scipy.stats`` with every random draw seeded.
 
-What the report modules (``fig2_stats``, ``table_stats``) build on:
+What the report modules (``fig2``, ``tables``) build on:
 
 - ``generations_to_reach(gains [B, G], threshold)``: each experiment's first generation above a gain.
 - ``mean_ci(values [B])``: mean, std and a Student-t interval.

@@ -24,8 +24,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .evaluation.measures import LABELS
-from .stats import cluster_bootstrap_ci, paired_label_permutation_test, rounded
+from ..evaluation.measures import LABELS
+from .resampling import cluster_bootstrap_ci, paired_label_permutation_test, rounded
 
 BASELINE = "without_adjustment"
 TREATMENT = "with_adjustment"

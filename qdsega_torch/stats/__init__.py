@@ -1,0 +1,10 @@
+"""Statistics of the results and their figures, on ``scipy.stats`` with every random draw seeded.
+
+- ``resampling``: bootstrap intervals, permutation tests, first generation above a gain.
+- ``fig2``: the paper's Fig. 2 statistics (mean gain per generation, the methods compared).
+- ``tables``: the paper's Tables 1-2 statistics (Left / Ahead / Right shares, max gain).
+- ``plots``: the Fig. 2 plot (matplotlib).
+
+May import: ``qdsega_torch.evaluation`` (the bearing labels), numpy, scipy, matplotlib. Never the
+GA, Q-learning or the run plumbing (``tests/test_layering.py``).
+"""
