@@ -32,7 +32,7 @@ from envs.fidelity import model_rollout, physics_rollout, sequence_metrics
 from envs.gaits import gait_sequence
 from envs.quasi_static import QuasiStaticConfig, QuasiStaticModel
 from envs.robot import LeggedRobot, RobotConfig
-from qdsega_torch.runs import atomic_write_json, cli, parse_dataclass_args
+from qdsega_torch.runs.recipe_run import atomic_write_json, cli, parse_dataclass_args
 
 GAITS = ("forward", "wave3", "fastest", "turn_left", "turn_right")
 STRAIGHT = ("forward", "wave3", "fastest")

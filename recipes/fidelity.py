@@ -76,7 +76,7 @@ from envs.gaits import gait_sequence
 from envs.posture import NUM_LEGS
 from envs.quasi_static import QuasiStaticModel
 from envs.robot import LeggedRobot, RobotConfig
-from qdsega_torch.runs import atomic_write_json, cli, parse_dataclass_args
+from qdsega_torch.runs.recipe_run import atomic_write_json, cli, parse_dataclass_args
 
 __all__ = [
     "Args", "CANONICAL_GAITS", "SPEED_GAITS", "DEFAULT_VARIANTS", "DEFAULT_CACHE_DIR", "POSITION_TARGET_PCT", "HEADING_TARGET_DEG",

@@ -43,14 +43,14 @@ from envs import LeggedRobotEnv  # noqa: E402
 from envs.models import make_transition_model  # noqa: E402
 from envs.robot import RobotConfig  # noqa: E402
 from envs.task import TaskConfig  # noqa: E402
-from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
+from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.evaluation.measures import rollout_physics  # noqa: E402
-from qdsega_torch.experiment import run_generations  # noqa: E402
-from qdsega_torch.options import check_run_options, preset_values, qdsega_config, run_cost  # noqa: E402
+from qdsega_torch.runs.training_loop import run_generations  # noqa: E402
+from qdsega_torch.runs.options import check_run_options, preset_values, qdsega_config, run_cost  # noqa: E402
 from qdsega_torch.evaluation.policy import qtable_policy  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, start_individual  # noqa: E402
-from qdsega_torch import tensorboard as tb  # noqa: E402
-from qdsega_torch.runs import (  # noqa: E402
+from qdsega_torch.runs import tensorboard as tb  # noqa: E402
+from qdsega_torch.runs.recipe_run import (  # noqa: E402
     Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
     resume_command, save_options,
 )
@@ -186,7 +186,7 @@ def main(argv=None) -> dict:
         save_options(out, args)
     atomic_write_json(out / "config.json", config)
     if args.backend == "ray":
-        from qdsega_torch.distributed import ray_init
+        from qdsega_torch.runs.distributed import ray_init
 
         ray_init(args.address)
     model = make_transition_model(args.model, workers=args.workers or os.cpu_count() or 1,
@@ -205,7 +205,7 @@ def main(argv=None) -> dict:
                 progress = state["configs"].setdefault(method, {"history": [], "qdsega": None})
                 writer_dir = out / "tb" / config["model"] / method
                 if args.backend == "ray":
-                    from qdsega_torch.distributed import run_generations_ray
+                    from qdsega_torch.runs.distributed import run_generations_ray
 
                     run_generations_ray(
                         config["qdsega"][method], experiments=config["experiments"], seed=config["seed"],
@@ -280,12 +280,12 @@ def main(argv=None) -> dict:
 
 def _ray_shutdown(args: Args) -> None:
     if args.backend == "ray":
-        from qdsega_torch.distributed import ray_shutdown
+        from qdsega_torch.runs.distributed import ray_shutdown
 
         ray_shutdown()
 
 
 if __name__ == "__main__":
-    from qdsega_torch.runs import cli
+    from qdsega_torch.runs.recipe_run import cli
 
     cli(main, "fixed_target.py")

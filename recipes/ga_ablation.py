@@ -35,13 +35,13 @@ if str(ROOT) not in sys.path:
 
 from envs.models import TRANSITION_MODELS, make_transition_model  # noqa: E402
 from envs.task import TaskConfig  # noqa: E402
-from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
-from qdsega_torch.experiment import run_generations  # noqa: E402
+from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
+from qdsega_torch.runs.training_loop import run_generations  # noqa: E402
 from qdsega_torch.ga.generation import GAConfig  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain  # noqa: E402
-from qdsega_torch.options import preset_values  # noqa: E402
+from qdsega_torch.runs.options import preset_values  # noqa: E402
 from qdsega_torch.learning.qlearning import QLearningConfig  # noqa: E402
-from qdsega_torch.runs import (  # noqa: E402
+from qdsega_torch.runs.recipe_run import (  # noqa: E402
     Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
     resume_command, save_options,
 )
@@ -264,6 +264,6 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    from qdsega_torch.runs import cli
+    from qdsega_torch.runs.recipe_run import cli
 
     cli(main, "ga_ablation")

@@ -40,7 +40,7 @@ from qdsega_torch.ga.generation import GAConfig  # noqa: E402
 from qdsega_torch.ga.operators import deduplicate  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain, start_individual  # noqa: E402
 from qdsega_torch.learning.qlearning import QLearningConfig, greedy_trial  # noqa: E402
-from qdsega_torch.runs import atomic_write_json, parse_dataclass_args  # noqa: E402
+from qdsega_torch.runs.recipe_run import atomic_write_json, parse_dataclass_args  # noqa: E402
 from qdsega_torch.stats.resampling import mean_ci  # noqa: E402
 
 
@@ -154,6 +154,6 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    from qdsega_torch.runs import cli
+    from qdsega_torch.runs.recipe_run import cli
 
     cli(main, "ga_diagnostics")

@@ -51,7 +51,7 @@ from envs.transition_model import PostureTransitionModel  # noqa: E402
 from qdsega_torch.ga.generation import GAConfig  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
 from qdsega_torch.learning.qlearning import QLearningConfig  # noqa: E402
-from qdsega_torch.runs import atomic_write_json, cli, host_info, parse_dataclass_args, prepare_out_dir, save_options  # noqa: E402
+from qdsega_torch.runs.recipe_run import atomic_write_json, cli, host_info, parse_dataclass_args, prepare_out_dir, save_options  # noqa: E402
 
 MODELS = ("physics", "quasi-static")
 CROSSOVERS = ("uniform", "neighboring")

@@ -43,18 +43,18 @@ from envs import LeggedRobotEnv, PostureModelEnv  # noqa: E402
 from envs.models import make_transition_model  # noqa: E402
 from envs.robot import RobotConfig  # noqa: E402
 from envs.task import TaskConfig, default_task  # noqa: E402
-from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
+from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.evaluation.measures import LABELS, evaluate_controller, summarize  # noqa: E402
-from qdsega_torch.experiment import run_generations  # noqa: E402
-from qdsega_torch.options import check_run_options, preset_values, qdsega_config, run_cost  # noqa: E402
+from qdsega_torch.runs.training_loop import run_generations  # noqa: E402
+from qdsega_torch.runs.options import check_run_options, preset_values, qdsega_config, run_cost  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
 from qdsega_torch.evaluation.references import REFERENCES, evaluate_references  # noqa: E402
-from qdsega_torch.runs import (  # noqa: E402
+from qdsega_torch.runs.recipe_run import (  # noqa: E402
     Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
     atomic_write_text, resume_command, save_options,
 )
 from qdsega_torch.stats.tables import episode_record, format_statistics, tables_summary  # noqa: E402
-from qdsega_torch import tensorboard as tb  # noqa: E402
+from qdsega_torch.runs import tensorboard as tb  # noqa: E402
 
 METHODS = {"conventional": "uniform", "proposed": "neighboring"}
 """Method name -> crossover: the conventional QDSEGA crossover [1], the paper's neighboring one."""
@@ -197,10 +197,10 @@ def tb_dir(out: Path, config: dict, name: str) -> Path:
 
 def train_configuration_ray(name: str, cfg_dict: dict, config: dict, out: Path, state: dict, args: Args,
                             bar, save) -> dict:
-    """Train one configuration with ``--backend ray`` (:func:`qdsega_torch.distributed.run_generations_ray`:
+    """Train one configuration with ``--backend ray`` (:func:`qdsega_torch.runs.distributed.run_generations_ray`:
     shards of experiments in Ray tasks, merged in experiment order, so the results are the local
     backend's; the checkpoint is written once the whole configuration is trained)."""
-    from qdsega_torch.distributed import run_generations_ray
+    from qdsega_torch.runs.distributed import run_generations_ray
 
     progress = state["configs"].setdefault(name, {"history": [], "qdsega": None, "done": False})
     run_generations_ray(cfg_dict, experiments=config["experiments"], seed=config["seed"], name=name, progress=progress,
@@ -395,7 +395,7 @@ def main(argv: list[str] | None = None) -> dict:
     atomic_write_json(out / "config.json", config)
 
     if args.backend == "ray":
-        from qdsega_torch.distributed import ray_init
+        from qdsega_torch.runs.distributed import ray_init
 
         ray_init(args.address)
     model = make_transition_model(args.model, workers=args.workers or os.cpu_count() or 1,
@@ -486,12 +486,12 @@ def models_note(model: str) -> str:
 
 def _ray_shutdown(args: Args) -> None:
     if args.backend == "ray":
-        from qdsega_torch.distributed import ray_shutdown
+        from qdsega_torch.runs.distributed import ray_shutdown
 
         ray_shutdown()
 
 
 if __name__ == "__main__":
-    from qdsega_torch.runs import cli
+    from qdsega_torch.runs.recipe_run import cli
 
     cli(main, "moving_target.py")

@@ -78,12 +78,12 @@ if str(REPO) not in sys.path:  # run from a checkout without installing
 from envs import LeggedRobotEnv, PostureModelEnv, TaskConfig  # noqa: E402
 from envs.models import TRANSITION_MODELS, make_transition_model  # noqa: E402
 from envs.task import REWARDS  # noqa: E402
-from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
+from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.ppo import (  # noqa: E402
     capture_rollout, greedy_batch_episodes, greedy_episodes, make_actor_critic, mean_of, ppo_epochs, restore_rollout,
     seed_torch, with_task_features,
 )
-from qdsega_torch.runs import (  # noqa: E402
+from qdsega_torch.runs.recipe_run import (  # noqa: E402
     Interrupted, atomic_write_json, handle_signals, parse_dataclass_args, prepare_out_dir, resume_command, save_options,
 )
 
@@ -216,7 +216,7 @@ def validate(args: Args) -> None:
 
 def parse_args(argv=None) -> Args:
     """The options (a preset's values, then the options given; with ``--resume DIR`` the run's saved
-    options: :func:`qdsega_torch.runs.parse_dataclass_args`), validated. A bad one exits with
+    options: :func:`qdsega_torch.runs.recipe_run.parse_dataclass_args`), validated. A bad one exits with
     ``torchrl_ppo.py: error: ...`` (status 2)."""
     try:
         args = parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0], presets=PRESETS)
@@ -445,7 +445,7 @@ def train_seed(args: Args, seed: int, run_dir: str, stop=None) -> dict:
 
 
 def train_seed_task(seed: int, *, args: Args, out: str) -> dict:
-    """:func:`train_seed` as a Ray task (for :func:`qdsega_torch.distributed.map_shards`)."""
+    """:func:`train_seed` as a Ray task (for :func:`qdsega_torch.runs.distributed.map_shards`)."""
     return train_seed(args, seed, seed_dir(args, out, seed))
 
 
@@ -476,7 +476,7 @@ def main(argv=None) -> dict:
     resume_hint = f"Resume with: {resume_command(__file__, out)}"
 
     if args.backend == "ray":
-        from qdsega_torch.distributed import map_shards, ray_init, ray_shutdown
+        from qdsega_torch.runs.distributed import map_shards, ray_init, ray_shutdown
 
         todo = [s for s in seeds if s not in done]
         paths = os.pathsep.join([str(REPO), str(REPO / "recipes"), os.environ.get("PYTHONPATH", "")])
@@ -535,6 +535,6 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    from qdsega_torch.runs import cli
+    from qdsega_torch.runs.recipe_run import cli
 
     cli(main, "torchrl_ppo.py")

@@ -46,7 +46,7 @@ MODULES: dict[str, tuple[str, list[str], list[str], list[str] | None]] = {
                [f"qdsega_torch.qdsega.{f}__mutmut_*" for f in ("xǁQDSEGAǁstep", "xǁQDSEGAǁ_keep_best",
                                                              "x_start_individual", "x_experiment_generators")]),
     "task": ("envs/task.py", ["tests/test_task*.py"], [], None),
-    "checkpoint": ("qdsega_torch/checkpoint.py", ["tests/test_checkpoint*.py"], [], None),
+    "checkpoint": ("qdsega_torch/runs/checkpoint.py", ["tests/test_checkpoint*.py"], [], None),
 }
 
 COPY = ["qdsega_torch", "envs", "tests"]

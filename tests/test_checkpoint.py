@@ -6,8 +6,8 @@ import os
 import pytest
 import torch
 
-from qdsega_torch import checkpoint as ck
-from qdsega_torch.checkpoint import CheckpointError, fingerprint, load_checkpoint, save_checkpoint
+from qdsega_torch.runs import checkpoint as ck
+from qdsega_torch.runs.checkpoint import CheckpointError, fingerprint, load_checkpoint, save_checkpoint
 
 CONFIG = {"population": 6, "generations": 3, "qdsega": {"ga": {"k_sim": 4}}}
 FP = fingerprint(CONFIG)

@@ -22,8 +22,8 @@ ALGORITHM = (
     "qdsega_torch.learning.qlearning_inputs", "qdsega_torch.learning._kernels",
 )
 RUN_PLUMBING = (
-    "qdsega_torch.runs", "qdsega_torch.options", "qdsega_torch.checkpoint", "qdsega_torch.experiment",
-    "qdsega_torch.tensorboard", "qdsega_torch.distributed", "qdsega_torch.stats.plots",
+    "qdsega_torch.runs.recipe_run", "qdsega_torch.runs.options", "qdsega_torch.runs.checkpoint", "qdsega_torch.runs.training_loop",
+    "qdsega_torch.runs.tensorboard", "qdsega_torch.runs.distributed", "qdsega_torch.stats.plots",
 )
 
 RULES: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...] = (
@@ -106,8 +106,8 @@ def test_relative_imports_are_resolved_against_the_package():
 @pytest.mark.parametrize("module, source", [
     ("envs.task", "from qdsega_torch.qdsega import QDSEGA\n"),
     ("envs.posture", "def f():\n    import recipes.fixed_target\n"),
-    ("qdsega_torch.qdsega", "from .runs import RunFolder\n"),
-    ("qdsega_torch.qdsega", "def f():\n    from . import tensorboard\n"),
+    ("qdsega_torch.qdsega", "from .runs.checkpoint import save_checkpoint\n"),
+    ("qdsega_torch.qdsega", "def f():\n    from .runs import tensorboard\n"),
     ("qdsega_torch.evaluation.measures", "import recipes\n"),
 ])
 def test_an_upward_import_is_caught(module, source):
@@ -116,7 +116,7 @@ def test_an_upward_import_is_caught(module, source):
 
 @pytest.mark.parametrize("module, source", [
     ("qdsega_torch.qdsega", "from envs.task import TaskConfig\n"),
-    ("qdsega_torch.runs", "from .qdsega import QDSEGA\n"),
+    ("qdsega_torch.runs.recipe_run", "from .qdsega import QDSEGA\n"),
     ("qdsega_torch.ga.operators", "from envs.posture import NUM_LEGS\n"),
 ])
 def test_a_downward_import_is_allowed(module, source):

@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 import torch
 
-from qdsega_torch.distributed import (
+from qdsega_torch.runs.distributed import (
     RAY_MISSING, merge_records, merge_states, ray_init, shard_experiments, slice_state, train_shard,
 )
-from qdsega_torch.experiment import history_entry
+from qdsega_torch.runs.training_loop import history_entry
 
 ROOT = Path(__file__).resolve().parents[1]
 RAY_REASON = "Ray is not installed (pip install .[ray])"
@@ -97,7 +97,7 @@ def test_fixed_target_ray_backend_gives_the_local_results(tmp_path):
 @pytest.mark.slow
 def test_map_shards_keeps_order():
     ray = pytest.importorskip("ray", reason=RAY_REASON)
-    from qdsega_torch.distributed import map_shards, ray_shutdown
+    from qdsega_torch.runs.distributed import map_shards, ray_shutdown
 
     ray_init(None, num_cpus=2)
     try:

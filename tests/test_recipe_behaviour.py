@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from qdsega_torch.checkpoint import load_checkpoint
+from qdsega_torch.runs.checkpoint import load_checkpoint
 from recipe_helpers import ROOT, load_recipe, recipe_cmd, run_recipe, without_run
 
 QS = ["--preset", "smoke", "--model", "quasi-static", "--experiments", "1", "--generations", "3",

@@ -16,7 +16,7 @@ FAST = ["--experiments", "1", "--generations", "3", "--population", "6", "--tria
 def stopped_at(out):
     """Where the run in ``out`` stopped, as its resume prints it: the checkpoint's generations (QDSEGA
     recipes: whole generations, in order, none twice) or PPO iteration."""
-    from qdsega_torch.checkpoint import load_checkpoint
+    from qdsega_torch.runs.checkpoint import load_checkpoint
 
     state = load_checkpoint(out / "checkpoint.pt", config_fingerprint=None)
     if "iteration" in state:  # torchrl_ppo

@@ -11,7 +11,7 @@ from typing import ClassVar
 
 import pytest
 
-from qdsega_torch.runs import load_options, parse_dataclass_args, resume_command, save_options
+from qdsega_torch.runs.recipe_run import load_options, parse_dataclass_args, resume_command, save_options
 
 
 @dataclass

@@ -232,7 +232,7 @@ def test_config_validation(kwargs, pattern):
 def test_recipe_options_reach_the_config_and_errors_name_the_option():
     from types import SimpleNamespace
 
-    from qdsega_torch.options import qdsega_config
+    from qdsega_torch.runs.options import qdsega_config
 
     values = {"population": 5, "trials": 10, "generations": 1}
     args = SimpleNamespace(k_sim=4, pc=0.5, pm=0.2, state="posture+target", sectors=5)

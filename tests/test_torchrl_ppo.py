@@ -147,7 +147,7 @@ def test_invalid_options_are_named(argv, words, capsys):
 
 
 def test_refusals_before_any_work(tmp_path):
-    from qdsega_torch.checkpoint import CheckpointError, save_checkpoint
+    from qdsega_torch.runs.checkpoint import CheckpointError, save_checkpoint
 
     ppo = _recipe()
     with pytest.raises(ValueError, match="--out .* is not writable"):
@@ -175,7 +175,7 @@ def test_refusals_before_any_work(tmp_path):
 
 
 def test_resume_takes_saved_options(tmp_path):
-    from qdsega_torch.runs import save_options
+    from qdsega_torch.runs.recipe_run import save_options
 
     ppo = _recipe()
     started = ppo.parse_args(["--preset", "smoke", "--reward", "adjusted", "--out", "x"])
@@ -240,7 +240,7 @@ def test_stop_and_resume_equals_uninterrupted(tmp_path, shared_cache):
     assert proc.returncode == 130, stdout[-2000:] + stderr[-2000:]
     assert f"--resume {out}" in stderr and not (out / "results.json").exists()
     # where it stopped: the checkpoint's iteration, inside the run (1 of 4 at least done, not all)
-    from qdsega_torch.checkpoint import load_checkpoint
+    from qdsega_torch.runs.checkpoint import load_checkpoint
 
     stopped_at = load_checkpoint(out / "checkpoint.pt", config_fingerprint=None)["iteration"]
     assert 1 <= stopped_at < 4

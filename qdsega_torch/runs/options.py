@@ -11,9 +11,9 @@ import torch
 
 from envs.models import check_model_kind
 
-from .ga.generation import GAConfig
-from .qdsega import QDSEGAConfig
-from .learning.qlearning import QLearningConfig
+from ..ga.generation import GAConfig
+from ..qdsega import QDSEGAConfig
+from ..learning.qlearning import QLearningConfig
 
 BACKENDS = ("local", "ray")
 QLEARNING_BACKENDS = ("auto", "fast", "reference")
@@ -93,7 +93,7 @@ def run_cost(config: dict, *, configurations: int, target: str, reward: str, epi
     now* on this machine (``qlearning.measure_rate``, half a second, at this run's n and up to 64
     experiments), and, for ``--model physics``, the core-hours of PyBullet measurement (from the
     measured constants above) and of physics evaluation episodes."""
-    from .learning.qlearning import measure_rate
+    from ..learning.qlearning import measure_rate
 
     n, g, e = config["population"], config["generations"], config["experiments"]
     rate = measure_rate(n=n, experiments=min(e, 64), seconds=0.5, target=target, reward=reward)

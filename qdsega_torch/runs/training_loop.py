@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Callable
 
 from . import tensorboard as tb
-from .qdsega import QDSEGA, GenerationRecord
+from ..qdsega import QDSEGA, GenerationRecord
 
 
 def history_entry(record: GenerationRecord) -> dict:

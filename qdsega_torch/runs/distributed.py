@@ -20,7 +20,7 @@ from typing import Any, Callable, Sequence
 
 import torch
 
-from .qdsega import GenerationRecord
+from ..qdsega import GenerationRecord
 
 RAY_MISSING = "--backend ray needs Ray: pip install .[ray]"
 
@@ -155,7 +155,7 @@ def train_shard(experiment_ids: list[int], *, config: dict, seed: int, state: di
     "transitions": the model's stats()}``. No TensorBoard, no checkpoint: the driver does both."""
     from envs.models import make_transition_model
 
-    from .qdsega import QDSEGA, QDSEGAConfig
+    from ..qdsega import QDSEGA, QDSEGAConfig
 
     torch.set_num_threads(1)
     cfg = QDSEGAConfig.from_dict(config)
@@ -186,7 +186,7 @@ def train_shard_task(shard: tuple[list[int], dict | None], **kwargs) -> dict:
 
 def run_generations_ray(config: dict, *, experiments: int, seed: int, name: str, progress: dict, writer_dir: Path,
                         bar, save: Callable[[], None], **shard_options) -> None:
-    """The Ray counterpart of :func:`qdsega_torch.experiment.run_generations`: train the
+    """The Ray counterpart of :func:`qdsega_torch.runs.training_loop.run_generations`: train the
     ``experiments`` of one configuration (``config``: a ``QDSEGAConfig.to_dict()``) to its last
     generation, split into contiguous shards (one per Ray CPU, at most one per experiment) that
     each train in their own Ray task (:func:`train_shard`, given ``shard_options``: ``cache_dir``,
@@ -197,7 +197,7 @@ def run_generations_ray(config: dict, *, experiments: int, seed: int, name: str,
     checkpoint granularity is one configuration). ``progress["ray"]`` gets each call's shard
     sizes and wall time."""
     from . import tensorboard as tb
-    from .experiment import history_entry
+    from .training_loop import history_entry
 
     progress["writer_dir"] = str(writer_dir)
     done = progress["qdsega"]["generation"] if progress["qdsega"] is not None else 0

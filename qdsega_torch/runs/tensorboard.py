@@ -8,7 +8,7 @@ from pathlib import Path
 import torch
 from torch.utils.tensorboard import SummaryWriter
 
-from .qdsega import GenerationRecord
+from ..qdsega import GenerationRecord
 
 
 def open_writer(log_dir: str | Path, *, resume_step: int | None = None) -> SummaryWriter:
