@@ -2,9 +2,9 @@
 
 The policy picks the next posture: 12 independent 4-way categoricals (one per leg), so an action is
 12 int64 genes, exactly the envs' ``MultiCategorical`` action. It sees a flat float vector built by
-a small TorchRL transform (:class:`qdsega_torch.ppo.TaskFeatures`): the posture one-hot (48), the target
+a small TorchRL transform (:class:`qdsega_torch.baselines.ppo.TaskFeatures`): the posture one-hot (48), the target
 distance / 40, sin / cos of the target bearing and the step index / max_steps; the networks, the
-greedy evaluation and the exact-resume state come from :mod:`qdsega_torch.ppo`. Training uses ``ClipPPOLoss``,
+greedy evaluation and the exact-resume state come from :mod:`qdsega_torch.baselines.ppo`. Training uses ``ClipPPOLoss``,
 ``GAE`` and ``torchrl.collectors.Collector`` on either
 
 - ``--env model`` (default): a batched ``PostureModelEnv``: B robots on the ``--model``
@@ -79,7 +79,7 @@ from envs import LeggedRobotEnv, PostureModelEnv, TaskConfig  # noqa: E402
 from envs.models import TRANSITION_MODELS, make_transition_model  # noqa: E402
 from envs.task import REWARDS  # noqa: E402
 from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
-from qdsega_torch.ppo import (  # noqa: E402
+from qdsega_torch.baselines.ppo import (  # noqa: E402
     capture_rollout, greedy_batch_episodes, greedy_episodes, make_actor_critic, mean_of, ppo_epochs, restore_rollout,
     seed_torch, with_task_features,
 )

@@ -1,4 +1,4 @@
-"""Unit tests of ``qdsega_torch.ppo``: features, the per-leg policy, exact resume, greedy evaluation."""
+"""Unit tests of ``qdsega_torch.baselines.ppo``: features, the per-leg policy, exact resume, greedy evaluation."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from torchrl.envs import ExplorationType, RewardSum, StepCounter, TransformedEnv
 from torchrl.envs.custom.pendulum import PendulumEnv
 from torchrl.envs.utils import RandomPolicy
 
-from qdsega_torch.ppo import (
+from qdsega_torch.baselines.ppo import (
     LOGGED_LOSSES, PerLegCategorical, TaskFeatures, capture_rollout, greedy_batch_episodes, make_actor_critic,
     mean_of, ppo_epochs, restore_rollout, with_task_features,
 )
@@ -126,7 +126,7 @@ def _without_ids(batch: TensorDictBase) -> TensorDictBase:
 
 def test_torchrl_private_carrier_exists():
     """Breaks on a TorchRL release that renames or retypes ``Collector._carrier`` (read by
-    ``qdsega_torch.ppo._carrier``, the one place that touches it)."""
+    ``qdsega_torch.baselines.ppo._carrier``, the one place that touches it)."""
     collector = _collector(_pendulum(0), 8)
     assert isinstance(getattr(collector, "_carrier", None), TensorDictBase)
     assert "episode_reward" in collector._carrier.keys()  # the transforms' accumulators live in it

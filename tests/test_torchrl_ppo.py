@@ -91,7 +91,7 @@ def test_per_leg_policy_matches_action_spec():
     from torchrl.envs import ExplorationType, set_exploration_type
 
     from envs import PostureTransitionModel
-    from qdsega_torch.ppo import TaskFeatures, make_actor_critic
+    from qdsega_torch.baselines.ppo import TaskFeatures, make_actor_critic
 
     torchrl_ppo = _recipe()
     args = torchrl_ppo.parse_args(["--preset", "smoke", "--out", "x"])

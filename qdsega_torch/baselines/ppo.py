@@ -38,7 +38,7 @@ from torchrl.modules import MLP, ProbabilisticActor, ValueOperator
 
 from envs.posture import NUM_GENE_VALUES, NUM_LEGS
 
-from .evaluation.measures import EpisodeLog, episode_measures, summarize
+from ..evaluation.measures import EpisodeLog, episode_measures, summarize
 
 DISTANCE_SCALE = 40.0
 """Paper units that map ``target_distance`` to about 1 (targets start 40 paper units away, D0)."""
@@ -200,7 +200,7 @@ def _carrier(collector) -> TensorDictBase:
     if not isinstance(carrier, TensorDictBase):
         raise RuntimeError(
             f"torchrl {torchrl.__version__}: {type(collector).__name__} has no '_carrier' tensordict "
-            f"(found {type(carrier).__name__}); exact resume needs qdsega_torch.ppo._carrier updated for it"
+            f"(found {type(carrier).__name__}); exact resume needs qdsega_torch.baselines.ppo._carrier updated for it"
         )
     return carrier
 
