@@ -16,21 +16,21 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("envs", "qdsega_torch")
 
-ALGORITHM = (
-    "qdsega_torch.ga.operators", "qdsega_torch.ga.fitness", "qdsega_torch.ga.generation", "qdsega_torch.qdsega",
-    "qdsega_torch.learning.qlearning", "qdsega_torch.learning.qlearning_fast", "qdsega_torch.learning.qlearning_reference",
-    "qdsega_torch.learning.qlearning_inputs", "qdsega_torch.learning._kernels",
-)
-RUN_PLUMBING = (
-    "qdsega_torch.runs.recipe_run", "qdsega_torch.runs.options", "qdsega_torch.runs.checkpoint", "qdsega_torch.runs.training_loop",
-    "qdsega_torch.runs.tensorboard", "qdsega_torch.runs.distributed", "qdsega_torch.stats.plots",
-)
+ALGORITHM = ("qdsega_torch.ga", "qdsega_torch.learning", "qdsega_torch.qdsega")
+"""The algorithm: the GA, Q-learning, and the generation loop that joins them."""
+RUN_PLUMBING = ("qdsega_torch.runs",)
+"""Run folders, options, checkpoints, the training loop, TensorBoard, Ray."""
+REPORTING = ("qdsega_torch.evaluation", "qdsega_torch.stats", "qdsega_torch.baselines")
+"""What judges or competes with a learned controller: it builds on the algorithm, never under it."""
 
 RULES: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...] = (
     # (modules the rule applies to, module prefixes they must not import)
     (("envs",), ("qdsega_torch", "recipes")),
     (("qdsega_torch",), ("recipes",)),
-    (ALGORITHM, RUN_PLUMBING),
+    (ALGORITHM, RUN_PLUMBING + REPORTING),
+    (("qdsega_torch.ga",), ("qdsega_torch.learning", "qdsega_torch.qdsega")),
+    (("qdsega_torch.learning",), ("qdsega_torch.ga", "qdsega_torch.qdsega")),
+    (REPORTING, RUN_PLUMBING),
 )
 
 
@@ -84,7 +84,7 @@ def package_modules() -> list[Path]:
 def test_the_walk_finds_the_packages_modules():
     names = {module_name(p) for p in package_modules()}
     assert {"envs", "envs.task", "qdsega_torch", "qdsega_torch.qdsega"} <= names
-    for group in (ALGORITHM, RUN_PLUMBING):
+    for group in (ALGORITHM, RUN_PLUMBING, REPORTING):
         for prefix in group:
             assert any(_within(n, prefix) for n in names), f"{prefix} names no module: update the rules"
 
@@ -107,8 +107,11 @@ def test_relative_imports_are_resolved_against_the_package():
     ("envs.task", "from qdsega_torch.qdsega import QDSEGA\n"),
     ("envs.posture", "def f():\n    import recipes.fixed_target\n"),
     ("qdsega_torch.qdsega", "from .runs.checkpoint import save_checkpoint\n"),
-    ("qdsega_torch.qdsega", "def f():\n    from .runs import tensorboard\n"),
+    ("qdsega_torch.learning.qlearning", "def f():\n    from ..runs import tensorboard\n"),
+    ("qdsega_torch.ga.generation", "from ..learning.qlearning import learn\n"),
+    ("qdsega_torch.qdsega", "from .stats.resampling import bootstrap_ci\n"),
     ("qdsega_torch.evaluation.measures", "import recipes\n"),
+    ("qdsega_torch.stats.tables", "from ..runs.recipe_run import atomic_write_json\n"),
 ])
 def test_an_upward_import_is_caught(module, source):
     assert violations(module, imported_modules(source, module, is_package=False))
@@ -116,7 +119,9 @@ def test_an_upward_import_is_caught(module, source):
 
 @pytest.mark.parametrize("module, source", [
     ("qdsega_torch.qdsega", "from envs.task import TaskConfig\n"),
-    ("qdsega_torch.runs.recipe_run", "from .qdsega import QDSEGA\n"),
+    ("qdsega_torch.runs.training_loop", "from ..qdsega import QDSEGA\n"),
+    ("qdsega_torch.qdsega", "from .learning.qlearning import learn\n"),
+    ("qdsega_torch.stats.tables", "from ..evaluation.measures import LABELS\n"),
     ("qdsega_torch.ga.operators", "from envs.posture import NUM_LEGS\n"),
 ])
 def test_a_downward_import_is_allowed(module, source):
