@@ -30,12 +30,12 @@ def __getattr__(name):  # lazy: importing envs must not import torchrl or start 
         from .model_env import PostureModelEnv
         return PostureModelEnv
     if name == "PostureTransitionModel":
-        from .transition_model import PostureTransitionModel
+        from .transitions.measured_model import PostureTransitionModel
         return PostureTransitionModel
     if name in ("QuasiStaticModel", "QuasiStaticConfig"):
-        from . import quasi_static
+        from .transitions import quasi_static
         return getattr(quasi_static, name)
     if name in ("TRANSITION_MODELS", "make_transition_model"):
-        from . import models
+        from .transitions import models
         return getattr(models, name)
     raise AttributeError(f"module 'envs' has no attribute {name!r}")

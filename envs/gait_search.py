@@ -28,7 +28,7 @@ from collections.abc import Callable, Iterable, Sequence
 import numpy as np
 import torch
 
-from .fidelity import check_sequence, model_rollout, physics_rollout
+from .transitions.fidelity import check_sequence, model_rollout, physics_rollout
 from .frames import compose, relative, wrap_angle
 from .gaits import wave_cycle
 from .posture import NUM_GENE_VALUES, NUM_LEGS, posture_index
@@ -144,7 +144,7 @@ def measure_cycle(cycle, steps: int = 100, config: RobotConfig | None = None, *,
 
 def model_cycle(cycle, model, steps: int = 100) -> dict:
     """``cycle`` walked for ``steps`` steps on a transition model (``PostureTransitionModel`` or
-    ``QuasiStaticModel``), by :func:`envs.fidelity.model_rollout` from pose (0, 0, 0)."""
+    ``QuasiStaticModel``), by :func:`envs.transitions.fidelity.model_rollout` from pose (0, 0, 0)."""
     out = model_rollout(model, cycle_sequence(cycle, steps), START, (0.0, 0.0, 0.0))
     return trajectory_metrics(out["poses"], out["stuck"])
 

@@ -1,7 +1,7 @@
 """``PostureModelEnv``: B robots stepped by composing posture transitions measured in PyBullet.
 
 Each step looks up the body-frame motion of (current posture -> commanded posture) in a
-:class:`~envs.transition_model.PostureTransitionModel` (measuring it in physics on first use) and
+:class:`~envs.transitions.measured_model.PostureTransitionModel` (measuring it in physics on first use) and
 composes it onto the robot's pose: tensor math, no physics on the hot path. Keys, specs, targets
 and rewards are those of :class:`~envs.physics_env.LeggedRobotEnv` (both call
 :func:`envs.base.task_outcome`, hence :func:`envs.task.task_step`).
@@ -66,7 +66,7 @@ class PostureModelEnv(EnvBase):
         if model is not None and robot_config is not None and model.config != robot_config:
             raise ValueError("robot_config differs from the model's robot_config; pass one of them")
         if model is None:
-            from .transition_model import PostureTransitionModel
+            from .transitions.measured_model import PostureTransitionModel
 
             model = PostureTransitionModel(robot_config, workers=workers, cache_dir=cache_dir)
         self.model = model

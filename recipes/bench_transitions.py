@@ -29,8 +29,8 @@ import torch
 
 from envs.posture import posture_index
 from envs.robot import LeggedRobot, RobotConfig
-from envs.transition_measure import measure_group
-from envs.transition_model import PostureTransitionModel
+from envs.transitions.measurement import measure_group
+from envs.transitions.measured_model import PostureTransitionModel
 
 POPULATION = 50
 

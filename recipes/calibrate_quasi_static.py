@@ -28,9 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.fidelity import model_rollout, physics_rollout, sequence_metrics
+from envs.transitions.fidelity import model_rollout, physics_rollout, sequence_metrics
 from envs.gaits import gait_sequence
-from envs.quasi_static import QuasiStaticConfig, QuasiStaticModel
+from envs.transitions.quasi_static import QuasiStaticConfig, QuasiStaticModel
 from envs.robot import LeggedRobot, RobotConfig
 from qdsega_torch.runs.recipe_run import atomic_write_json, cli, parse_dataclass_args
 

@@ -1,13 +1,13 @@
 """Fidelity of the transition models: full physics vs composed model steps.
 
 QDSEGA learns on a *model* of the robot. Two exist: the measured model
-(:class:`envs.transition_model.PostureTransitionModel`: every step ``src -> dst`` measured once
+(:class:`envs.transitions.measured_model.PostureTransitionModel`: every step ``src -> dst`` measured once
 in physics, from a canonical settle at ``src``) and the quasi-static model
-(:class:`envs.quasi_static.QuasiStaticModel`: the robot as a statically stable walker, from its
+(:class:`envs.transitions.quasi_static.QuasiStaticModel`: the robot as a statically stable walker, from its
 geometry alone). On either, trajectories are made by composing body-frame deltas
 (:func:`envs.frames.compose`). The real robot carries history from step to step (foot contacts,
 slip, body sway), so model and physics drift apart. This recipe measures how far, for both
-models (the comparison maths is :mod:`envs.fidelity`).
+models (the comparison maths is :mod:`envs.transitions.fidelity`).
 
 For each posture sequence ``p_1 .. p_N`` (the start posture ``p_0`` is all zeros):
 
@@ -16,7 +16,7 @@ For each posture sequence ``p_1 .. p_N`` (the start posture ``p_0`` is all zeros
 - **model** (measured, and quasi-static): start at the physics robot's settled pose, compose the
   deltas of ``(p_0, p_1), (p_1, p_2), ...``.
 
-Reported per sequence and model (:func:`envs.fidelity.sequence_metrics`):
+Reported per sequence and model (:func:`envs.transitions.fidelity.sequence_metrics`):
 
 - ``centre_distance_m``: straight-line distance of the body centre, start -> end (physics);
 - ``head_path_m``: path length of the head (``RobotConfig.head_offset`` ahead of the centre),
@@ -42,7 +42,7 @@ Per pair (``quasi_static.pairs``): over every pair measured in physics that was 
 ``--cache-dir`` *before* this run (e.g. by GA runs; the pairs this run measures would only
 repeat the sequences), the quasi-static model's deltas against the measured ones: Pearson
 correlation of dx, dy and dyaw, the least-squares slope, RMSE, and the fraction of pairs whose
-stuck flags agree (:func:`envs.fidelity.pair_agreement`). An empty cache (a fresh machine) is
+stuck flags agree (:func:`envs.transitions.fidelity.pair_agreement`). An empty cache (a fresh machine) is
 reported as such and skipped.
 
 ``--trade-off`` repeats the canonical-gait check of the measured model for a few RobotConfig
@@ -68,13 +68,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from envs.fidelity import (
+from envs.transitions.fidelity import (
     HEADING_TARGET_DEG, POSITION_TARGET_PCT, cached_pairs, check_sequence, default_denominator, model_rollout,
     pair_agreement, physics_rollout, sequence_metrics,
 )
 from envs.gaits import gait_sequence
 from envs.posture import NUM_LEGS
-from envs.quasi_static import QuasiStaticModel
+from envs.transitions.quasi_static import QuasiStaticModel
 from envs.robot import LeggedRobot, RobotConfig
 from qdsega_torch.runs.recipe_run import atomic_write_json, cli, parse_dataclass_args
 
@@ -149,7 +149,7 @@ def measure_fidelity(sequences: Mapping[str, torch.Tensor], config: RobotConfig 
     ``physics_cpu_ms_per_step``, ``belly_steps_physics`` and ``stuck_steps_model``; with
     ``quasi_static``, also ``"quasi_static"``: the same for that model.
     """
-    from envs.transition_model import PostureTransitionModel
+    from envs.transitions.measured_model import PostureTransitionModel
 
     config = config or RobotConfig()
     start = np.zeros(NUM_LEGS, dtype=np.int64) if start is None else np.asarray(start, dtype=np.int64)
@@ -198,8 +198,8 @@ def measure_fidelity(sequences: Mapping[str, torch.Tensor], config: RobotConfig 
 
 def quasi_static_pairs(quasi_static: QuasiStaticModel, cache_dir: str | None) -> dict:
     """The quasi-static model against every pair measured in physics and stored in ``cache_dir``
-    (:func:`envs.fidelity.pair_agreement`); ``{"pairs": 0, "note": ...}`` when there are none."""
-    from envs.transition_model import PostureTransitionModel
+    (:func:`envs.transitions.fidelity.pair_agreement`); ``{"pairs": 0, "note": ...}`` when there are none."""
+    from envs.transitions.measured_model import PostureTransitionModel
 
     if cache_dir is None:
         return {"pairs": 0, "note": "no --cache-dir: per-pair agreement skipped"}

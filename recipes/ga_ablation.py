@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from envs.models import TRANSITION_MODELS, make_transition_model  # noqa: E402
+from envs.transitions.models import TRANSITION_MODELS, make_transition_model  # noqa: E402
 from envs.task import TaskConfig  # noqa: E402
 from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.runs.training_loop import run_generations  # noqa: E402

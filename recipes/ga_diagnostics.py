@@ -33,7 +33,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from envs.gaits import GAITS  # noqa: E402
-from envs.models import make_transition_model  # noqa: E402
+from envs.transitions.models import make_transition_model  # noqa: E402
 from envs.task import TaskConfig  # noqa: E402
 from envs.posture import posture_index  # noqa: E402
 from qdsega_torch.ga.generation import GAConfig  # noqa: E402

@@ -44,10 +44,10 @@ from envs.gait_search import (  # noqa: E402
     DEFAULT_PHASES, compact, measure_cycle, measure_sequence, model_cycle, periodic_part, search_gaits,
 )
 from envs.gaits import fastest_cycle, forward_cycle, wave_cycle  # noqa: E402
-from envs.quasi_static import QuasiStaticModel  # noqa: E402
+from envs.transitions.quasi_static import QuasiStaticModel  # noqa: E402
 from envs.robot import LeggedRobot  # noqa: E402
 from envs.task import CALIBRATIONS, TaskConfig  # noqa: E402
-from envs.transition_model import PostureTransitionModel  # noqa: E402
+from envs.transitions.measured_model import PostureTransitionModel  # noqa: E402
 from qdsega_torch.ga.generation import GAConfig  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
 from qdsega_torch.learning.qlearning import QLearningConfig  # noqa: E402

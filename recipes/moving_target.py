@@ -40,7 +40,7 @@ if str(ROOT) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(ROOT))
 
 from envs import LeggedRobotEnv, PostureModelEnv  # noqa: E402
-from envs.models import make_transition_model  # noqa: E402
+from envs.transitions.models import make_transition_model  # noqa: E402
 from envs.robot import RobotConfig  # noqa: E402
 from envs.task import TaskConfig, default_task  # noqa: E402
 from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402

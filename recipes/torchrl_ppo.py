@@ -76,7 +76,7 @@ if str(REPO) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(REPO))
 
 from envs import LeggedRobotEnv, PostureModelEnv, TaskConfig  # noqa: E402
-from envs.models import TRANSITION_MODELS, make_transition_model  # noqa: E402
+from envs.transitions.models import TRANSITION_MODELS, make_transition_model  # noqa: E402
 from envs.task import REWARDS  # noqa: E402
 from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.baselines.ppo import (  # noqa: E402

@@ -1,4 +1,4 @@
-"""recipes/fidelity.py and envs/fidelity.py: the error computations (synthetic poses), per-pair agreement,
+"""recipes/fidelity.py and envs/transitions/fidelity.py: the error computations (synthetic poses), per-pair agreement,
 the report's quasi-static part and its cache handling, and model-vs-physics agreement (slow)."""
 
 import math
@@ -9,12 +9,12 @@ import torch
 
 from tensordict import TensorDict
 
-from envs.fidelity import cached_pairs, pair_agreement
+from envs.transitions.fidelity import cached_pairs, pair_agreement
 from envs.frames import compose
 from envs.gaits import gait_sequence
-from envs.quasi_static import QuasiStaticModel
+from envs.transitions.quasi_static import QuasiStaticModel
 from envs.robot import RobotConfig
-from envs.transition_model import PostureTransitionModel
+from envs.transitions.measured_model import PostureTransitionModel
 
 fidelity = load_recipe("fidelity")
 CANONICAL_GAITS, HEADING_TARGET_DEG, POSITION_TARGET_PCT = (

@@ -262,7 +262,7 @@ def test_keep_start_keeps_the_start_individual_and_its_q_values():
 
 
 def test_qdsega_with_keep_start_never_loses_the_start_individual():
-    from envs.quasi_static import QuasiStaticModel
+    from envs.transitions.quasi_static import QuasiStaticModel
     from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
     from qdsega_torch.learning.qlearning import QLearningConfig
 

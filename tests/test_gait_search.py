@@ -8,14 +8,14 @@ import pytest
 from recipe_helpers import load_recipe
 import torch
 
-from envs.fidelity import model_rollout
+from envs.transitions.fidelity import model_rollout
 from envs.gait_search import (
     canonical_cycle, compact, cycle_sequence, measure_cycle, model_cycle, model_cycles, periodic_part, rank_key,
     trajectory_metrics, wave_family,
 )
 from envs.gaits import GAITS, fastest_cycle, forward_cycle, gait_sequence, wave_cycle
 from envs.posture import posture_index
-from envs.quasi_static import QuasiStaticModel
+from envs.transitions.quasi_static import QuasiStaticModel
 
 WAVE3 = dict(phases=3, phase_map=(1, 1, 0), leg_cycle=(0, 1, 2))
 
@@ -137,7 +137,7 @@ def test_fastest_cycle_beats_the_canonical_gait_in_physics():
 
 @pytest.mark.slow
 def test_fastest_cycle_beats_the_canonical_gait_on_measured_transitions(tmp_path):
-    from envs.transition_model import PostureTransitionModel
+    from envs.transitions.measured_model import PostureTransitionModel
 
     with PostureTransitionModel(cache_dir=tmp_path, private_cache=True) as model:
         fastest, forward = model_cycles([fastest_cycle(), forward_cycle()], model)

@@ -17,7 +17,7 @@ def test_unknown_model_names_the_option_and_the_choices(kind):
 
 def test_physics_is_the_measured_transition_model_with_the_given_options(tmp_path):
     from envs.robot import RobotConfig
-    from envs.transition_model import PostureTransitionModel
+    from envs.transitions.measured_model import PostureTransitionModel
 
     config = RobotConfig()
     model = make_transition_model("physics", config=config, workers=1, cache_dir=tmp_path)
@@ -30,7 +30,7 @@ def test_physics_is_the_measured_transition_model_with_the_given_options(tmp_pat
 
 
 def test_quasi_static_ignores_the_measurement_options():
-    pytest.importorskip("envs.quasi_static", reason="envs.quasi_static (the qs branch) is not merged yet")
+    pytest.importorskip("envs.transitions.quasi_static", reason="envs.transitions.quasi_static (the qs branch) is not merged yet")
     from envs.robot import RobotConfig
 
     config = RobotConfig()

@@ -128,7 +128,7 @@ def test_qlearning_finds_the_gait_when_the_population_holds_it(model):
 
 
 def _qs_runner(survival, experiments=4, seed=1):
-    from envs.quasi_static import QuasiStaticModel
+    from envs.transitions.quasi_static import QuasiStaticModel
 
     cfg = QDSEGAConfig(ga=GAConfig(population_size=12), qlearning=QLearningConfig(trials=200, steps=60),
                        generations=8, survival=survival)

@@ -6,7 +6,7 @@ fitness, usage and Q-learning backend. Written from the surviving mutants of
 import pytest
 import torch
 
-from envs.quasi_static import QuasiStaticModel
+from envs.transitions.quasi_static import QuasiStaticModel
 from qdsega_torch import qdsega as qdsega_module
 from qdsega_torch.ga.generation import GAConfig, diversity
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig

@@ -8,15 +8,15 @@ import pytest
 import torch
 from torchrl.envs.utils import check_env_specs
 
-import envs.quasi_static as qs_module
+import envs.transitions.quasi_static as qs_module
 from envs import PostureModelEnv, QuasiStaticConfig, QuasiStaticModel, forward_cycle, gait_sequence
 from envs.frames import compose
 from envs.posture import DOWN_BACK, DOWN_FRONT, UP_BACK, UP_FRONT
-from envs.quasi_static import (
+from envs.transitions.quasi_static import (
     foot_positions, pairwise_stance_motion, rigid_fit_2d, stance_motion, support_distance,
 )
 from envs.robot import RobotConfig
-from envs.transition_model import PostureTransitionModel
+from envs.transitions.measured_model import PostureTransitionModel
 
 CFG = RobotConfig()
 REACH = (CFG.leg_length - CFG.leg_radius) * math.sin(math.radians(CFG.lift_down_deg))

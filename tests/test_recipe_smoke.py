@@ -93,7 +93,7 @@ def test_fidelity_reports_both_models_per_gait(tmp_path):
 
 @pytest.mark.slow
 def test_calibrate_quasi_static_prints_and_writes_the_fit(tmp_path):
-    from envs.quasi_static import QuasiStaticConfig
+    from envs.transitions.quasi_static import QuasiStaticConfig
 
     out = tmp_path / "calibration.json"
     proc = run("calibrate_quasi_static.py", "--steps", "20", "--json", out, timeout=300)

@@ -242,7 +242,7 @@ def test_torchrl_ppo_printed_resume_line(tmp_path, cache):
 
 @pytest.mark.slow
 def test_quasi_static_results_say_so(tmp_path):
-    pytest.importorskip("envs.quasi_static", reason="envs.quasi_static (the qs branch) is not merged yet")
+    pytest.importorskip("envs.transitions.quasi_static", reason="envs.transitions.quasi_static (the qs branch) is not merged yet")
     out = tmp_path / "qs"
     proc = run_recipe("fixed_target.py", "--preset", "smoke", "--model", "quasi-static", "--out", out,
                       "--cache-dir", "", "--generations", "2", "--population", "6", "--trials", "60")
@@ -254,7 +254,7 @@ def test_quasi_static_results_say_so(tmp_path):
 
 
 class StandInQuasiStaticModel:
-    """A stand-in for ``envs.quasi_static.QuasiStaticModel`` (its stated constructor and interface) until that
+    """A stand-in for ``envs.transitions.quasi_static.QuasiStaticModel`` (its stated constructor and interface) until that
     branch is merged: each leg that changes moves the body 1 cm forward; nothing is stuck or falls."""
 
     kind = "quasi-static"
@@ -290,12 +290,12 @@ class StandInQuasiStaticModel:
 
 @pytest.mark.slow
 def test_quasi_static_plumbing_with_a_stand_in_model(tmp_path, monkeypatch, capsys):
-    """Until envs.quasi_static is merged: --model quasi-static builds the model by its stated constructor and
+    """Until envs.transitions.quasi_static is merged: --model quasi-static builds the model by its stated constructor and
     every number it made is labelled quasi-static (the physics replay stays physics)."""
     import types
 
     stand_in = types.SimpleNamespace(QuasiStaticModel=StandInQuasiStaticModel)
-    monkeypatch.setitem(sys.modules, "envs.quasi_static", stand_in)
+    monkeypatch.setitem(sys.modules, "envs.transitions.quasi_static", stand_in)
     out = tmp_path / "qs"
     results = load_recipe("fixed_target").main(["--preset", "smoke", "--model", "quasi-static", "--out", str(out),
                                                 "--generations", "2", "--population", "6", "--trials", "60"])

@@ -196,7 +196,7 @@ def test_the_moving_target_keeps_its_calibration():
 
 def test_envs_and_runner_default_to_the_targets_calibration():
     from envs import PostureModelEnv
-    from envs.quasi_static import QuasiStaticModel
+    from envs.transitions.quasi_static import QuasiStaticModel
     from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
 
     model = QuasiStaticModel()
@@ -211,7 +211,7 @@ def test_envs_and_runner_default_to_the_targets_calibration():
 def test_canonical_80_reproduces_the_runs_made_before_the_new_calibration():
     """A quasi-static run at canonical-80 and the slip of then (0.4414) gives the bits commit 8e365b5
     gave (before issue 17's calibration): the old calibration is kept, not approximated."""
-    from envs.quasi_static import QuasiStaticConfig, QuasiStaticModel
+    from envs.transitions.quasi_static import QuasiStaticConfig, QuasiStaticModel
     from qdsega_torch.ga.generation import GAConfig
     from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
     from qdsega_torch.learning.qlearning import QLearningConfig

@@ -1,5 +1,5 @@
 """PostureTransitionModel: measurement semantics, caching, persistence, corruption recovery, workers,
-and its modules (envs.transition_measure: the plan and the main-guard check; envs.transition_store:
+and its modules (envs.transitions.measurement: the plan and the main-guard check; envs.transitions.store:
 the shard format, byte for byte).
 
 A pair costs one physics step (~35 substeps, ~15 ms) plus one settle (~0.1 s) per source, so the
@@ -24,11 +24,11 @@ import torch
 from envs.frames import compose, relative
 from envs.robot import LeggedRobot, RobotConfig
 from envs.task import is_stuck
-from envs.transition_measure import (
+from envs.transitions.measurement import (
     MIN_PIECE_PAIRS, PAIR_OVERHEAD_SUBSTEPS, SETTLE_OVERHEAD_SUBSTEPS, _guarded, measure_group, plan_pieces,
 )
-from envs.transition_model import SHARD_MAGIC, PostureTransitionModel
-from envs.transition_store import SHARD_RECORD, encode_shard, read_shard
+from envs.transitions.measured_model import SHARD_MAGIC, PostureTransitionModel
+from envs.transitions.store import SHARD_RECORD, encode_shard, read_shard
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -348,14 +348,14 @@ def test_bad_magic_and_foreign_digest_are_rejected(tmp_path, pop):
 
 
 def test_every_import_of_the_old_single_module_still_works():
-    from envs.transition_model import SHARD_MAGIC as magic, SHARD_VERSION, _measure_group  # noqa: F401
+    from envs.transitions.measured_model import SHARD_MAGIC as magic, SHARD_VERSION, _measure_group  # noqa: F401
 
     assert magic == b"QDSTRANS" and SHARD_VERSION == 1
     assert _measure_group is measure_group
     assert PostureTransitionModel.kind == "physics"
 
 
-# A shard written by the code before the split (one module, envs/transition_model.py at 2e2d343):
+# A shard written by the code before the split (one module, envs/transitions/measured_model.py at 2e2d343):
 # two synthetic records for config digest c288238382ddd32f.
 OLD_SHARD_HEX = (
     "5144535452414e530100000063323838323338333832646464333266020000000000000063fe3464b146a81c111da17b"

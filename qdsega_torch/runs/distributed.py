@@ -153,7 +153,7 @@ def train_shard(experiment_ids: list[int], *, config: dict, seed: int, state: di
     ``{"records": [GenerationRecord per generation run], "hits": [...], "misses": [...]
     (the model's cumulative counts after each generation), "state": the final state_dict,
     "transitions": the model's stats()}``. No TensorBoard, no checkpoint: the driver does both."""
-    from envs.models import make_transition_model
+    from envs.transitions.models import make_transition_model
 
     from ..qdsega import QDSEGA, QDSEGAConfig
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import torch
 
-from envs.models import check_model_kind
+from envs.transitions.models import check_model_kind
 
 from ..ga.generation import GAConfig
 from ..qdsega import QDSEGAConfig

@@ -4,11 +4,11 @@ QDSEGA's Q-learning runs on a *model* of the robot: for a pair of postures (``sr
 ``dst``) the model gives the body-frame motion of one step from ``src`` to ``dst`` and
 whether the robot ends stuck. :class:`PostureTransitionModel` is the front of three modules:
 
-- :mod:`envs.transition_measure` measures pairs with :class:`envs.robot.LeggedRobot`, in this
+- :mod:`envs.transitions.measurement` measures pairs with :class:`envs.robot.LeggedRobot`, in this
   process or in worker processes. Its "Measurement semantics": ``src`` is settled once at the
   origin, every destination's step starts from that restored state, and ``delta`` is the motion in
   the body frame of the settled robot, so a result is bit-identical however it was measured.
-- :mod:`envs.transition_store` caches them: one in-memory cache per robot-config digest shared
+- :mod:`envs.transitions.store` caches them: one in-memory cache per robot-config digest shared
   by the process, and with ``cache_dir`` checksummed shard files written atomically (its
   "Caching" section documents the format and what happens to a corrupt shard).
 - this module: the queries (:meth:`~PostureTransitionModel.__call__`, ``table``, ``prefetch``),
@@ -17,7 +17,7 @@ whether the robot ends stuck. :class:`PostureTransitionModel` is the front of th
 Workers: ``workers=1`` (the default) measures in this process, so a plain script needs no
 ``if __name__ == "__main__":`` guard. ``workers >= 2`` measures in a process pool started on first
 need; a script asking for it needs the guard, and one that lacks it gets a ``RuntimeError`` saying
-so before any worker starts (see :mod:`envs.transition_measure`).
+so before any worker starts (see :mod:`envs.transitions.measurement`).
 """
 
 from __future__ import annotations
@@ -33,12 +33,12 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from .posture import NUM_LEGS, NUM_POSTURES, posture_index, validate_genes
-from .robot import RobotConfig
-from .task import is_stuck
-from .transition_measure import TransitionMeasurer
-from .transition_measure import measure_group as _measure_group  # noqa: F401  (kept importable from here)
-from .transition_store import (
+from ..posture import NUM_LEGS, NUM_POSTURES, posture_index, validate_genes
+from ..robot import RobotConfig
+from ..task import is_stuck
+from .measurement import TransitionMeasurer
+from .measurement import measure_group as _measure_group  # noqa: F401  (kept importable from here)
+from .store import (
     FLAG_BELLY, FLAG_FALLEN, SHARD_MAGIC, SHARD_VERSION, CacheDir, PairStore, clear_shared_stores, shared_store,
 )
 
@@ -65,13 +65,13 @@ class PostureTransitionModel:
         robot_config: the robot (default ``RobotConfig()``); its digest keys the caches.
         workers: processes that measure (default 1: in this process). ``>= 2`` starts a pool of
             worker processes on the first miss; a script asking for it needs the
-            ``if __name__ == "__main__":`` guard (see :mod:`envs.transition_measure`).
-        cache_dir: persist measured pairs in ``cache_dir/<digest>/`` (see :mod:`envs.transition_store`).
+            ``if __name__ == "__main__":`` guard (see :mod:`envs.transitions.measurement`).
+        cache_dir: persist measured pairs in ``cache_dir/<digest>/`` (see :mod:`envs.transitions.store`).
         private_cache: use an in-memory cache of this model's own instead of the process-wide one.
     """
 
     kind = "physics"
-    """Which model made a result (:class:`envs.quasi_static.QuasiStaticModel` says ``"quasi-static"``)."""
+    """Which model made a result (:class:`envs.transitions.quasi_static.QuasiStaticModel` says ``"quasi-static"``)."""
 
     def __init__(
         self,

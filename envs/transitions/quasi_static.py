@@ -1,7 +1,7 @@
 """The quasi-static transition model: the robot as a statically stable walker, in tensor math.
 
 :class:`QuasiStaticModel` answers the same questions as
-:class:`envs.transition_model.PostureTransitionModel` (for a pair of postures ``src -> dst``:
+:class:`envs.transitions.measured_model.PostureTransitionModel` (for a pair of postures ``src -> dst``:
 the body-frame motion of one step and whether the robot ends stuck) from the robot's geometry
 alone, with batched tensor math on any device: no PyBullet, nothing measured, nothing cached.
 It is an *idealised* second model beside physics (QDSEGA was first applied to static walkers),
@@ -75,7 +75,7 @@ steps here lowered the per-pair dx correlation with physics from 0.50 to 0.45.
 ``support_margin`` stays 0: margins of 1-3 cm changed the stuck agreement on those pairs by at
 most 2 points (0.90 at 0 m), no reason for a second tuned number.
 
-Interface. As :class:`~envs.transition_model.PostureTransitionModel`: ``model(src, dst)``,
+Interface. As :class:`~envs.transitions.measured_model.PostureTransitionModel`: ``model(src, dst)``,
 ``model.table(population)``, ``config`` (the :class:`RobotConfig`), ``hits`` / ``misses`` /
 ``hit_rate``, ``stats()``, ``prefetch``, ``flush``, ``reload``, ``start``, ``close`` and the
 context manager; ``kind = "quasi-static"`` says which model made a result. ``hits`` counts
@@ -96,10 +96,10 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from .fpmath import atan2, cos_sin, sqrt
-from .posture import NUM_GENE_VALUES, NUM_LEGS, lift_bits, validate_genes
-from .robot import RobotConfig, joint_targets
-from .task import is_stuck
+from ..fpmath import atan2, cos_sin, sqrt
+from ..posture import NUM_GENE_VALUES, NUM_LEGS, lift_bits, validate_genes
+from ..robot import RobotConfig, joint_targets
+from ..task import is_stuck
 
 __all__ = ["QuasiStaticConfig", "QuasiStaticModel", "foot_positions", "rigid_fit_2d", "support_distance",
            "stance_motion", "pairwise_stance_motion"]

@@ -1,7 +1,7 @@
 """The transition cache: measured posture pairs in memory, shared per robot config, and on disk as shards.
 
-This module stores what :mod:`envs.transition_measure` measured; it never simulates.
-:class:`envs.transition_model.PostureTransitionModel` is its user.
+This module stores what :mod:`envs.transitions.measurement` measured; it never simulates.
+:class:`envs.transitions.measured_model.PostureTransitionModel` is its user.
 
 Caching
 -------
@@ -18,7 +18,7 @@ records (src index, dst index, float64 delta[3], flags, substeps). Shards are wr
 to a temporary file in the same directory, fsynced and ``os.replace``-d into place, with
 a unique name per writer, so concurrent writers (processes or models) never clobber
 each other and a reader never sees a partial shard. All shards are loaded on
-construction and by :meth:`~envs.transition_model.PostureTransitionModel.reload`. A
+construction and by :meth:`~envs.transitions.measured_model.PostureTransitionModel.reload`. A
 shard that cannot be trusted (unreadable, truncated, bad magic or version, another
 digest, checksum mismatch) is reported with
 ``warnings.warn`` naming the file, renamed to ``*.corrupt`` and never used: its pairs
@@ -51,8 +51,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .posture import NUM_POSTURES
-from .robot import RobotConfig
+from ..posture import NUM_POSTURES
+from ..robot import RobotConfig
 
 __all__ = [
     "SHARD_MAGIC", "SHARD_VERSION", "SHARD_HEADER", "SHARD_RECORD", "SHARD_SUFFIX", "FLAG_BELLY", "FLAG_FALLEN",

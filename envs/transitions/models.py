@@ -2,7 +2,7 @@
 
 - ``"physics"``: :class:`envs.PostureTransitionModel`: every transition measured once in PyBullet
   (in ``workers`` processes) and cached (on disk under ``cache_dir`` when given).
-- ``"quasi-static"``: :class:`envs.quasi_static.QuasiStaticModel`: the robot as a statically stable
+- ``"quasi-static"``: :class:`envs.transitions.quasi_static.QuasiStaticModel`: the robot as a statically stable
   walker in batched tensor math (no PyBullet, nothing measured or cached).
 
 Both answer ``table(population)`` and ``model(src, dst)`` alike and carry ``.kind`` (the name
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import os
 
-from .robot import RobotConfig
+from ..robot import RobotConfig
 
 TRANSITION_MODELS = ("physics", "quasi-static")
 """The names :func:`make_transition_model` knows (the recipes' ``--model`` choices)."""
@@ -41,7 +41,7 @@ def make_transition_model(
     """
     check_model_kind(kind)
     if kind == "physics":
-        from .transition_model import PostureTransitionModel
+        from .measured_model import PostureTransitionModel
 
         return PostureTransitionModel(config, workers=workers, cache_dir=cache_dir)
     from .quasi_static import QuasiStaticModel  # lazy: its module may not be there in every checkout

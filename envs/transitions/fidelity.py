@@ -1,7 +1,7 @@
 """Comparing a transition model with full physics: rollouts, per-sequence gaps, per-pair agreement.
 
-A transition model (:class:`~envs.transition_model.PostureTransitionModel`, measured in
-physics, or :class:`~envs.quasi_static.QuasiStaticModel`, from geometry) predicts one step
+A transition model (:class:`~envs.transitions.measured_model.PostureTransitionModel`, measured in
+physics, or :class:`~envs.transitions.quasi_static.QuasiStaticModel`, from geometry) predicts one step
 ``src -> dst`` as a body-frame delta; a trajectory on the model composes those deltas
 (:func:`envs.frames.compose`). Full physics carries history from step to step. The functions
 here measure the gap; ``recipes/fidelity.py`` and ``recipes/calibrate_quasi_static.py`` report it.
@@ -22,9 +22,9 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from .frames import compose, point_ahead, relative, wrap_angle
-from .posture import NUM_LEGS, posture_from_index
-from .robot import LeggedRobot
+from ..frames import compose, point_ahead, relative, wrap_angle
+from ..posture import NUM_LEGS, posture_from_index
+from ..robot import LeggedRobot
 
 __all__ = [
     "POSITION_TARGET_PCT", "HEADING_TARGET_DEG", "default_denominator", "sequence_metrics", "check_sequence",

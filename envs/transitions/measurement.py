@@ -1,8 +1,8 @@
 """Measuring posture transitions in PyBullet: the robot, the worker pool and the plan that feeds it.
 
 This module simulates and stores nothing: :class:`TransitionMeasurer` turns pair keys into
-measured motions, :mod:`envs.transition_store` keeps them, and
-:class:`envs.transition_model.PostureTransitionModel` puts the two together.
+measured motions, :mod:`envs.transitions.store` keeps them, and
+:class:`envs.transitions.measured_model.PostureTransitionModel` puts the two together.
 
 Measurement semantics
 ---------------------
@@ -27,7 +27,7 @@ world pose. It is computed in float64 and returned as float32.
 
 Workers
 -------
-``workers=1`` (the default of :class:`~envs.transition_model.PostureTransitionModel`) measures in
+``workers=1`` (the default of :class:`~envs.transitions.measured_model.PostureTransitionModel`) measures in
 this process. ``workers >= 2`` uses a process pool (the ``forkserver`` start method where
 available, else ``spawn``), created on first need; each worker owns one LeggedRobot (one
 BulletClient), built once and reused. A call's missing pairs are grouped by source and each group
@@ -58,10 +58,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .frames import relative
-from .posture import NUM_POSTURES, posture_from_index
-from .robot import LeggedRobot, RobotConfig
-from .transition_store import FLAG_BELLY, FLAG_FALLEN
+from ..frames import relative
+from ..posture import NUM_POSTURES, posture_from_index
+from ..robot import LeggedRobot, RobotConfig
+from .store import FLAG_BELLY, FLAG_FALLEN
 
 __all__ = [
     "TransitionMeasurer", "MeasuredPairs", "measure_group", "plan_pieces",

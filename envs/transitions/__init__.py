@@ -1,0 +1,16 @@
+"""Posture-transition models: what one step from posture ``src`` to posture ``dst`` does to the robot.
+
+Both models answer ``model(src, dst)`` with the body-frame motion, the stuck, fallen and belly
+flags, and the tables ``[n, n]`` of a population, so ``PostureModelEnv`` and Q-learning take
+either:
+
+- ``measured_model``: ``PostureTransitionModel``, every transition measured once in PyBullet,
+  with ``measurement`` (the measuring, in-process or in worker processes) and ``store`` (the
+  memory and on-disk cache).
+- ``quasi_static``: ``QuasiStaticModel``, the robot as a statically stable walker, tensor math.
+- ``models``: a model by name (``physics``, ``quasi-static``).
+- ``fidelity``: a model's error against full physics (rollouts of posture sequences).
+
+May import: the rest of ``envs`` (robot, posture, frames, task, fpmath), numpy, torch. Never
+``qdsega_torch`` or the recipes (``tests/test_layering.py``).
+"""
