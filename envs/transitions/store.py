@@ -51,6 +51,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic_write import atomic_write_bytes
 from ..posture import NUM_POSTURES
 from ..robot import RobotConfig
 
@@ -163,7 +164,7 @@ class PairStore:
                 if not cfg_file.exists():
                     blob = json.dumps({"digest": self.digest, "robot_config": self.config.to_dict()},
                                       indent=2, sort_keys=True).encode()
-                    _atomic_write(path, "config.json", blob)
+                    atomic_write_bytes(path / "config.json", blob)
                 state = self.dirs[str(path)] = CacheDir(path)
             return state
 
@@ -231,7 +232,7 @@ class PairStore:
             rec["substeps"] = self.substeps[rows]
             state.counter += 1
             name = f"pairs-{os.getpid()}-{uuid.uuid4().hex[:12]}-{state.counter:06d}{SHARD_SUFFIX}"
-            _atomic_write(state.path, name, encode_shard(rec, self.digest))
+            atomic_write_bytes(state.path / name, encode_shard(rec, self.digest))
             state.loaded.add(name)
             state.on_disk.update(keys.tolist())
             state.scanned_rows = end
@@ -292,30 +293,6 @@ def _move_aside(file: Path) -> Path | None:
         return aside
     except OSError:
         return None
-
-
-def _atomic_write(directory: Path, name: str, blob: bytes) -> None:
-    tmp = directory / f".{name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp"
-    try:
-        with open(tmp, "wb") as f:
-            f.write(blob)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, directory / name)
-    except BaseException:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-        raise
-    try:  # make the rename itself durable (best effort: not every platform can open a directory)
-        fd = os.open(directory, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-    except OSError:
-        pass
 
 
 # =============================================================================== the process-wide registry
