@@ -78,6 +78,18 @@ def check_action(action: torch.Tensor, batch_size: torch.Size) -> torch.Tensor:
     return validate_genes(action, what="action")
 
 
+def check_target_side(side: torch.Tensor) -> torch.Tensor:
+    """A reset's chosen ``target_side`` (+1 left, -1 right, any shape) as int64, or a ValueError."""
+    if not bool(((side == 1) | (side == -1)).all()):
+        raise ValueError(f"target_side must be +1 (left) or -1 (right), got {side.tolist()}")
+    return side.to(torch.int64)
+
+
+def seeded_generator(seed: int | None) -> torch.Generator:
+    """The CPU generator an env draws its target sides from (``seed`` None: seed 0)."""
+    return torch.Generator().manual_seed(int(seed) if seed is not None else 0)
+
+
 def _entries(
     pose: torch.Tensor, posture: torch.Tensor, step: torch.Tensor, side: torch.Tensor, stuck: torch.Tensor,
     target_xy: torch.Tensor, distance: torch.Tensor, bearing: torch.Tensor,

@@ -19,9 +19,9 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 
 from .base import (
-    as_tensordict, build_specs, check_action, default_configs, initial_observation, make_options, task_outcome,
+    as_tensordict, build_specs, check_action, check_target_side, default_configs, initial_observation, make_options,
+    seeded_generator, task_outcome,
 )
-from .physics_env import _check_side
 from .robot import RobotConfig
 from .task import TaskConfig, observe_target, sample_target_side, target_position
 
@@ -78,12 +78,12 @@ class PostureModelEnv(EnvBase):
         self.set_seed(0 if seed is None else seed)
 
     def _set_seed(self, seed: int | None) -> None:
-        self.rng = torch.Generator().manual_seed(int(seed) if seed is not None else 0)
+        self.rng = seeded_generator(seed)
 
     def _fresh_state(self, side: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         (b,) = self.batch_size
         if side is not None:
-            side = _check_side(side.reshape(b).to(self.device))
+            side = check_target_side(side.reshape(b).to(self.device))
         elif self.options.target == "moving":
             side = sample_target_side((b,), self.rng).to(self.device)
         else:

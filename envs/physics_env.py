@@ -7,16 +7,11 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 
 from .base import (
-    as_tensordict, build_specs, check_action, default_configs, initial_observation, make_options, task_outcome,
+    as_tensordict, build_specs, check_action, check_target_side, default_configs, initial_observation, make_options,
+    seeded_generator, task_outcome,
 )
 from .robot import LeggedRobot, RobotConfig
 from .task import TaskConfig, sample_target_side
-
-
-def _check_side(side: torch.Tensor) -> torch.Tensor:
-    if not bool(((side == 1) | (side == -1)).all()):
-        raise ValueError(f"target_side must be +1 (left) or -1 (right), got {side.tolist()}")
-    return side.to(torch.int64)
 
 
 class LeggedRobotEnv(EnvBase):
@@ -73,7 +68,7 @@ class LeggedRobotEnv(EnvBase):
 
     # ------------------------------------------------------------------ TorchRL hooks
     def _set_seed(self, seed: int | None) -> None:
-        self.rng = torch.Generator().manual_seed(int(seed) if seed is not None else 0)
+        self.rng = seeded_generator(seed)
 
     def _pose_tensor(self) -> torch.Tensor:
         return torch.tensor(self.robot.pose(), dtype=torch.float64)
@@ -84,7 +79,7 @@ class LeggedRobotEnv(EnvBase):
             start = check_action(tensordict["start_posture"].cpu(), torch.Size([]))
         self.robot.reset(start.tolist())
         if tensordict is not None and "target_side" in tensordict.keys():  # a chosen side (evaluation)
-            side = _check_side(tensordict["target_side"].reshape(()).cpu())
+            side = check_target_side(tensordict["target_side"].reshape(()).cpu())
         elif self.options.target == "moving":
             side = sample_target_side((), self.rng)
         else:
