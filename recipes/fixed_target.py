@@ -48,17 +48,16 @@ from qdsega_torch.evaluation.measures import rollout_physics  # noqa: E402
 from qdsega_torch.runs.training_loop import run_generations  # noqa: E402
 from qdsega_torch.runs.options import check_run_options, preset_values, qdsega_config, run_cost  # noqa: E402
 from qdsega_torch.evaluation.policy import qtable_policy  # noqa: E402
+from qdsega_torch.paper import METHODS, PAPER_GENERATIONS, THRESHOLD  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, start_individual  # noqa: E402
 from qdsega_torch.runs import tensorboard as tb  # noqa: E402
 from qdsega_torch.runs.recipe_run import (  # noqa: E402
     Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
     resume_command, save_options,
 )
-from qdsega_torch.stats.fig2 import PAPER_GENERATIONS, fig2_lines, fig2_summary  # noqa: E402
+from qdsega_torch.stats.fig2 import fig2_lines, fig2_summary  # noqa: E402
 from qdsega_torch.stats.plots import plot_fig2  # noqa: E402
 
-METHODS = {"conventional": "uniform", "proposed": "neighboring"}
-THRESHOLD = 38.0
 PRESETS = {
     "smoke": dict(experiments=2, generations=3, population=8, trials=100),
     "default": dict(experiments=4, generations=15, population=20, trials=1000),

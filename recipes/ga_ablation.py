@@ -38,6 +38,7 @@ from envs.task import TaskConfig  # noqa: E402
 from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
 from qdsega_torch.runs.training_loop import run_generations  # noqa: E402
 from qdsega_torch.ga.generation import GAConfig  # noqa: E402
+from qdsega_torch.paper import THRESHOLD  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain  # noqa: E402
 from qdsega_torch.runs.options import preset_values  # noqa: E402
 from qdsega_torch.learning.qlearning import QLearningConfig  # noqa: E402
@@ -47,7 +48,6 @@ from qdsega_torch.runs.recipe_run import (  # noqa: E402
 )
 from qdsega_torch.stats.resampling import generations_to_reach, mean_ci, paired_permutation_test  # noqa: E402
 
-THRESHOLD = 38.0
 VARIANTS: dict[str, dict] = {
     "paper-ga": {},                                        # today's defaults: 2 elites, tournaments of 2
     "no-variation": {"pc": 0.0, "pm": 0.0},                # control: only selection and duplicates act

@@ -47,6 +47,7 @@ from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_chec
 from qdsega_torch.evaluation.measures import LABELS, evaluate_controller, summarize  # noqa: E402
 from qdsega_torch.runs.training_loop import run_generations  # noqa: E402
 from qdsega_torch.runs.options import check_run_options, preset_values, qdsega_config, run_cost  # noqa: E402
+from qdsega_torch.paper import METHODS, PAPER_TABLES, TABLE_REWARDS  # noqa: E402
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
 from qdsega_torch.evaluation.references import REFERENCES, evaluate_references  # noqa: E402
 from qdsega_torch.runs.recipe_run import (  # noqa: E402
@@ -56,19 +57,8 @@ from qdsega_torch.runs.recipe_run import (  # noqa: E402
 from qdsega_torch.stats.tables import episode_record, format_statistics, tables_summary  # noqa: E402
 from qdsega_torch.runs import tensorboard as tb  # noqa: E402
 
-METHODS = {"conventional": "uniform", "proposed": "neighboring"}
-"""Method name -> crossover: the conventional QDSEGA crossover [1], the paper's neighboring one."""
-REWARDS = {"without_adjustment": "progress", "with_adjustment": "adjusted"}
 EXTENSION = "proposed/with_adjustment/target-aware"
 """The configuration beyond the paper (``--target-aware``): the state is (target sector, posture)."""
-"""Table column -> reward: ``progress`` = 100 (d(t-1) - d(t)); ``adjusted`` = the paper's eqs. (1)-(6)."""
-PAPER = {
-    "conventional": {"without_adjustment": {"left": 21.7, "ahead": 50.7, "right": 27.5},
-                     "with_adjustment": {"left": 17.8, "ahead": 63.4, "right": 17.8}},
-    "proposed": {"without_adjustment": {"left": 21.0, "ahead": 50.6, "right": 28.2},
-                 "with_adjustment": {"left": 21.9, "ahead": 63.3, "right": 14.8}},
-}
-"""The paper's Tables 1 and 2 (percent of steps with the target Left / Ahead / Right)."""
 
 PRESETS = {
     # experiments, generations, population n, trials per generation, evaluation episodes
@@ -160,10 +150,10 @@ def effective_config(args: Args) -> dict:
         args.model = PRESET_MODELS.get(args.preset, "physics")
     check_run_options(args)
     qdsega = {f"{method}/{column}": qdsega_config(args, values, crossover=crossover, target="moving", reward=reward)
-              for method, crossover in METHODS.items() for column, reward in REWARDS.items()}
+              for method, crossover in METHODS.items() for column, reward in TABLE_REWARDS.items()}
     if args.target_aware:  # beyond the paper: the same configuration as proposed/with_adjustment, seeing the target
         qdsega[EXTENSION] = qdsega_config(args, values, crossover=METHODS["proposed"], target="moving",
-                                          reward=REWARDS["with_adjustment"], state="posture+target")
+                                          reward=TABLE_REWARDS["with_adjustment"], state="posture+target")
     return {
         "preset": args.preset,
         "model": args.model,
@@ -322,9 +312,9 @@ def format_tables(configs: dict, references: dict | None = None) -> str:
         lines.append(f"Table {i}. {method} method, moving target (physics evaluation; paper in brackets)")
         lines.append("| reward | Left % | Ahead % | Right % | max gain | model Left/Ahead/Right |")
         lines.append("|---|---|---|---|---|---|")
-        for column in REWARDS:
+        for column in TABLE_REWARDS:
             r = configs[method][column]
-            p = PAPER[method][column]
+            p = PAPER_TABLES[method][column]
             m = r["model"]
             lines.append(
                 f"| {column} | {r['left']:.1f} [{p['left']}] | {r['ahead']:.1f} [{p['ahead']}] | "
@@ -429,16 +419,16 @@ def main(argv: list[str] | None = None) -> dict:
             print(f"\n{exc}: stopped; the last checkpoint is {ckpt_path}.\n"
                   f"Resume with: {resume_command(__file__, out)}", file=sys.stderr)
             raise SystemExit(130)
-    configs = {m: {c: state["results"][f"{m}/{c}"] for c in REWARDS} for m in METHODS}
+    configs = {m: {c: state["results"][f"{m}/{c}"] for c in TABLE_REWARDS} for m in METHODS}
     for m in METHODS:
-        for c in REWARDS:
+        for c in TABLE_REWARDS:
             configs[m][c]["gain_curve"] = [h["gain_mean"] for h in state["configs"][f"{m}/{c}"]["history"]]
     results = {
         "preset": args.preset,
         "model": config["model"],
         "evaluation_model": "physics",
         "config": config,
-        "paper": PAPER,
+        "paper": PAPER_TABLES,
         "configs": configs,
         "references": state["references"],
         "run": {"elapsed_s": round(time.time() - t_start, 1), "host": host_info(), "transitions": model.stats(),
@@ -455,9 +445,9 @@ def main(argv: list[str] | None = None) -> dict:
         extension["gain_curve"] = [h["gain_mean"] for h in state["configs"][EXTENSION]["history"]]
         results["extension"] = {EXTENSION: extension}
         table += "\n" + format_extension(configs["proposed"]["with_adjustment"], extension, state["references"])
-    if all("per_episode" in configs[m][c] for m in METHODS for c in REWARDS):  # not in runs from before it
-        results["statistics"] = {where: tables_summary({m: {c: configs[m][c]["per_episode"][where] for c in REWARDS}
-                                                        for m in METHODS}, paper=PAPER, seed=config["seed"],
+    if all("per_episode" in configs[m][c] for m in METHODS for c in TABLE_REWARDS):  # not in runs from before it
+        results["statistics"] = {where: tables_summary({m: {c: configs[m][c]["per_episode"][where] for c in TABLE_REWARDS}
+                                                        for m in METHODS}, paper=PAPER_TABLES, seed=config["seed"],
                                                        references={n: r if where == "physics" else r["model"]
                                                                    for n, r in state["references"].items()})
                                  for where in ("physics", "model")}

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from envs.task import TaskConfig, default_task
+from qdsega_torch.paper import METHODS, TABLE_REWARDS
 
 RECIPE = Path(__file__).resolve().parents[1] / "recipes" / "moving_target.py"
 
@@ -29,12 +30,12 @@ def summary(left, ahead, gain):
 
 
 def test_every_table_lists_the_references_and_the_sentence_quotes_them(recipe):
-    configs = {m: {c: summary(10.0, 61.0, 1.5) for c in recipe.REWARDS} for m in recipe.METHODS}
+    configs = {m: {c: summary(10.0, 61.0, 1.5) for c in TABLE_REWARDS} for m in METHODS}
     references = {"stationary": summary(39.0, 22.1, 0.0), "straight": summary(42.0, 15.8, 15.3),
                   "random": summary(40.0, 21.1, 3.3), "oracle": summary(1.0, 99.0, 20.6)}
     text = recipe.format_tables(configs, references)
     tables = text.split("Table ")[1:]
-    assert len(tables) == len(recipe.METHODS)
+    assert len(tables) == len(METHODS)
     for table in tables:
         for name in references:
             assert f"| reference: {name} |" in table

@@ -13,10 +13,12 @@ from envs.transitions.models import check_model_kind
 
 from ..ga.generation import GAConfig
 from ..qdsega import QDSEGAConfig
+from ..learning.qlearning import BACKENDS as QLEARNING_BACKENDS
 from ..learning.qlearning import QLearningConfig
 
 BACKENDS = ("local", "ray")
-QLEARNING_BACKENDS = ("auto", "fast", "reference")
+"""Where the experiments run (``--backend``); the Q-learning backends (``--qlearning-backend``) are
+``learning.qlearning.BACKENDS``."""
 OPTION_NAMES = {"GAConfig.k_sim": "--k-sim", "GAConfig.pc": "--pc", "GAConfig.pm": "--pm",
                 "GAConfig.population_size": "--population", "QLearningConfig.trials": "--trials",
                 "unknown survival": "unknown --survival", "QDSEGAConfig.state": "--state",

@@ -28,12 +28,9 @@ import numpy as np
 import scipy.stats
 import torch
 
+from ..paper import PAPER_GENERATIONS, THRESHOLD
 from .resampling import rounded, bootstrap_ci, generations_to_reach, paired_permutation_test, permutation_test
 
-THRESHOLD = 38.0
-"""The gain (of 40) whose crossing Fig. 2's text reports."""
-PAPER_GENERATIONS = {"conventional": 108.5, "proposed": 56.2}
-"""The paper's average generations to a gain above 38 (100 experiments per method)."""
 
 
 def gain_band(gains: torch.Tensor, *, confidence: float = 0.95) -> tuple[torch.Tensor, torch.Tensor | None,
