@@ -25,8 +25,6 @@ from .base import (
 from .robot import RobotConfig
 from .task import TaskConfig, observe_target, sample_target_side, target_position
 
-_STATE_KEYS = ("posture", "pose", "target_side", "step_index")
-
 
 class PostureModelEnv(EnvBase):
     """``batch_size=[B]`` robots on the posture-transition model; CPU or CUDA (``device=``).

@@ -113,10 +113,7 @@ class LeggedRobotEnv(EnvBase):
         robot = getattr(self, "robot", None)
         if robot is not None:
             robot.close()
-        try:
-            super().close(raise_if_closed=raise_if_closed)
-        except TypeError:  # older signature
-            super().close()
+        super().close(raise_if_closed=raise_if_closed)
 
 
 __all__ = ["LeggedRobotEnv"]

@@ -19,7 +19,6 @@ import torch
 NUM_LEGS = 12
 LEGS_PER_SIDE = 6
 NUM_GENE_VALUES = 4
-NUM_BITS = 2 * NUM_LEGS
 NUM_POSTURES = NUM_GENE_VALUES**NUM_LEGS  # 16,777,216 distinct postures
 
 DOWN_FRONT, DOWN_BACK, UP_FRONT, UP_BACK = 0, 1, 2, 3
@@ -46,11 +45,6 @@ def bits_to_genes(bits: torch.Tensor) -> torch.Tensor:
     """``[..., 24]`` bits in {0, 1} -> ``[..., 12]`` genes (same dtype)."""
     pairs = bits.unflatten(-1, (NUM_LEGS, 2))
     return pairs[..., 0] | (pairs[..., 1] << 1)
-
-
-def swing_bits(genes: torch.Tensor) -> torch.Tensor:
-    """1 where a leg is swung back."""
-    return genes & 1
 
 
 def lift_bits(genes: torch.Tensor) -> torch.Tensor:

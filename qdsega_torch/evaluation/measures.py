@@ -16,8 +16,6 @@ import torch
 from envs.task import BEARING_LABELS as LABELS
 from envs.task import TaskConfig, bearing_classes
 
-AHEAD_DEG = TaskConfig().ahead_bin_deg
-
 
 def position_counts(bearing_deg: torch.Tensor, valid: torch.Tensor | None = None) -> torch.Tensor:
     """Counts ``[..., 3]`` of left / ahead / right over the last dim (time) of ``bearing_deg``,
