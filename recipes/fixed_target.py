@@ -35,28 +35,26 @@ from typing import ClassVar
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from envs import LeggedRobotEnv  # noqa: E402
-from envs.transitions.models import make_transition_model  # noqa: E402
-from envs.robot import RobotConfig  # noqa: E402
-from envs.task import TaskConfig  # noqa: E402
-from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
-from qdsega_torch.evaluation.measures import rollout_physics  # noqa: E402
-from qdsega_torch.runs.training_loop import run_generations  # noqa: E402
-from qdsega_torch.runs.options import check_run_options, preset_values, qdsega_config, run_cost  # noqa: E402
-from qdsega_torch.evaluation.policy import qtable_policy  # noqa: E402
-from qdsega_torch.paper import METHODS, PAPER_GENERATIONS, THRESHOLD  # noqa: E402
-from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, start_individual  # noqa: E402
-from qdsega_torch.runs import tensorboard as tb  # noqa: E402
-from qdsega_torch.runs.recipe_run import (  # noqa: E402
+from envs import LeggedRobotEnv
+from envs.robot import RobotConfig
+from envs.task import TaskConfig
+from envs.transitions.models import make_transition_model
+from qdsega_torch.evaluation.measures import rollout_physics
+from qdsega_torch.evaluation.policy import qtable_policy
+from qdsega_torch.paper import METHODS, PAPER_GENERATIONS, THRESHOLD
+from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, start_individual
+from qdsega_torch.runs import tensorboard as tb
+from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint
+from qdsega_torch.runs.options import check_run_options, preset_values, qdsega_config, run_cost
+from qdsega_torch.runs.recipe_run import (
     Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
     resume_command, save_options,
 )
-from qdsega_torch.stats.fig2 import fig2_lines, fig2_summary  # noqa: E402
-from qdsega_torch.stats.plots import plot_fig2  # noqa: E402
+from qdsega_torch.runs.training_loop import run_generations
+from qdsega_torch.stats.fig2 import fig2_lines, fig2_summary
+from qdsega_torch.stats.plots import plot_fig2
+
+ROOT = Path(__file__).resolve().parents[1]
 
 PRESETS = {
     "smoke": dict(experiments=2, generations=3, population=8, trials=100),

@@ -29,29 +29,26 @@ Distances are the body centre's straight-line displacement in 100 steps from the
 from __future__ import annotations
 
 import dataclasses
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from envs.gait_search import (  # noqa: E402
+from envs.gait_search import (
     DEFAULT_PHASES, compact, measure_cycle, measure_sequence, model_cycle, periodic_part, search_gaits,
 )
-from envs.gaits import fastest_cycle, forward_cycle, wave_cycle  # noqa: E402
-from envs.transitions.quasi_static import QuasiStaticModel  # noqa: E402
-from envs.robot import LeggedRobot  # noqa: E402
-from envs.task import CALIBRATIONS, TaskConfig  # noqa: E402
-from envs.transitions.measured_model import PostureTransitionModel  # noqa: E402
-from qdsega_torch.ga.generation import GAConfig  # noqa: E402
-from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
-from qdsega_torch.learning.qlearning import QLearningConfig  # noqa: E402
-from qdsega_torch.runs.recipe_run import atomic_write_json, cli, host_info, parse_dataclass_args, prepare_out_dir, save_options  # noqa: E402
+from envs.gaits import fastest_cycle, forward_cycle, wave_cycle
+from envs.robot import LeggedRobot
+from envs.task import CALIBRATIONS, TaskConfig
+from envs.transitions.measured_model import PostureTransitionModel
+from envs.transitions.quasi_static import QuasiStaticModel
+from qdsega_torch.ga.generation import GAConfig
+from qdsega_torch.learning.qlearning import QLearningConfig
+from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
+from qdsega_torch.runs.recipe_run import atomic_write_json, cli, host_info, parse_dataclass_args, prepare_out_dir, save_options
+
+ROOT = Path(__file__).resolve().parents[1]
 
 MODELS = ("physics", "quasi-static")
 CROSSOVERS = ("uniform", "neighboring")

@@ -35,27 +35,25 @@ from typing import ClassVar
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run from a checkout without installing
-    sys.path.insert(0, str(ROOT))
-
-from envs import LeggedRobotEnv, PostureModelEnv  # noqa: E402
-from envs.transitions.models import make_transition_model  # noqa: E402
-from envs.robot import RobotConfig  # noqa: E402
-from envs.task import TaskConfig, default_task  # noqa: E402
-from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
-from qdsega_torch.evaluation.measures import LABELS, evaluate_controller, summarize  # noqa: E402
-from qdsega_torch.runs.training_loop import run_generations  # noqa: E402
-from qdsega_torch.runs.options import check_run_options, preset_values, qdsega_config, run_cost  # noqa: E402
-from qdsega_torch.paper import METHODS, PAPER_TABLES, TABLE_REWARDS  # noqa: E402
-from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig  # noqa: E402
-from qdsega_torch.evaluation.references import REFERENCES, evaluate_references  # noqa: E402
-from qdsega_torch.runs.recipe_run import (  # noqa: E402
+from envs import LeggedRobotEnv, PostureModelEnv
+from envs.robot import RobotConfig
+from envs.task import TaskConfig, default_task
+from envs.transitions.models import make_transition_model
+from qdsega_torch.evaluation.measures import LABELS, evaluate_controller, summarize
+from qdsega_torch.evaluation.references import REFERENCES, evaluate_references
+from qdsega_torch.paper import METHODS, PAPER_TABLES, TABLE_REWARDS
+from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
+from qdsega_torch.runs import tensorboard as tb
+from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint
+from qdsega_torch.runs.options import check_run_options, preset_values, qdsega_config, run_cost
+from qdsega_torch.runs.recipe_run import (
     Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
     atomic_write_text, resume_command, save_options,
 )
-from qdsega_torch.stats.tables import episode_record, format_statistics, tables_summary  # noqa: E402
-from qdsega_torch.runs import tensorboard as tb  # noqa: E402
+from qdsega_torch.runs.training_loop import run_generations
+from qdsega_torch.stats.tables import episode_record, format_statistics, tables_summary
+
+ROOT = Path(__file__).resolve().parents[1]
 
 EXTENSION = "proposed/with_adjustment/target-aware"
 """The configuration beyond the paper (``--target-aware``): the state is (target sector, posture)."""

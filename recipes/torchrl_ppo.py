@@ -65,27 +65,24 @@ from pathlib import Path
 from typing import ClassVar
 
 import torch
-
 from torchrl.collectors import Collector
 from torchrl.envs import EnvCreator, ParallelEnv, TransformedEnv
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
-REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:  # run from a checkout without installing
-    sys.path.insert(0, str(REPO))
-
-from envs import LeggedRobotEnv, PostureModelEnv, TaskConfig  # noqa: E402
-from envs.transitions.models import TRANSITION_MODELS, make_transition_model  # noqa: E402
-from envs.task import REWARDS  # noqa: E402
-from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
-from qdsega_torch.baselines.ppo import (  # noqa: E402
+from envs import LeggedRobotEnv, PostureModelEnv, TaskConfig
+from envs.task import REWARDS
+from envs.transitions.models import TRANSITION_MODELS, make_transition_model
+from qdsega_torch.baselines.ppo import (
     capture_rollout, greedy_batch_episodes, greedy_episodes, make_actor_critic, mean_of, ppo_epochs, restore_rollout,
     seed_torch, with_task_features,
 )
-from qdsega_torch.runs.recipe_run import (  # noqa: E402
+from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint
+from qdsega_torch.runs.recipe_run import (
     Interrupted, atomic_write_json, handle_signals, parse_dataclass_args, prepare_out_dir, resume_command, save_options,
 )
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 # ============================================================================ options
