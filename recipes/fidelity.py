@@ -86,7 +86,7 @@ __all__ = [
 
 CANONICAL_GAITS = ("forward", "turn_left", "turn_right")
 SPEED_GAITS = ("wave3", "fastest")
-"""Reported beside the canonical gaits, without targets (issue 17): the 3-phase wave (the fastest gait
+"""Reported beside the canonical gaits, without targets: the 3-phase wave (the fastest gait
 the quasi-static model walks; its slip is fitted on it and the forward gait) and the fastest gait
 found (``envs.gaits.fastest_cycle``, 40 units of the default task), which pushes with landing legs."""
 RANDOM_POPULATION = 50
@@ -293,7 +293,7 @@ def _fmt_table(report: dict, *, targeted: bool) -> list[str]:
     for g in CANONICAL_GAITS:
         lines.append(_fmt_row(g, report[g], targeted))
     for g in SPEED_GAITS:
-        if g in report:  # reports from before issue 17 have none
+        if g in report:  # a report saved without the speed gaits lists the canonical ones only
             lines.append(_fmt_row(g, report[g], targeted=False))
     rw = report["random_walks"]
     for w in rw["walks"]:

@@ -97,7 +97,7 @@ class GAConfig:
     """[ours] If True, the start individual (the one every trial starts from: the individual most
     like the start posture, ``qdsega.start_individual``) survives unchanged, as an elite, so the
     trial's first state and its Q-values carry over. Off, the paper's GA may replace it (it did in
-    194 of 232 generation transitions, issue 17); docs/algorithm.md, "The start individual"."""
+    194 of 232 measured generation transitions); docs/algorithm.md, "The start individual"."""
 
     def validate(self) -> "GAConfig":
         """Raise a ValueError naming the bad option, its value and what is allowed."""

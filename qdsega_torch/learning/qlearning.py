@@ -371,12 +371,12 @@ def measure_rate(
 
     Runs :func:`learn` for about ``seconds`` on :func:`random_tables` (``experiments`` x ``n``),
     with the paper's ``alpha``, ``gamma`` and ``steps``; a recipe divides its agent-steps by
-    this to estimate its run time. ``kernel``: ``"fast"`` (the C kernel), ``"baseline"`` (the
-    kernel before issue 12, kept for the benchmark's ratio) or ``"reference"`` (torch).
+    this to estimate its run time. ``kernel``: ``"fast"`` (the C kernel), ``"baseline"`` (an
+    earlier, slower kernel, kept for the benchmark's ratio) or ``"reference"`` (torch).
     ``schedule``: ``"paper"`` compresses the paper's whole temperature schedule (T from 408 to
     1) into the measured trials, so low- and high-temperature trials (which cost differently)
     weigh as in a paper run; ``"start"`` uses the schedule's first trials (T ~ 408, the
-    benchmark's historical setting). Short runs (from one trial up) size the measured one, which
+    setting of the committed benchmark figures). Short runs (from one trial up) size the measured one, which
     takes between ``seconds / 2`` and about ``seconds`` (or all 3,000 trials).
     """
     check_choice("kernel", kernel, KERNELS)

@@ -6,7 +6,8 @@ types; the loader compares ``sizeof``). Every threshold and coefficient of the t
 :class:`envs.task.TaskConfig` by field name (:data:`TASK_FIELDS`); the reward kind is
 :class:`envs.task.RewardKind`, which the C ``enum ql_reward`` mirrors.
 
-``_kernels/qlearning_baseline.c`` is the kernel as it was before issue 12, kept only so that
+``_kernels/qlearning_baseline.c`` is an earlier, slower version of ``qlearning.c`` (the same
+trial, the default task's coefficients hard-coded), kept only so that
 ``recipes/bench_qlearning.py`` can measure the speed-up in one run (:func:`baseline_learn`);
 :func:`qdsega_torch.learning.qlearning.learn` never uses it.
 """

@@ -9,7 +9,7 @@
  * QDSEGA tabular Q-learning on measured transition tables: one block of trials for B
  * independent experiments, parallel over experiments (pthreads).
  *
- * This is the fast path of qdsega_torch.learning.qlearning.learn(); the reference path there is
+ * This is the fast path of qdsega_torch.qlearning.learn(); the reference path there is
  * plain torch and calls envs.task / envs.frames. Every arithmetic operation below mirrors
  * one torch op of the reference, in the same order and precision (poses, distances,
  * rewards and the Boltzmann weights in double; the Q-table in float32, each update
