@@ -35,14 +35,12 @@ from typing import ClassVar
 
 import torch
 
-from envs import LeggedRobotEnv
 from envs.robot import RobotConfig
 from envs.task import TaskConfig
 from envs.transitions.models import make_transition_model
-from qdsega_torch.evaluation.measures import rollout_physics
-from qdsega_torch.evaluation.policy import qtable_policy
+from qdsega_torch.evaluation.measures import physics_gains
 from qdsega_torch.paper import METHODS, PAPER_GENERATIONS, THRESHOLD
-from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, start_individual
+from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
 from qdsega_torch.runs import tensorboard as tb
 from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint
 from qdsega_torch.runs.options import check_run_options, preset_values, qdsega_config, run_cost
@@ -134,19 +132,6 @@ def effective_config(args: Args) -> dict:
     return {"preset": args.preset, "model": args.model, **values, "seed": args.seed, "threshold": THRESHOLD,
             "qdsega": qdsega, "robot": RobotConfig().to_dict(), "task": dataclasses.asdict(TaskConfig()),
             "calibration": TaskConfig().calibration}
-
-
-def physics_gains(population: torch.Tensor, q_table: torch.Tensor) -> list[float]:
-    """Each experiment's final greedy controller replayed in full physics: gain d(0) - d(end)."""
-    env = LeggedRobotEnv(target="fixed", reward="progress")
-    starts = start_individual(population, torch.zeros(12, dtype=torch.int64))
-    gains = []
-    for b in range(population.shape[0]):
-        td = rollout_physics(env, qtable_policy(population[b], q_table[b]), population[b][starts[b]], 1)
-        d0, d1 = float(td[0]["target_distance"]), float(td[-1]["next", "target_distance"])
-        gains.append(round(d0 - d1, 4))
-    env.close()
-    return gains
 
 
 def main(argv=None) -> dict:

@@ -3,8 +3,8 @@
 - ``policy``: a population and its Q-table as a TorchRL ``TensorDictModule`` (``qtable_policy``).
 - ``references``: the stationary, straight, random and oracle controllers.
 - ``measures``: the paper's Tables 1-2 measures (Left / Ahead / Right shares, max gain) and the
-  episodes that produce them, in physics and on a model.
+  episodes that produce them, in physics and on a model; Fig. 2's physics replay.
 
-May import: ``envs``, TensorDict / TorchRL and torch. Never the GA, Q-learning, the statistics
-or the run plumbing (``tests/test_layering.py``).
+May import: the algorithm below it (``qdsega.start_individual``), ``envs``, TensorDict / TorchRL
+and torch. Never the statistics or the run plumbing (``tests/test_layering.py``).
 """

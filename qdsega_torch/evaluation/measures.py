@@ -193,3 +193,23 @@ def evaluate_controller(
         qtable_policy(population, q_table, task=task), population[start], physics_env=physics_env,
         model_env_factory=model_env_factory, episodes=episodes, hold_steps=hold_steps, video_frames=video_frames,
     )
+
+
+def physics_gains(population: torch.Tensor, q_table: torch.Tensor) -> list[float]:
+    """Each experiment's greedy controller (``population [B, n, 12]``, ``q_table [B, n, n]``)
+    replayed in full physics on the fixed target from its start individual: the gain
+    ``d(0) - d(end)`` per experiment, rounded to 4 decimals (Fig. 2's physics replay)."""
+    from envs import LeggedRobotEnv
+
+    from ..qdsega import start_individual
+    from .policy import qtable_policy
+
+    env = LeggedRobotEnv(target="fixed", reward="progress")
+    starts = start_individual(population, torch.zeros(12, dtype=torch.int64))
+    gains = []
+    for b in range(population.shape[0]):
+        td = rollout_physics(env, qtable_policy(population[b], q_table[b]), population[b][starts[b]], 1)
+        d0, d1 = float(td[0]["target_distance"]), float(td[-1]["next", "target_distance"])
+        gains.append(round(d0 - d1, 4))
+    env.close()
+    return gains
