@@ -1,7 +1,7 @@
 """``PostureModelEnv``: B robots stepped by composing posture transitions measured in PyBullet.
 
 Each step looks up the body-frame motion of (current posture -> commanded posture) in a
-:class:`~envs.transition_model.PostureTransitionModel` (measuring it in physics on first use) and
+:class:`~envs.transitions.measured_model.PostureTransitionModel` (measuring it in physics on first use) and
 composes it onto the robot's pose: tensor math, no physics on the hot path. Keys, specs, targets
 and rewards are those of :class:`~envs.physics_env.LeggedRobotEnv` (both call
 :func:`envs.base.task_outcome`, hence :func:`envs.task.task_step`).
@@ -19,13 +19,11 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 
 from .base import (
-    as_tensordict, build_specs, check_action, default_configs, initial_observation, make_options, task_outcome,
+    as_tensordict, build_specs, check_action, check_target_side, default_configs, initial_observation, make_options,
+    seeded_generator, task_outcome,
 )
-from .physics_env import _check_side
 from .robot import RobotConfig
 from .task import TaskConfig, observe_target, sample_target_side, target_position
-
-_STATE_KEYS = ("posture", "pose", "target_side", "step_index")
 
 
 class PostureModelEnv(EnvBase):
@@ -66,7 +64,7 @@ class PostureModelEnv(EnvBase):
         if model is not None and robot_config is not None and model.config != robot_config:
             raise ValueError("robot_config differs from the model's robot_config; pass one of them")
         if model is None:
-            from .transition_model import PostureTransitionModel
+            from .transitions.measured_model import PostureTransitionModel
 
             model = PostureTransitionModel(robot_config, workers=workers, cache_dir=cache_dir)
         self.model = model
@@ -78,12 +76,12 @@ class PostureModelEnv(EnvBase):
         self.set_seed(0 if seed is None else seed)
 
     def _set_seed(self, seed: int | None) -> None:
-        self.rng = torch.Generator().manual_seed(int(seed) if seed is not None else 0)
+        self.rng = seeded_generator(seed)
 
     def _fresh_state(self, side: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         (b,) = self.batch_size
         if side is not None:
-            side = _check_side(side.reshape(b).to(self.device))
+            side = check_target_side(side.reshape(b).to(self.device))
         elif self.options.target == "moving":
             side = sample_target_side((b,), self.rng).to(self.device)
         else:

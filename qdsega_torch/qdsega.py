@@ -30,10 +30,10 @@ from envs.posture import NUM_LEGS, NUM_POSTURES, validate_genes
 from envs.robot import RobotConfig
 from envs.task import REWARDS, SECTOR_COUNTS, TARGETS, TaskConfig, check_choice, default_task
 
-from .fitness import FitnessConfig, qdsega_fitness
-from .ga import GAConfig, diversity, ga_step
-from .operators import random_population
-from .qlearning import GreedyResult, QLearningConfig, greedy_trial, learn
+from .ga.fitness import FitnessConfig, qdsega_fitness
+from .ga.generation import GAConfig, diversity, ga_step
+from .ga.operators import random_population
+from .learning.qlearning import GreedyResult, QLearningConfig, greedy_trial, learn
 
 STATES = ("posture", "posture+target")
 """What a Q-table state is: the posture (the paper), or the pair (target sector, posture) [ours]."""

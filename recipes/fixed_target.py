@@ -7,7 +7,7 @@ quasi-static`` and reports the per-generation mean gain (on that model) with a 9
 generation at which each method's mean gain first exceeds 38 of 40, the per-experiment first
 generation above 38 (its mean with a bootstrap CI, unreached experiments censored; the paper:
 108.5 conventional vs 56.2 proposed), two-sample and paired permutation tests between the methods
-(``qdsega_torch.fig2_stats``), and the final controllers' gains replayed in full physics.
+(``qdsega_torch.stats.fig2``), and the final controllers' gains replayed in full physics.
 
     python recipes/fixed_target.py --preset smoke      # < 2 min
     python recipes/fixed_target.py                     # default preset (< 20 min here)
@@ -35,30 +35,25 @@ from typing import ClassVar
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from envs import LeggedRobotEnv  # noqa: E402
-from envs.models import make_transition_model  # noqa: E402
-from envs.robot import RobotConfig  # noqa: E402
-from envs.task import TaskConfig  # noqa: E402
-from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
-from qdsega_torch.evaluation import rollout_physics  # noqa: E402
-from qdsega_torch.experiment import run_generations  # noqa: E402
-from qdsega_torch.options import check_run_options, preset_values, qdsega_config, run_cost  # noqa: E402
-from qdsega_torch.policy import qtable_policy  # noqa: E402
-from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, start_individual  # noqa: E402
-from qdsega_torch import tensorboard as tb  # noqa: E402
-from qdsega_torch.runs import (  # noqa: E402
+from envs.robot import RobotConfig
+from envs.task import TaskConfig
+from envs.transitions.models import make_transition_model
+from qdsega_torch.evaluation.measures import physics_gains
+from qdsega_torch.paper import METHODS, PAPER_GENERATIONS, THRESHOLD
+from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
+from qdsega_torch.runs import tensorboard as tb
+from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint
+from qdsega_torch.runs.options import check_run_options, preset_values, qdsega_config, run_cost
+from qdsega_torch.runs.recipe_run import (
     Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
     resume_command, save_options,
 )
-from qdsega_torch.fig2_stats import PAPER_GENERATIONS, fig2_lines, fig2_summary  # noqa: E402
-from qdsega_torch.plots import plot_fig2  # noqa: E402
+from qdsega_torch.runs.training_loop import run_generations
+from qdsega_torch.stats.fig2 import fig2_lines, fig2_summary
+from qdsega_torch.stats.plots import plot_fig2
 
-METHODS = {"conventional": "uniform", "proposed": "neighboring"}
-THRESHOLD = 38.0
+ROOT = Path(__file__).resolve().parents[1]
+
 PRESETS = {
     "smoke": dict(experiments=2, generations=3, population=8, trials=100),
     "default": dict(experiments=4, generations=15, population=20, trials=1000),
@@ -139,19 +134,6 @@ def effective_config(args: Args) -> dict:
             "calibration": TaskConfig().calibration}
 
 
-def physics_gains(population: torch.Tensor, q_table: torch.Tensor) -> list[float]:
-    """Each experiment's final greedy controller replayed in full physics: gain d(0) - d(end)."""
-    env = LeggedRobotEnv(target="fixed", reward="progress")
-    starts = start_individual(population, torch.zeros(12, dtype=torch.int64))
-    gains = []
-    for b in range(population.shape[0]):
-        td = rollout_physics(env, qtable_policy(population[b], q_table[b]), population[b][starts[b]], 1)
-        d0, d1 = float(td[0]["target_distance"]), float(td[-1]["next", "target_distance"])
-        gains.append(round(d0 - d1, 4))
-    env.close()
-    return gains
-
-
 def main(argv=None) -> dict:
     args = parse_args(argv)
     if args.replot:
@@ -186,7 +168,7 @@ def main(argv=None) -> dict:
         save_options(out, args)
     atomic_write_json(out / "config.json", config)
     if args.backend == "ray":
-        from qdsega_torch.distributed import ray_init
+        from qdsega_torch.runs.distributed import ray_init
 
         ray_init(args.address)
     model = make_transition_model(args.model, workers=args.workers or os.cpu_count() or 1,
@@ -205,7 +187,7 @@ def main(argv=None) -> dict:
                 progress = state["configs"].setdefault(method, {"history": [], "qdsega": None})
                 writer_dir = out / "tb" / config["model"] / method
                 if args.backend == "ray":
-                    from qdsega_torch.distributed import run_generations_ray
+                    from qdsega_torch.runs.distributed import run_generations_ray
 
                     run_generations_ray(
                         config["qdsega"][method], experiments=config["experiments"], seed=config["seed"],
@@ -280,12 +262,12 @@ def main(argv=None) -> dict:
 
 def _ray_shutdown(args: Args) -> None:
     if args.backend == "ray":
-        from qdsega_torch.distributed import ray_shutdown
+        from qdsega_torch.runs.distributed import ray_shutdown
 
         ray_shutdown()
 
 
 if __name__ == "__main__":
-    from qdsega_torch.runs import cli
+    from qdsega_torch.runs.recipe_run import cli
 
     cli(main, "fixed_target.py")

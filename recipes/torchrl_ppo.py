@@ -2,9 +2,9 @@
 
 The policy picks the next posture: 12 independent 4-way categoricals (one per leg), so an action is
 12 int64 genes, exactly the envs' ``MultiCategorical`` action. It sees a flat float vector built by
-a small TorchRL transform (:class:`qdsega_torch.ppo.TaskFeatures`): the posture one-hot (48), the target
+a small TorchRL transform (:class:`qdsega_torch.baselines.ppo.TaskFeatures`): the posture one-hot (48), the target
 distance / 40, sin / cos of the target bearing and the step index / max_steps; the networks, the
-greedy evaluation and the exact-resume state come from :mod:`qdsega_torch.ppo`. Training uses ``ClipPPOLoss``,
+greedy evaluation and the exact-resume state come from :mod:`qdsega_torch.baselines.ppo`. Training uses ``ClipPPOLoss``,
 ``GAE`` and ``torchrl.collectors.Collector`` on either
 
 - ``--env model`` (default): a batched ``PostureModelEnv``: B robots on the ``--model``
@@ -14,7 +14,7 @@ greedy evaluation and the exact-resume state come from :mod:`qdsega_torch.ppo`. 
 - ``--env physics``: a ``ParallelEnv`` of full-physics ``LeggedRobotEnv``.
 
 After training, the greedy (mode) policy is evaluated for ``--episodes`` episodes in full physics
-and on the model with :mod:`qdsega_torch.evaluation` (Left / Ahead / Right % after the target
+and on the model with :mod:`qdsega_torch.evaluation.measures` (Left / Ahead / Right % after the target
 starts moving, and the max gain), as in the QDSEGA recipe.
 
 Outputs in ``--out`` (default ``runs/torchrl_ppo-<timestamp>``): TensorBoard events
@@ -65,27 +65,24 @@ from pathlib import Path
 from typing import ClassVar
 
 import torch
-
 from torchrl.collectors import Collector
 from torchrl.envs import EnvCreator, ParallelEnv, TransformedEnv
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
-REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:  # run from a checkout without installing
-    sys.path.insert(0, str(REPO))
-
-from envs import LeggedRobotEnv, PostureModelEnv, TaskConfig  # noqa: E402
-from envs.models import TRANSITION_MODELS, make_transition_model  # noqa: E402
-from envs.task import REWARDS  # noqa: E402
-from qdsega_torch.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
-from qdsega_torch.ppo import (  # noqa: E402
+from envs import LeggedRobotEnv, PostureModelEnv, TaskConfig
+from envs.task import REWARDS
+from envs.transitions.models import TRANSITION_MODELS, make_transition_model
+from qdsega_torch.baselines.ppo import (
     capture_rollout, greedy_batch_episodes, greedy_episodes, make_actor_critic, mean_of, ppo_epochs, restore_rollout,
     seed_torch, with_task_features,
 )
-from qdsega_torch.runs import (  # noqa: E402
+from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint
+from qdsega_torch.runs.recipe_run import (
     Interrupted, atomic_write_json, handle_signals, parse_dataclass_args, prepare_out_dir, resume_command, save_options,
 )
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 # ============================================================================ options
@@ -216,7 +213,7 @@ def validate(args: Args) -> None:
 
 def parse_args(argv=None) -> Args:
     """The options (a preset's values, then the options given; with ``--resume DIR`` the run's saved
-    options: :func:`qdsega_torch.runs.parse_dataclass_args`), validated. A bad one exits with
+    options: :func:`qdsega_torch.runs.recipe_run.parse_dataclass_args`), validated. A bad one exits with
     ``torchrl_ppo.py: error: ...`` (status 2)."""
     try:
         args = parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0], presets=PRESETS)
@@ -445,7 +442,7 @@ def train_seed(args: Args, seed: int, run_dir: str, stop=None) -> dict:
 
 
 def train_seed_task(seed: int, *, args: Args, out: str) -> dict:
-    """:func:`train_seed` as a Ray task (for :func:`qdsega_torch.distributed.map_shards`)."""
+    """:func:`train_seed` as a Ray task (for :func:`qdsega_torch.runs.distributed.map_shards`)."""
     return train_seed(args, seed, seed_dir(args, out, seed))
 
 
@@ -476,7 +473,7 @@ def main(argv=None) -> dict:
     resume_hint = f"Resume with: {resume_command(__file__, out)}"
 
     if args.backend == "ray":
-        from qdsega_torch.distributed import map_shards, ray_init, ray_shutdown
+        from qdsega_torch.runs.distributed import map_shards, ray_init, ray_shutdown
 
         todo = [s for s in seeds if s not in done]
         paths = os.pathsep.join([str(REPO), str(REPO / "recipes"), os.environ.get("PYTHONPATH", "")])
@@ -535,6 +532,6 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    from qdsega_torch.runs import cli
+    from qdsega_torch.runs.recipe_run import cli
 
     cli(main, "torchrl_ppo.py")

@@ -4,8 +4,8 @@ import pytest
 import torch
 
 from envs.posture import posture_from_index, posture_index
-from qdsega_torch.fitness import qdsega_fitness
-from qdsega_torch.ga import (
+from qdsega_torch.ga.fitness import qdsega_fitness
+from qdsega_torch.ga.generation import (
     GAConfig,
     diversity,
     ga_step,
@@ -13,7 +13,7 @@ from qdsega_torch.ga import (
     next_generation,
     restructure_q_table,
 )
-from qdsega_torch.operators import random_population
+from qdsega_torch.ga.operators import random_population
 
 
 def gen(seed: int = 0) -> torch.Generator:
@@ -262,9 +262,9 @@ def test_keep_start_keeps_the_start_individual_and_its_q_values():
 
 
 def test_qdsega_with_keep_start_never_loses_the_start_individual():
-    from envs.quasi_static import QuasiStaticModel
+    from envs.transitions.quasi_static import QuasiStaticModel
     from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
-    from qdsega_torch.qlearning import QLearningConfig
+    from qdsega_torch.learning.qlearning import QLearningConfig
 
     cfg = QDSEGAConfig(ga=GAConfig(population_size=8, pc=1.0, pm=1.0, keep_start=True),
                        qlearning=QLearningConfig(trials=30), generations=6)

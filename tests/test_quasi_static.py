@@ -8,15 +8,15 @@ import pytest
 import torch
 from torchrl.envs.utils import check_env_specs
 
-import envs.quasi_static as qs_module
+import envs.transitions.quasi_static as qs_module
 from envs import PostureModelEnv, QuasiStaticConfig, QuasiStaticModel, forward_cycle, gait_sequence
 from envs.frames import compose
 from envs.posture import DOWN_BACK, DOWN_FRONT, UP_BACK, UP_FRONT
-from envs.quasi_static import (
+from envs.transitions.quasi_static import (
     foot_positions, pairwise_stance_motion, rigid_fit_2d, stance_motion, support_distance,
 )
 from envs.robot import RobotConfig
-from envs.transition_model import PostureTransitionModel
+from envs.transitions.measured_model import PostureTransitionModel
 
 CFG = RobotConfig()
 REACH = (CFG.leg_length - CFG.leg_radius) * math.sin(math.radians(CFG.lift_down_deg))
@@ -250,9 +250,9 @@ def test_bad_configs_and_inputs_raise_clear_errors():
 
 
 def test_qdsega_runs_on_the_quasi_static_model():
-    from qdsega_torch.ga import GAConfig
+    from qdsega_torch.ga.generation import GAConfig
     from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
-    from qdsega_torch.qlearning import QLearningConfig
+    from qdsega_torch.learning.qlearning import QLearningConfig
 
     model = QuasiStaticModel()
     cfg = QDSEGAConfig(ga=GAConfig(population_size=8), qlearning=QLearningConfig(trials=300), generations=2)

@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 import torch
 
-from qdsega_torch.distributed import (
+from qdsega_torch.runs.distributed import (
     RAY_MISSING, merge_records, merge_states, ray_init, shard_experiments, slice_state, train_shard,
 )
-from qdsega_torch.experiment import history_entry
+from qdsega_torch.runs.training_loop import history_entry
 
 ROOT = Path(__file__).resolve().parents[1]
 RAY_REASON = "Ray is not installed (pip install .[ray])"
@@ -38,9 +38,9 @@ def test_ray_init_without_ray_says_how_to_install(monkeypatch):
 @pytest.mark.slow
 def test_shards_merge_to_the_batched_run():
     """Training experiments [0] and [1] apart and merging equals training [0, 1] together (no Ray needed)."""
-    from qdsega_torch.ga import GAConfig
+    from qdsega_torch.ga.generation import GAConfig
     from qdsega_torch.qdsega import QDSEGAConfig
-    from qdsega_torch.qlearning import QLearningConfig
+    from qdsega_torch.learning.qlearning import QLearningConfig
 
     cfg = QDSEGAConfig(ga=GAConfig(population_size=6), qlearning=QLearningConfig(trials=40),
                        target="moving", reward="adjusted", generations=2).to_dict()
@@ -97,7 +97,7 @@ def test_fixed_target_ray_backend_gives_the_local_results(tmp_path):
 @pytest.mark.slow
 def test_map_shards_keeps_order():
     ray = pytest.importorskip("ray", reason=RAY_REASON)
-    from qdsega_torch.distributed import map_shards, ray_shutdown
+    from qdsega_torch.runs.distributed import map_shards, ray_shutdown
 
     ray_init(None, num_cpus=2)
     try:

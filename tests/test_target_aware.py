@@ -11,12 +11,12 @@ import torch
 
 from envs import LeggedRobotEnv, PostureModelEnv, QuasiStaticModel, forward_cycle, turn_left_cycle, turn_right_cycle
 from envs.task import SECTOR_LABELS, TaskConfig, bearing_classes, default_task, target_sector
-from qdsega_torch.evaluation import rollout_physics
-from qdsega_torch.fitness import FitnessConfig, qdsega_fitness
-from qdsega_torch.ga import GAConfig, ga_step, restructure_q_table
-from qdsega_torch.policy import qtable_policy
+from qdsega_torch.evaluation.measures import rollout_physics
+from qdsega_torch.ga.fitness import FitnessConfig, qdsega_fitness
+from qdsega_torch.ga.generation import GAConfig, ga_step, restructure_q_table
+from qdsega_torch.evaluation.policy import qtable_policy
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
-from qdsega_torch.qlearning import QLearningConfig, fast_backend_available, greedy_trial, learn, table_sectors
+from qdsega_torch.learning.qlearning import QLearningConfig, fast_backend_available, greedy_trial, learn, table_sectors
 
 TASK = default_task("moving")  # the moving target's calibration (canonical-80)
 UNIT = TASK.unit_m
@@ -232,7 +232,7 @@ def test_config_validation(kwargs, pattern):
 def test_recipe_options_reach_the_config_and_errors_name_the_option():
     from types import SimpleNamespace
 
-    from qdsega_torch.options import qdsega_config
+    from qdsega_torch.runs.options import qdsega_config
 
     values = {"population": 5, "trials": 10, "generations": 1}
     args = SimpleNamespace(k_sim=4, pc=0.5, pm=0.2, state="posture+target", sectors=5)
