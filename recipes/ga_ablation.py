@@ -35,7 +35,7 @@ if str(ROOT) not in sys.path:
 
 from envs.transitions.models import TRANSITION_MODELS, make_transition_model  # noqa: E402
 from envs.task import TaskConfig  # noqa: E402
-from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint  # noqa: E402
+from qdsega_torch.runs.checkpoint import save_checkpoint  # noqa: E402
 from qdsega_torch.runs.training_loop import run_generations  # noqa: E402
 from qdsega_torch.ga.generation import GAConfig  # noqa: E402
 from qdsega_torch.paper import THRESHOLD  # noqa: E402
@@ -43,8 +43,8 @@ from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain  # noqa: E402
 from qdsega_torch.runs.options import preset_values  # noqa: E402
 from qdsega_torch.learning.qlearning import QLearningConfig  # noqa: E402
 from qdsega_torch.runs.recipe_run import (  # noqa: E402
-    Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
-    resume_command, save_options,
+    Interrupted, atomic_write_json, handle_signals, host_info, open_checkpointed_run, parse_dataclass_args, progress_bar,
+    resume_command,
 )
 from qdsega_torch.stats.resampling import generations_to_reach, mean_ci, paired_permutation_test  # noqa: E402
 
@@ -185,17 +185,8 @@ def format_table(config: dict, variants: dict) -> str:
 def main(argv=None) -> dict:
     args = parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0])
     config = effective_config(args)
-    out = prepare_out_dir(args.resume or args.out, default_prefix="runs/ga_ablation",
-                          resume=args.resume is not None, overwrite=args.overwrite)
-    fp = fingerprint(config)
-    ckpt = out / "checkpoint.pt"
-    if args.resume:
-        state = load_checkpoint(ckpt, config_fingerprint=fp)
-        print(f"resuming {out} ({sum(len(c['history']) for c in state['configs'].values())} generations done)")
-    else:
-        state = {"configs": {}}
-        save_options(out, args)
-    atomic_write_json(out / "config.json", config)
+    out, ckpt, fp, state = open_checkpointed_run(args, config, default_prefix="runs/ga_ablation",
+                                                 fresh_state={"configs": {}})
     model = make_transition_model(config["model"], cache_dir=args.cache_dir or None)
     t0 = time.time()
     with handle_signals() as stop, progress_bar(len(config["variants"]) * config["generations"]) as bar:

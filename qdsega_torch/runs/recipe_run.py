@@ -250,6 +250,27 @@ def prepare_out_dir(out: str | None, *, default_prefix: str, resume: bool, overw
     return path
 
 
+def open_checkpointed_run(args, config: dict, *, default_prefix: str, fresh_state: dict) -> tuple[Path, Path, str, dict]:
+    """The output folder of a recipe run with one ``checkpoint.pt``: ``(out, checkpoint, fingerprint,
+    state)``. With ``args.resume`` the state is the checkpoint's (its config fingerprint must be
+    ``config``'s); else ``fresh_state`` in a new folder (``args.out``, refusing to clobber a run unless
+    ``args.overwrite``) with the options saved. Either way ``config.json`` is (re)written."""
+    from .checkpoint import fingerprint, load_checkpoint
+
+    out = prepare_out_dir(args.resume or args.out, default_prefix=default_prefix, resume=args.resume is not None,
+                          overwrite=args.overwrite)
+    fp = fingerprint(config)
+    ckpt = out / "checkpoint.pt"
+    if args.resume:
+        state = load_checkpoint(ckpt, config_fingerprint=fp)
+        print(f"resuming {out} ({sum(len(c['history']) for c in state['configs'].values())} generations done)")
+    else:
+        state = fresh_state
+        save_options(out, args)
+    atomic_write_json(out / "config.json", config)
+    return out, ckpt, fp, state
+
+
 def atomic_write_json(path: Path, data) -> None:
     """``data`` as indented JSON in ``path``, written atomically."""
     atomic_write_text(path, json.dumps(data, indent=2, sort_keys=False, default=str) + "\n")
