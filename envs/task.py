@@ -46,11 +46,23 @@ BEARING_LABELS = ("left", "ahead", "right")
 """Bearing classes of :func:`bearing_classes` (the paper's Tables 1-2 "Target position")."""
 
 
+CALIBRATIONS = {"fastest-gait": 1.4851, "canonical-80": 0.435}
+"""The named calibrations of the target distance D0 (m; the unit is D0 / 40), each measured by
+``recipes/calibrate_target.py --calibration NAME``:
+
+- ``fastest-gait`` (the default): 40 units = the head's progress of
+  :func:`envs.gaits.fastest_cycle` in 100 steps of full physics from all-down-front, the paper's
+  "maximum gain of the problem ... during the allotted time" (unit 37.13 mm);
+- ``canonical-80`` (the earlier calibration): the canonical forward gait closes D0 in 80 of 100 steps (unit 10.875 mm);
+  the moving target keeps it (:func:`default_task`).
+"""
+
+
 @dataclass(frozen=True)
 class TaskConfig:
     """Target and reward settings (paper units unless noted)."""
 
-    target_distance_m: float = 1.4851
+    target_distance_m: float = CALIBRATIONS["fastest-gait"]
     """D0: initial distance from the robot's head to the target (m); 40 paper units. Calibrated
     (``fastest-gait``, :data:`CALIBRATIONS`): the fastest gait found, :func:`envs.gaits.fastest_cycle`,
     brings the head this much closer to a target straight ahead in 100 steps of full physics."""
@@ -150,18 +162,6 @@ class TaskConfig:
         for name in ("stuck_penalty", "ahead_coef", "side_approach_coef", "side_recede_coef", "progress_coef"):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"TaskConfig.{name} must be a finite number, got {getattr(self, name)}")
-
-
-CALIBRATIONS = {"fastest-gait": 1.4851, "canonical-80": 0.435}
-"""The named calibrations of the target distance D0 (m; the unit is D0 / 40), each measured by
-``recipes/calibrate_target.py --calibration NAME``:
-
-- ``fastest-gait`` (default since issue 17): 40 units = the head's progress of
-  :func:`envs.gaits.fastest_cycle` in 100 steps of full physics from all-down-front, the paper's
-  "maximum gain of the problem ... during the allotted time" (unit 37.13 mm);
-- ``canonical-80`` (before): the canonical forward gait closes D0 in 80 of 100 steps (unit 10.875 mm);
-  the moving target keeps it (:func:`default_task`).
-"""
 
 
 def default_task(target: str) -> "TaskConfig":

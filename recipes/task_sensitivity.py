@@ -121,8 +121,10 @@ def effective_config(args: Args) -> dict:
             cfg = QDSEGAConfig(ga=ga, qlearning=QLearningConfig(trials=values["trials"]), target="fixed",
                                reward="progress", generations=values["generations"])
             runs[f"{cell}/{method}"] = cfg.validate().to_dict()
-    tasks = {cell: {**dataclasses.asdict(cell_task(cell)), "unit_m": cell_task(cell).unit_m,
-                    "calibration": cell_task(cell).calibration} for cell in args.cells}
+    tasks = {}
+    for cell in args.cells:
+        task = cell_task(cell)
+        tasks[cell] = {**dataclasses.asdict(task), "unit_m": task.unit_m, "calibration": task.calibration}
     return {"preset": args.preset, **values, "seed": args.seed, "model": "quasi-static", "cells": list(args.cells),
             "report_unit_m": TaskConfig().unit_m, "tasks": tasks, "qdsega": runs}
 
