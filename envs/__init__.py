@@ -5,17 +5,19 @@
 - :class:`PostureModelEnv`: ``B`` robots stepped by composing measured motions (``batch_size=[B]``).
 - :class:`QuasiStaticModel` (:class:`QuasiStaticConfig`): the robot as a statically stable walker, computed
   from its geometry in tensor math: an instant, idealised second model with the transition model's interface.
-- :func:`make_transition_model`: a transition model by name (``TRANSITION_MODELS``: physics, quasi-static).
+- :func:`make_transition_model`: a transition model by name (``TRANSITION_MODELS``: physics, quasi-static);
+  :class:`TransitionModel`: the protocol both models satisfy.
+- :class:`Task` (:class:`TaskConfig`): the task (target, reward, settings, head offset) as one value.
 """
 
 from .gaits import fastest_cycle, forward_cycle, gait_sequence, turn_left_cycle, turn_right_cycle, wave_cycle
 from .posture import bits_to_genes, genes_to_bits, posture_from_index, posture_index, validate_genes
 from .robot import LeggedRobot, RobotConfig
-from .task import TaskConfig
+from .task import Task, TaskConfig
 
 __all__ = [
     "LeggedRobotEnv", "PostureModelEnv", "PostureTransitionModel", "QuasiStaticModel", "QuasiStaticConfig",
-    "LeggedRobot", "RobotConfig", "TaskConfig",
+    "LeggedRobot", "RobotConfig", "Task", "TaskConfig", "TransitionModel",
     "forward_cycle", "turn_left_cycle", "turn_right_cycle", "gait_sequence", "wave_cycle", "fastest_cycle",
     "genes_to_bits", "bits_to_genes", "posture_index", "posture_from_index", "validate_genes",
     "TRANSITION_MODELS", "make_transition_model",
@@ -35,6 +37,9 @@ def __getattr__(name):  # lazy: importing envs must not import torchrl or start 
     if name in ("QuasiStaticModel", "QuasiStaticConfig"):
         from .transitions import quasi_static
         return getattr(quasi_static, name)
+    if name == "TransitionModel":
+        from .transitions.protocol import TransitionModel
+        return TransitionModel
     if name in ("TRANSITION_MODELS", "make_transition_model"):
         from .transitions import models
         return getattr(models, name)

@@ -16,33 +16,52 @@ from torchrl.envs import EnvBase
 
 from .posture import NUM_GENE_VALUES, NUM_LEGS, validate_genes
 from .robot import RobotConfig
-from .task import REWARDS, TARGETS, TaskConfig, check_choice, default_task, is_stuck, observe_target, target_position, task_step
+from .task import Task, TaskConfig, is_stuck, task_step
 
 
 @dataclass(frozen=True)
 class EnvOptions:
-    """Options common to :class:`LeggedRobotEnv` and :class:`PostureModelEnv` (validated on creation)."""
+    """Episode options common to :class:`LeggedRobotEnv` and :class:`PostureModelEnv` (validated on
+    creation); the task itself is the env's :class:`envs.task.Task`."""
 
-    target: str = "fixed"
-    reward: str = "progress"
     max_steps: int = 100
     start_posture: tuple[int, ...] = (0,) * NUM_LEGS
 
     def validate(self) -> None:
-        check_choice("target", self.target, TARGETS)
-        check_choice("reward", self.reward, REWARDS)
         if not isinstance(self.max_steps, int) or isinstance(self.max_steps, bool) or self.max_steps <= 0:
             raise ValueError(f"max_steps must be a positive int, got {self.max_steps!r}")
         validate_genes(torch.as_tensor(self.start_posture), what="start_posture")
 
 
-def make_options(target, reward, max_steps, start_posture) -> EnvOptions:
+def make_options(max_steps, start_posture) -> EnvOptions:
     if start_posture is None:
         start_posture = (0,) * NUM_LEGS
     posture = validate_genes(torch.as_tensor(start_posture), what="start_posture")
-    options = EnvOptions(target, reward, max_steps, tuple(int(g) for g in posture.reshape(-1).tolist()))
+    options = EnvOptions(max_steps, tuple(int(g) for g in posture.reshape(-1).tolist()))
     options.validate()
     return options
+
+
+def make_task(
+    task: Task | None, target: str | None, reward: str | None, task_config: TaskConfig | None, robot: RobotConfig,
+) -> Task:
+    """The env's :class:`envs.task.Task`: ``task`` as given, or one built from the keyword options
+    (``target`` default ``"fixed"``, ``reward`` default ``"progress"``, ``task_config`` default
+    :func:`envs.task.default_task` of the target) and the robot's head offset. A given ``task`` must
+    be the only task option and have the robot's head offset."""
+    if task is None:
+        return Task.for_robot(robot, target="fixed" if target is None else target,
+                              reward="progress" if reward is None else reward, config=task_config)
+    if not isinstance(task, Task):
+        raise ValueError(f"task must be an envs.task.Task, got {type(task).__name__}")
+    given = [name for name, value in (("target", target), ("reward", reward), ("task_config", task_config))
+             if value is not None]
+    if given:
+        raise ValueError(f"pass either task or {', '.join(given)}, not both (task already holds them)")
+    if task.head_offset_m != robot.head_offset:
+        raise ValueError(f"task.head_offset_m is {task.head_offset_m} m but the robot's head_offset is "
+                         f"{robot.head_offset} m")
+    return task
 
 
 def build_specs(env: EnvBase) -> None:
@@ -113,21 +132,20 @@ def _entries(
 
 
 def initial_observation(
-    pose: torch.Tensor, posture: torch.Tensor, side: torch.Tensor, *, options: EnvOptions, task: TaskConfig,
-    head_offset_m: float,
+    pose: torch.Tensor, posture: torch.Tensor, side: torch.Tensor, *, task: Task,
 ) -> dict[str, torch.Tensor]:
     """Observation entries at step 0 (the target as it is at the start)."""
     step = torch.zeros(side.shape, dtype=torch.int64, device=pose.device)
     not_stuck = torch.zeros(side.shape, dtype=torch.bool, device=pose.device)
-    target_xy = target_position(step, side, head_offset_m, task, kind=options.target).to(pose)
-    distance, bearing = observe_target(pose, target_xy, head_offset_m, task)
+    target_xy = task.target_at(step, side).to(pose)
+    distance, bearing = task.observe(pose, target_xy)
     return _entries(pose, posture, step, side, not_stuck, target_xy, distance, bearing)
 
 
 def task_outcome(
     pose: torch.Tensor, posture: torch.Tensor, prev_distance: torch.Tensor, step_index: torch.Tensor,
     side: torch.Tensor, belly_contact: torch.Tensor, fallen: torch.Tensor, *, delta: torch.Tensor | None = None,
-    options: EnvOptions, task: TaskConfig, head_offset_m: float,
+    options: EnvOptions, task: Task,
 ) -> dict[str, torch.Tensor]:
     """Everything an env step returns (batched, ``[...]`` inputs), by :func:`envs.task.task_step`.
 
@@ -137,11 +155,8 @@ def task_outcome(
     """
     step = step_index + 1
     stuck = is_stuck(belly_contact, fallen)
-    target_xy = target_position(step, side, head_offset_m, task, kind=options.target).to(pose)
-    outcome = task_step(
-        pose, target_xy, prev_distance, stuck, fallen, delta=delta, head_offset_m=head_offset_m, config=task,
-        reward=options.reward,
-    )
+    target_xy = task.target_at(step, side).to(pose)
+    outcome = task_step(pose, target_xy, prev_distance, stuck, fallen, delta=delta, task=task)
     terminated = outcome.terminated
     truncated = (step >= options.max_steps) & ~terminated
     out = _entries(outcome.pose, posture, step, side, stuck, target_xy, outcome.distance, outcome.bearing)
@@ -156,13 +171,3 @@ def task_outcome(
 
 def as_tensordict(entries: dict[str, torch.Tensor], batch_size, device) -> TensorDictBase:
     return TensorDict(entries, batch_size=batch_size, device=device)
-
-
-def default_configs(robot: RobotConfig | None, task: TaskConfig | None, target: str) -> tuple[RobotConfig, TaskConfig]:
-    """The robot and the task, defaults filled in (the task's default depends on the target:
-    :func:`envs.task.default_task`), both validated."""
-    robot = robot or RobotConfig()
-    task = task or default_task(target)
-    robot.validate()
-    task.validate()
-    return robot, task

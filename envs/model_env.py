@@ -19,11 +19,12 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 
 from .base import (
-    as_tensordict, build_specs, check_action, check_target_side, default_configs, initial_observation, make_options,
+    as_tensordict, build_specs, check_action, check_target_side, initial_observation, make_options, make_task,
     seeded_generator, task_outcome,
 )
 from .robot import RobotConfig
-from .task import TaskConfig, observe_target, sample_target_side, target_position
+from .task import Task, TaskConfig, sample_target_side
+from .transitions.protocol import TransitionModel
 
 
 class PostureModelEnv(EnvBase):
@@ -31,8 +32,9 @@ class PostureModelEnv(EnvBase):
 
     Args:
         batch_size: B, the number of robots (an int or a 1-element sequence).
-        model: the transition model (shared cache); default: a new one for ``robot_config``.
-        target, reward, max_steps, start_posture, task_config, seed: as in ``LeggedRobotEnv``.
+        model: the transition model (:class:`envs.transitions.TransitionModel`: measured or
+            quasi-static); default: a new :class:`PostureTransitionModel` for ``robot_config``.
+        target, reward, task_config, task, max_steps, start_posture, seed: as in ``LeggedRobotEnv``.
 
     ``reset`` takes an optional ``"target_side"`` ``[B, 1]`` (+1 / -1) like the physics env.
     The start pose is the origin facing +x (the physics env starts from its settled pose, within
@@ -45,13 +47,14 @@ class PostureModelEnv(EnvBase):
         self,
         batch_size: int | Sequence[int] = 1,
         *,
-        model=None,
-        target: str = "fixed",
-        reward: str = "progress",
+        model: TransitionModel | None = None,
+        target: str | None = None,
+        reward: str | None = None,
         max_steps: int = 100,
         start_posture=None,
         robot_config: RobotConfig | None = None,
         task_config: TaskConfig | None = None,
+        task: Task | None = None,
         seed: int | None = None,
         device: torch.device | str | None = None,
         workers: int | None = None,
@@ -60,7 +63,7 @@ class PostureModelEnv(EnvBase):
         batch = torch.Size([batch_size] if isinstance(batch_size, int) else list(batch_size))
         if len(batch) != 1 or batch[0] < 1:
             raise ValueError(f"batch_size must be a positive int B (robots), got {batch_size!r}")
-        self.options = make_options(target, reward, max_steps, start_posture)
+        self.options = make_options(max_steps, start_posture)
         if model is not None and robot_config is not None and model.config != robot_config:
             raise ValueError("robot_config differs from the model's robot_config; pass one of them")
         if model is None:
@@ -68,12 +71,23 @@ class PostureModelEnv(EnvBase):
 
             model = PostureTransitionModel(robot_config, workers=workers, cache_dir=cache_dir)
         self.model = model
-        self.robot_config, self.task_config = default_configs(model.config, task_config, target)
+        self.robot_config = model.config
+        self.robot_config.validate()
+        self.task = make_task(task, target, reward, task_config, self.robot_config)
         super().__init__(device=device or "cpu", batch_size=batch)
-        self.head_offset_m = self.robot_config.head_offset
         self._start = torch.tensor(self.options.start_posture, dtype=torch.int64, device=self.device)
         build_specs(self)
         self.set_seed(0 if seed is None else seed)
+
+    @property
+    def task_config(self) -> TaskConfig:
+        """The task's :class:`envs.task.TaskConfig` (``self.task.config``)."""
+        return self.task.config
+
+    @property
+    def head_offset_m(self) -> float:
+        """The robot's head offset (m), as the task holds it."""
+        return self.task.head_offset_m
 
     def _set_seed(self, seed: int | None) -> None:
         self.rng = seeded_generator(seed)
@@ -82,15 +96,13 @@ class PostureModelEnv(EnvBase):
         (b,) = self.batch_size
         if side is not None:
             side = check_target_side(side.reshape(b).to(self.device))
-        elif self.options.target == "moving":
+        elif self.task.moving:
             side = sample_target_side((b,), self.rng).to(self.device)
         else:
             side = torch.ones(b, dtype=torch.int64, device=self.device)
         pose = torch.zeros(b, 3, dtype=torch.float32, device=self.device)
         posture = self._start.expand(b, -1).clone()
-        return initial_observation(
-            pose, posture, side, options=self.options, task=self.task_config, head_offset_m=self.head_offset_m
-        )
+        return initial_observation(pose, posture, side, task=self.task)
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         side = None
@@ -116,13 +128,13 @@ class PostureModelEnv(EnvBase):
         side = tensordict["target_side"].reshape(-1)
         step_index = tensordict["step_index"].reshape(-1)
         # the previous distance, recomputed at full precision from the previous pose
-        prev_target = target_position(step_index, side, self.head_offset_m, self.task_config, kind=self.options.target)
-        prev_distance, _ = observe_target(pose, prev_target.to(pose), self.head_offset_m, self.task_config)
+        prev_target = self.task.target_at(step_index, side)
+        prev_distance, _ = self.task.observe(pose, prev_target.to(pose))
         out = task_outcome(
             pose, action, prev_distance, step_index, side,
             motion["belly_contact"].to(self.device), motion["fallen"].to(self.device),
             delta=motion["delta"].to(self.device, torch.float64),
-            options=self.options, task=self.task_config, head_offset_m=self.head_offset_m,
+            options=self.options, task=self.task,
         )
         out.pop("_distance")
         return as_tensordict(out, self.batch_size, self.device)

@@ -7,11 +7,11 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 
 from .base import (
-    as_tensordict, build_specs, check_action, check_target_side, default_configs, initial_observation, make_options,
+    as_tensordict, build_specs, check_action, check_target_side, initial_observation, make_options, make_task,
     seeded_generator, task_outcome,
 )
 from .robot import LeggedRobot, RobotConfig
-from .task import TaskConfig, sample_target_side
+from .task import Task, TaskConfig, sample_target_side
 
 
 class LeggedRobotEnv(EnvBase):
@@ -30,6 +30,11 @@ class LeggedRobotEnv(EnvBase):
     reset tensordict holds a ``"target_side"`` (+1 / -1), and takes an optional
     ``"start_posture"``.
 
+    The task: ``target`` (``"fixed"``, the default, or ``"moving"``), ``reward`` (``"progress"``,
+    the default, or ``"adjusted"``) and ``task_config`` (default :func:`envs.task.default_task` of the
+    target), or all three as one ``task=`` :class:`envs.task.Task` (with the robot's head offset);
+    either way the env holds it as ``env.task``.
+
     Example::
 
         env = LeggedRobotEnv(target="moving", reward="adjusted", seed=0)
@@ -42,29 +47,41 @@ class LeggedRobotEnv(EnvBase):
     def __init__(
         self,
         *,
-        target: str = "fixed",
-        reward: str = "progress",
+        target: str | None = None,
+        reward: str | None = None,
         max_steps: int = 100,
         start_posture=None,
         robot_config: RobotConfig | None = None,
         task_config: TaskConfig | None = None,
+        task: Task | None = None,
         seed: int | None = None,
         device: torch.device | str | None = None,
         gui: bool = False,
         render_mode: str | None = None,
     ):
-        self.options = make_options(target, reward, max_steps, start_posture)
-        self.robot_config, self.task_config = default_configs(robot_config, task_config, target)
+        self.options = make_options(max_steps, start_posture)
+        self.robot_config = robot_config or RobotConfig()
+        self.robot_config.validate()
+        self.task = make_task(task, target, reward, task_config, self.robot_config)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         super().__init__(device=device or "cpu", batch_size=torch.Size([]))
         self.render_mode = render_mode
         self.robot = LeggedRobot(self.robot_config, gui=gui)
-        self.head_offset_m = self.robot_config.head_offset
         self._start = torch.tensor(self.options.start_posture, dtype=torch.int64)
         build_specs(self)
         self._state: dict[str, torch.Tensor] = {}
         self.set_seed(0 if seed is None else seed)
+
+    @property
+    def task_config(self) -> TaskConfig:
+        """The task's :class:`envs.task.TaskConfig` (``self.task.config``)."""
+        return self.task.config
+
+    @property
+    def head_offset_m(self) -> float:
+        """The robot's head offset (m), as the task holds it."""
+        return self.task.head_offset_m
 
     # ------------------------------------------------------------------ TorchRL hooks
     def _set_seed(self, seed: int | None) -> None:
@@ -80,14 +97,12 @@ class LeggedRobotEnv(EnvBase):
         self.robot.reset(start.tolist())
         if tensordict is not None and "target_side" in tensordict.keys():  # a chosen side (evaluation)
             side = check_target_side(tensordict["target_side"].reshape(()).cpu())
-        elif self.options.target == "moving":
+        elif self.task.moving:
             side = sample_target_side((), self.rng)
         else:
             side = torch.tensor(1)
         pose = self._pose_tensor()
-        obs = initial_observation(
-            pose, start.clone(), side, options=self.options, task=self.task_config, head_offset_m=self.head_offset_m
-        )
+        obs = initial_observation(pose, start.clone(), side, task=self.task)
         self._state = {"distance": obs.pop("_distance"), "side": side, "step": torch.tensor(0)}
         return as_tensordict(obs, (), self.device)
 
@@ -98,7 +113,7 @@ class LeggedRobotEnv(EnvBase):
         out = task_outcome(
             pose, action, self._state["distance"], self._state["step"], self._state["side"],
             torch.tensor(info.belly_contact), torch.tensor(info.fallen),
-            options=self.options, task=self.task_config, head_offset_m=self.head_offset_m,
+            options=self.options, task=self.task,
         )
         self._state["distance"] = out.pop("_distance")
         self._state["step"] = self._state["step"] + 1

@@ -9,9 +9,9 @@ it), so the fixed target starts 40 units ahead of the robot's head, the paper's 
 the problem ... during the allotted time". Two calibrations of ``D0`` are named
 (:data:`CALIBRATIONS`, :meth:`TaskConfig.for_calibration`; ``recipes/calibrate_target.py`` measures
 both): ``fastest-gait``, the default, where 40 units are what the fastest gait found
-(:func:`envs.gaits.fastest_cycle`) walks in 100 steps of full physics, and ``canonical-80``, the
-calibration before issue 17, where the canonical forward gait closes D0 in 80 of 100 steps. The
-moving target keeps ``canonical-80`` (:func:`default_task`).
+(:func:`envs.gaits.fastest_cycle`) walks in 100 steps of full physics, and ``canonical-80``,
+where the canonical forward gait closes D0 in 80 of 100 steps. The moving target keeps
+``canonical-80`` (:func:`default_task`).
 
 Bearing ``L_z`` (degrees) is the direction of the target seen from the robot's head:
 0 straight ahead, positive to the robot's left (counter-clockwise), negative to its right.
@@ -53,7 +53,7 @@ CALIBRATIONS = {"fastest-gait": 1.4851, "canonical-80": 0.435}
 - ``fastest-gait`` (the default): 40 units = the head's progress of
   :func:`envs.gaits.fastest_cycle` in 100 steps of full physics from all-down-front, the paper's
   "maximum gain of the problem ... during the allotted time" (unit 37.13 mm);
-- ``canonical-80`` (the earlier calibration): the canonical forward gait closes D0 in 80 of 100 steps (unit 10.875 mm);
+- ``canonical-80``: the canonical forward gait closes D0 in 80 of 100 steps (unit 10.875 mm);
   the moving target keeps it (:func:`default_task`).
 """
 
@@ -73,7 +73,7 @@ class TaskConfig:
     # ---- the moving target [ours]: docs/algorithm.md, "The moving target and the reference controllers"
     moving_path: str = "sweep"
     """``sweep`` (default): along the circle of radius D0 about the head's start, ``sweep_deg`` to
-    its side, then it stays there. ``arc`` (the target before issue 11): along the circle of
+    its side, then it stays there. ``arc``: along the circle of
     radius head offset + D0 about the robot's start, without end. See :func:`target_position`."""
     sweep_deg: float = 45.0
     """``sweep`` path: the angle (deg, about the head's start) the target travels before it stops."""
@@ -122,7 +122,7 @@ class TaskConfig:
     def for_calibration(cls, name: str, **overrides) -> "TaskConfig":
         """The task at the named calibration's ``D0`` (:data:`CALIBRATIONS`), then ``overrides``::
 
-            TaskConfig.for_calibration("canonical-80")   # D0 = 0.435 m, unit 10.875 mm (before issue 17)
+            TaskConfig.for_calibration("canonical-80")   # D0 = 0.435 m, unit 10.875 mm
         """
         check_choice("calibration", name, tuple(CALIBRATIONS))
         return cls(**{"target_distance_m": CALIBRATIONS[name], **overrides})
@@ -178,6 +178,65 @@ def check_choice(name: str, value: str, choices: tuple[str, ...]) -> str:
     return value
 
 
+@dataclass(frozen=True, kw_only=True)
+class Task:
+    """The whole task as one value: the target kind, the reward, the :class:`TaskConfig` and the
+    robot's head offset, validated once here. The envs, :func:`task_step` and QDSEGA's Q-learning
+    (``learn``, ``greedy_trial``, both backends) take it as it is::
+
+        Task(target="moving", reward="adjusted", head_offset_m=RobotConfig().head_offset)
+        Task.for_robot(robot_config, target="fixed", reward="progress", config=TaskConfig())
+    """
+
+    target: str = "fixed"
+    """Where the target goes: ``"fixed"`` or ``"moving"`` (:data:`TARGETS`, :func:`target_position`)."""
+    reward: str = "progress"
+    """The reward: ``"progress"`` or ``"adjusted"`` (:data:`REWARDS`, :class:`RewardKind`)."""
+    head_offset_m: float
+    """How far the robot's head (where the target is observed from) is ahead of its body centre (m):
+    ``RobotConfig.head_offset``."""
+    config: TaskConfig | None = None
+    """Distances, path and reward coefficients; ``None`` (the constructor's default) stands for
+    :func:`default_task` of ``target``, so the field always holds a :class:`TaskConfig`."""
+
+    def __post_init__(self) -> None:
+        check_choice("target", self.target, TARGETS)
+        check_choice("reward", self.reward, REWARDS)
+        head = self.head_offset_m
+        if isinstance(head, bool) or not isinstance(head, (int, float)) or not math.isfinite(head):
+            raise ValueError(f"Task.head_offset_m must be a finite number (m), got {head!r}")
+        object.__setattr__(self, "head_offset_m", float(head))
+        config = default_task(self.target) if self.config is None else self.config
+        if not isinstance(config, TaskConfig):
+            raise ValueError(f"Task.config must be a TaskConfig or None, got {type(config).__name__}")
+        config.validate()
+        object.__setattr__(self, "config", config)
+
+    @classmethod
+    def for_robot(cls, robot, *, target: str = "fixed", reward: str = "progress",
+                  config: TaskConfig | None = None) -> "Task":
+        """The task of ``robot`` (a :class:`envs.robot.RobotConfig`: its ``head_offset``)."""
+        return cls(target=target, reward=reward, config=config, head_offset_m=robot.head_offset)
+
+    @property
+    def moving(self) -> bool:
+        """Whether the target moves (and so draws a side per episode)."""
+        return self.target == "moving"
+
+    @property
+    def reward_kind(self) -> "RewardKind":
+        """The reward as the C kernel's number."""
+        return RewardKind[self.reward.upper()]
+
+    def target_at(self, step: torch.Tensor, side: torch.Tensor) -> torch.Tensor:
+        """``[..., 2]``: where the target is after ``step`` steps on ``side`` (:func:`target_position`)."""
+        return _target_position(step, side, self.head_offset_m, self.config, self.target)
+
+    def observe(self, pose: torch.Tensor, target_xy: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Distance (paper units) and bearing (degrees) of ``target_xy`` from ``pose`` (:func:`observe_target`)."""
+        return observe_target(pose, target_xy, self.head_offset_m, self.config)
+
+
 # ---------------------------------------------------------------- target
 MOVING_PATHS = ("sweep", "arc")
 """Paths of the moving target (``TaskConfig.moving_path``); ``sweep`` is the default."""
@@ -207,7 +266,7 @@ def target_position(
                      '.
                        * <- stops at -sweep_deg (side -1)
 
-    ``arc`` (the path before issue 11): the circle of radius ``head_offset_m + D0`` about O,
+    ``arc``: the circle of radius ``head_offset_m + D0`` about O,
     without end; at its 0.25 units/step a robot that stands still sees it Ahead most steps::
 
               side +1  .-'''-.
@@ -217,6 +276,12 @@ def target_position(
               side -1  '-...-'
     """
     check_choice("target", kind, TARGETS)
+    return _target_position(step, side, head_offset_m, config, kind)
+
+
+def _target_position(step: torch.Tensor, side: torch.Tensor, head_offset_m: float, config: TaskConfig,
+                     kind: str) -> torch.Tensor:
+    """:func:`target_position` of a ``kind`` already checked (a :class:`Task`'s)."""
     step = step.to(torch.get_default_dtype())
     d0 = config.target_distance_m
     if kind == "fixed":
@@ -376,8 +441,7 @@ class StepOutcome(NamedTuple):
 
 def task_step(
     pose: torch.Tensor, target_xy: torch.Tensor, prev_distance: torch.Tensor, stuck: torch.Tensor,
-    fallen: torch.Tensor, *, delta: torch.Tensor | None = None, head_offset_m: float, config: TaskConfig,
-    reward: str,
+    fallen: torch.Tensor, *, delta: torch.Tensor | None = None, task: Task,
 ) -> StepOutcome:
     """One task step, batched over ``[...]``: move, observe the target, reward, termination.
 
@@ -392,19 +456,19 @@ def task_step(
         pose: ``[..., 3]``: the pose *before* the step when ``delta`` is given (it is composed
             with it, :func:`envs.frames.compose`), else the pose *after* the step (as physics
             measured it).
-        target_xy: ``[..., 2]`` where the target is after the step (:func:`target_position`).
+        target_xy: ``[..., 2]`` where the target is after the step (:meth:`Task.target_at`).
         prev_distance: ``[...]`` head-target distance before the step (paper units).
         stuck, fallen: ``[...]`` bool: the step got stuck (:func:`is_stuck`) / the robot fell.
         delta: ``[..., 3]`` body-frame motion of the step (dx, dy [m], dyaw [rad]), or ``None``.
-        reward: ``"progress"`` | ``"adjusted"``.
+        task: the :class:`Task` (its reward, config and head offset; validated when it was made).
     """
-    reward_fn = reward_function(reward)
+    config = task.config
     new_pose = pose if delta is None else compose(pose, delta)
-    distance, bearing = observe_target(new_pose, target_xy, head_offset_m, config)
+    distance, bearing = task.observe(new_pose, target_xy)
     return StepOutcome(
         pose=new_pose,
         distance=distance,
         bearing=bearing,
-        reward=reward_fn(prev_distance, distance, bearing, stuck, config),
+        reward=REWARD_FUNCTIONS[task.reward](prev_distance, distance, bearing, stuck, config),
         terminated=is_terminated(distance, fallen, config),
     )

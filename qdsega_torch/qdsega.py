@@ -28,7 +28,8 @@ import torch
 
 from envs.posture import NUM_LEGS, NUM_POSTURES, validate_genes
 from envs.robot import RobotConfig
-from envs.task import REWARDS, SECTOR_COUNTS, TARGETS, TaskConfig, check_choice, default_task
+from envs.task import REWARDS, SECTOR_COUNTS, TARGETS, Task, TaskConfig, check_choice
+from envs.transitions.protocol import TransitionModel
 
 from .ga.fitness import FitnessConfig, qdsega_fitness
 from .ga.generation import GAConfig, diversity, ga_step
@@ -169,7 +170,9 @@ class QDSEGA:
 
     Args:
         config: the run's :class:`QDSEGAConfig`.
-        model: the :class:`envs.PostureTransitionModel` that supplies (and caches) transitions.
+        model: the :class:`envs.transitions.TransitionModel` that supplies the transitions
+            (:class:`envs.PostureTransitionModel` measures and caches them, :class:`envs.QuasiStaticModel`
+            computes them).
         experiments: B, or a list of experiment ids (their seeds; ``[3]`` reproduces experiment 3
             of a batch alone).
         seed: the base seed.
@@ -182,7 +185,7 @@ class QDSEGA:
     def __init__(
         self,
         config: QDSEGAConfig,
-        model,
+        model: TransitionModel,
         *,
         experiments: int | list[int] = 1,
         seed: int = 0,
@@ -193,10 +196,10 @@ class QDSEGA:
     ):
         self.config = config.validate()
         self.model = model
-        self.task = task_config or default_task(self.config.target)
-        self.task.validate()
         self.robot_config: RobotConfig = model.config
-        self.head_offset_m = self.robot_config.head_offset
+        self.task = Task.for_robot(self.robot_config, target=self.config.target, reward=self.config.reward,
+                                   config=task_config)
+        """The task of every experiment (:class:`envs.task.Task`), from the config's target and reward."""
         self.backend = backend
         self.device = torch.device(device)
         self.experiment_ids = list(range(experiments)) if isinstance(experiments, int) else list(experiments)
@@ -222,6 +225,16 @@ class QDSEGA:
     def experiments(self) -> int:
         return len(self.generators)
 
+    @property
+    def task_config(self) -> TaskConfig:
+        """The task's :class:`envs.task.TaskConfig` (``self.task.config``)."""
+        return self.task.config
+
+    @property
+    def head_offset_m(self) -> float:
+        """The robot's head offset (m), as the task holds it."""
+        return self.task.head_offset_m
+
     # ------------------------------------------------------------------ pieces
     def start_index(self) -> torch.Tensor:
         return start_individual(self.population, self._start_genes)
@@ -233,8 +246,7 @@ class QDSEGA:
     def greedy(self, tables, side: int = 1) -> GreedyResult:
         return greedy_trial(
             self.q_table, tables["delta"], tables["stuck"], tables["fallen"], self.start_index(),
-            steps=self.config.qlearning.steps, task=self.task, target=self.config.target,
-            reward=self.config.reward, head_offset_m=self.head_offset_m, side=side,
+            steps=self.config.qlearning.steps, task=self.task, side=side,
         )
 
     def evaluate_greedy(self, tables) -> tuple[torch.Tensor, torch.Tensor]:
@@ -254,8 +266,7 @@ class QDSEGA:
         tables = self.transition_tables()
         result = learn(
             self.q_table, tables["delta"], tables["stuck"], tables["fallen"], self.start_index(),
-            config=self.config.qlearning, task=self.task, target=self.config.target, reward=self.config.reward,
-            head_offset_m=self.head_offset_m, generators=self.generators, backend=self.backend,
+            config=self.config.qlearning, task=self.task, generators=self.generators, backend=self.backend,
         )
         gain, usage = self.evaluate_greedy(tables)
         proposal_gain = gain
@@ -351,7 +362,7 @@ __all__ = ["QDSEGA", "QDSEGAConfig", "STATES", "SURVIVAL_MODES", "TARGET_SECTORS
            "GenerationRecord", "start_individual", "experiment_generators"]
 
 
-def relearn_gain(population: torch.Tensor, model, config: QDSEGAConfig, *, seed: int, repeats: int = 4,
+def relearn_gain(population: torch.Tensor, model: TransitionModel, config: QDSEGAConfig, *, seed: int, repeats: int = 4,
                  task_config: TaskConfig | None = None) -> torch.Tensor:
     """``[B, repeats]`` greedy gains of Q-learning run afresh (zero Q-table, new random streams) on
     each of the ``B`` populations ``[B, n, 12]``: what a population is worth, apart from the luck of

@@ -31,7 +31,7 @@ from pathlib import Path
 import torch
 
 from envs import fpmath
-from envs.task import TaskConfig
+from envs.task import Task, TaskConfig
 
 REFERENCE = {
     "machine": "the project's CI machine: Intel Xeon, AVX-512, torch 2.13.0+cpu with MKL, pybullet 3.2.7, Linux x86-64",
@@ -183,8 +183,8 @@ def learn_check() -> dict:
     q0 = (torch.rand(B, 3 * n, n, generator=torch.Generator().manual_seed(8)) - 0.5) * 40
 
     def run(backend):
-        res = learn(q0.clone(), *tables, config=cfg, task=task, target="moving", reward="adjusted",
-                    head_offset_m=0.15, backend=backend,
+        res = learn(q0.clone(), *tables, config=cfg,
+                    task=Task(target="moving", reward="adjusted", config=task, head_offset_m=0.15), backend=backend,
                     generators=[torch.Generator().manual_seed(100 + b) for b in range(B)])
         return _digest(res.q_table, res.action_counts, res.trial_return, res.trial_gain, res.bearing_counts)
 

@@ -71,7 +71,7 @@ def trajectories(model, args) -> dict:
     tables = runner.transition_tables()
     runner.step(evolve=False)
     greedy = runner.greedy(tables)
-    unit = runner.task.unit_m
+    unit = runner.task.config.unit_m
     end = greedy.poses[:, -1]
     steps = greedy.steps_taken.clamp_min(1).double()
     return {
@@ -122,7 +122,7 @@ def ga_steps(model, args) -> dict:
         # the greedy path of the controller just learned (record.q_values on `before`)
         path = greedy_trial(record.q_values, tables["delta"], tables["stuck"], tables["fallen"],
                             start_individual(before, torch.tensor(runner.config.start_posture)), steps=runner.config.qlearning.steps,
-                            task=runner.task, target="fixed", reward="progress", head_offset_m=runner.head_offset_m)
+                            task=runner.task)
         for b in range(args.experiments):
             used = set(posture_index(before[b, path.states[b, : int(path.steps_taken[b]) + 1]]).tolist())
             kept = used & set(posture_index(runner.population[b]).tolist())

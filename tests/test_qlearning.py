@@ -6,7 +6,7 @@ import math
 import pytest
 import torch
 
-from envs.task import TaskConfig, observe_target, target_position
+from envs.task import Task, TaskConfig, observe_target, target_position
 from qdsega_torch.learning.qlearning import (
     QLearningConfig,
     fast_backend_available,
@@ -16,6 +16,7 @@ from qdsega_torch.learning.qlearning import (
 
 TASK = TaskConfig()
 HEAD = 0.15
+FIXED = Task(target="fixed", reward="progress", config=TASK, head_offset_m=HEAD)
 UNIT = TASK.unit_m
 
 needs_fast = pytest.mark.skipif(not fast_backend_available(), reason="no working C compiler")
@@ -43,8 +44,9 @@ def run(tables, cfg, backend, target="fixed", reward="progress", q=None, generat
     B, n = delta.shape[:2]
     q = torch.zeros(B, n, n) if q is None else q
     return learn(
-        q, delta, stuck, fallen, start, config=cfg, task=TASK, target=target, reward=reward,
-        head_offset_m=HEAD, generators=gens(B) if generators is None else generators, backend=backend, **kw,
+        q, delta, stuck, fallen, start, config=cfg,
+        task=Task(target=target, reward=reward, config=TASK, head_offset_m=HEAD),
+        generators=gens(B) if generators is None else generators, backend=backend, **kw,
     )
 
 
@@ -222,12 +224,10 @@ def test_learning_finds_the_forward_cycle():
     delta, stuck, fallen, start = tables
     cfg = QLearningConfig(trials=300, steps=100, temperature_decay=0.02)
     res = run(tables, cfg, "auto")
-    greedy = greedy_trial(res.q_table, delta, stuck, fallen, start, steps=100, task=TASK,
-                          target="fixed", reward="progress", head_offset_m=HEAD)
+    greedy = greedy_trial(res.q_table, delta, stuck, fallen, start, steps=100, task=FIXED)
     g = torch.Generator().manual_seed(0)
     random_q = torch.rand(64, 6, 6, generator=g)
-    rand = greedy_trial(random_q, *(t[:1].expand(64, *t.shape[1:]) for t in tables), steps=100, task=TASK,
-                        target="fixed", reward="progress", head_offset_m=HEAD)
+    rand = greedy_trial(random_q, *(t[:1].expand(64, *t.shape[1:]) for t in tables), steps=100, task=FIXED)
     assert (greedy.gain > 35).all() and bool(greedy.terminated.all())
     assert greedy.gain.min() > rand.gain.mean() + 20
     assert (greedy.usage[:, :3].sum(-1) > 0.95).all()
@@ -246,8 +246,7 @@ def test_greedy_ties_go_to_the_lowest_index():
     delta, stuck, fallen, start = straight_tables()
     q = torch.zeros(2, 4, 4)
     q[1, 1, 2] = q[1, 1, 3] = 5.0  # experiment 1 in state 1: tie between 2 and 3 -> 2
-    res = greedy_trial(q, delta, stuck, fallen, start, steps=5, task=TASK, target="fixed",
-                       reward="progress", head_offset_m=HEAD)
+    res = greedy_trial(q, delta, stuck, fallen, start, steps=5, task=FIXED)
     assert res.actions[0].tolist() == [0, 0, 0, 0, 0]
     assert res.actions[1].tolist() == [2, 0, 0, 0, 0]
     assert res.states[1].tolist() == [1, 2, 0, 0, 0, 0]
@@ -257,8 +256,7 @@ def test_greedy_ties_go_to_the_lowest_index():
 
 def test_greedy_gain_termination_and_padding():
     delta, stuck, fallen, start = straight_tables(step_units=0.45)
-    res = greedy_trial(torch.zeros(2, 4, 4), delta, stuck, fallen, start, steps=100, task=TASK,
-                       target="fixed", reward="progress", head_offset_m=HEAD)
+    res = greedy_trial(torch.zeros(2, 4, 4), delta, stuck, fallen, start, steps=100, task=FIXED)
     # d(t) = 40 - 0.45 t <= 1 first at t = 87
     assert res.steps_taken.tolist() == [87, 87] and bool(res.terminated.all())
     torch.testing.assert_close(res.gain, torch.full((2,), 0.45 * 87, dtype=torch.float64), rtol=1e-5, atol=1e-5)
@@ -280,7 +278,7 @@ def test_greedy_gain_termination_and_padding():
 
 def test_greedy_moving_target_sides_mirror():
     delta, stuck, fallen, start = straight_tables(step_units=0.3)
-    kw = dict(steps=100, task=TASK, target="moving", reward="adjusted", head_offset_m=HEAD)
+    kw = dict(steps=100, task=Task(target="moving", reward="adjusted", config=TASK, head_offset_m=HEAD))
     left = greedy_trial(torch.zeros(2, 4, 4), delta, stuck, fallen, start, side=1, **kw)
     right = greedy_trial(torch.zeros(2, 4, 4), delta, stuck, fallen, start, side=torch.tensor([-1, -1]), **kw)
     torch.testing.assert_close(left.bearings, -right.bearings, rtol=1e-5, atol=1e-4)
@@ -297,15 +295,15 @@ def test_auto_falls_back_to_reference_and_warns_once(tmp_path):
 
     code = """
 import warnings, torch
-from envs.task import TaskConfig
+from envs.task import Task, TaskConfig
 from qdsega_torch.learning.qlearning import QLearningConfig, learn
 args = (torch.zeros(1, 3, 3), torch.zeros(1, 3, 3, 3), torch.zeros(1, 3, 3, dtype=torch.bool),
         torch.zeros(1, 3, 3, dtype=torch.bool), torch.zeros(1, dtype=torch.long))
 with warnings.catch_warnings(record=True) as caught:
     warnings.simplefilter("always")
     for _ in range(2):
-        res = learn(*args, config=QLearningConfig(trials=2, steps=3), task=TaskConfig(), target="fixed",
-                    reward="progress", head_offset_m=0.1, generators=[torch.Generator()])
+        res = learn(*args, config=QLearningConfig(trials=2, steps=3), task=Task(head_offset_m=0.1),
+                    generators=[torch.Generator()])
         assert res.backend == "reference", res.backend
 mine = [w for w in caught if "fast backend unavailable" in str(w.message)]
 assert len(mine) == 1, [str(w.message) for w in caught]

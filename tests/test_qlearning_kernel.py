@@ -7,7 +7,7 @@ import re
 import pytest
 import torch
 
-from envs.task import RewardKind, TaskConfig
+from envs.task import RewardKind, Task, TaskConfig
 from qdsega_torch.learning import _kernels
 from qdsega_torch.learning.qlearning import QLearningConfig, fast_backend_available, learn
 from qdsega_torch.learning.qlearning_fast import QLBlock, TASK_FIELDS
@@ -69,8 +69,8 @@ def test_kernel_reads_every_threshold_and_coefficient_from_taskconfig(reward):
     for task in (TaskConfig(), odd):
         for backend in ("fast", "reference"):
             q = torch.zeros(3, 6, 6)
-            results[task, backend] = learn(q, *tables, config=cfg, task=task, target="moving", reward=reward,
-                                           head_offset_m=0.15, backend=backend,
+            results[task, backend] = learn(q, *tables, config=cfg, backend=backend,
+                                           task=Task(target="moving", reward=reward, config=task, head_offset_m=0.15),
                                            generators=[torch.Generator().manual_seed(b) for b in range(3)])
     for task in (TaskConfig(), odd):
         fast, ref = results[task, "fast"], results[task, "reference"]

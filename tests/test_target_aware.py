@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from envs import LeggedRobotEnv, PostureModelEnv, QuasiStaticModel, forward_cycle, turn_left_cycle, turn_right_cycle
-from envs.task import SECTOR_LABELS, TaskConfig, bearing_classes, default_task, target_sector
+from envs.task import SECTOR_LABELS, Task, TaskConfig, bearing_classes, default_task, target_sector
 from qdsega_torch.evaluation.measures import rollout_physics
 from qdsega_torch.ga.fitness import FitnessConfig, qdsega_fitness
 from qdsega_torch.ga.generation import GAConfig, ga_step, restructure_q_table
@@ -62,8 +62,8 @@ def test_kernel_equals_reference_on_the_extended_table(sectors, target, reward):
     q0 = torch.randn(B, sectors * n, n, generator=torch.Generator().manual_seed(5)) * 10
     out = {}
     for backend in ("fast", "reference"):
-        out[backend] = learn(q0.clone(), *tables, config=cfg, task=TASK, target=target, reward=reward,
-                             head_offset_m=HEAD, backend=backend,
+        out[backend] = learn(q0.clone(), *tables, config=cfg, task=Task(target=target, reward=reward, config=TASK,
+                             head_offset_m=HEAD), backend=backend,
                              generators=[torch.Generator().manual_seed(100 + b) for b in range(B)])
     fast, ref = out["fast"], out["reference"]
     assert fast.action_counts.shape == (B, sectors * n, n)
@@ -86,8 +86,8 @@ def test_kernel_sectors_use_taskconfig_bins():
     for task in (TASK, TaskConfig(ahead_bin_deg=5.0, side_bin_deg=20.0)):
         out = {}
         for backend in ("fast", "reference"):
-            out[backend] = learn(torch.zeros(B, S * n, n), *tables, config=cfg, task=task, target="moving",
-                                 reward="progress", head_offset_m=HEAD, backend=backend,
+            out[backend] = learn(torch.zeros(B, S * n, n), *tables, config=cfg, task=Task(target="moving", reward="progress", config=task, head_offset_m=HEAD),
+                                 backend=backend,
                                  generators=[torch.Generator().manual_seed(b) for b in range(B)])
         assert torch.equal(out["fast"].action_counts, out["reference"].action_counts)
         visits[task.ahead_bin_deg] = out["fast"].state_visits.reshape(B, S, n).sum((0, 2))
@@ -98,8 +98,8 @@ def test_kernel_sectors_use_taskconfig_bins():
 def test_table_shape_is_checked():
     tables = random_tables(1, 4)
     with pytest.raises(ValueError, match=r"S\*n rows for n = 4 actions and S in 1, 3, 5"):
-        learn(torch.zeros(1, 8, 4), *tables, config=QLearningConfig(trials=1, steps=2), task=TASK, target="fixed",
-              reward="progress", head_offset_m=HEAD, generators=[torch.Generator()], backend="reference")
+        learn(torch.zeros(1, 8, 4), *tables, config=QLearningConfig(trials=1, steps=2),
+              task=Task(config=TASK, head_offset_m=HEAD), generators=[torch.Generator()], backend="reference")
     assert table_sectors(torch.zeros(2, 15, 5)) == 3 and table_sectors(torch.zeros(5, 5)) == 1
 
 
@@ -119,8 +119,8 @@ def toy_tables(B=1):
 
 
 def greedy(q, side, B=1):
-    return greedy_trial(q, *toy_tables(B), steps=100, task=ARC, target="moving", reward="adjusted",
-                        head_offset_m=HEAD, side=side)
+    return greedy_trial(q, *toy_tables(B), steps=100, task=Task(target="moving", reward="adjusted", config=ARC,
+                        head_offset_m=HEAD), side=side)
 
 
 def test_greedy_controller_turns_toward_the_target_on_a_hand_made_table():
@@ -155,8 +155,8 @@ def test_learning_with_the_target_in_the_state_follows_both_sides():
     results = {}
     for sectors in (1, 3):
         q = torch.zeros(B, sectors * 3, 3)
-        learn(q, *toy_tables(B), config=QLearningConfig(trials=1000), task=ARC, target="moving", reward="adjusted",
-              head_offset_m=HEAD, generators=[torch.Generator().manual_seed(b) for b in range(B)])
+        learn(q, *toy_tables(B), config=QLearningConfig(trials=1000),
+              task=Task(target="moving", reward="adjusted", config=ARC, head_offset_m=HEAD), generators=[torch.Generator().manual_seed(b) for b in range(B)])
         results[sectors] = [greedy(q, side, B) for side in (1, -1)]
     for res in results[3]:
         assert (res.bearing_shares[:, 1] > 0.75).all() and (res.gain > 35).all()

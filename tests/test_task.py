@@ -206,7 +206,7 @@ def test_envs_and_runner_default_to_the_targets_calibration():
         assert env.task_config.calibration == name
         assert float(env.reset()["target_distance"].squeeze()) == pytest.approx(40.0, rel=1e-6)  # float32 obs
         runner = QDSEGA(QDSEGAConfig(target=target, reward="progress"), model, experiments=1)
-        assert runner.task.calibration == name
+        assert runner.task.config.calibration == name and runner.task.target == target
 
 
 def test_canonical_80_reproduces_the_runs_made_before_the_new_calibration():

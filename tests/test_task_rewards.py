@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from envs.task import (
+    Task,
     TaskConfig,
     adjusted_reward,
     bearing_classes,
@@ -180,7 +181,8 @@ def test_task_step_is_move_observe_reward_terminate():
     prev = torch.tensor([40.0, 30.0], **T64)
     stuck, fallen = torch.tensor([False, True]), torch.tensor([False, True])
     for reward, fn in (("adjusted", adjusted_reward), ("progress", progress_reward)):
-        out = task_step(pose, target, prev, stuck, fallen, delta=delta, head_offset_m=0.2, config=ODD, reward=reward)
+        task = Task(reward=reward, config=ODD, head_offset_m=0.2)
+        out = task_step(pose, target, prev, stuck, fallen, delta=delta, task=task)
         d, b = observe_target(out.pose, target, 0.2, ODD)
         assert torch.equal(out.distance, d) and torch.equal(out.bearing, b)
         assert torch.equal(out.reward, fn(prev, d, b, stuck, ODD))

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from envs import PostureModelEnv, RobotConfig
-from envs.task import TaskConfig, default_task, task_step
+from envs.task import Task, TaskConfig, task_step
 from qdsega_torch.learning.qlearning import greedy_trial
 
 N = 6
@@ -51,7 +51,7 @@ def test_model_env_and_greedy_trial_agree(target, reward, side):
     steps = 60
     head = model.config.head_offset
     greedy = greedy_trial(q, delta[None], (belly | fallen)[None], fallen[None], torch.tensor([start]), steps=steps,
-                          task=default_task(target), target=target, reward=reward, head_offset_m=head, side=side)
+                          task=Task(target=target, reward=reward, head_offset_m=head), side=side)
 
     env = PostureModelEnv(1, model=model, target=target, reward=reward, max_steps=steps,
                           start_posture=tuple(population[start].tolist()))
@@ -85,12 +85,12 @@ def test_task_step_composes_or_takes_the_pose_after():
     delta = torch.tensor([[0.02, -0.01, 0.1]], dtype=torch.float64)
     target = torch.tensor([[0.5, 0.3]], dtype=torch.float64)
     no = torch.zeros(1, dtype=torch.bool)
-    moved = task_step(pose, target, torch.tensor([20.0]), no, no, delta=delta, head_offset_m=0.1, config=cfg,
-                      reward="adjusted")
-    after = task_step(moved.pose, target, torch.tensor([20.0]), no, no, head_offset_m=0.1, config=cfg,
-                      reward="adjusted")
+    moved = task_step(pose, target, torch.tensor([20.0]), no, no, delta=delta, task=Task(reward="adjusted", config=cfg,
+                      head_offset_m=0.1))
+    after = task_step(moved.pose, target, torch.tensor([20.0]), no, no, task=Task(reward="adjusted", config=cfg,
+                      head_offset_m=0.1))
     assert torch.equal(moved.pose, after.pose) and torch.equal(moved.reward, after.reward)
     assert moved.pose.dtype == moved.distance.dtype == moved.reward.dtype == torch.float64
     assert moved.terminated.dtype == torch.bool and moved.distance.shape == (1,)
     with pytest.raises(ValueError, match="progress, adjusted"):
-        task_step(pose, target, torch.tensor([20.0]), no, no, head_offset_m=0.1, config=cfg, reward="shaped")
+        task_step(pose, target, torch.tensor([20.0]), no, no, task=Task(reward="shaped", config=cfg, head_offset_m=0.1))

@@ -1,8 +1,8 @@
 """Posture-transition models: what one step from posture ``src`` to posture ``dst`` does to the robot.
 
 Both models answer ``model(src, dst)`` with the body-frame motion, the stuck, fallen and belly
-flags, and the tables ``[n, n]`` of a population, so ``PostureModelEnv`` and Q-learning take
-either:
+flags, and the tables ``[n, n]`` of a population (the :class:`TransitionModel` protocol, in
+``protocol``), so ``PostureModelEnv`` and Q-learning take either:
 
 - ``measured_model``: ``PostureTransitionModel``, every transition measured once in PyBullet,
   with ``measurement`` (the measuring, in-process or in worker processes) and ``store`` (the
@@ -14,3 +14,7 @@ either:
 May import: the rest of ``envs`` (robot, posture, frames, task, fpmath), numpy, torch. Never
 ``qdsega_torch`` or the recipes (``tests/test_layering.py``).
 """
+
+from .protocol import TransitionModel
+
+__all__ = ["TransitionModel"]

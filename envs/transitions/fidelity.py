@@ -17,14 +17,19 @@ from __future__ import annotations
 
 import math
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 from tensordict import TensorDict
 
 from ..frames import compose, point_ahead, relative, wrap_angle
-from ..posture import NUM_LEGS, posture_from_index
+from ..posture import NUM_LEGS
 from ..robot import LeggedRobot
+from .protocol import TransitionModel
+
+if TYPE_CHECKING:
+    from .measured_model import PostureTransitionModel
 
 __all__ = [
     "POSITION_TARGET_PCT", "HEADING_TARGET_DEG", "default_denominator", "sequence_metrics", "check_sequence",
@@ -149,7 +154,7 @@ def physics_rollout(robot: LeggedRobot, sequence, start) -> dict:
             "step_seconds": wall, "step_cpu_seconds": cpu}
 
 
-def model_rollout(model, sequence, start, start_pose) -> dict:
+def model_rollout(model: TransitionModel, sequence, start, start_pose) -> dict:
     """Compose ``model``'s deltas of ``(start, s_0), (s_0, s_1), ...`` from ``start_pose``.
 
     Returns ``poses`` ``[N + 1, 3]``, ``deltas`` ``[N, 3]`` (float64 numpy) and ``stuck`` ``[N]`` bool.
@@ -207,14 +212,8 @@ def pair_agreement(reference: TensorDict, candidate: TensorDict) -> dict:
     }
 
 
-def cached_pairs(model) -> tuple[torch.Tensor, torch.Tensor]:
+def cached_pairs(model: PostureTransitionModel) -> tuple[torch.Tensor, torch.Tensor]:
     """Every pair in a :class:`PostureTransitionModel`'s in-memory cache (with a ``cache_dir``: every
-    pair stored there, read on construction): ``(src, dst)`` ``[N, 12]`` int64 genes, in store order.
-
-    The model has no public listing of its cache; this reads its store's keys (``src_index * 4**12 +
-    dst_index``, the documented cache key)."""
-    store = model._store
-    with store.lock:
-        keys = torch.from_numpy(np.array(store.keys[: store.n], dtype=np.int64))
-    src, dst = keys // 4**NUM_LEGS, keys % 4**NUM_LEGS
-    return posture_from_index(src), posture_from_index(dst)
+    pair stored there, read on construction): ``(src, dst)`` ``[N, 12]`` int64 genes, in store order
+    (:meth:`PostureTransitionModel.cached_pairs`)."""
+    return model.cached_pairs()

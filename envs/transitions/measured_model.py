@@ -33,7 +33,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from ..posture import NUM_LEGS, NUM_POSTURES, posture_index, validate_genes
+from ..posture import NUM_LEGS, NUM_POSTURES, posture_from_index, posture_index, validate_genes
 from ..robot import RobotConfig
 from ..task import is_stuck
 from .measurement import TransitionMeasurer
@@ -155,6 +155,13 @@ class PostureTransitionModel:
         with self._lock:
             self._check_open()
             self._measurer.start()
+
+    def cached_pairs(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Every pair in the in-memory cache (with a ``cache_dir``: every pair stored there, read on
+        construction): ``(src, dst)`` ``[N, 12]`` int64 genes, in the order they were stored."""
+        with self._store.lock:
+            keys = torch.from_numpy(np.array(self._store.keys[: self._store.n], dtype=np.int64))
+        return posture_from_index(keys // NUM_POSTURES), posture_from_index(keys % NUM_POSTURES)
 
     @property
     def hit_rate(self) -> float:

@@ -87,25 +87,24 @@ import torch
 from envs.fpmath import exp_scalar
 from envs.task import (
     BEARING_LABELS,
-    REWARDS,
     SECTOR_COUNTS,
-    TARGETS,
+    Task,
     TaskConfig,
     bearing_classes,
     check_choice,
-    observe_target,
-    target_position,
     target_sector,
     task_step,
 )
 
 from .qlearning_fast import baseline_learn, kernel as _kernel, learn_fast
+from .qlearning_inputs import LearnOutputs
 from .qlearning_reference import learn_reference
 
 __all__ = [
     "BACKENDS",
     "BEARING_LABELS",
     "GreedyResult",
+    "LearnOutputs",
     "LearnResult",
     "QLearningConfig",
     "fast_backend_available",
@@ -168,7 +167,9 @@ class QLearningConfig:
 # ------------------------------------------------------------------------------------ results
 @dataclass
 class LearnResult:
-    """What :func:`learn` returns. ``B`` experiments, ``n`` individuals, ``N`` trials."""
+    """What :func:`learn` returns. ``B`` experiments, ``n`` individuals, ``N`` trials. The fields
+    from :attr:`trial_return` to :attr:`bearing_counts` are those of the :class:`LearnOutputs` the
+    backend filled."""
 
     q_table: torch.Tensor
     """``[B, S*n, n]`` float32: the learned Q-table (the same tensor as the input, updated in place);
@@ -265,8 +266,8 @@ class GreedyResult:
     """``[B]`` bool: ended by termination (reached or fallen) rather than by the step limit."""
     side: torch.Tensor
     """``[B]`` int64: the target side used (+1 left, -1 right; irrelevant for ``fixed``)."""
-    task: TaskConfig = TaskConfig()
-    """The task settings of the trial (its ``ahead_bin_deg`` splits :attr:`bearing_shares`)."""
+    task: Task
+    """The task of the trial (its config's ``ahead_bin_deg`` splits :attr:`bearing_shares`)."""
 
     @property
     def bearing_shares(self) -> torch.Tensor:
@@ -274,7 +275,7 @@ class GreedyResult:
         (bearing after each step)."""
         t = torch.arange(1, self.bearings.shape[-1], device=self.bearings.device)
         taken = t <= self.steps_taken[:, None]
-        cls = bearing_classes(self.bearings[:, 1:], self.task)
+        cls = bearing_classes(self.bearings[:, 1:], self.task.config)
         counts = (cls & taken[..., None]).sum(1).to(torch.float64)
         return counts / counts.sum(-1, keepdim=True).clamp_min(1.0)
 
@@ -317,6 +318,12 @@ def _check_tables(q_table, delta, stuck, fallen, start) -> tuple[int, int, int]:
     if B and (int(start.min()) < 0 or int(start.max()) >= n):
         raise ValueError(f"start must be in 0..{n - 1}, got values in {int(start.min())}..{int(start.max())}")
     return B, n, sectors
+
+
+def _check_task(task) -> None:
+    if not isinstance(task, Task):
+        raise ValueError(f"task must be an envs.task.Task (target, reward, config, head offset), "
+                         f"got {type(task).__name__}")
 
 
 # ------------------------------------------------------------------------------------ backends
@@ -393,7 +400,7 @@ def measure_rate(
         cfg = QLearningConfig(trials=trials, steps=steps, temperature_decay=decay, block_trials=min(trials, 50))
         q = torch.zeros(experiments, n, n)
         gens = [torch.Generator().manual_seed(seed * 100_003 + b) for b in range(experiments)]
-        res = learn(q, *tables, config=cfg, task=task, target=target, reward=reward, head_offset_m=0.15,
+        res = learn(q, *tables, config=cfg, task=Task(target=target, reward=reward, config=task, head_offset_m=0.15),
                     generators=gens, backend=backend, num_threads=num_threads)
         return res.steps_per_s, res.elapsed_s
 
@@ -414,10 +421,7 @@ def learn(
     start: torch.Tensor,
     *,
     config: QLearningConfig,
-    task: TaskConfig,
-    target: str,
-    reward: str,
-    head_offset_m: float,
+    task: Task,
     generators: Sequence[torch.Generator],
     backend: str = "auto",
     num_threads: int | None = None,
@@ -432,9 +436,7 @@ def learn(
             ``delta`` is used as float32 (converted if needed) by both backends.
         start: ``[B]`` int64 start state of every trial.
         config: :class:`QLearningConfig` (validated here).
-        task: target / reward settings. ``target``: ``"fixed"`` | ``"moving"``; ``reward``:
-            ``"progress"`` | ``"adjusted"``.
-        head_offset_m: head position ahead of the body centre (m).
+        task: the :class:`envs.task.Task`: target, reward, task config and head offset.
         generators: one ``torch.Generator`` per experiment; experiment ``b`` draws only from
             ``generators[b]`` (on that generator's device), so the results of ``b`` do not
             depend on the batch it is in.
@@ -449,9 +451,7 @@ def learn(
     """
     global _WARNED
     config.validate()
-    task.validate()
-    check_choice("target", target, TARGETS)
-    check_choice("reward", reward, REWARDS)
+    _check_task(task)
     if backend != "baseline":  # the pre-issue-12 kernel: measure_rate(kernel="baseline") only
         check_choice("backend", backend, BACKENDS)
     elif q_table.shape[1] != q_table.shape[2]:
@@ -462,8 +462,6 @@ def learn(
         raise ValueError(f"generators must hold one torch.Generator per experiment ({B}), got {len(generators)}")
     if not all(isinstance(g, torch.Generator) for g in generators):
         raise ValueError("generators must be torch.Generator objects")
-    if not (isinstance(head_offset_m, (int, float)) and math.isfinite(head_offset_m)):
-        raise ValueError(f"head_offset_m must be a finite number, got {head_offset_m!r}")
 
     if backend == "auto":
         if q_table.device.type == "cpu":
@@ -490,25 +488,16 @@ def learn(
         odev = torch.device("cpu")
     else:
         odev = q_table.device
-    out = (
-        torch.zeros(B, N, dtype=torch.float64, device=odev),
-        torch.zeros(B, N, dtype=torch.int64, device=odev),
-        torch.zeros(B, N, dtype=torch.float64, device=odev),
-        torch.zeros(B, N, dtype=torch.bool, device=odev),
-        torch.zeros(B, sectors * n, n, dtype=torch.int64, device=odev),
-        torch.zeros(B, 3, dtype=torch.int64, device=odev),
-    )
+    out = LearnOutputs.zeros(B, N, sectors * n, n, odev)
     with torch.no_grad():
         if backend in ("fast", "baseline"):
             threads = _default_threads(B) if num_threads is None else max(1, int(num_threads))
             runner = learn_fast if backend == "fast" else baseline_learn
-            runner(q_table, delta, stuck, fallen, start, config, task, target, reward,
-                   float(head_offset_m), generators, out, threads)
+            runner(q_table, delta, stuck, fallen, start, config, task, generators, out, threads)
         else:
-            learn_reference(q_table, delta, stuck, fallen, start, config, task, target, reward,
-                            float(head_offset_m), generators, out)
-    out = tuple(o.to(q_table.device) for o in out)
-    return LearnResult(q_table, *out, backend=backend, elapsed_s=time.perf_counter() - t0)
+            learn_reference(q_table, delta, stuck, fallen, start, config, task, generators, out)
+    stats = dict(out.to(q_table.device).items())
+    return LearnResult(q_table=q_table, **stats, backend=backend, elapsed_s=time.perf_counter() - t0)
 
 
 # ------------------------------------------------------------------------------------ greedy
@@ -520,23 +509,19 @@ def greedy_trial(
     start: torch.Tensor,
     *,
     steps: int,
-    task: TaskConfig,
-    target: str,
-    reward: str,
-    head_offset_m: float,
+    task: Task,
     side: int | torch.Tensor | None = None,
 ) -> GreedyResult:
     """One greedy trial per experiment: ``a = argmax Q[x, :]`` (ties: the lowest index), with
     ``x`` the state's row ``sector * n + s`` of a ``[B, S*n, n]`` table (:func:`learn`): the
     sector of the bearing observed before the step.
 
-    Same dynamics, observation, reward and termination as :func:`learn`, no learning. ``side``:
+    Same dynamics, observation, reward and termination as :func:`learn` (``task``: the
+    :class:`envs.task.Task`), no learning. ``side``:
     the moving target's side (+1 left, -1 right), an int or a ``[B]`` tensor; ``None`` means +1.
     Batched torch on ``q_table``'s device; the terminated experiments keep their last values.
     """
-    task.validate()
-    check_choice("target", target, TARGETS)
-    check_choice("reward", reward, REWARDS)
+    _check_task(task)
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
     B, n, sectors = _check_tables(q_table, delta, stuck, fallen, start)
@@ -547,7 +532,7 @@ def greedy_trial(
     side_t = torch.as_tensor(side, dtype=torch.int64, device=dev).expand(B).clone()
     if not bool(((side_t == 1) | (side_t == -1)).all()):
         raise ValueError(f"side must be +1 or -1, got {side!r}")
-    head = float(head_offset_m)
+    config = task.config
     bidx = torch.arange(B, device=dev)
     f64 = torch.float64
     step0 = torch.zeros(B, dtype=torch.int64, device=dev)
@@ -555,10 +540,10 @@ def greedy_trial(
     with torch.no_grad():
         pose = torch.zeros(B, 3, dtype=f64, device=dev)
         s = start.to(torch.int64)
-        tgt = target_position(step0, side_t, head, task, kind=target)
-        d, bearing = observe_target(pose, tgt, head, task)
+        tgt = task.target_at(step0, side_t)
+        d, bearing = task.observe(pose, tgt)
         d0 = d
-        sec = target_sector(bearing, task, sectors=sectors)
+        sec = target_sector(bearing, config, sectors=sectors)
         poses, states, sectors_, targets_, dists, bears = [pose], [s], [sec], [tgt], [d], [bearing]
         actions, rewards = [], []
         active = torch.ones(B, dtype=torch.bool, device=dev)
@@ -567,10 +552,9 @@ def greedy_trial(
         ret = torch.zeros(B, dtype=f64, device=dev)
         for t in range(steps):
             a = q_table[bidx, sec * n + s].argmax(-1)
-            new_tgt = target_position(step0 + (t + 1), side_t, head, task, kind=target)
+            new_tgt = task.target_at(step0 + (t + 1), side_t)
             step = task_step(
-                pose, new_tgt, d, stuck[bidx, s, a], fallen[bidx, s, a], delta=delta[bidx, s, a].double(),
-                head_offset_m=head, config=task, reward=reward,
+                pose, new_tgt, d, stuck[bidx, s, a], fallen[bidx, s, a], delta=delta[bidx, s, a].double(), task=task,
             )
             new_pose, new_d, new_bearing, r, done = step
             counts[bidx, a] += active.to(f64)
@@ -584,7 +568,7 @@ def greedy_trial(
             tgt = torch.where(active[:, None], new_tgt, tgt)
             d = torch.where(active, new_d, d)
             bearing = torch.where(active, new_bearing, bearing)
-            sec = target_sector(bearing, task, sectors=sectors)
+            sec = target_sector(bearing, config, sectors=sectors)
             active = active & ~done
             poses.append(pose)
             states.append(s)

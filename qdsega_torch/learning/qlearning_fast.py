@@ -20,9 +20,9 @@ from concurrent.futures import ThreadPoolExecutor
 
 import torch
 
-from envs.task import RewardKind, TaskConfig
+from envs.task import Task, TaskConfig
 
-from .qlearning_inputs import draw_block, target_table
+from .qlearning_inputs import LearnOutputs, draw_block, target_table
 
 ABI_VERSION = 3
 TASK_FIELDS = (
@@ -114,7 +114,7 @@ def _baseline_kernel():
         return _BASELINE
 
 
-def _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, head, generators, call):
+def _run_blocks(q, delta, stuck, fallen, start, cfg, task: Task, generators, call):
     """The block loop shared by the kernel and the baseline: draw, then ``call(block args)``.
 
     The next block's uniforms are drawn (``torch.rand`` per experiment: ~15 ns per agent-step,
@@ -127,8 +127,8 @@ def _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, head, generat
     qc = q if (q.device.type == "cpu" and q.is_contiguous()) else q.detach().to("cpu").contiguous()
     cpu = lambda t, dt: t.detach().to(device="cpu", dtype=dt).contiguous()  # noqa: E731
     tables = (cpu(delta, torch.float32), cpu(stuck, torch.bool), cpu(fallen, torch.bool), cpu(start, torch.int64))
-    targets = target_table(steps, task, target, head)
-    moving = target == "moving"
+    targets = target_table(steps, task)
+    moving = task.moving
     blocks = [(k0, min(K, cfg.trials - k0)) for k0 in range(0, cfg.trials, K)]
     buffers = [(torch.empty(B, K, steps, dtype=torch.float64), torch.empty(B, K, dtype=torch.int64)) for _ in range(2)]
 
@@ -160,14 +160,15 @@ def _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, head, generat
         q.copy_(qc)
 
 
-def learn_fast(q, delta, stuck, fallen, start, cfg, task: TaskConfig, target, reward, head, generators, out,
+def learn_fast(q, delta, stuck, fallen, start, cfg, task: Task, generators, out: LearnOutputs,
                num_threads: int) -> None:
     """Run ``cfg.trials`` trials in the C kernel (arguments as in the reference backend;
     ``q [B, S*n, n]`` with ``S`` target sectors, passed as ``num_sectors``)."""
     fn = kernel()
-    ret, length, gain, term, counts, bearings = out
+    ret, length, gain, term = out.trial_return, out.trial_steps, out.trial_gain, out.trial_terminated
     B, n = q.shape[0], q.shape[2]
     num_sectors = q.shape[1] // n
+    config = task.config
 
     def call(qc, tables, u, side, targets, temps, k0, kb):
         delta_c, stuck_c, fallen_c, start_c = tables
@@ -176,27 +177,29 @@ def learn_fast(q, delta, stuck, fallen, start, cfg, task: TaskConfig, target, re
             Q=qc.data_ptr(), delta=delta_c.data_ptr(), stuck=stuck_c.data_ptr(), fallen=fallen_c.data_ptr(),
             start=start_c.data_ptr(), u=u.data_ptr(), side=side.data_ptr(), targets=targets.data_ptr(),
             temps=temps.data_ptr(), alpha=float(cfg.alpha), gamma=float(cfg.gamma),
-            head_offset_m=float(head), unit_m=float(task.unit_m),
-            **{name: float(getattr(task, name)) for name in TASK_FIELDS},
-            reward_kind=int(RewardKind[reward.upper()]),
+            head_offset_m=task.head_offset_m, unit_m=float(config.unit_m),
+            **{name: float(getattr(config, name)) for name in TASK_FIELDS},
+            reward_kind=int(task.reward_kind),
             returns=ret[:, k0:].data_ptr(), lengths=length[:, k0:].data_ptr(), gains=gain[:, k0:].data_ptr(),
-            term=term[:, k0:].data_ptr(), out_stride=cfg.trials, counts=counts.data_ptr(),
-            bearings=bearings.data_ptr(), num_threads=num_threads,
+            term=term[:, k0:].data_ptr(), out_stride=cfg.trials, counts=out.action_counts.data_ptr(),
+            bearings=out.bearing_counts.data_ptr(), num_threads=num_threads,
         )
         return fn(ctypes.byref(args))
 
-    _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, head, generators, call)
+    _run_blocks(q, delta, stuck, fallen, start, cfg, task, generators, call)
 
 
-def baseline_learn(q, delta, stuck, fallen, start, cfg, task: TaskConfig, target, reward, head, generators, out,
+def baseline_learn(q, delta, stuck, fallen, start, cfg, task: Task, generators, out: LearnOutputs,
                    num_threads: int) -> None:
     """The pre-issue-12 kernel (``qlearning_baseline.c``), for the benchmark only. It hard-codes
     the paper's coefficients, so it refuses a non-default :class:`TaskConfig` reward block."""
     default = TaskConfig()
-    if any(getattr(task, f) != getattr(default, f) for f in TASK_FIELDS if f not in ("reach_radius", "stuck_penalty")):
+    config, head = task.config, task.head_offset_m
+    if any(getattr(config, f) != getattr(default, f) for f in TASK_FIELDS if f not in ("reach_radius", "stuck_penalty")):
         raise ValueError("the baseline kernel knows only the paper's reward bins and coefficients")
     fn = _baseline_kernel()
-    ret, length, gain, term, counts, bearings = out
+    ret, length, gain, term = out.trial_return, out.trial_steps, out.trial_gain, out.trial_terminated
+    counts, bearings = out.action_counts, out.bearing_counts
     B, n = q.shape[0], q.shape[1]
 
     def call(qc, tables, u, side, targets, temps, k0, kb):
@@ -205,10 +208,10 @@ def baseline_learn(q, delta, stuck, fallen, start, cfg, task: TaskConfig, target
             B, n, kb, cfg.steps,
             qc.data_ptr(), delta_c.data_ptr(), stuck_c.data_ptr(), fallen_c.data_ptr(), start_c.data_ptr(),
             u.data_ptr(), side.data_ptr(), targets.data_ptr(), temps.data_ptr(),
-            float(cfg.alpha), float(cfg.gamma), float(head), float(task.unit_m),
-            float(task.reach_radius), float(task.stuck_penalty), int(RewardKind[reward.upper()]),
+            float(cfg.alpha), float(cfg.gamma), float(head), float(config.unit_m),
+            float(config.reach_radius), float(config.stuck_penalty), int(task.reward_kind),
             ret[:, k0:].data_ptr(), length[:, k0:].data_ptr(), gain[:, k0:].data_ptr(), term[:, k0:].data_ptr(),
             cfg.trials, counts.data_ptr(), bearings.data_ptr(), num_threads,
         )
 
-    _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, head, generators, call)
+    _run_blocks(q, delta, stuck, fallen, start, cfg, task, generators, call)

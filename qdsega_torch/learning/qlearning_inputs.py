@@ -1,4 +1,5 @@
-"""What both Q-learning backends consume: the pre-drawn random numbers and the target table.
+"""What both Q-learning backends share: the pre-drawn random numbers, the target table and the
+statistics they fill (:class:`LearnOutputs`).
 
 Kept apart so that :mod:`qdsega_torch.learning.qlearning_reference` and :mod:`qdsega_torch.learning.qlearning_fast`
 provably read the same numbers (the randomness contract is in :mod:`qdsega_torch.learning.qlearning`).
@@ -6,11 +7,12 @@ provably read the same numbers (the randomness contract is in :mod:`qdsega_torch
 
 from __future__ import annotations
 
+from dataclasses import dataclass, fields
 from typing import Sequence
 
 import torch
 
-from envs.task import TaskConfig, sample_target_side, target_position
+from envs.task import Task, sample_target_side
 
 
 def draw_block(
@@ -31,11 +33,52 @@ def draw_block(
             side_out[b, :trials].fill_(1)
 
 
-def target_table(steps: int, task: TaskConfig, target: str, head_offset_m: float) -> torch.Tensor:
-    """``[2, steps+1, 2]`` float64: ``target_position(t, side)`` for side -1, +1 and t = 0..steps.
+def target_table(steps: int, task: Task) -> torch.Tensor:
+    """``[2, steps+1, 2]`` float64: ``task.target_at(t, side)`` for side -1, +1 and t = 0..steps.
 
     Computed once per call and shared by both backends, so that they see bit-identical targets
     (torch's vectorised and scalar cos/sin may differ in the last ulp)."""
     t = torch.arange(steps + 1)
-    rows = [target_position(t, torch.full_like(t, side), head_offset_m, task, kind=target) for side in (-1, 1)]
+    rows = [task.target_at(t, torch.full_like(t, side)) for side in (-1, 1)]
     return torch.stack(rows).to(torch.float64).contiguous()
+
+
+@dataclass
+class LearnOutputs:
+    """The per-trial and per-state statistics a backend fills in place (``B`` experiments, ``N``
+    trials, ``S*n`` Q-table rows, ``n`` actions); the fields of the same names of
+    :class:`~qdsega_torch.learning.qlearning.LearnResult`."""
+
+    trial_return: torch.Tensor
+    """``[B, N]`` float64: undiscounted sum of rewards of each trial."""
+    trial_steps: torch.Tensor
+    """``[B, N]`` int64: steps taken in each trial."""
+    trial_gain: torch.Tensor
+    """``[B, N]`` float64: ``d(0) - d(end)`` of each trial (paper units)."""
+    trial_terminated: torch.Tensor
+    """``[B, N]`` bool: the trial ended by termination."""
+    action_counts: torch.Tensor
+    """``[B, S*n, n]`` int64: how often action ``a`` was taken in row ``x``."""
+    bearing_counts: torch.Tensor
+    """``[B, 3]`` int64: steps whose bearing after the step was left / ahead / right."""
+
+    @classmethod
+    def zeros(cls, B: int, trials: int, rows: int, n: int, device: torch.device) -> "LearnOutputs":
+        """All statistics zero, on ``device``."""
+        f64, i64 = torch.float64, torch.int64
+        return cls(
+            trial_return=torch.zeros(B, trials, dtype=f64, device=device),
+            trial_steps=torch.zeros(B, trials, dtype=i64, device=device),
+            trial_gain=torch.zeros(B, trials, dtype=f64, device=device),
+            trial_terminated=torch.zeros(B, trials, dtype=torch.bool, device=device),
+            action_counts=torch.zeros(B, rows, n, dtype=i64, device=device),
+            bearing_counts=torch.zeros(B, 3, dtype=i64, device=device),
+        )
+
+    def to(self, device: torch.device) -> "LearnOutputs":
+        """The same statistics on ``device`` (no copy where they are there already)."""
+        return LearnOutputs(**{name: tensor.to(device) for name, tensor in self.items()})
+
+    def items(self) -> list[tuple[str, torch.Tensor]]:
+        """``(field name, tensor)`` pairs, in field order."""
+        return [(f.name, getattr(self, f.name)) for f in fields(self)]

@@ -10,9 +10,9 @@ from __future__ import annotations
 import torch
 
 from envs.fpmath import exp as fp_exp
-from envs.task import bearing_classes, observe_target, target_sector, task_step
+from envs.task import Task, bearing_classes, target_sector, task_step
 
-from .qlearning_inputs import draw_block, target_table
+from .qlearning_inputs import LearnOutputs, draw_block, target_table
 
 
 def boltzmann_draw(q_rows: torch.Tensor, temperature: float, u: torch.Tensor) -> torch.Tensor:
@@ -31,33 +31,34 @@ def boltzmann_draw(q_rows: torch.Tensor, temperature: float, u: torch.Tensor) ->
     return torch.searchsorted(cdf, x, right=True).squeeze(-1).clamp_max(n - 1)
 
 
-def learn_reference(q, delta, stuck, fallen, start, cfg, task, target, reward, head, generators, out) -> None:
-    """Run ``cfg.trials`` trials, updating ``q [B, S*n, n]`` in place and filling ``out`` (the
-    tensors of :class:`~qdsega_torch.learning.qlearning.LearnResult`, on ``q``'s device). ``S`` target
-    sectors (1: the paper's posture-only state): the state's row is ``sector * n + posture``."""
+def learn_reference(q, delta, stuck, fallen, start, cfg, task: Task, generators, out: LearnOutputs) -> None:
+    """Run ``cfg.trials`` trials, updating ``q [B, S*n, n]`` in place and filling ``out`` (on
+    ``q``'s device). ``S`` target sectors (1: the paper's posture-only state): the state's row is
+    ``sector * n + posture``."""
     B, n = q.shape[0], q.shape[2]
     sectors = q.shape[1] // n
     dev = q.device
     steps, K = cfg.steps, cfg.block_trials
-    moving = target == "moving"
     alpha, gamma = float(cfg.alpha), float(cfg.gamma)
     bidx = torch.arange(B, device=dev)
     start = start.to(torch.int64)
-    ret_all, len_all, gain_all, term_all, counts, bearings = out
+    ret_all, len_all, gain_all, term_all = out.trial_return, out.trial_steps, out.trial_gain, out.trial_terminated
+    counts, bearings = out.action_counts, out.bearing_counts
+    config = task.config
     u = torch.empty(B, K, steps, dtype=torch.float64, device=dev)
     side = torch.empty(B, K, dtype=torch.int64, device=dev)
     zero_pose = torch.zeros(B, 3, dtype=torch.float64, device=dev)
-    targets_by_side = target_table(steps, task, target, head).to(dev)
+    targets_by_side = target_table(steps, task).to(dev)
     for k0 in range(0, cfg.trials, K):
         kb = min(K, cfg.trials - k0)
-        draw_block(generators, kb, steps, moving, u, side)
+        draw_block(generators, kb, steps, task.moving, u, side)
         for j in range(kb):
             T = cfg.temperature(k0 + j)
             targets = targets_by_side[(side[:, j] > 0).to(torch.int64)]  # [B, steps+1, 2]
             s = start
             pose = zero_pose
-            d_prev, bearing = observe_target(pose, targets[:, 0], head, task)
-            row = target_sector(bearing, task, sectors=sectors) * n + s  # the state: (sector, posture)
+            d_prev, bearing = task.observe(pose, targets[:, 0])
+            row = target_sector(bearing, config, sectors=sectors) * n + s  # the state: (sector, posture)
             d0 = d_prev
             active = torch.ones(B, dtype=torch.bool, device=dev)
             ret = torch.zeros(B, dtype=torch.float64, device=dev)
@@ -67,11 +68,11 @@ def learn_reference(q, delta, stuck, fallen, start, cfg, task, target, reward, h
                 # the task step: motion, observation, reward, termination
                 step = task_step(
                     pose, targets[:, t + 1], d_prev, stuck[bidx, s, a], fallen[bidx, s, a],
-                    delta=delta[bidx, s, a].double(), head_offset_m=head, config=task, reward=reward,
+                    delta=delta[bidx, s, a].double(), task=task,
                 )
                 r, done = step.reward, step.terminated
                 # one-step Q-learning; the next state's sector is the bearing observed after the step
-                next_row = target_sector(step.bearing, task, sectors=sectors) * n + a
+                next_row = target_sector(step.bearing, config, sectors=sectors) * n + a
                 q_next = q[bidx, next_row].amax(-1).double()
                 q_sa = q[bidx, row, a]
                 q_sa_d = q_sa.double()
@@ -81,7 +82,7 @@ def learn_reference(q, delta, stuck, fallen, start, cfg, task, target, reward, h
                 # statistics
                 act = active.to(torch.int64)
                 counts[bidx, row, a] += act
-                bearings += bearing_classes(step.bearing, task).to(torch.int64) * act[:, None]
+                bearings += bearing_classes(step.bearing, config).to(torch.int64) * act[:, None]
                 ret = ret + torch.where(active, r, torch.zeros_like(r))
                 length = length + act
                 pose = torch.where(active[:, None], step.pose, pose)
