@@ -29,6 +29,7 @@ import numpy as np
 import torch
 
 from .transitions.fidelity import check_sequence, model_rollout, physics_rollout
+from .transitions.protocol import TransitionModel
 from .frames import compose, relative, wrap_angle
 from .gaits import wave_cycle
 from .posture import NUM_GENE_VALUES, NUM_LEGS, posture_index
@@ -142,14 +143,14 @@ def measure_cycle(cycle, steps: int = 100, config: RobotConfig | None = None, *,
     return measure_sequence(cycle_sequence(cycle, steps), config=config, robot=robot)
 
 
-def model_cycle(cycle, model, steps: int = 100) -> dict:
+def model_cycle(cycle, model: TransitionModel, steps: int = 100) -> dict:
     """``cycle`` walked for ``steps`` steps on a transition model (``PostureTransitionModel`` or
     ``QuasiStaticModel``), by :func:`envs.transitions.fidelity.model_rollout` from pose (0, 0, 0)."""
     out = model_rollout(model, cycle_sequence(cycle, steps), START, (0.0, 0.0, 0.0))
     return trajectory_metrics(out["poses"], out["stuck"])
 
 
-def model_cycles(cycles: Sequence[torch.Tensor], model, steps: int = 100) -> list[dict]:
+def model_cycles(cycles: Sequence[torch.Tensor], model: TransitionModel, steps: int = 100) -> list[dict]:
     """:func:`model_cycle` for many cycles at once (one model call per cycle length: the ``k + 1``
     distinct pairs of each cycle, start -> cycle[0] and around the cycle, then composed batched)."""
     out: list[dict | None] = [None] * len(cycles)
@@ -188,8 +189,8 @@ def rank_key(metrics: dict, *, max_yaw_deg: float) -> tuple:
 
 
 # =============================================================================== the search
-def search_gaits(*, phases: Iterable[int] = DEFAULT_PHASES, screen_model, measure: int = 40, steps: int = 100,
-                 max_yaw_deg: float = 15.0, config: RobotConfig | None = None, extra: dict | None = None,
+def search_gaits(*, phases: Iterable[int] = DEFAULT_PHASES, screen_model: TransitionModel, measure: int = 40,
+                 steps: int = 100, max_yaw_deg: float = 15.0, config: RobotConfig | None = None, extra: dict | None = None,
                  log: Callable[[str], None] | None = None) -> dict:
     """Screen the gaits of :func:`wave_family` on ``screen_model`` and measure the ``measure`` best
     (by :func:`rank_key` on the model) in full physics, plus the named ``extra`` cycles

@@ -84,3 +84,21 @@ def test_model_env_tracks_physics_on_the_forward_gait(model):
     travelled = torch.linalg.vector_norm(p_end[:2]).item()
     assert torch.linalg.vector_norm(p_end[:2] - m_end[:2]).item() <= 0.10 * travelled
     assert abs(math.degrees((p_end[2] - m_end[2]).item())) <= 10.0
+
+
+def test_the_task_given_as_one_value_is_the_task_of_the_keywords():
+    from envs.task import Task, TaskConfig
+    from envs.transitions.quasi_static import QuasiStaticModel
+
+    quasi = QuasiStaticModel()
+    task = Task.for_robot(quasi.config, target="moving", reward="adjusted", config=TaskConfig.for_moving_path("arc"))
+    by_value = PostureModelEnv(2, model=quasi, task=task, max_steps=8, seed=1)
+    by_keywords = PostureModelEnv(2, model=quasi, target="moving", reward="adjusted",
+                                  task_config=TaskConfig.for_moving_path("arc"), max_steps=8, seed=1)
+    assert by_value.task == by_keywords.task == task and by_value.task_config == task.config
+    a, b = by_value.rollout(8, gait_policy), by_keywords.rollout(8, gait_policy)
+    assert (a == b).all()
+    with pytest.raises(ValueError, match="pass either task or reward, not both"):
+        PostureModelEnv(1, model=quasi, task=task, reward="progress")
+    with pytest.raises(ValueError, match="head_offset"):
+        PostureModelEnv(1, model=quasi, task=Task(head_offset_m=quasi.config.head_offset + 0.01))

@@ -5,7 +5,7 @@ import torch
 from torchrl.envs import ParallelEnv, RewardSum, SerialEnv, StepCounter, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
-from envs import LeggedRobotEnv, forward_cycle
+from envs import LeggedRobotEnv, RobotConfig, Task, forward_cycle
 
 
 def gait_policy(td):
@@ -88,6 +88,14 @@ def test_bad_inputs_are_clear_and_env_stays_usable():
         LeggedRobotEnv(max_steps=0)
     with pytest.raises(ValueError, match="start_posture"):
         LeggedRobotEnv(start_posture=[0] * 3)
+    task = Task.for_robot(RobotConfig(), target="moving", reward="adjusted")
+    with pytest.raises(ValueError, match="pass either task or target, task_config, not both"):
+        LeggedRobotEnv(task=task, target="moving", task_config=task.config)
+    with pytest.raises(ValueError, match="task must be an envs.task.Task"):
+        LeggedRobotEnv(task=task.config)
+    env = LeggedRobotEnv(task=task)
+    assert env.task is task and env.head_offset_m == RobotConfig().head_offset
+    env.close()
 
 
 def test_render_rgb_array():

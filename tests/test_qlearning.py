@@ -341,3 +341,18 @@ def test_measure_rate_runs_the_kernel_and_checks_its_options():
         measure_rate(kernel="gpu")
     with pytest.raises(ValueError, match=r"schedule.*'late'"):
         measure_rate(schedule="late")
+
+
+def test_learn_result_is_built_from_the_named_outputs_the_backends_fill():
+    import dataclasses
+
+    from qdsega_torch.learning.qlearning import LearnOutputs, LearnResult
+
+    names = [f.name for f in dataclasses.fields(LearnOutputs)]
+    assert [f.name for f in dataclasses.fields(LearnResult)][1:1 + len(names)] == names
+    tables = random_tables(2, 4, seed=3)
+    res = run(tables, QLearningConfig(trials=3, steps=4), "reference")
+    out = LearnOutputs.zeros(2, 3, 4, 4, torch.device("cpu"))
+    for name, tensor in out.items():
+        got = getattr(res, name)
+        assert got.shape == tensor.shape and got.dtype == tensor.dtype, name

@@ -226,3 +226,46 @@ def test_canonical_80_reproduces_the_runs_made_before_the_new_calibration():
         ["-0x1.1211d1397f185p+5", "0x1.00db3487c8a9ep+5", "-0x1.3d26fac2b1f77p+5"],
         ["-0x1.3878ee9767eddp+5", "-0x1.70a969cd09680p+3", "-0x1.998453118acc5p+5"],
     ]
+
+
+# --------------------------------------------------------------------------- the task as one value
+def test_task_holds_target_reward_config_and_head_offset_validated_once():
+    import dataclasses
+
+    from envs.robot import RobotConfig
+    from envs.task import Task, default_task
+
+    fixed = Task(head_offset_m=0.1)
+    assert (fixed.target, fixed.reward, fixed.config, fixed.head_offset_m) == ("fixed", "progress", TaskConfig(), 0.1)
+    moving = Task(target="moving", reward="adjusted", head_offset_m=0.1)
+    assert moving.config == default_task("moving") and moving.moving and not fixed.moving
+    assert int(moving.reward_kind) == 1 and int(fixed.reward_kind) == 0
+    robot = RobotConfig()
+    assert Task.for_robot(robot, target="moving").head_offset_m == robot.head_offset
+    assert Task(head_offset_m=0.1) == fixed and hash(Task(head_offset_m=0.1)) == hash(fixed)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        fixed.reward = "adjusted"
+    with pytest.raises(ValueError, match=r"^unknown target 'orbit'; valid choices: fixed, moving$"):
+        Task(target="orbit", head_offset_m=0.1)
+    with pytest.raises(ValueError, match=r"^unknown reward 'shaped'; valid choices: progress, adjusted$"):
+        Task(reward="shaped", head_offset_m=0.1)
+    with pytest.raises(ValueError, match="Task.head_offset_m must be a finite number"):
+        Task(head_offset_m=math.nan)
+    with pytest.raises(TypeError):
+        Task()  # the head offset has no default: it is the robot's
+    with pytest.raises(ValueError, match="Task.config must be a TaskConfig"):
+        Task(config={"hold_steps": 3}, head_offset_m=0.1)
+    with pytest.raises(ValueError, match="TaskConfig.hold_steps must be >= 0"):
+        Task(config=TaskConfig(hold_steps=-1), head_offset_m=0.1)
+
+
+def test_task_methods_are_the_free_functions():
+    from envs.task import Task
+
+    task = Task(target="moving", config=TaskConfig.for_moving_path("arc"), head_offset_m=0.2)
+    step, side = torch.arange(30), torch.ones(30, dtype=torch.int64)
+    xy = task.target_at(step, side)
+    assert torch.equal(xy, target_position(step, side, 0.2, task.config, kind="moving"))
+    pose = torch.zeros(30, 3, dtype=torch.float64)
+    for a, b in zip(task.observe(pose, xy.double()), observe_target(pose, xy.double(), 0.2, task.config)):
+        assert torch.equal(a, b)

@@ -5,8 +5,9 @@
 - ``"quasi-static"``: :class:`envs.transitions.quasi_static.QuasiStaticModel`: the robot as a statically stable
   walker in batched tensor math (no PyBullet, nothing measured or cached).
 
-Both answer ``table(population)`` and ``model(src, dst)`` alike and carry ``.kind`` (the name
-above), so the algorithm and the envs take either; results say which one made their numbers.
+Both satisfy :class:`envs.transitions.TransitionModel` (``table(population)``, ``model(src, dst)``,
+``.kind``: the name above, ...), so the algorithm and the envs take either; results say which one
+made their numbers.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 import os
 
 from ..robot import RobotConfig
+from .protocol import TransitionModel
 
 TRANSITION_MODELS = ("physics", "quasi-static")
 """The names :func:`make_transition_model` knows (the recipes' ``--model`` choices)."""
@@ -32,7 +34,7 @@ def make_transition_model(
     config: RobotConfig | None = None,
     cache_dir: str | os.PathLike | None = None,
     workers: int | None = None,
-):
+) -> TransitionModel:
     """The transition model named ``kind`` for the robot ``config`` (default ``RobotConfig()``).
 
     ``cache_dir`` (persistent transition cache) and ``workers`` (measuring processes; ``None`` =

@@ -195,7 +195,8 @@ def baseline_learn(q, delta, stuck, fallen, start, cfg, task: Task, generators, 
     the paper's coefficients, so it refuses a non-default :class:`TaskConfig` reward block."""
     default = TaskConfig()
     config, head = task.config, task.head_offset_m
-    if any(getattr(config, f) != getattr(default, f) for f in TASK_FIELDS if f not in ("reach_radius", "stuck_penalty")):
+    if any(getattr(config, f) != getattr(default, f) for f in TASK_FIELDS
+           if f not in ("reach_radius", "stuck_penalty")):
         raise ValueError("the baseline kernel knows only the paper's reward bins and coefficients")
     fn = _baseline_kernel()
     ret, length, gain, term = out.trial_return, out.trial_steps, out.trial_gain, out.trial_terminated

@@ -1,0 +1,51 @@
+"""Both transition models satisfy envs.transitions.TransitionModel: what PostureModelEnv, QDSEGA,
+the fidelity tools and the recipes call on a model."""
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+import envs
+from envs.robot import RobotConfig
+from envs.transitions import TransitionModel
+from envs.transitions.measured_model import PostureTransitionModel
+from envs.transitions.models import TRANSITION_MODELS
+from envs.transitions.quasi_static import QuasiStaticModel
+
+MEMBERS = ("kind", "config", "digest", "hits", "misses", "measure_seconds", "hit_rate", "__call__", "table",
+           "prefetch", "flush", "reload", "start", "stats", "close", "__enter__", "__exit__")
+
+
+def test_the_protocol_is_exported_and_names_what_the_users_call():
+    assert envs.TransitionModel is TransitionModel
+    assert set(MEMBERS) <= set(dir(TransitionModel)) | set(TransitionModel.__annotations__)
+
+    class NoTable:
+        kind, config, digest, hits, misses, measure_seconds, hit_rate = "x", RobotConfig(), "d", 0, 0, 0.0, 0.0
+
+        def __call__(self, src, dst): ...
+
+    assert not isinstance(NoTable(), TransitionModel)
+
+
+@pytest.mark.parametrize("make", [QuasiStaticModel, lambda: PostureTransitionModel(private_cache=True)],
+                         ids=["quasi-static", "physics"])
+def test_both_models_satisfy_the_protocol(make):
+    with make() as model:
+        assert isinstance(model, TransitionModel)
+        assert model.kind in TRANSITION_MODELS
+        assert isinstance(model.config, RobotConfig) and isinstance(model.digest, str)
+        population = torch.tensor([[0] * 12, [1] * 12])
+        table = model.table(population)
+        assert isinstance(table, TensorDict) and tuple(table.batch_size) == (2, 2)
+        assert table["delta"].dtype == torch.float32 and table["delta"].shape == (2, 2, 3)
+        for key in ("stuck", "fallen", "belly_contact"):
+            assert table[key].dtype == torch.bool and table[key].shape == (2, 2)
+        step = model(population[:1], population[1:])
+        assert tuple(step.batch_size) == (1,)
+        torch.testing.assert_close(step["delta"][0], table["delta"][0, 1])
+        assert model.prefetch(population[:1], population[1:]) == 0  # cached or computed already
+        assert isinstance(model.hits, int) and isinstance(model.misses, int) and model.hits + model.misses >= 5
+        assert 0.0 <= model.hit_rate <= 1.0 and model.measure_seconds >= 0.0
+        assert model.flush() == 0 and model.reload() == 0  # no cache_dir
+        assert isinstance(model.stats(), dict)
