@@ -1,10 +1,10 @@
-"""recipes/fidelity.py and envs/transitions/fidelity.py: the error computations (synthetic poses), per-pair agreement,
+"""envs/transitions/fidelity*.py and qdsega_torch/evaluation/fidelity.py: the error computations (synthetic poses), per-pair agreement,
 the report's quasi-static part and its cache handling, and model-vs-physics agreement (slow)."""
 
 import math
 
 import pytest
-from recipe_helpers import load_recipe
+from recipe_helpers import run_recipe
 import torch
 
 from tensordict import TensorDict
@@ -16,12 +16,12 @@ from envs.transitions.quasi_static import QuasiStaticModel
 from envs.robot import RobotConfig
 from envs.transitions.measured_model import PostureTransitionModel
 
-fidelity = load_recipe("fidelity")
-CANONICAL_GAITS, HEADING_TARGET_DEG, POSITION_TARGET_PCT = (
-    fidelity.CANONICAL_GAITS, fidelity.HEADING_TARGET_DEG, fidelity.POSITION_TARGET_PCT)
-default_denominator, measure_fidelity, parse_variants = (
-    fidelity.default_denominator, fidelity.measure_fidelity, fidelity.parse_variants)
-sequence_metrics, walking_requirements = fidelity.sequence_metrics, fidelity.walking_requirements
+from envs.transitions.fidelity import HEADING_TARGET_DEG, POSITION_TARGET_PCT, default_denominator, sequence_metrics
+from envs.transitions.fidelity_report import (
+    CANONICAL_GAITS, SPEED_GAITS, format_report, measure_fidelity, quasi_static_pairs,
+)
+from envs.transitions.fidelity_trade_off import parse_variants, walking_requirements
+from qdsega_torch.evaluation.fidelity import fidelity_report
 
 
 def compose_all(start, deltas):
@@ -147,9 +147,9 @@ def test_pair_agreement_correlation_slope_and_stuck():
 
 
 def test_quasi_static_pairs_on_an_empty_cache_says_so_and_skips(tmp_path):
-    out = fidelity.quasi_static_pairs(QuasiStaticModel(), str(tmp_path))
+    out = quasi_static_pairs(QuasiStaticModel(), str(tmp_path))
     assert out["pairs"] == 0 and "no measured pairs" in out["note"] and str(tmp_path) in out["cache_dir"]
-    assert fidelity.quasi_static_pairs(QuasiStaticModel(), None)["pairs"] == 0
+    assert quasi_static_pairs(QuasiStaticModel(), None)["pairs"] == 0
 
 
 def test_quasi_static_pairs_read_the_measured_cache(tmp_path):
@@ -160,36 +160,36 @@ def test_quasi_static_pairs_read_the_measured_cache(tmp_path):
     with PostureTransitionModel(workers=1, cache_dir=tmp_path, private_cache=True) as reread:
         got_src, got_dst = cached_pairs(reread)
     assert torch.equal(got_src, src) and sorted(map(tuple, got_dst.tolist())) == sorted(map(tuple, dst.tolist()))
-    out = fidelity.quasi_static_pairs(QuasiStaticModel(), str(tmp_path))
+    out = quasi_static_pairs(QuasiStaticModel(), str(tmp_path))
     assert out["pairs"] == 3 and 0.0 <= out["stuck_agreement"] <= 1.0
     expected = pair_agreement(physics, QuasiStaticModel()(src, dst))
     assert out["stuck_agreement"] == expected["stuck_agreement"] and out["rmse"] == pytest.approx(expected["rmse"])
 
 
 def test_options_are_validated_by_name():
-    with pytest.raises(ValueError, match="--steps"):
-        fidelity.main(["--steps", "0"])
-    with pytest.raises(ValueError, match="--workers"):
-        fidelity.main(["--workers", "0"])
-    assert fidelity.Args().cache_dir.endswith(".cache/transitions")
+    for option in ("--steps", "--workers"):
+        proc = run_recipe("fidelity.py", option, "0", check=False, timeout=120)
+        assert proc.returncode != 0 and option in proc.stderr
+    help_text = run_recipe("fidelity.py", "--help", timeout=120).stdout
+    assert ".cache/transitions" in "".join(c for c in help_text if not c.isspace() and c != "│")  # the default
 
 
 @pytest.mark.slow
 def test_report_covers_both_models(tmp_path):
-    report = fidelity.fidelity_report(steps=8, walks=1, cache_dir=str(tmp_path))
+    report = fidelity_report(steps=8, walks=1, cache_dir=str(tmp_path))
     qs = report["quasi_static"]
     assert qs["kind"] == "quasi-static" and qs["pairs"]["pairs"] == 0  # the cache was empty before the run
     for g in CANONICAL_GAITS:
         assert report[g]["heading_physics_deg"] == qs[g]["heading_physics_deg"]  # the same physics rollout
         assert qs[g]["heading_model_deg"] != report[g]["heading_model_deg"]
     assert len(qs["random_walks"]["walks"]) == 1
-    for g in fidelity.SPEED_GAITS:  # the speed gaits on both models, without targets
+    for g in SPEED_GAITS:  # the speed gaits on both models, without targets
         assert report[g]["headline_denominator"] == "centre_distance" and g not in report["targets"]["applies_to"]
         assert report[g]["centre_distance_m"] == qs[g]["centre_distance_m"]  # the same physics rollout
     assert qs["fastest"]["position_error_m"] > 0.5 * qs["fastest"]["centre_distance_m"]  # the model cannot walk it
-    text = fidelity.format_report(report)
-    assert all(f"\n{g} " in text for g in fidelity.SPEED_GAITS)
+    text = format_report(report)
+    assert all(f"\n{g} " in text for g in SPEED_GAITS)
     assert "quasi-static model" in text and "per pair: no measured pairs" in text
-    again = fidelity.fidelity_report(steps=8, walks=1, cache_dir=str(tmp_path))
+    again = fidelity_report(steps=8, walks=1, cache_dir=str(tmp_path))
     assert again["quasi_static"]["pairs"]["pairs"] > 0  # now the first run's pairs are in the cache
-    assert "correlation dx" in fidelity.format_report(again)
+    assert "correlation dx" in format_report(again)
