@@ -28,18 +28,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run from a checkout without installing
-    sys.path.insert(0, str(ROOT))
-
-from envs.gaits import gait_sequence  # noqa: E402
-from envs.robot import LeggedRobot, RobotConfig  # noqa: E402
-from envs.task import MOVING_PATHS, TaskConfig  # noqa: E402
+from envs.gaits import gait_sequence
+from envs.robot import LeggedRobot, RobotConfig
+from envs.task import MOVING_PATHS, TaskConfig
 
 
 CALIBRATION_GAITS = {"fastest-gait": ("fastest", 100), "canonical-80": ("forward", 80)}

@@ -48,11 +48,10 @@ from qdsega_torch.runs.recipe_run import (
     Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
     resume_command, save_options,
 )
+from qdsega_torch.runs.run_args import QDSEGARunArgs
 from qdsega_torch.runs.training_loop import run_generations
 from qdsega_torch.stats.fig2 import fig2_lines, fig2_summary
 from qdsega_torch.stats.plots import plot_fig2
-
-ROOT = Path(__file__).resolve().parents[1]
 
 PRESETS = {
     "smoke": dict(experiments=2, generations=3, population=8, trials=100),
@@ -62,59 +61,16 @@ PRESETS = {
 
 
 @dataclass
-class Args:
+class Args(QDSEGARunArgs):
     """Options of the fixed-target experiment (``None`` = the preset's value)."""
 
-    RUN_ONLY: ClassVar[tuple[str, ...]] = ("workers", "cache_dir", "backend", "address", "replot")
+    RUN_ONLY: ClassVar[tuple[str, ...]] = (*QDSEGARunArgs.RUN_ONLY, "replot")
     """Where and how the run is done, not what it computes: these may change on ``--resume``."""
 
     preset: str = "default"
     """``smoke`` (tests), ``default`` (< 20 min here) or ``paper`` (the paper's protocol)."""
     model: str = "physics"
     """Training model: ``physics`` (PyBullet, measured once) or ``quasi-static``; the replay stays physics."""
-    experiments: int | None = None
-    """Experiments per method (the paper: 100)."""
-    generations: int | None = None
-    """GA generations (the paper: 200)."""
-    population: int | None = None
-    """Individuals n (the paper: 50)."""
-    trials: int | None = None
-    """Q-learning trials per generation (the paper: 3000)."""
-    seed: int = 0
-    """Base seed (experiment b of both methods shares it)."""
-    out: str | None = None
-    """Output folder (default ``runs/fixed_target-<timestamp>``)."""
-    device: str = "cpu"
-    """Where populations and Q-tables live."""
-    workers: int | None = None
-    """Processes measuring transitions (default: the machine's cores; --model physics only)."""
-    cache_dir: str | None = str(ROOT / ".cache" / "transitions")
-    """Persistent transition cache ('' to disable; --model physics only)."""
-    resume: str | None = None
-    """Continue the stopped run in this folder with its saved options (options given too must agree)."""
-    overwrite: bool = False
-    """Replace a run in ``--out``."""
-    dry_run: bool = False
-    """Only print the run's estimated cost (any preset; options as given) and stop: no folder, no training."""
-    k_sim: int = 4
-    """Neighboring crossover: a mate shares at least this many genes at the same loci (0..12; the paper: 4)."""
-    pc: float = 0.5
-    """Crossover probability per individual (the paper: 0.5)."""
-    pm: float = 0.2
-    """Mutation probability per individual (the paper: 0.2)."""
-    survival: str = "generational"
-    """[ours] ``generational`` (each generation starts from the GA's offspring) or ``best-controller``
-    (an experiment whose new controller is worse goes back to its best population and Q-table;
-    docs/algorithm.md, GA ablation)."""
-    state: str = "posture"
-    """The Q-table's state: ``posture`` (the paper) or ``posture+target`` ([ours, beyond the paper]: (target
-    sector, posture), sectors from the reward's +/-15 deg bins; docs/algorithm.md)."""
-    qlearning_backend: str = "auto"
-    """Q-learning kernel: ``auto``, ``fast`` or ``reference``."""
-    backend: str = "local"
-    """Where the work runs: ``local`` (this machine) or ``ray`` (experiments as Ray tasks; docs/ray.md)."""
-    address: str | None = None
-    """Ray cluster address for ``--backend ray`` (default: start or join a local instance)."""
     replot: str | None = None
     """Only redraw ``fig2.png`` of the finished run in this folder (from its results.json)."""
 

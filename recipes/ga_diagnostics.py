@@ -22,26 +22,21 @@ settings (n = 50, 3,000 trials of 100 steps), the fixed target:
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from envs.gaits import GAITS  # noqa: E402
-from envs.transitions.models import make_transition_model  # noqa: E402
-from envs.task import TaskConfig  # noqa: E402
-from envs.posture import posture_index  # noqa: E402
-from qdsega_torch.ga.generation import GAConfig  # noqa: E402
-from qdsega_torch.ga.operators import deduplicate  # noqa: E402
-from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain, start_individual  # noqa: E402
-from qdsega_torch.learning.qlearning import QLearningConfig, greedy_trial  # noqa: E402
-from qdsega_torch.runs.recipe_run import atomic_write_json, parse_dataclass_args  # noqa: E402
-from qdsega_torch.stats.resampling import mean_ci  # noqa: E402
+from envs.gaits import GAITS
+from envs.transitions.models import make_transition_model
+from envs.task import TaskConfig
+from envs.posture import posture_index
+from qdsega_torch.ga.generation import GAConfig
+from qdsega_torch.ga.operators import deduplicate
+from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain, start_individual
+from qdsega_torch.learning.qlearning import QLearningConfig, greedy_trial
+from qdsega_torch.runs.recipe_run import atomic_write_json, parse_dataclass_args
+from qdsega_torch.stats.resampling import mean_ci
 
 
 @dataclass

@@ -33,30 +33,26 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
 
-import torch
 
-from envs import LeggedRobotEnv, PostureModelEnv
 from envs.robot import RobotConfig
 from envs.task import TaskConfig, default_task
 from envs.transitions.models import make_transition_model
-from qdsega_torch.evaluation.measures import LABELS, evaluate_controller, summarize
-from qdsega_torch.evaluation.references import REFERENCES, evaluate_references
+from qdsega_torch.evaluation import moving_target
 from qdsega_torch.paper import METHODS, PAPER_TABLES, TABLE_REWARDS
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
 from qdsega_torch.runs import tensorboard as tb
 from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint
-from qdsega_torch.runs.options import check_run_options, preset_values, qdsega_config, run_cost
+from qdsega_torch.runs.options import check_run_options, preset_values, run_cost
 from qdsega_torch.runs.recipe_run import (
     Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
     atomic_write_text, resume_command, save_options,
 )
+from qdsega_torch.runs.run_args import EXTENSION, QDSEGARunArgs, table_configs
 from qdsega_torch.runs.training_loop import run_generations
-from qdsega_torch.stats.tables import episode_record, format_statistics, tables_summary
-
-ROOT = Path(__file__).resolve().parents[1]
-
-EXTENSION = "proposed/with_adjustment/target-aware"
-"""The configuration beyond the paper (``--target-aware``): the state is (target sector, posture)."""
+from qdsega_torch.stats.moving_target_tables import (
+    format_extension, format_extension_statistics, format_tables, models_note,
+)
+from qdsega_torch.stats.tables import format_statistics, tables_summary
 
 PRESETS = {
     # experiments, generations, population n, trials per generation, evaluation episodes
@@ -71,10 +67,10 @@ is the paper's protocol on the quasi-static model, every final controller evalua
 
 
 @dataclass
-class Args:
+class Args(QDSEGARunArgs):
     """Options of the moving-target experiment (``None`` = the preset's value)."""
 
-    RUN_ONLY: ClassVar[tuple[str, ...]] = ("workers", "cache_dir", "backend", "address", "video")
+    RUN_ONLY: ClassVar[tuple[str, ...]] = (*QDSEGARunArgs.RUN_ONLY, "video")
     """Where and how the run is done, not what it computes: these may change on ``--resume``."""
 
     preset: str = "default"
@@ -84,56 +80,13 @@ class Args:
     model: str | None = None
     """Training model: ``physics`` (PyBullet, measured once) or ``quasi-static`` (default: physics; the
     ``reproduce`` preset: quasi-static); the evaluation stays physics."""
-    experiments: int | None = None
-    """Independent experiments per configuration (the paper: 100)."""
-    generations: int | None = None
-    """GA generations per experiment (the paper: 200)."""
-    population: int | None = None
-    """Individuals n (states = actions of the Q-table; the paper: 50)."""
-    trials: int | None = None
-    """Q-learning trials per generation (the paper: 3000; 100 steps each)."""
     episodes: int | None = None
     """Moving-target evaluation episodes per experiment, in physics and on the model."""
-    seed: int = 0
-    """Base seed; experiment b of every configuration shares its seed (common random numbers)."""
-    out: str | None = None
-    """Output folder (default ``runs/moving_target-<timestamp>``)."""
-    device: str = "cpu"
-    """Where populations and Q-tables live (``cpu`` or ``cuda``); transitions are measured on CPUs."""
-    workers: int | None = None
-    """Processes measuring transitions in PyBullet (default: the machine's cores; --model physics only)."""
-    cache_dir: str | None = str(ROOT / ".cache" / "transitions")
-    """Persistent transition cache shared by runs with the same robot settings ('' to disable; --model physics only)."""
     video: bool = False
     """Record one physics evaluation episode per configuration (TensorBoard and GIF)."""
-    resume: str | None = None
-    """Continue the stopped run in this folder with its saved options (options given too must agree)."""
-    overwrite: bool = False
-    """Replace a finished or stopped run in ``--out``."""
-    dry_run: bool = False
-    """Only print the run's estimated cost (any preset; options as given) and stop: no folder, no training."""
-    backend: str = "local"
-    """Where the work runs: ``local`` (this machine) or ``ray`` (see docs/ray.md)."""
-    address: str | None = None
-    """Ray cluster address for ``--backend ray`` (default: start or join a local instance)."""
-    k_sim: int = 4
-    """Neighboring crossover: a mate shares at least this many genes at the same loci (0..12; the paper: 4)."""
-    pc: float = 0.5
-    """Crossover probability per individual (the paper: 0.5)."""
-    pm: float = 0.2
-    """Mutation probability per individual (the paper: 0.2)."""
-    survival: str = "generational"
-    """[ours] ``generational`` (each generation starts from the GA's offspring) or ``best-controller``
-    (an experiment whose new controller is worse goes back to its best population and Q-table;
-    docs/algorithm.md, GA ablation)."""
-    state: str = "posture"
-    """The Q-table's state: ``posture`` (the paper) or ``posture+target`` ([ours, beyond the paper]: (target
-    sector, posture), sectors from the reward's +/-15 deg bins; docs/algorithm.md)."""
     target_aware: bool = True
     """Also run the configuration beyond the paper, proposed + adjusted reward with ``--state posture+target``,
     beside the paper's four (``--no-target-aware`` to skip it)."""
-    qlearning_backend: str = "auto"
-    """Q-learning kernel: ``auto`` (compiled C on CPU when available), ``fast`` or ``reference``."""
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
@@ -147,11 +100,7 @@ def effective_config(args: Args) -> dict:
     if args.model is None:
         args.model = PRESET_MODELS.get(args.preset, "physics")
     check_run_options(args)
-    qdsega = {f"{method}/{column}": qdsega_config(args, values, crossover=crossover, target="moving", reward=reward)
-              for method, crossover in METHODS.items() for column, reward in TABLE_REWARDS.items()}
-    if args.target_aware:  # beyond the paper: the same configuration as proposed/with_adjustment, seeing the target
-        qdsega[EXTENSION] = qdsega_config(args, values, crossover=METHODS["proposed"], target="moving",
-                                          reward=TABLE_REWARDS["with_adjustment"], state="posture+target")
+    qdsega = table_configs(args, values, target_aware=args.target_aware)
     return {
         "preset": args.preset,
         "model": args.model,
@@ -199,161 +148,27 @@ def train_configuration_ray(name: str, cfg_dict: dict, config: dict, out: Path, 
 
 
 def evaluate_configuration(name: str, progress: dict, config: dict, model, out: Path, args: Args, bar) -> dict:
-    """Evaluate every experiment's final greedy controller in physics and on the model."""
+    """Evaluate every experiment's final greedy controller in physics and on the model
+    (:func:`qdsega_torch.evaluation.moving_target.evaluate_configuration`) and log it to the
+    configuration's TensorBoard run, with its trajectory figure (and GIF with ``--video``)."""
     cfg_dict = config["qdsega"][name]
-    task = TaskConfig(**config["task"])
-    pop_all, q_all = progress["qdsega"]["population"], progress["qdsega"]["q_table"]
-    from qdsega_torch.qdsega import start_individual
-
-    starts = start_individual(pop_all, torch.zeros(12, dtype=torch.int64))
-    physics_env = LeggedRobotEnv(target="moving", reward=cfg_dict["reward"], task_config=task)
-
-    def model_env(batch, start_genes):
-        return PostureModelEnv(batch, model=model, target="moving", reward=cfg_dict["reward"],
-                               start_posture=start_genes.tolist(), task_config=task, device=args.device)
-
-    phys_all, model_all, phys_logs_first, frames = [], [], None, [] if args.video else None
-    for b in range(pop_all.shape[0]):
-        bar.set_description(f"evaluate {name} experiment {b + 1}/{pop_all.shape[0]} (physics)")
-        phys, mod, logs, _ = evaluate_controller(
-            pop_all[b], q_all[b], int(starts[b]), physics_env=physics_env, model_env_factory=model_env,
-            episodes=config["episodes"], hold_steps=task.hold_steps, video_frames=frames if b == 0 else None,
-        )
-        phys_all += phys
-        model_all += mod
-        if b == 0:
-            phys_logs_first = logs
-        bar.update(1)
-    physics_env.close()
-    result = summarize(phys_all)
-    result["model"] = summarize(model_all)
-    result["per_episode"] = {"physics": episode_record(phys_all, experiments=pop_all.shape[0]),
-                             "model": episode_record(model_all, experiments=pop_all.shape[0])}
-    result["model_minus_physics"] = {k: round(result["model"][k] - result[k], 2) for k in (*LABELS, "max_gain")}
+    evaluation = moving_target.evaluate_configuration(
+        progress["qdsega"]["population"], progress["qdsega"]["q_table"], model=model, reward=cfg_dict["reward"],
+        task_config=TaskConfig(**config["task"]), episodes=config["episodes"], device=args.device, video=args.video,
+        bar=bar, name=name)
+    result = evaluation.result
     result["final_model_gain_mean"] = progress["history"][-1]["gain_mean"]
-
-    writer = tb.open_writer(progress["writer_dir"])
-    step = cfg_dict["generations"]
-    for label in (*LABELS, "max_gain"):
-        writer.add_scalar(f"eval/physics/{label}", result[label], step)
-        writer.add_scalar(f"eval/model/{label}", result["model"][label], step)
-    fig = tb.trajectory_figure(phys_logs_first, f"{name}: physics evaluation, experiment 0")
-    fig.savefig(out / f"trajectories-{name.replace('/', '-')}.png")
-    writer.add_figure("eval/trajectories_physics", fig, step)
-    if frames:
-        kind = tb.log_video(writer, "eval/physics_episode", frames)
-        import imageio.v2 as imageio
-
-        imageio.mimsave(out / f"episode-{name.replace('/', '-')}.gif", frames, duration=0.12)
+    stem = name.replace("/", "-")
+    kind = tb.log_evaluation(
+        progress["writer_dir"], result, step=cfg_dict["generations"], title=f"{name}: physics evaluation, experiment 0",
+        physics_logs=evaluation.physics_logs, figure_path=out / f"trajectories-{stem}.png", frames=evaluation.frames,
+        gif_path=out / f"episode-{stem}.gif",
+        hparams={"model": config["model"], "method": name.split("/")[0], "reward": cfg_dict["reward"],
+                 "population": config["population"], "generations": config["generations"],
+                 "trials": config["trials"], "k_sim": cfg_dict["ga"]["k_sim"]})
+    if kind is not None:
         result["video"] = kind
-    writer.add_hparams(
-        {"model": config["model"], "method": name.split("/")[0], "reward": cfg_dict["reward"],
-         "population": config["population"],
-         "generations": config["generations"], "trials": config["trials"], "k_sim": cfg_dict["ga"]["k_sim"]},
-        {"hparam/ahead": result["ahead"], "hparam/max_gain": result["max_gain"],
-         "hparam/final_gain": result["final_model_gain_mean"]},
-        run_name=".",
-    )
-    writer.close()
     return result
-
-
-def evaluate_reference_controllers(config: dict, model, args: Args, bar) -> dict:
-    """The reference controllers (``qdsega_torch.evaluation.references``: stationary, straight, random, oracle)
-    on the same moving target, episodes and sides as the learned controllers, in physics and on the
-    model: ``{name: summary}``, each summary shaped like a configuration's result (physics at the
-    top, ``"model"``, ``"model_minus_physics"``). The measures do not depend on the reward; the
-    envs compute the adjusted one."""
-    task = TaskConfig(**config["task"])
-    physics_env = LeggedRobotEnv(target="moving", reward="adjusted", task_config=task)
-
-    def model_env(batch, start_genes):
-        return PostureModelEnv(batch, model=model, target="moving", reward="adjusted",
-                               start_posture=start_genes.tolist(), task_config=task, device=args.device)
-
-    bar.set_description(f"evaluate the reference controllers ({', '.join(REFERENCES)})")
-    try:
-        references = evaluate_references(physics_env=physics_env, model_env_factory=model_env,
-                                         episodes=config["episodes"], hold_steps=task.hold_steps, seed=config["seed"])
-    finally:
-        physics_env.close()
-    for r in references.values():
-        r["model_minus_physics"] = {k: round(r["model"][k] - r[k], 2) for k in (*LABELS, "max_gain")}
-    return references
-
-
-# ----------------------------------------------------------------------------- tables
-def _reference_rows(references: dict) -> list[str]:
-    """Table rows of the reference controllers, in the columns of the learned configurations'."""
-    rows = []
-    for name, r in references.items():
-        m = r["model"]
-        rows.append(f"| reference: {name} | {r['left']:.1f} | {r['ahead']:.1f} | {r['right']:.1f} | "
-                    f"{r['max_gain']:.2f} ± {r['max_gain_std']:.2f} | {m['left']:.1f} / {m['ahead']:.1f} / "
-                    f"{m['right']:.1f} (max gain {m['max_gain']:.2f}) |")
-    return rows
-
-
-def reference_sentence(references: dict) -> str:
-    """What the Ahead shares of a table mean: the reference controllers' Ahead and max gain."""
-    parts = "; ".join(f"{name} {r['ahead']:.1f} % Ahead, max gain {r['max_gain']:.2f}"
-                      for name, r in references.items())
-    return (f"On this target (physics), the reference controllers score: {parts}. A learned controller whose "
-            "Ahead and max gain are near the stationary row's moves little; near the straight row's, it walks "
-            "without following; the oracle is what following with the canonical gaits reaches.")
-
-
-def format_tables(configs: dict, references: dict | None = None) -> str:
-    """Tables 1 and 2 (physics; paper in brackets), each with the reference controllers' rows."""
-    lines = []
-    for i, method in enumerate(METHODS, start=1):
-        lines.append(f"Table {i}. {method} method, moving target (physics evaluation; paper in brackets)")
-        lines.append("| reward | Left % | Ahead % | Right % | max gain | model Left/Ahead/Right |")
-        lines.append("|---|---|---|---|---|---|")
-        for column in TABLE_REWARDS:
-            r = configs[method][column]
-            p = PAPER_TABLES[method][column]
-            m = r["model"]
-            lines.append(
-                f"| {column} | {r['left']:.1f} [{p['left']}] | {r['ahead']:.1f} [{p['ahead']}] | "
-                f"{r['right']:.1f} [{p['right']}] | {r['max_gain']:.2f} ± {r['max_gain_std']:.2f} | "
-                f"{m['left']:.1f} / {m['ahead']:.1f} / {m['right']:.1f} (max gain {m['max_gain']:.2f}) |"
-            )
-        lines += _reference_rows(references or {})
-        lines.append("")  # whether "Ahead" rose: the statistics' words, which always quote max gain
-    if references:
-        lines += [reference_sentence(references), ""]
-    return "\n".join(lines)
-
-
-def format_extension(posture_only: dict, extension: dict, references: dict | None) -> str:
-    """Table 3 (beyond the paper): proposed + adjusted with the target-aware state, beside the same
-    configuration with the paper's posture-only state and the reference controllers."""
-    lines = ["Table 3 (beyond the paper). proposed method, adjusted reward, state = (target sector, posture) "
-             "(physics evaluation)",
-             "| state | Left % | Ahead % | Right % | max gain | model Left/Ahead/Right |", "|---|---|---|---|---|---|"]
-    for label, r in (("posture (the paper)", posture_only), ("posture+target [ours]", extension)):
-        m = r["model"]
-        lines.append(f"| {label} | {r['left']:.1f} | {r['ahead']:.1f} | {r['right']:.1f} | {r['max_gain']:.2f} ± "
-                     f"{r['max_gain_std']:.2f} | {m['left']:.1f} / {m['ahead']:.1f} / {m['right']:.1f} "
-                     f"(max gain {m['max_gain']:.2f}) |")
-    lines += _reference_rows(references or {})
-    return "\n".join(lines) + "\n"
-
-
-def format_extension_statistics(summary: dict) -> str:
-    """The target-aware state's rows and its paired difference from the posture-only state."""
-    diff = summary["differences"]["proposed"]["target_aware"]
-    rows = summary["configs"]["proposed"]
-
-    def est(x):
-        return f"{x['estimate']:.1f}" + ("" if x["ci"] is None else f" [{x['ci'][0]:.1f}, {x['ci'][1]:.1f}]")
-
-    return (f"Target-aware minus posture-only state (physics, {diff['experiments']} experiments, paired): Ahead "
-            f"{est(diff['ahead'])} points (p = {diff['ahead']['paired_test']['p_value']:.3f}), max gain "
-            f"{est(diff['max_gain'])} (p = {diff['max_gain']['paired_test']['p_value']:.3f}); target-aware Ahead "
-            f"{est(rows['target_aware']['ahead'])} %, max gain {est(rows['target_aware']['max_gain'])} "
-            f"(95% bootstrap intervals over experiments).\n")
 
 
 # ----------------------------------------------------------------------------- main
@@ -409,7 +224,9 @@ def main(argv: list[str] | None = None) -> dict:
                 state["results"][name] = evaluate_configuration(name, progress, config, model, out, args, bar)
                 save()
             if "references" not in state:
-                state["references"] = evaluate_reference_controllers(config, model, args, bar)
+                state["references"] = moving_target.evaluate_reference_controllers(
+                    model=model, task_config=TaskConfig(**config["task"]), episodes=config["episodes"],
+                    seed=config["seed"], device=args.device, bar=bar)
                 save()
         except Interrupted as exc:
             model.close()
@@ -464,12 +281,6 @@ def main(argv: list[str] | None = None) -> dict:
     print(table)
     print(f"results: {out / 'results.json'}   TensorBoard: tensorboard --logdir {out / 'tb'}")
     return results
-
-
-def models_note(model: str) -> str:
-    """Which model made which number (heads results.md and the printed tables)."""
-    return (f"Trained on the {model} transition model (per-generation gains and the 'model' columns); "
-            "Left / Ahead / Right % and max gain: the final controllers replayed in full physics (PyBullet).")
 
 
 def _ray_shutdown(args: Args) -> None:

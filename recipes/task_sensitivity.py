@@ -32,28 +32,23 @@ import dataclasses
 import sys
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import ClassVar
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from envs.transitions.models import make_transition_model  # noqa: E402
-from envs.task import CALIBRATIONS, TaskConfig  # noqa: E402
-from qdsega_torch.runs.checkpoint import save_checkpoint  # noqa: E402
-from qdsega_torch.runs.training_loop import run_generations  # noqa: E402
-from qdsega_torch.ga.generation import GAConfig  # noqa: E402
-from qdsega_torch.runs.options import preset_values  # noqa: E402
-from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain  # noqa: E402
-from qdsega_torch.learning.qlearning import QLearningConfig  # noqa: E402
-from qdsega_torch.runs.recipe_run import (  # noqa: E402
+from envs.transitions.models import make_transition_model
+from envs.task import CALIBRATIONS, TaskConfig
+from qdsega_torch.runs.checkpoint import save_checkpoint
+from qdsega_torch.runs.training_loop import run_generations
+from qdsega_torch.ga.generation import GAConfig
+from qdsega_torch.runs.options import preset_values
+from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain
+from qdsega_torch.learning.qlearning import QLearningConfig
+from qdsega_torch.runs.recipe_run import (
     Interrupted, atomic_write_json, handle_signals, host_info, open_checkpointed_run, parse_dataclass_args, progress_bar,
     resume_command,
 )
-from qdsega_torch.stats.resampling import mean_ci, paired_permutation_test  # noqa: E402
+from qdsega_torch.stats.resampling import mean_ci, paired_permutation_test
 
 OLD_UNIT_M = CALIBRATIONS["canonical-80"] / 40.0  # 10.875 mm
 CELLS: dict[str, dict] = {

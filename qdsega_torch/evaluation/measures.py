@@ -9,6 +9,7 @@ to move: ``max_t (d(t_move) - d(t))`` in paper units, ``t >= t_move``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -102,6 +103,17 @@ def summarize(measures: list[dict]) -> dict:
         episodes=len(measures),
     )
     return out
+
+
+def episode_record(measures: Sequence[dict], *, experiments: int) -> dict:
+    """A JSON-able episode record (the input of ``stats.tables``) from :func:`episode_measures`
+    dicts, experiment-major: ``measures[b * E + e]`` is experiment b's episode e (``E = len(measures) // experiments``)."""
+    if experiments < 1 or len(measures) == 0 or len(measures) % experiments:
+        raise ValueError(f"experiments must be >= 1 and divide the {len(measures)} episodes, got {experiments}")
+    e = len(measures) // experiments
+    counts = [[[int(c) for c in measures[b * e + i]["counts"]] for i in range(e)] for b in range(experiments)]
+    gains = [[round(float(measures[b * e + i]["max_gain"]), 4) for i in range(e)] for b in range(experiments)]
+    return {"counts": counts, "max_gain": gains}
 
 
 # ------------------------------------------------------------------------------------ controllers

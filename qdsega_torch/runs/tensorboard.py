@@ -84,3 +84,44 @@ def log_video(writer: SummaryWriter, tag: str, frames: list, fps: int = 8) -> st
         strip = torch.cat([torch.as_tensor(f) for f in frames[::step]], dim=1)
         writer.add_image(tag + "_frames", strip, dataformats="HWC")
         return "images"
+
+
+def log_evaluation(writer_dir: str | Path, result: dict, *, step: int, title: str, physics_logs: list,
+                   figure_path: str | Path, frames: list | None = None, gif_path: str | Path | None = None,
+                   hparams: dict | None = None) -> str | None:
+    """Log one configuration's moving-target evaluation (``evaluation.moving_target``) to its run.
+
+    Writes the physics and model measures (``eval/physics/<label>``, ``eval/model/<label>``) at
+    ``step``, the trajectory figure of ``physics_logs`` (also saved to ``figure_path``), with
+    ``frames`` the episode video (also saved as a GIF to ``gif_path``), and ``hparams`` with the
+    final metrics (``result``'s ``ahead``, ``max_gain`` and ``final_model_gain_mean``).
+
+    Returns what the video was logged as (``"video"`` or ``"images"``), or None without frames.
+    """
+    from ..evaluation.measures import LABELS
+
+    writer = open_writer(writer_dir)
+    kind = None
+    try:
+        for label in (*LABELS, "max_gain"):
+            writer.add_scalar(f"eval/physics/{label}", result[label], step)
+            writer.add_scalar(f"eval/model/{label}", result["model"][label], step)
+        fig = trajectory_figure(physics_logs, title)
+        fig.savefig(figure_path)
+        writer.add_figure("eval/trajectories_physics", fig, step)
+        if frames:
+            kind = log_video(writer, "eval/physics_episode", frames)
+            if gif_path is not None:
+                import imageio.v2 as imageio
+
+                imageio.mimsave(gif_path, frames, duration=0.12)
+        if hparams is not None:
+            writer.add_hparams(
+                hparams,
+                {"hparam/ahead": result["ahead"], "hparam/max_gain": result["max_gain"],
+                 "hparam/final_gain": result["final_model_gain_mean"]},
+                run_name=".",
+            )
+    finally:
+        writer.close()
+    return kind

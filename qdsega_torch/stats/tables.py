@@ -24,22 +24,11 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ..evaluation.measures import LABELS
+from ..evaluation.measures import LABELS, episode_record  # noqa: F401  (the record's home is evaluation)
 from .resampling import cluster_bootstrap_ci, paired_label_permutation_test, rounded
 
 BASELINE = "without_adjustment"
 TREATMENT = "with_adjustment"
-
-
-def episode_record(measures: Sequence[dict], *, experiments: int) -> dict:
-    """A JSON-able episode record from ``evaluation.episode_measures`` dicts, experiment-major:
-    ``measures[b * E + e]`` is experiment b's episode e (``E = len(measures) // experiments``)."""
-    if experiments < 1 or len(measures) == 0 or len(measures) % experiments:
-        raise ValueError(f"experiments must be >= 1 and divide the {len(measures)} episodes, got {experiments}")
-    e = len(measures) // experiments
-    counts = [[[int(c) for c in measures[b * e + i]["counts"]] for i in range(e)] for b in range(experiments)]
-    gains = [[round(float(measures[b * e + i]["max_gain"]), 4) for i in range(e)] for b in range(experiments)]
-    return {"counts": counts, "max_gain": gains}
 
 
 @dataclass
