@@ -1,8 +1,7 @@
-"""What the recipe tests share: running a recipe's command line, reading its results, loading it."""
+"""What the recipe tests share: running a recipe's command line and reading its results."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -30,14 +29,3 @@ def without_run(path) -> dict:
     data = json.loads(Path(path).read_text())
     data.pop("run")
     return data
-
-
-def load_recipe(name: str):
-    """Import ``recipes/<name>.py`` as a module, once (its ``main(argv)`` runs in this process)."""
-    key = f"recipe_{name}"
-    if key not in sys.modules:
-        spec = importlib.util.spec_from_file_location(key, RECIPES / f"{name}.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[key] = module  # dataclasses and tyro look the module up by name
-        spec.loader.exec_module(module)
-    return sys.modules[key]

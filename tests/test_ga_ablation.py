@@ -1,25 +1,15 @@
 """The GA ablation recipe: variants on the quasi-static model, the table, the relearned populations."""
 
-import importlib.util
-import sys
-from pathlib import Path
+import json
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def recipe():
-    spec = importlib.util.spec_from_file_location("ga_ablation", ROOT / "recipes" / "ga_ablation.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["ga_ablation"] = module
-    spec.loader.exec_module(module)
-    return module
+from recipe_helpers import run_recipe
 
 
 def test_smoke_run_reports_every_variant(tmp_path):
-    results = recipe().main(["--preset", "smoke", "--variants", "paper-ga", "best-controller",
-                             "--out", str(tmp_path / "run")])
+    run_recipe("ga_ablation.py", "--preset", "smoke", "--variants", "paper-ga", "best-controller",
+               "--out", tmp_path / "run")
+    results = json.loads((tmp_path / "run" / "results.json").read_text())
     assert results["model"] == "quasi-static"
     assert list(results["variants"]) == ["paper-ga", "best-controller"]
     best = results["variants"]["best-controller"]
@@ -37,5 +27,5 @@ def test_smoke_run_reports_every_variant(tmp_path):
     (["--preset", "huge"], "--preset 'huge' is unknown"),
 ])
 def test_options_are_validated_before_work(argv, message, tmp_path):
-    with pytest.raises(ValueError, match=message):
-        recipe().main([*argv, "--out", str(tmp_path / "x")])
+    proc = run_recipe("ga_ablation.py", *argv, "--out", tmp_path / "x", check=False, timeout=120)
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr and message in proc.stderr

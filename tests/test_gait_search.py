@@ -5,7 +5,7 @@ recipe end to end (slow)."""
 import json
 
 import pytest
-from recipe_helpers import load_recipe
+from recipe_helpers import run_recipe
 import torch
 
 from envs.transitions.fidelity import model_rollout
@@ -147,20 +147,18 @@ def test_fastest_cycle_beats_the_canonical_gait_on_measured_transitions(tmp_path
 
 
 def test_recipe_rejects_bad_options(tmp_path):
-    recipe = load_recipe("gait_search")
-    with pytest.raises(ValueError, match="--screen must be one of physics, quasi-static"):
-        recipe.main(["--out", str(tmp_path / "x"), "--screen", "exact"])
-    with pytest.raises(ValueError, match="--qdsega-target-m must be > 0"):
-        recipe.main(["--out", str(tmp_path / "x"), "--qdsega-target-m", "0"])
+    for option, message in ((["--screen", "exact"], "--screen must be one of physics, quasi-static"),
+                            (["--qdsega-target-m", "0"], "--qdsega-target-m must be > 0")):
+        proc = run_recipe("gait_search.py", "--out", tmp_path / "x", *option, check=False, timeout=120)
+        assert proc.returncode != 0 and message in proc.stderr
 
 
 @pytest.mark.slow
-def test_recipe_end_to_end_smallest(tmp_path, capsys):
-    recipe = load_recipe("gait_search")
+def test_recipe_end_to_end_smallest(tmp_path):
     out = tmp_path / "run"
-    res = recipe.main(["--out", str(out), "--phases", "2", "--measure", "2", "--qdsega-model", "quasi-static",
-                       "--qdsega-population", "8", "--qdsega-trials", "50", "--qdsega-generations", "1",
-                       "--qdsega-experiments", "1", "--cache-dir", str(tmp_path / "cache")])
+    proc = run_recipe("gait_search.py", "--out", out, "--phases", "2", "--measure", "2", "--qdsega-model",
+                      "quasi-static", "--qdsega-population", "8", "--qdsega-trials", "50", "--qdsega-generations", "1",
+                      "--qdsega-experiments", "1", "--cache-dir", tmp_path / "cache")
     saved = json.loads((out / "results.json").read_text())
     gaits = saved["search"]["gaits"]
     assert saved["search"]["family_size"] == 24 and len(gaits) == 5  # 2 searched + forward, wave3, fastest
@@ -172,7 +170,7 @@ def test_recipe_end_to_end_smallest(tmp_path, capsys):
         assert {"physics", "physics_model", "quasi_static"} <= set(g)
         assert len(g["cycle"][0]) == 12
     e = saved["qdsega"]["experiments"][0]
-    assert e["replay"]["distance_m"] > 0 and e["model_gain_units"] == res["qdsega"]["experiments"][0]["model_gain_units"]
+    assert e["replay"]["distance_m"] > 0 and f"{e['model_gain_units']} units" in proc.stdout  # saved = printed
     assert saved["qdsega"]["task"]["unit_m"] == pytest.approx(0.435 / 40)
-    printed = capsys.readouterr().out
+    printed = proc.stdout
     assert "fastest_cycle" in printed and "233132132331/" in printed and "QDSEGA 0" in printed

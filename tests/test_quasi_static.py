@@ -303,15 +303,8 @@ def test_model_env_runs_on_the_quasi_static_model():
 def test_default_displacement_scale_is_what_the_calibration_prints():
     """``recipes/calibrate_quasi_static.py`` (300 physics steps): the config default is its output, and at
     it the quasi-static forward gait covers the physics distance and both turns go the physics way."""
-    import importlib.util
-    import sys
-    from pathlib import Path
+    from envs.transitions import quasi_static_calibration as recipe
 
-    path = Path(__file__).resolve().parents[1] / "recipes" / "calibrate_quasi_static.py"
-    spec = importlib.util.spec_from_file_location("calibrate_quasi_static", path)
-    recipe = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = recipe  # dataclasses look their module up there
-    spec.loader.exec_module(recipe)
     result = recipe.calibrate(100)
     # the default is the fit rounded to DIGITS; the fit's last bits depend on the CPU (PyBullet's
     # and torch's arithmetic), so it is compared within the rounding, not by its rounded value

@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from qdsega_torch.runs.checkpoint import load_checkpoint
-from recipe_helpers import ROOT, load_recipe, recipe_cmd, run_recipe, without_run
+from recipe_helpers import ROOT, recipe_cmd, run_recipe, without_run
 
 QS = ["--preset", "smoke", "--model", "quasi-static", "--experiments", "1", "--generations", "3",
       "--population", "6", "--trials", "60", "--cache-dir", ""]
@@ -211,20 +211,18 @@ def test_dry_run_prints_the_paper_cost_and_does_nothing_else(tmp_path):
     assert not out.exists()
 
 
-def test_dry_run_cost_follows_the_options(capsys, tmp_path):
-
-    moving = load_recipe("moving_target")
-    result = moving.main(["--preset", "reproduce", "--experiments", "10", "--generations", "20", "--dry-run",
-                          "--out", str(tmp_path / "never")])
-    cost = printed_cost(capsys.readouterr().out, "reproduce", "quasi-static")
-    assert cost == result["cost"]
+def test_dry_run_cost_follows_the_options(tmp_path):
+    proc = run_recipe("moving_target.py", "--preset", "reproduce", "--experiments", "10", "--generations", "20",
+                      "--dry-run", "--out", tmp_path / "never", timeout=200)
+    cost = printed_cost(proc.stdout, "reproduce", "quasi-static")
     # 4 configurations of the paper + the target-aware one, 2 evaluation episodes of 100 steps at 0.02 s
     assert cost["agent_steps"] == 5 * 10 * 20 * 3000 * 100
     assert cost["physics_eval_core_hours"] == round(5 * 10 * 2 * 100 * 0.02 / 3600, 2)
     assert "measure_core_hours" not in cost  # the quasi-static model measures nothing
     check_learn_hours(cost)
-    fewer = moving.main(["--preset", "smoke", "--no-target-aware", "--population", "10", "--model", "physics",
-                         "--dry-run", "--out", str(tmp_path / "never")])["cost"]
+    fewer = printed_cost(run_recipe("moving_target.py", "--preset", "smoke", "--no-target-aware", "--population", "10",
+                                    "--model", "physics", "--dry-run", "--out", tmp_path / "never",
+                                    timeout=200).stdout, "smoke", "physics")
     assert fewer["agent_steps"] == 4 * 1 * 2 * 100 * 100  # the smoke preset: 1 experiment x 2 generations x 100
     assert fewer["measure_core_hours"] == round(4 * 1 * 100 * (1 + 1 * 0.72) / 50 / 3600, 1)
     assert not (tmp_path / "never").exists()

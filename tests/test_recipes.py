@@ -8,7 +8,7 @@ import sys
 import time
 
 import pytest
-from recipe_helpers import RECIPES, ROOT, load_recipe, run_recipe, without_run
+from recipe_helpers import RECIPES, ROOT, run_recipe, without_run
 
 FAST = ["--experiments", "1", "--generations", "3", "--population", "6", "--trials", "60", "--episodes", "1"]
 
@@ -83,6 +83,13 @@ def test_moving_target_smoke_outputs(smoke_run):
     assert "Table 1" in (out / "results.md").read_text() and "Table 1" in proc.stdout
     assert (out / "trajectories-proposed-with_adjustment.png").stat().st_size > 1000
     assert (out / "episode-proposed-with_adjustment.gif").exists()
+    # the run's config rebuilds the task it was made with
+    from envs.task import TaskConfig, default_task
+
+    config = json.loads((out / "config.json").read_text())
+    assert TaskConfig(**config["task"]) == default_task("moving") == TaskConfig.for_calibration("canonical-80")
+    assert config["calibration"] == "canonical-80"  # the moving target keeps the calibration it was derived in
+    assert config["task"]["moving_path"] == "sweep"
 
 
 @pytest.mark.slow
@@ -174,26 +181,43 @@ def test_corrupt_checkpoint_and_existing_run_are_refused(tmp_path, cache):
 ])
 @pytest.mark.parametrize("recipe", ["moving_target", "fixed_target"])
 def test_qdsega_recipes_validate_options_before_work(recipe, args, message, tmp_path):
-    with pytest.raises(ValueError) as exc:
-        load_recipe(recipe).main([*args, "--out", str(tmp_path / "x")])
-    assert message in str(exc.value)
+    proc = run_recipe(f"{recipe}.py", *args, "--out", tmp_path / "x", check=False, timeout=120)
+    assert proc.returncode == 1 and message in proc.stderr
     assert not (tmp_path / "x").exists()
+
+
+def dry_run_line(*args) -> str:
+    """The line of ``moving_target.py --dry-run`` that says what would run."""
+    proc = run_recipe("moving_target.py", *args, "--dry-run", timeout=200)
+    (line,) = [ln for ln in proc.stdout.splitlines() if ln.startswith("dry run: ")]
+    return proc.stdout.splitlines()[0] + "\n" + line
 
 
 def test_moving_target_presets_pick_their_model_and_sizes():
     """``reproduce`` is the paper's protocol on the quasi-static model; ``default`` the paper's per-generation
     size in physics; an explicit --model wins; the target-aware configuration runs unless refused."""
-    recipe = load_recipe("moving_target")
-    reproduce = recipe.effective_config(recipe.parse_args(["--preset", "reproduce"]))
-    assert reproduce["model"] == "quasi-static"
-    assert (reproduce["experiments"], reproduce["generations"], reproduce["population"], reproduce["trials"]) == (
-        100, 200, 50, 3000)
-    default = recipe.effective_config(recipe.parse_args([]))
-    assert default["model"] == "physics" and (default["population"], default["trials"]) == (50, 3000)
-    assert recipe.effective_config(recipe.parse_args(["--preset", "reproduce", "--model", "physics"]))["model"] == "physics"
-    assert default["qdsega"][recipe.EXTENSION]["state"] == "posture+target"
-    assert all(c.get("state", "posture") == "posture" for n, c in default["qdsega"].items() if n != recipe.EXTENSION)
-    assert recipe.EXTENSION not in recipe.effective_config(recipe.parse_args(["--no-target-aware"]))["qdsega"]
+    reproduce = dry_run_line("--preset", "reproduce")
+    assert reproduce.startswith("reproduce preset on the quasi-static model: ")
+    assert ("dry run: 5 configurations x 100 experiments x 200 generations (n = 50, 3000 trials, 2 evaluation "
+            "episodes)") in reproduce
+    default = dry_run_line()
+    assert default.startswith("default preset on the physics model: ") and "(n = 50, 3000 trials," in default
+    assert dry_run_line("--preset", "reproduce", "--model", "physics").startswith("reproduce preset on the physics")
+    assert "dry run: 4 configurations" in dry_run_line("--no-target-aware")
+
+
+def test_the_target_aware_configuration_alone_sees_the_target():
+    from qdsega_torch.runs.options import preset_values
+    from qdsega_torch.runs.run_args import EXTENSION, QDSEGARunArgs, table_configs
+
+    args = QDSEGARunArgs()
+    values = preset_values(args, {"default": dict(experiments=2, generations=3, population=50, trials=3000)})
+    configs = table_configs(args, values, target_aware=True)
+    assert list(configs) == ["conventional/without_adjustment", "conventional/with_adjustment",
+                             "proposed/without_adjustment", "proposed/with_adjustment", EXTENSION]
+    assert configs[EXTENSION]["state"] == "posture+target"
+    assert all(c.get("state", "posture") == "posture" for n, c in configs.items() if n != EXTENSION)
+    assert EXTENSION not in table_configs(args, values, target_aware=False)
 
 
 @pytest.mark.parametrize("recipe", ["moving_target.py", "fixed_target.py"])
@@ -251,57 +275,6 @@ def test_quasi_static_results_say_so(tmp_path):
     assert results["model"] == results["config"]["model"] == "quasi-static"
     assert results["evaluation_model"] == "physics"  # the final replay stays physics
     assert (out / "tb" / "quasi-static" / "proposed").is_dir() and not (out / "tb" / "physics").exists()
-
-
-class StandInQuasiStaticModel:
-    """A stand-in for ``envs.transitions.quasi_static.QuasiStaticModel`` (its stated constructor and interface) until that
-    branch is merged: each leg that changes moves the body 1 cm forward; nothing is stuck or falls."""
-
-    kind = "quasi-static"
-    hits = misses = 0
-    hit_rate = 0.0
-
-    def __init__(self, robot_config=None, *, quasi_static=None, device=None):
-        from envs.robot import RobotConfig
-
-        self.config = robot_config if robot_config is not None else RobotConfig()
-
-    def __call__(self, src, dst):
-        import torch
-        from tensordict import TensorDict
-
-        moved = (src != dst).sum(-1).float()
-        delta = torch.stack((0.01 * moved, torch.zeros_like(moved), torch.zeros_like(moved)), -1)
-        never = torch.zeros(src.shape[:-1], dtype=torch.bool)
-        return TensorDict({"delta": delta, "stuck": never, "fallen": never, "belly_contact": never},
-                          batch_size=src.shape[:-1])
-
-    def table(self, population):
-        n = population.shape[-2]
-        src = population[..., :, None, :].expand(*population.shape[:-2], n, n, 12)
-        return self(src, src.transpose(-2, -3))
-
-    def stats(self):
-        return {"kind": self.kind}
-
-    def close(self):
-        pass
-
-
-@pytest.mark.slow
-def test_quasi_static_plumbing_with_a_stand_in_model(tmp_path, monkeypatch, capsys):
-    """Until envs.transitions.quasi_static is merged: --model quasi-static builds the model by its stated constructor and
-    every number it made is labelled quasi-static (the physics replay stays physics)."""
-    import types
-
-    stand_in = types.SimpleNamespace(QuasiStaticModel=StandInQuasiStaticModel)
-    monkeypatch.setitem(sys.modules, "envs.transitions.quasi_static", stand_in)
-    out = tmp_path / "qs"
-    results = load_recipe("fixed_target").main(["--preset", "smoke", "--model", "quasi-static", "--out", str(out),
-                                                "--generations", "2", "--population", "6", "--trials", "60"])
-    assert results["model"] == results["config"]["model"] == "quasi-static"
-    assert results["run"]["transitions"] == {"kind": "quasi-static"}
-    assert results["evaluation_model"] == "physics" and len(results["methods"]["proposed"]["final_physics_gain"]) == 2
-    assert (out / "tb" / "quasi-static" / "proposed").is_dir() and not (out / "tb" / "physics").exists()
-    assert "final mean gain (quasi-static)" in capsys.readouterr().out
+    assert results["run"]["transitions"]["kind"] == "quasi-static"
+    assert len(results["methods"]["proposed"]["final_physics_gain"]) == 2
     assert json.loads((out / "options.json").read_text())["model"] == "quasi-static"
