@@ -9,7 +9,9 @@ either:
   memory and on-disk cache).
 - ``quasi_static``: ``QuasiStaticModel``, the robot as a statically stable walker, tensor math.
 - ``models``: a model by name (``physics``, ``quasi-static``).
-- ``fidelity``: a model's error against full physics (rollouts of posture sequences).
+- ``fidelity``: a model's error against full physics (rollouts of posture sequences);
+  ``fidelity_report``: both models over the gaits and given walks; ``fidelity_trade_off``: speed vs
+  fidelity of RobotConfig variants; ``quasi_static_calibration``: the quasi-static factor fitted.
 
 May import: the rest of ``envs`` (robot, posture, frames, task, fpmath), numpy, torch. Never
 ``qdsega_torch`` or the recipes (``tests/test_layering.py``).

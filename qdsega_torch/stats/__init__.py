@@ -4,7 +4,8 @@
 - ``fig2``: the paper's Fig. 2 statistics (mean gain per generation, the methods compared).
 - ``tables``: the paper's Tables 1-2 statistics (Left / Ahead / Right shares, max gain).
 - ``plots``: the Fig. 2 plot (matplotlib).
+- ``moving_target_tables``: the moving-target job's Tables 1-3 as markdown.
 
-May import: ``qdsega_torch.evaluation`` (the bearing labels), numpy, scipy, matplotlib. Never the
+May import: ``qdsega_torch.evaluation`` (the bearing labels), ``qdsega_torch.paper``, numpy, scipy, matplotlib. Never the
 GA, Q-learning or the run plumbing (``tests/test_layering.py``).
 """
