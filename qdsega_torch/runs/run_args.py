@@ -1,0 +1,98 @@
+"""The command-line options the QDSEGA recipes share, and the moving-target job's configurations.
+
+:class:`QDSEGARunArgs` holds the fields ``recipes/fixed_target.py`` and ``recipes/moving_target.py``
+both parse (tyro reads a dataclass's inherited fields: each recipe's ``Args`` subclasses it and
+adds its own); the checks are :mod:`qdsega_torch.runs.options`. :func:`table_configs` builds the
+moving target's configurations from them: the paper's four (method x reward) and, when asked,
+the target-aware one beyond the paper (:data:`EXTENSION`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import ClassVar
+
+from ..paper import METHODS, TABLE_REWARDS
+from .options import qdsega_config
+
+__all__ = ["DEFAULT_CACHE_DIR", "QDSEGARunArgs", "EXTENSION", "table_configs"]
+
+DEFAULT_CACHE_DIR = str(Path(__file__).resolve().parents[2] / ".cache" / "transitions")
+"""The repository's persistent transition cache (``.cache/transitions`` in the checkout)."""
+
+
+@dataclass
+class QDSEGARunArgs:
+    """Options of a QDSEGA experiment (``None`` = the preset's value)."""
+
+    RUN_ONLY: ClassVar[tuple[str, ...]] = ("workers", "cache_dir", "backend", "address")
+    """Where and how the run is done, not what it computes: these may change on ``--resume``."""
+
+    preset: str = "default"
+    """The run's sizes by name (each recipe lists its presets)."""
+    model: str | None = "physics"
+    """Training model: ``physics`` (PyBullet, measured once) or ``quasi-static``; the evaluation stays physics."""
+    experiments: int | None = None
+    """Independent experiments per configuration (the paper: 100)."""
+    generations: int | None = None
+    """GA generations per experiment (the paper: 200)."""
+    population: int | None = None
+    """Individuals n (states = actions of the Q-table; the paper: 50)."""
+    trials: int | None = None
+    """Q-learning trials per generation (the paper: 3000; 100 steps each)."""
+    seed: int = 0
+    """Base seed; experiment b of every configuration shares its seed (common random numbers)."""
+    out: str | None = None
+    """Output folder (default ``runs/<recipe>-<timestamp>``)."""
+    device: str = "cpu"
+    """Where populations and Q-tables live (``cpu`` or ``cuda``); transitions are measured on CPUs."""
+    workers: int | None = None
+    """Processes measuring transitions in PyBullet (default: the machine's cores; --model physics only)."""
+    cache_dir: str | None = DEFAULT_CACHE_DIR
+    """Persistent transition cache shared by runs with the same robot settings ('' to disable; --model physics only)."""
+    resume: str | None = None
+    """Continue the stopped run in this folder with its saved options (options given too must agree)."""
+    overwrite: bool = False
+    """Replace a finished or stopped run in ``--out``."""
+    dry_run: bool = False
+    """Only print the run's estimated cost (any preset; options as given) and stop: no folder, no training."""
+    k_sim: int = 4
+    """Neighboring crossover: a mate shares at least this many genes at the same loci (0..12; the paper: 4)."""
+    pc: float = 0.5
+    """Crossover probability per individual (the paper: 0.5)."""
+    pm: float = 0.2
+    """Mutation probability per individual (the paper: 0.2)."""
+    survival: str = "generational"
+    """[ours] ``generational`` (each generation starts from the GA's offspring) or ``best-controller``
+    (an experiment whose new controller is worse goes back to its best population and Q-table;
+    docs/algorithm.md, GA ablation)."""
+    state: str = "posture"
+    """The Q-table's state: ``posture`` (the paper) or ``posture+target`` ([ours, beyond the paper]: (target
+    sector, posture), sectors from the reward's +/-15 deg bins; docs/algorithm.md)."""
+    qlearning_backend: str = "auto"
+    """Q-learning kernel: ``auto`` (compiled C on CPU when available), ``fast`` or ``reference``."""
+    backend: str = "local"
+    """Where the work runs: ``local`` (this machine) or ``ray`` (experiments as Ray tasks; docs/ray.md)."""
+    address: str | None = None
+    """Ray cluster address for ``--backend ray`` (default: start or join a local instance)."""
+
+
+EXTENSION = "proposed/with_adjustment/target-aware"
+"""The moving target's configuration beyond the paper (``--target-aware``): proposed crossover,
+adjusted reward, and the state (target sector, posture)."""
+
+
+def table_configs(args, values: dict, *, target_aware: bool) -> dict[str, dict]:
+    """The moving target's QDSEGA configurations (validated, as dicts) by name: ``<method>/<column>``
+    for every method of ``paper.METHODS`` and column of ``paper.TABLE_REWARDS`` (Tables 1-2), then,
+    with ``target_aware``, :data:`EXTENSION` (its state ``posture+target``, whatever ``args.state``).
+
+    ``args``: the options (``k_sim``, ``pc``, ``pm``, ``survival``, ``state``); ``values``: the
+    preset's sizes (:func:`qdsega_torch.runs.options.preset_values`)."""
+    qdsega = {f"{method}/{column}": qdsega_config(args, values, crossover=crossover, target="moving", reward=reward)
+              for method, crossover in METHODS.items() for column, reward in TABLE_REWARDS.items()}
+    if target_aware:  # beyond the paper: the same configuration as proposed/with_adjustment, seeing the target
+        qdsega[EXTENSION] = qdsega_config(args, values, crossover=METHODS["proposed"], target="moving",
+                                          reward=TABLE_REWARDS["with_adjustment"], state="posture+target")
+    return qdsega
