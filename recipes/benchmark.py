@@ -8,32 +8,26 @@ these run on are shared and noisy).
 Sections (JSON keys):
   env          physics_substeps_per_s, env_steps_per_s, outside_pybullet_share; ParallelEnv(2) over one env:
                parallel2_speedup, parallel2_main_cpu_share (TorchRL's default), the same *_fastest with
-               parallel2_fastest_kwargs (the fastest supported configuration, recipes/bench_env.py)
+               parallel2_fastest_kwargs (the fastest supported configuration, benchmarks/env.py)
   transitions  naive_pairs_per_s, reuse_pairs_per_s, workers2_pairs_per_s   (PostureTransitionModel)
   model_env    "1", "64", "1024": PostureModelEnv robot-steps/s at B robots (cached transitions)
-  qlearning    agent-steps/s, today's kernel beside the pre-issue-12 baseline (ratio), B = 1, 64, 1024
+  qlearning    agent-steps/s, the library's kernel beside the plain baseline kernel (ratio), B = 1, 64, 1024
                (n = 50) and n = 20, 100 (B = 64), both targets and rewards; the reference; compile_s
+
+Each section is a module of the ``benchmarks`` package (installed with the library).
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import importlib
 import json
 import sys
 import time
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-SECTIONS = {"env": "bench_env", "transitions": "bench_transitions", "model_env": "bench_model_env",
-            "qlearning": "bench_qlearning"}
-
-
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(name, HERE / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+SECTIONS = {"env": "benchmarks.env", "transitions": "benchmarks.transitions", "model_env": "benchmarks.model_env",
+            "qlearning": "benchmarks.qlearning"}
 
 
 def main(argv=None) -> dict:
@@ -49,7 +43,7 @@ def main(argv=None) -> dict:
     for section in wanted:
         t0 = time.perf_counter()
         print(f"[benchmark] {section} ...", file=sys.stderr, flush=True)
-        results[section] = _load(SECTIONS[section]).run()
+        results[section] = importlib.import_module(SECTIONS[section]).run()
         print(f"[benchmark] {section}: {json.dumps(results[section])} ({time.perf_counter() - t0:.0f} s)",
               file=sys.stderr, flush=True)
     print(json.dumps(results, indent=2))

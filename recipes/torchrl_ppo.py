@@ -244,7 +244,7 @@ def _physics_env(reward: str, max_steps: int) -> LeggedRobotEnv:
 def make_physics_env(args: Args, seed: int, *, parallel: int = 0) -> TransformedEnv:
     if parallel:
         # use_buffers=False: with shared buffers TorchRL's main process spin-polls its workers and
-        # takes a core from them (recipes/bench_env.py measures both)
+        # takes a core from them (benchmarks/env.py measures both)
         creator = EnvCreator(lambda: _physics_env(args.reward, args.max_steps))
         env = ParallelEnv(parallel, creator, use_buffers=False, mp_start_method="spawn" if os.name == "nt" else "fork")
     else:

@@ -1,29 +1,19 @@
-"""``recipes/bench_env.py``'s ParallelEnv configurations: public TorchRL arguments, same rollouts."""
+"""``benchmarks.env``'s ParallelEnv configurations: public TorchRL arguments, same rollouts."""
 
 from __future__ import annotations
 
-import importlib.util
 import inspect
-from pathlib import Path
 
 import pytest
 import torch
 from torchrl.envs import ParallelEnv
 
-BENCH = Path(__file__).resolve().parents[1] / "recipes" / "bench_env.py"
-
-
-def _bench():
-    spec = importlib.util.spec_from_file_location("bench_env", BENCH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from benchmarks import env as bench
 
 
 def test_fastest_parallel_uses_public_arguments_only():
     """"Supported" = ParallelEnv's public constructor arguments: fails if TorchRL drops or renames one."""
     public = {name for name in inspect.signature(ParallelEnv.__init__).parameters if not name.startswith("_")}
-    bench = _bench()
     for kwargs in (bench.DEFAULT_PARALLEL, bench.FASTEST_PARALLEL):
         assert set(kwargs) <= public, sorted(set(kwargs) - public)
     assert bench.FASTEST_PARALLEL["use_buffers"] is False  # the shared buffers' wait is the spin-poll
@@ -31,7 +21,6 @@ def test_fastest_parallel_uses_public_arguments_only():
 
 @pytest.mark.slow
 def test_fastest_parallel_steps_like_the_default():
-    bench = _bench()
     rollouts = []
     for kwargs in (bench.DEFAULT_PARALLEL, bench.FASTEST_PARALLEL):
         env = ParallelEnv(2, bench._make_env, **kwargs)

@@ -1,6 +1,6 @@
 """The layering holds: no module imports a layer above its own.
 
-recipes -> qdsega_torch -> envs, and inside ``qdsega_torch`` the algorithm (the GA, Q-learning,
+recipes -> benchmarks -> qdsega_torch -> envs (the library never imports the benchmarks), and inside ``qdsega_torch`` the algorithm (the GA, Q-learning,
 the generation loop) never reaches into the run plumbing (run folders, options, checkpoints,
 the training loop, TensorBoard, Ray, plots). Every import counts, the lazy ones inside functions
 too, because a lazy import still ties the lower layer to the upper one.
@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("envs", "qdsega_torch")
+PACKAGES = ("envs", "qdsega_torch", "benchmarks")
 
 ALGORITHM = ("qdsega_torch.ga", "qdsega_torch.learning", "qdsega_torch.qdsega")
 """The algorithm: the GA, Q-learning, and the generation loop that joins them."""
@@ -25,8 +25,9 @@ REPORTING = ("qdsega_torch.evaluation", "qdsega_torch.stats", "qdsega_torch.base
 
 RULES: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...] = (
     # (modules the rule applies to, module prefixes they must not import)
-    (("envs",), ("qdsega_torch", "recipes")),
-    (("qdsega_torch",), ("recipes",)),
+    (("envs",), ("qdsega_torch", "benchmarks", "recipes")),
+    (("qdsega_torch",), ("benchmarks", "recipes")),
+    (("benchmarks",), ("recipes",)),
     (ALGORITHM, RUN_PLUMBING + REPORTING),
     (("qdsega_torch.ga",), ("qdsega_torch.learning", "qdsega_torch.qdsega")),
     (("qdsega_torch.learning",), ("qdsega_torch.ga", "qdsega_torch.qdsega")),
@@ -83,7 +84,7 @@ def package_modules() -> list[Path]:
 
 def test_the_walk_finds_the_packages_modules():
     names = {module_name(p) for p in package_modules()}
-    assert {"envs", "envs.task", "qdsega_torch", "qdsega_torch.qdsega"} <= names
+    assert {"envs", "envs.task", "qdsega_torch", "qdsega_torch.qdsega", "benchmarks.qlearning"} <= names
     for group in (ALGORITHM, RUN_PLUMBING, REPORTING):
         for prefix in group:
             assert any(_within(n, prefix) for n in names), f"{prefix} names no module: update the rules"
@@ -112,6 +113,7 @@ def test_relative_imports_are_resolved_against_the_package():
     ("qdsega_torch.qdsega", "from .stats.resampling import bootstrap_ci\n"),
     ("qdsega_torch.evaluation.measures", "import recipes\n"),
     ("qdsega_torch.stats.tables", "from ..runs.recipe_run import atomic_write_json\n"),
+    ("qdsega_torch.learning.qlearning_fast", "from benchmarks.qlearning_baseline import kernel\n"),
 ])
 def test_an_upward_import_is_caught(module, source):
     assert violations(module, imported_modules(source, module, is_package=False))

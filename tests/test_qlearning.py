@@ -338,8 +338,7 @@ def test_measure_rate_runs_the_kernel_and_checks_its_options():
     # agent-steps per second: more than the plain-torch reference could do (~1e4 on a CPU for B = 2),
     # less than one step per clock cycle
     assert 1e4 < measure_rate(n=8, experiments=2, seconds=0.05, steps=10) < 1e10
-    assert 1e4 < measure_rate(n=8, experiments=2, seconds=0.05, steps=10, kernel="baseline", schedule="start") < 1e10
-    with pytest.raises(ValueError, match=r"kernel.*'gpu'.*fast, baseline, reference"):
+    with pytest.raises(ValueError, match=r"kernel.*'gpu'.*fast, reference"):
         measure_rate(kernel="gpu")
     with pytest.raises(ValueError, match=r"schedule.*'late'"):
         measure_rate(schedule="late")

@@ -80,7 +80,7 @@ import math
 import time
 import warnings
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence
 
 import torch
 
@@ -99,7 +99,7 @@ from envs.task import (
     task_step,
 )
 
-from .qlearning_fast import baseline_learn, kernel as _kernel, learn_fast
+from .qlearning_fast import kernel as _kernel, learn_fast
 from .qlearning_reference import learn_reference
 
 __all__ = [
@@ -351,7 +351,7 @@ def random_tables(experiments: int, n: int, *, seed: int = 0, task: TaskConfig =
     return delta, stuck, fallen, start
 
 
-KERNELS = ("fast", "baseline", "reference")
+KERNELS = ("fast", "reference")
 
 
 def measure_rate(
@@ -366,13 +366,16 @@ def measure_rate(
     steps: int = 100,
     num_threads: int | None = None,
     seed: int = 0,
+    learn_fn: Callable | None = None,
 ) -> float:
     """Measured Q-learning speed on this machine, in agent-steps per second.
 
     Runs :func:`learn` for about ``seconds`` on :func:`random_tables` (``experiments`` x ``n``),
     with the paper's ``alpha``, ``gamma`` and ``steps``; a recipe divides its agent-steps by
-    this to estimate its run time. ``kernel``: ``"fast"`` (the C kernel), ``"baseline"`` (an
-    earlier, slower kernel, kept for the benchmark's ratio) or ``"reference"`` (torch).
+    this to estimate its run time. ``kernel``: ``"fast"`` (the C kernel) or ``"reference"``
+    (torch). ``learn_fn``: the function timed, called as :func:`learn` is and returning an object
+    with ``steps_per_s`` and ``elapsed_s`` (default :func:`learn`; ``benchmarks/`` times its
+    own kernel through it).
     ``schedule``: ``"paper"`` compresses the paper's whole temperature schedule (T from 408 to
     1) into the measured trials, so low- and high-temperature trials (which cost differently)
     weigh as in a paper run; ``"start"`` uses the schedule's first trials (T ~ 408, the
@@ -393,8 +396,8 @@ def measure_rate(
         cfg = QLearningConfig(trials=trials, steps=steps, temperature_decay=decay, block_trials=min(trials, 50))
         q = torch.zeros(experiments, n, n)
         gens = [torch.Generator().manual_seed(seed * 100_003 + b) for b in range(experiments)]
-        res = learn(q, *tables, config=cfg, task=task, target=target, reward=reward, head_offset_m=0.15,
-                    generators=gens, backend=backend, num_threads=num_threads)
+        res = (learn_fn or learn)(q, *tables, config=cfg, task=task, target=target, reward=reward, head_offset_m=0.15,
+                                  generators=gens, backend=backend, num_threads=num_threads)
         return res.steps_per_s, res.elapsed_s
 
     trials, most = 1, QLearningConfig().trials
@@ -452,10 +455,7 @@ def learn(
     task.validate()
     check_choice("target", target, TARGETS)
     check_choice("reward", reward, REWARDS)
-    if backend != "baseline":  # the pre-issue-12 kernel: measure_rate(kernel="baseline") only
-        check_choice("backend", backend, BACKENDS)
-    elif q_table.shape[1] != q_table.shape[2]:
-        raise ValueError("the baseline kernel knows only the posture-only [B, n, n] Q-table")
+    check_choice("backend", backend, BACKENDS)
     B, n, sectors = _check_tables(q_table, delta, stuck, fallen, start)
     generators = list(generators)
     if len(generators) != B:
@@ -486,7 +486,7 @@ def learn(
     delta = delta.to(torch.float32)  # both backends use the float32 table (the kernel's layout)
     t0 = time.perf_counter()
     N = config.trials
-    if backend in ("fast", "baseline"):
+    if backend == "fast":
         odev = torch.device("cpu")
     else:
         odev = q_table.device
@@ -499,11 +499,10 @@ def learn(
         torch.zeros(B, 3, dtype=torch.int64, device=odev),
     )
     with torch.no_grad():
-        if backend in ("fast", "baseline"):
+        if backend == "fast":
             threads = _default_threads(B) if num_threads is None else max(1, int(num_threads))
-            runner = learn_fast if backend == "fast" else baseline_learn
-            runner(q_table, delta, stuck, fallen, start, config, task, target, reward,
-                   float(head_offset_m), generators, out, threads)
+            learn_fast(q_table, delta, stuck, fallen, start, config, task, target, reward,
+                       float(head_offset_m), generators, out, threads)
         else:
             learn_reference(q_table, delta, stuck, fallen, start, config, task, target, reward,
                             float(head_offset_m), generators, out)

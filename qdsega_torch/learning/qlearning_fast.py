@@ -5,11 +5,6 @@ The kernel takes ONE argument, a ``struct ql_block``, mirrored here field by fie
 types; the loader compares ``sizeof``). Every threshold and coefficient of the task comes from
 :class:`envs.task.TaskConfig` by field name (:data:`TASK_FIELDS`); the reward kind is
 :class:`envs.task.RewardKind`, which the C ``enum ql_reward`` mirrors.
-
-``_kernels/qlearning_baseline.c`` is an earlier, slower version of ``qlearning.c`` (the same
-trial, the default task's coefficients hard-coded), kept only so that
-``recipes/bench_qlearning.py`` can measure the speed-up in one run (:func:`baseline_learn`);
-:func:`qdsega_torch.learning.qlearning.learn` never uses it.
 """
 
 from __future__ import annotations
@@ -53,7 +48,6 @@ class QLBlock(ctypes.Structure):
 
 _KERNEL = None
 _KERNEL_ERROR: str | None = None
-_BASELINE = None
 _LOCK = threading.Lock()
 
 
@@ -100,22 +94,8 @@ def use_vector_path(enabled: bool = True) -> bool:
     return bool(lib.qdsega_qlearn_use_vector_path(int(bool(enabled))))
 
 
-def _baseline_kernel():
-    global _BASELINE
-    from ._kernels import load_library
-
-    with _LOCK:
-        if _BASELINE is None:
-            fn = load_library("qlearning_baseline").qdsega_qlearn_block
-            P, I64, D, INT = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double, ctypes.c_int
-            fn.restype = INT
-            fn.argtypes = [I64, I64, I64, I64] + [P] * 9 + [D] * 6 + [INT] + [P] * 4 + [I64] + [P] * 2 + [INT]
-            _BASELINE = fn
-        return _BASELINE
-
-
 def _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, head, generators, call):
-    """The block loop shared by the kernel and the baseline: draw, then ``call(block args)``.
+    """The block loop around a kernel call: draw a block's inputs, then ``call(block args)``.
 
     The next block's uniforms are drawn (``torch.rand`` per experiment: ~15 ns per agent-step,
     a tenth of a 2-thread kernel step) while the kernel runs the current block in a helper thread
@@ -187,28 +167,3 @@ def learn_fast(q, delta, stuck, fallen, start, cfg, task: TaskConfig, target, re
 
     _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, head, generators, call)
 
-
-def baseline_learn(q, delta, stuck, fallen, start, cfg, task: TaskConfig, target, reward, head, generators, out,
-                   num_threads: int) -> None:
-    """The pre-issue-12 kernel (``qlearning_baseline.c``), for the benchmark only. It hard-codes
-    the paper's coefficients, so it refuses a non-default :class:`TaskConfig` reward block."""
-    default = TaskConfig()
-    if any(getattr(task, f) != getattr(default, f) for f in TASK_FIELDS if f not in ("reach_radius", "stuck_penalty")):
-        raise ValueError("the baseline kernel knows only the paper's reward bins and coefficients")
-    fn = _baseline_kernel()
-    ret, length, gain, term, counts, bearings = out
-    B, n = q.shape[0], q.shape[1]
-
-    def call(qc, tables, u, side, targets, temps, k0, kb):
-        delta_c, stuck_c, fallen_c, start_c = tables
-        return fn(
-            B, n, kb, cfg.steps,
-            qc.data_ptr(), delta_c.data_ptr(), stuck_c.data_ptr(), fallen_c.data_ptr(), start_c.data_ptr(),
-            u.data_ptr(), side.data_ptr(), targets.data_ptr(), temps.data_ptr(),
-            float(cfg.alpha), float(cfg.gamma), float(head), float(task.unit_m),
-            float(task.reach_radius), float(task.stuck_penalty), int(RewardKind[reward.upper()]),
-            ret[:, k0:].data_ptr(), length[:, k0:].data_ptr(), gain[:, k0:].data_ptr(), term[:, k0:].data_ptr(),
-            cfg.trials, counts.data_ptr(), bearings.data_ptr(), num_threads,
-        )
-
-    _run_blocks(q, delta, stuck, fallen, start, cfg, task, target, head, generators, call)

@@ -10,6 +10,9 @@ file in that directory and moved into place with :func:`os.replace`, so concurre
 (e.g. parallel workers starting at once) may all compile, and each loads a complete file.
 If the cache directory is not writable, a per-process temporary directory is used.
 
+:func:`load_library` builds the kernels shipped here by name; code outside the library (the
+benchmarks) builds its own C files the same way by passing ``source=``.
+
 Environment:
 
 * ``CC``: the compiler to use (default: the first of ``cc``, ``gcc``, ``clang`` on ``PATH``).
@@ -109,9 +112,10 @@ def _compile(compiler: str, src: Path, dest: Path) -> None:
             os.unlink(tmp)
 
 
-def library_path(name: str, compiler: str) -> tuple[Path, str]:
-    """``(cached path, hash key)`` of kernel ``name`` built by ``compiler``."""
-    src = source_path(name)
+def library_path(name: str, compiler: str, source: Path | None = None) -> tuple[Path, str]:
+    """``(cached path, hash key)`` of kernel ``name`` (from ``source``, default
+    :func:`source_path`) built by ``compiler``."""
+    src = source_path(name) if source is None else Path(source)
     h = hashlib.sha256()
     h.update(src.read_bytes())
     for part in (compiler, _compiler_id(compiler), *FLAGS, *LIBS, platform.machine(), sys.platform):
@@ -120,32 +124,34 @@ def library_path(name: str, compiler: str) -> tuple[Path, str]:
     return cache_dir() / f"{name}-{key}.so", key
 
 
-def load_library(name: str) -> ctypes.CDLL:
-    """Compile (once per cache) and load kernel ``name``; raises :class:`KernelUnavailable`."""
+def load_library(name: str, source: Path | None = None) -> ctypes.CDLL:
+    """Compile (once per cache) and load kernel ``name``, from ``source`` (a C file; default:
+    ``<name>.c`` shipped in this package); raises :class:`KernelUnavailable`."""
+    src = source_path(name) if source is None else Path(source)
+    key = str(src)
     with _lock:
-        if name in _loaded:
-            return _loaded[name]
-        if name in _failed:
-            raise KernelUnavailable(_failed[name])
+        if key in _loaded:
+            return _loaded[key]
+        if key in _failed:
+            raise KernelUnavailable(_failed[key])
         try:
-            lib = _build_and_load(name)
+            lib = _build_and_load(name, src)
         except KernelUnavailable as exc:
-            _failed[name] = str(exc)
+            _failed[key] = str(exc)
             raise
-        _loaded[name] = lib
+        _loaded[key] = lib
         return lib
 
 
-def _build_and_load(name: str) -> ctypes.CDLL:
+def _build_and_load(name: str, src: Path) -> ctypes.CDLL:
     if os.environ.get("QDSEGA_NO_KERNELS", "") not in ("", "0"):
         raise KernelUnavailable("disabled by QDSEGA_NO_KERNELS")
-    src = source_path(name)
     if not src.is_file():
         raise KernelUnavailable(f"kernel source {src} is missing (package data not installed?)")
     compiler = find_compiler()
     if compiler is None:
         raise KernelUnavailable("no C compiler found (set CC, or install cc/gcc/clang)")
-    path, _ = library_path(name, compiler)
+    path, _ = library_path(name, compiler, src)
     if not path.is_file():
         try:
             _compile(compiler, src, path)

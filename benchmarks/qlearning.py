@@ -3,14 +3,14 @@
 Each figure is the best of ``REPEATS`` runs of :func:`qdsega_torch.learning.qlearning.measure_rate`
 (random transition tables with a forward bias, 2 % stuck, no falls, so most trials run all 100
 steps) of about ``SECONDS`` each, with ``torch.get_num_threads()`` kernel threads (at most B).
-Every point is measured for ``fast`` (today's kernel, ``_kernels/qlearning.c``) and ``baseline``
-(the kernel before issue 12, ``_kernels/qlearning_baseline.c``, kept only for this ratio), the
-runs alternating, so the ``ratio`` holds on a shared, noisy machine where the absolute figures
+Every point is measured for ``fast`` (the library's kernel, ``_kernels/qlearning.c``) and
+``baseline`` (the plain kernel ``benchmarks/qlearning_baseline.c``, :mod:`benchmarks.qlearning_baseline`,
+timed through ``measure_rate(learn_fn=...)``), the runs alternating, so the ``ratio`` holds on a shared, noisy machine where the absolute figures
 do not.
 
 * ``grid``: B = 1, 64, 1024 experiments at n = 50 and n = 20, 100 at B = 64, for both targets
   and both rewards, at the start of the paper's temperature schedule (T ~ 408, the setting of
-  earlier benchmarks).
+  the committed figures, ``docs/bench-qlearning-2core.json``).
   At B = 1024 a run of ``SECONDS`` is only a few trials, so every experiment starts with its
   tables out of cache (a real run learns 50 trials per experiment and block) and both kernels
   pay the same memory time: the ratio there understates the kernel's.
@@ -21,7 +21,7 @@ do not.
 ``compile_s`` is the time to compile the C kernel from scratch (into a temporary directory; the
 cached one is not touched), ``load_s`` the time this process took to get it.
 
-    .venv/bin/python recipes/bench_qlearning.py          # prints JSON
+    .venv/bin/python -m benchmarks.qlearning          # prints JSON
 """
 
 from __future__ import annotations
@@ -35,6 +35,8 @@ import torch
 
 from qdsega_torch.learning import _kernels
 from qdsega_torch.learning.qlearning import fast_backend_available, measure_rate
+
+from .qlearning_baseline import learn_baseline
 
 SECONDS = 0.4
 REPEATS = 3
@@ -53,11 +55,11 @@ def compile_seconds() -> float | None:
 
 
 def pair(B: int, n: int, **kw) -> dict:
-    """Today's kernel and the baseline at one point: the best of REPEATS alternating runs each."""
+    """The library's kernel and the baseline at one point: the best of REPEATS alternating runs each."""
     fast = base = 0.0
     for _ in range(REPEATS):
         fast = max(fast, measure_rate(n, B, SECONDS, kernel="fast", **kw))
-        base = max(base, measure_rate(n, B, SECONDS, kernel="baseline", **kw))
+        base = max(base, measure_rate(n, B, SECONDS, learn_fn=learn_baseline, **kw))
     return {"fast": round(fast), "baseline": round(base), "ratio": round(fast / base, 3)}
 
 

@@ -1,16 +1,18 @@
 /*
- * BENCHMARK-ONLY BASELINE. This is qlearning.c as it was at commit 2e2d343 (before issue 12),
- * kept verbatim so that recipes/bench_qlearning.py can measure the new kernel's speed-up in
- * the same run, on the same machine. learn() never uses it (qdsega_torch.learning.qlearning_fast
- * loads it only for qlearning_fast.baseline_rate). It hard-codes the paper's coefficients
- * (15/45 deg, 50/100/200): run it only with the default TaskConfig.
+ * BENCHMARK BASELINE for benchmarks/qlearning.py, which times it beside the library's kernel
+ * (qdsega_torch/learning/_kernels/qlearning.c) in the same run, on the same machine, so that
+ * the speed-up is a ratio. The library never builds or loads it (benchmarks/qlearning_baseline.py
+ * does, through the library's kernel loader). It runs the same trial in the plain way: libm's
+ * exp/sin/cos/atan2, every Boltzmann weight of the row recomputed at every step, a linear
+ * search of the CDF, and the paper's reward bins and coefficients (15/45 deg, 50/100/200)
+ * written into the code: run it only with the default TaskConfig and the [B, n, n] Q-table.
  */
 /*
  * QDSEGA tabular Q-learning on measured transition tables: one block of trials for B
  * independent experiments, parallel over experiments (pthreads).
  *
- * This is the fast path of qdsega_torch.qlearning.learn(); the reference path there is
- * plain torch and calls envs.task / envs.frames. Every arithmetic operation below mirrors
+ * The reference (qdsega_torch.learning.qlearning_reference) is plain torch and calls
+ * envs.task / envs.frames. Every arithmetic operation below mirrors
  * one torch op of the reference, in the same order and precision (poses, distances,
  * rewards and the Boltzmann weights in double; the Q-table in float32, each update
  * computed in double and rounded once), so both paths agree to rounding of the libm

@@ -15,7 +15,7 @@ CPU time over two cores): rates that other load on the machine disturbs less.
 ``workers2_cpu_share`` is the share of two whole cores the workers got while measuring. ``load_avg`` is
 the 1-minute load average before the run, for judging the wall-clock numbers.
 
-Run: ``python -m recipes.bench_transitions [pairs] [seed]`` (or the file path); prints JSON.
+Run: ``python -m benchmarks.transitions [pairs] [seed]``; prints JSON. Part of ``recipes/benchmark.py``.
 """
 
 from __future__ import annotations

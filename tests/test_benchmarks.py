@@ -1,0 +1,39 @@
+"""``benchmarks``: the baseline kernel builds outside the library and is timed like ``learn``."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from benchmarks.qlearning_baseline import SOURCE, learn_baseline
+from envs.task import TaskConfig
+from qdsega_torch.learning import _kernels
+from qdsega_torch.learning.qlearning import QLearningConfig, fast_backend_available, measure_rate, random_tables
+
+needs_fast = pytest.mark.skipif(not fast_backend_available(), reason="no C compiler for the kernels")
+
+
+def test_the_baseline_source_is_outside_the_library_kernels():
+    assert SOURCE.is_file()
+    assert not _kernels.source_path("qlearning_baseline").exists()
+
+
+@needs_fast
+def test_measure_rate_times_the_baseline_kernel():
+    rate = measure_rate(n=8, experiments=2, seconds=0.05, steps=10, learn_fn=learn_baseline, schedule="start")
+    assert 1e4 < rate < 1e10
+
+
+@needs_fast
+def test_the_baseline_runs_every_step_and_refuses_what_it_cannot_run():
+    tables = random_tables(2, 6, seed=1)
+    cfg = QLearningConfig(trials=4, steps=10, block_trials=2)
+    gens = [torch.Generator().manual_seed(b) for b in range(2)]
+    kw = dict(config=cfg, target="moving", reward="adjusted", head_offset_m=0.15, generators=gens)
+    q = torch.zeros(2, 6, 6)
+    res = learn_baseline(q, *tables, task=TaskConfig(), **kw)
+    assert 0 < res.agent_steps <= 2 * 4 * 10 and res.elapsed_s > 0 and q.abs().sum() > 0
+    with pytest.raises(ValueError, match="reward bins and coefficients"):
+        learn_baseline(torch.zeros(2, 6, 6), *tables, task=TaskConfig(ahead_bin_deg=20.0), **kw)
+    with pytest.raises(ValueError, match=r"posture-only \[B, n, n\]"):
+        learn_baseline(torch.zeros(2, 18, 6), *tables, task=TaskConfig(), **kw)
