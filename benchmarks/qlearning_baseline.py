@@ -20,7 +20,8 @@ from pathlib import Path
 
 import torch
 
-from envs.task import REWARDS, TARGETS, RewardKind, TaskConfig, check_choice
+from envs.checks import check_choice
+from envs.task import REWARDS, TARGETS, RewardKind, TaskConfig
 from qdsega_torch.learning._kernels import load_library
 from qdsega_torch.learning.qlearning_fast import TASK_FIELDS, _run_blocks
 

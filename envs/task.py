@@ -26,6 +26,7 @@ from typing import NamedTuple
 
 import torch
 
+from .checks import check_choice
 from .fpmath import atan2, cos_sin, sqrt
 from .frames import compose, point_ahead
 
@@ -170,12 +171,6 @@ def default_task(target: str) -> "TaskConfig":
     were derived in that unit (docs/algorithm.md, "The moving target")."""
     check_choice("target", target, TARGETS)
     return TaskConfig() if target == "fixed" else TaskConfig.for_calibration("canonical-80")
-
-
-def check_choice(name: str, value: str, choices: tuple[str, ...]) -> str:
-    if value not in choices:
-        raise ValueError(f"unknown {name} {value!r}; valid choices: {', '.join(choices)}")
-    return value
 
 
 # ---------------------------------------------------------------- target

@@ -40,9 +40,9 @@ def test_default_config_is_valid_and_paper_values():
         ({"pm": -0.2}, r"pm.*-0\.2"),
         ({"population_size": 1}, r"population_size.*2\.\.16777216.*1"),
         ({"population_size": 4**12 + 1}, r"population_size"),
-        ({"crossover": "onepoint"}, r"crossover.*'onepoint'.*'uniform', 'neighboring'"),
-        ({"selection": "rank"}, r"selection.*'tournament'"),
-        ({"mutation": "leg"}, r"mutation.*'individual', 'gene'"),
+        ({"crossover": "onepoint"}, r"crossover.*'onepoint'.*uniform, neighboring"),
+        ({"selection": "rank"}, r"selection.*'rank'.*tournament, roulette"),
+        ({"mutation": "leg"}, r"mutation.*individual, gene"),
         ({"elites": 51}, r"elites.*0\.\.50.*51"),
         ({"tournament_size": 0}, r"tournament_size"),
         ({"fresh_q_table": "yes"}, r"fresh_q_table"),
@@ -233,7 +233,7 @@ def test_keep_validates_shape():
 
 
 def test_new_ga_options_validated():
-    with pytest.raises(ValueError, match="GAConfig.duplicates.*'random', 'mutate'"):
+    with pytest.raises(ValueError, match="GAConfig.duplicates.*random, mutate"):
         GAConfig(duplicates="copy").validate()
     with pytest.raises(ValueError, match="keep_greedy_path must be a bool"):
         GAConfig(keep_greedy_path=1).validate()

@@ -155,7 +155,7 @@ def test_crossover_batched_shapes_and_per_experiment_mates():
 
 def test_crossover_validation():
     pop = random_population((), 5, generator=gen())
-    with pytest.raises(ValueError, match="'uniform', 'neighboring'"):
+    with pytest.raises(ValueError, match="valid choices: uniform, neighboring"):
         crossover(pop, method="onepoint", pc=0.5)
     with pytest.raises(ValueError, match=r"k_sim.*13"):
         crossover(pop, pc=0.5, k_sim=13)
@@ -212,7 +212,7 @@ def test_mutate_validation():
     pop = random_population((), 5, generator=gen())
     with pytest.raises(ValueError, match=r"pm.*1\.2"):
         mutate(pop, pm=1.2)
-    with pytest.raises(ValueError, match="'individual', 'gene'"):
+    with pytest.raises(ValueError, match="valid choices: individual, gene"):
         mutate(pop, pm=0.1, per="leg")
 
 
@@ -253,7 +253,7 @@ def test_selection_nan_is_worst():
 
 
 def test_selection_validation():
-    with pytest.raises(ValueError, match="'tournament', 'roulette', 'random'"):
+    with pytest.raises(ValueError, match="valid choices: tournament, roulette, random"):
         select_parents(torch.zeros(4), num=2, method="rank")
     with pytest.raises(ValueError, match=r"tournament_size.*0"):
         select_parents(torch.zeros(4), num=2, tournament_size=0)
@@ -341,5 +341,5 @@ def test_deduplicate_mutate_mostly_single_gene_changes():
 
 
 def test_deduplicate_replace_is_validated():
-    with pytest.raises(ValueError, match="replace.*'nearest'.*'random', 'mutate'"):
+    with pytest.raises(ValueError, match="replace.*'nearest'.*valid choices: random, mutate"):
         deduplicate(random_population((), 3, generator=gen()), replace="nearest")

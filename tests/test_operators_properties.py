@@ -369,7 +369,7 @@ def test_check_int_bounds_and_message():
 
 def test_check_choice_message_lists_the_choices():
     assert check_choice("mode", "a", ("a", "b")) == "a"
-    with pytest.raises(ValueError, match=r"^unknown mode 'c'; valid choices: 'a', 'b'$"):
+    with pytest.raises(ValueError, match=r"^unknown mode 'c'; valid choices: a, b$"):
         check_choice("mode", "c", ("a", "b"))
 
 

@@ -16,6 +16,7 @@ from typing import Literal, NamedTuple, Sequence
 
 import torch
 
+from envs.checks import check_choice
 from envs.posture import (
     NUM_GENE_VALUES,
     NUM_LEGS,
@@ -84,13 +85,6 @@ def check_int(name: str, value: int, low: int, high: int | None = None) -> int:
     if not ok:
         allowed = f"{low}..{high}" if high is not None else f">= {low}"
         raise ValueError(f"{name} must be an integer in {allowed}, got {value!r}")
-    return value
-
-
-def check_choice(name: str, value: str, choices: Sequence[str]) -> str:
-    """Raise a ValueError naming ``name`` and the valid choices unless ``value`` is one."""
-    if value not in choices:
-        raise ValueError(f"unknown {name} {value!r}; valid choices: {', '.join(map(repr, choices))}")
     return value
 
 
