@@ -9,9 +9,9 @@ it), so the fixed target starts 40 units ahead of the robot's head, the paper's 
 the problem ... during the allotted time". Two calibrations of ``D0`` are named
 (:data:`CALIBRATIONS`, :meth:`TaskConfig.for_calibration`; ``recipes/calibrate_target.py`` measures
 both): ``fastest-gait``, the default, where 40 units are what the fastest gait found
-(:func:`envs.gaits.fastest_cycle`) walks in 100 steps of full physics, and ``canonical-80``, the
-calibration before issue 17, where the canonical forward gait closes D0 in 80 of 100 steps. The
-moving target keeps ``canonical-80`` (:func:`default_task`).
+(:func:`envs.gaits.fastest_cycle`) walks in 100 steps of full physics, and ``canonical-80``,
+where the canonical forward gait closes D0 in 80 of 100 steps. The moving target uses
+``canonical-80``, the unit its path and reference controllers were derived in (:func:`default_task`).
 
 Bearing ``L_z`` (degrees) is the direction of the target seen from the robot's head:
 0 straight ahead, positive to the robot's left (counter-clockwise), negative to its right.
@@ -54,8 +54,8 @@ CALIBRATIONS = {"fastest-gait": 1.4851, "canonical-80": 0.435}
 - ``fastest-gait`` (the default): 40 units = the head's progress of
   :func:`envs.gaits.fastest_cycle` in 100 steps of full physics from all-down-front, the paper's
   "maximum gain of the problem ... during the allotted time" (unit 37.13 mm);
-- ``canonical-80`` (the earlier calibration): the canonical forward gait closes D0 in 80 of 100 steps (unit 10.875 mm);
-  the moving target keeps it (:func:`default_task`).
+- ``canonical-80``: the canonical forward gait closes D0 in 80 of 100 steps (unit 10.875 mm);
+  the moving target uses it (:func:`default_task`).
 """
 
 
@@ -74,7 +74,7 @@ class TaskConfig:
     # ---- the moving target [ours]: docs/algorithm.md, "The moving target and the reference controllers"
     moving_path: str = "sweep"
     """``sweep`` (default): along the circle of radius D0 about the head's start, ``sweep_deg`` to
-    its side, then it stays there. ``arc`` (the target before issue 11): along the circle of
+    its side, then it stays there. ``arc``: along the circle of
     radius head offset + D0 about the robot's start, without end. See :func:`target_position`."""
     sweep_deg: float = 45.0
     """``sweep`` path: the angle (deg, about the head's start) the target travels before it stops."""
@@ -123,7 +123,7 @@ class TaskConfig:
     def for_calibration(cls, name: str, **overrides) -> "TaskConfig":
         """The task at the named calibration's ``D0`` (:data:`CALIBRATIONS`), then ``overrides``::
 
-            TaskConfig.for_calibration("canonical-80")   # D0 = 0.435 m, unit 10.875 mm (before issue 17)
+            TaskConfig.for_calibration("canonical-80")   # D0 = 0.435 m, unit 10.875 mm (the moving target's)
         """
         check_choice("calibration", name, tuple(CALIBRATIONS))
         return cls(**{"target_distance_m": CALIBRATIONS[name], **overrides})
@@ -202,7 +202,7 @@ def target_position(
                      '.
                        * <- stops at -sweep_deg (side -1)
 
-    ``arc`` (the path before issue 11): the circle of radius ``head_offset_m + D0`` about O,
+    ``arc``: the circle of radius ``head_offset_m + D0`` about O,
     without end; at its 0.25 units/step a robot that stands still sees it Ahead most steps::
 
               side +1  .-'''-.

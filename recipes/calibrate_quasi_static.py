@@ -16,7 +16,7 @@ Prints the value to put in ``QuasiStaticConfig.displacement_scale`` (its default
 command printed):
 
     python recipes/calibrate_quasi_static.py
-    python recipes/calibrate_quasi_static.py --fit forward      # the calibration before issue 17 (0.4414)
+    python recipes/calibrate_quasi_static.py --fit forward      # the forward gait alone (0.4414)
     python recipes/calibrate_quasi_static.py --json /tmp/quasi_static_calibration.json
 """
 

@@ -8,7 +8,7 @@ D0 is the head's progress toward a target straight ahead, in full physics from r
 - ``fastest-gait`` (the default task): ``envs.gaits.fastest_cycle()`` after 100 steps, the allotted
   time, so 40 units are the most a controller is known to gain in it (the paper: "the maximum gain
   of the problem was 40 during the allotted time");
-- ``canonical-80`` (before issue 17; the moving target keeps it): the canonical forward gait after
+- ``canonical-80`` (the moving target's task): the canonical forward gait after
   80 of 100 steps.
 
 Prints the value, which ``TaskConfig.for_calibration(NAME).target_distance_m`` holds (rounded to
@@ -16,7 +16,7 @@ Prints the value, which ``TaskConfig.for_calibration(NAME).target_distance_m`` h
 
 With ``--references``, prints instead the Left / Ahead / Right shares and max gain of the reference
 controllers (``qdsega_torch.evaluation.references``) on the moving target ``--path`` (``sweep``, the default,
-or ``arc``, the earlier one), on the posture-transition model and, with ``--physics``, in PyBullet.
+or ``arc``), on the posture-transition model and, with ``--physics``, in PyBullet.
 
     python recipes/calibrate_target.py
     python recipes/calibrate_target.py --calibration canonical-80

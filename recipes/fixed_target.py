@@ -140,7 +140,7 @@ def main(argv=None) -> dict:
         done = json.loads((Path(args.replot) / "results.json").read_text())
         if "fig2" in done:
             summary = done["fig2"]
-        else:  # a run from before the statistics: its mean curves alone (no band)
+        else:  # a results.json without the statistics: its mean curves alone (no band)
             curves = {m: torch.tensor(v["gain_curve"])[None] for m, v in done["methods"].items()}
             summary = fig2_summary(curves, threshold=done["config"]["threshold"], paper=PAPER_GENERATIONS)
             for m, v in done["methods"].items():

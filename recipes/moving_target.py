@@ -443,7 +443,7 @@ def main(argv: list[str] | None = None) -> dict:
         extension["gain_curve"] = [h["gain_mean"] for h in state["configs"][EXTENSION]["history"]]
         results["extension"] = {EXTENSION: extension}
         table += "\n" + format_extension(configs["proposed"]["with_adjustment"], extension, state["references"])
-    if all("per_episode" in configs[m][c] for m in METHODS for c in TABLE_REWARDS):  # not in runs from before it
+    if all("per_episode" in configs[m][c] for m in METHODS for c in TABLE_REWARDS):  # only when every configuration kept them
         results["statistics"] = {where: tables_summary({m: {c: configs[m][c]["per_episode"][where] for c in TABLE_REWARDS}
                                                         for m in METHODS}, paper=PAPER_TABLES, seed=config["seed"],
                                                        references={n: r if where == "physics" else r["model"]

@@ -120,8 +120,8 @@ class QuasiStaticConfig:
     forward gait (physics 0.5436 m, here 0.5105 m, -6.1 %) and the 3-phase wave ``wave3`` (physics
     0.9635 m, here 1.0159 m, +5.4 %); one factor cannot fit both, as slip depends on how many legs
     stand. The turning gaits turn +102.4 / -102.4 deg (physics +103.9 / -104.6). The fastest gait,
-    which pushes with landing legs, moves 0.010 m here (physics 1.485 m). Before issue 17 the factor
-    was fitted on the forward gait alone (``--fit forward``: 0.4414). Recalibrate after changing the robot."""
+    which pushes with landing legs, moves 0.010 m here (physics 1.485 m). Fitted on the forward gait
+    alone (``--fit forward``) the factor is 0.4414. Recalibrate after changing the robot."""
     support_margin: float = 0.0
     """How far (m) the centre of mass must lie inside the support polygon for a posture to stand,
     >= 0 (0: anywhere strictly inside)."""

@@ -82,8 +82,8 @@ def parse_dataclass_args(cls, argv=None, *, description: str = "", presets: dict
     50 disagrees with the resumed run's 100``). Exceptions: the options in ``cls.RUN_ONLY`` (a
     ``ClassVar``: where and how the run is done, not what it computes, e.g. ``--workers``,
     ``--cache-dir``) may be given anew, the saved value being their default; ``out`` (if a field)
-    becomes ``DIR``; ``--overwrite`` is refused. A folder without ``options.json`` (a run from
-    before options were saved) resumes with the options given here, and its checkpoint's config
+    becomes ``DIR``; ``--overwrite`` is refused. A folder without ``options.json`` (a run that
+    saved no options) resumes with the options given here, and its checkpoint's config
     fingerprint decides.
     """
     import dataclasses
