@@ -11,10 +11,10 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from envs.checks import check_choice
 from envs.posture import NUM_POSTURES, genes_to_bits, posture_from_index, posture_index
 from qdsega_torch.ga import operators
 from qdsega_torch.ga.operators import (
-    check_choice,
     check_int,
     check_probability,
     crossover,

@@ -29,6 +29,7 @@ from typing import NamedTuple
 
 import torch
 
+from envs.checks import check_choice
 from envs.posture import NUM_LEGS, NUM_POSTURES, posture_index
 
 from .fitness import FitnessConfig, FitnessFn, qdsega_fitness
@@ -39,7 +40,6 @@ from .operators import (
     SELECTION_METHODS,
     CrossoverInfo,
     _as_population,
-    check_choice,
     check_int,
     check_probability,
     crossover,
