@@ -10,8 +10,8 @@ the problem ... during the allotted time". Two calibrations of ``D0`` are named
 (:data:`CALIBRATIONS`, :meth:`TaskConfig.for_calibration`; ``recipes/calibrate_target.py`` measures
 both): ``fastest-gait``, the default, where 40 units are what the fastest gait found
 (:func:`envs.gaits.fastest_cycle`) walks in 100 steps of full physics, and ``canonical-80``,
-where the canonical forward gait closes D0 in 80 of 100 steps. The moving target keeps
-``canonical-80`` (:func:`default_task`).
+where the canonical forward gait closes D0 in 80 of 100 steps. The moving target uses
+``canonical-80``, the unit its path and reference controllers were derived in (:func:`default_task`).
 
 Bearing ``L_z`` (degrees) is the direction of the target seen from the robot's head:
 0 straight ahead, positive to the robot's left (counter-clockwise), negative to its right.
@@ -26,6 +26,7 @@ from typing import NamedTuple
 
 import torch
 
+from .checks import check_choice
 from .fpmath import atan2, cos_sin, sqrt
 from .frames import compose, point_ahead
 
@@ -54,7 +55,7 @@ CALIBRATIONS = {"fastest-gait": 1.4851, "canonical-80": 0.435}
   :func:`envs.gaits.fastest_cycle` in 100 steps of full physics from all-down-front, the paper's
   "maximum gain of the problem ... during the allotted time" (unit 37.13 mm);
 - ``canonical-80``: the canonical forward gait closes D0 in 80 of 100 steps (unit 10.875 mm);
-  the moving target keeps it (:func:`default_task`).
+  the moving target uses it (:func:`default_task`).
 """
 
 
@@ -122,7 +123,7 @@ class TaskConfig:
     def for_calibration(cls, name: str, **overrides) -> "TaskConfig":
         """The task at the named calibration's ``D0`` (:data:`CALIBRATIONS`), then ``overrides``::
 
-            TaskConfig.for_calibration("canonical-80")   # D0 = 0.435 m, unit 10.875 mm
+            TaskConfig.for_calibration("canonical-80")   # D0 = 0.435 m, unit 10.875 mm (the moving target's)
         """
         check_choice("calibration", name, tuple(CALIBRATIONS))
         return cls(**{"target_distance_m": CALIBRATIONS[name], **overrides})
@@ -170,12 +171,6 @@ def default_task(target: str) -> "TaskConfig":
     were derived in that unit (docs/algorithm.md, "The moving target")."""
     check_choice("target", target, TARGETS)
     return TaskConfig() if target == "fixed" else TaskConfig.for_calibration("canonical-80")
-
-
-def check_choice(name: str, value: str, choices: tuple[str, ...]) -> str:
-    if value not in choices:
-        raise ValueError(f"unknown {name} {value!r}; valid choices: {', '.join(choices)}")
-    return value
 
 
 @dataclass(frozen=True, kw_only=True)
