@@ -82,13 +82,14 @@ class CorrectionResult:
                 "physics_steps": self.physics_steps, "elapsed_s": round(self.elapsed_s, 2)}
 
 
-def physics_episode(env: LeggedRobotEnv, population: torch.Tensor, q_table: torch.Tensor, start: int, side: int,
-                    *, task) -> tuple[float, dict]:
-    """One greedy episode of a controller in ``env`` from individual ``start``: (gain ``d(0) - d(end)``
-    in paper units, its steps)."""
-    td = rollout_physics(env, qtable_policy(population, q_table, task=task), population[start], side)
+def physics_episode(env: LeggedRobotEnv, population: torch.Tensor, q_table: torch.Tensor, start: int,
+                    side: int) -> tuple[float, dict]:
+    """One greedy episode of a controller in ``env`` (its task) from individual ``start``: (gain
+    ``d(0) - d(end)`` in paper units, its steps)."""
+    config = env.task.config
+    td = rollout_physics(env, qtable_policy(population, q_table, task=config), population[start], side)
     gain = float(td[0]["target_distance"]) - float(td[-1]["next", "target_distance"])
-    return gain, steps_from_rollout(td, reach_radius=task.reach_radius)
+    return gain, steps_from_rollout(td, reach_radius=config.reach_radius)
 
 
 def correct_in_physics(runner, *, rounds: int, weight: float = 1.0,
@@ -106,8 +107,7 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0,
     model = CorrectedModel(base, experiments=B, weight=weight)
     runner.model = model
     sides = (1,) if runner.config.target == "fixed" else (1, -1)
-    env = LeggedRobotEnv(target=runner.config.target, reward=runner.config.reward, task_config=runner.task,
-                         robot_config=base.config, max_steps=runner.config.qlearning.steps)
+    env = LeggedRobotEnv(task=runner.task, robot_config=base.config, max_steps=runner.config.qlearning.steps)
     population = runner.population.cpu()
     model_gain, physics_gain, observed, kept_q, episodes = [], [], [], [], []
     steps_taken = 0
@@ -122,7 +122,7 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0,
             for b in range(B):
                 g_b, eps_b = [], []
                 for side in sides:
-                    g, steps = physics_episode(env, population[b], q[b], int(starts[b]), side, task=runner.task)
+                    g, steps = physics_episode(env, population[b], q[b], int(starts[b]), side)
                     g_b.append(g)
                     eps_b.append(steps)
                     steps_taken += int(steps["src"].shape[0])

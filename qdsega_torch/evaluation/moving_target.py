@@ -22,8 +22,10 @@ from envs import LeggedRobotEnv, PostureModelEnv
 from envs.posture import NUM_LEGS
 from envs.task import TaskConfig
 
+from envs.transitions.corrected import CorrectedModel
+
 from ..qdsega import start_individual
-from .measures import LABELS, episode_record, evaluate_controller, summarize
+from .measures import EPISODE_YAW_DEG, LABELS, episode_record, evaluate_controller, evaluation_episodes, summarize
 from .references import REFERENCES, evaluate_references
 
 __all__ = ["ConfigurationEvaluation", "model_minus_physics", "evaluate_configuration",
@@ -58,16 +60,20 @@ def _model_env_factory(model, *, reward: str, task_config: TaskConfig, device: s
 
 
 def evaluate_configuration(population: torch.Tensor, q_table: torch.Tensor, *, model, reward: str,
-                           task_config: TaskConfig, episodes: int, device: str = "cpu", video: bool = False,
-                           bar=None, name: str = "") -> ConfigurationEvaluation:
+                           task_config: TaskConfig, episodes: int, seed: int = 0, yaw_deg: float = EPISODE_YAW_DEG,
+                           device: str = "cpu", video: bool = False, bar=None, name: str = "") -> ConfigurationEvaluation:
     """Evaluate every experiment's final greedy controller on the moving target, in physics and on ``model``.
 
     Args:
         population: ``[B, n, 12]`` final populations; ``q_table``: ``[B, n, n]`` their Q-tables.
-        model: the training transition model (the model env's).
+        model: the training transition model (the model env's); a
+            :class:`~envs.transitions.CorrectedModel` gives experiment ``b`` its own corrections.
         reward: the configuration's reward (``progress`` or ``adjusted``).
         task_config: the task both envs use.
-        episodes: episodes per experiment (alternating target sides), in physics and on the model.
+        episodes: episodes per experiment, in physics and on the model: experiment ``b``'s are
+            :func:`~qdsega_torch.evaluation.measures.evaluation_episodes` ``(episodes, seed=seed,
+            stream=b, yaw_deg=yaw_deg)`` (alternating sides, a start yaw each), the same for every
+            configuration (paired) and distinct between experiments.
         device: where the model env keeps its tensors.
         video: record experiment 0's first physics episode as RGB frames.
         bar: a tqdm-like progress bar (``set_description``, ``update(1)`` per experiment), or None.
@@ -75,16 +81,18 @@ def evaluate_configuration(population: torch.Tensor, q_table: torch.Tensor, *, m
     """
     starts = start_individual(population, torch.zeros(NUM_LEGS, dtype=torch.int64))
     physics_env = LeggedRobotEnv(target="moving", reward=reward, task_config=task_config)
-    model_env = _model_env_factory(model, reward=reward, task_config=task_config, device=device)
     experiments = population.shape[0]
     phys_all, model_all, phys_logs_first, frames = [], [], None, [] if video else None
     try:
         for b in range(experiments):
             if bar is not None:
                 bar.set_description(f"evaluate {name} experiment {b + 1}/{experiments} (physics)")
+            model_b = model.for_experiment(b) if isinstance(model, CorrectedModel) else model
+            model_env = _model_env_factory(model_b, reward=reward, task_config=task_config, device=device)
             phys, mod, logs, _ = evaluate_controller(
                 population[b], q_table[b], int(starts[b]), physics_env=physics_env, model_env_factory=model_env,
-                episodes=episodes, hold_steps=task_config.hold_steps, video_frames=frames if b == 0 else None,
+                episodes=evaluation_episodes(episodes, seed=seed, stream=b, yaw_deg=yaw_deg),
+                hold_steps=task_config.hold_steps, video_frames=frames if b == 0 else None,
             )
             phys_all += phys
             model_all += mod
@@ -103,19 +111,23 @@ def evaluate_configuration(population: torch.Tensor, q_table: torch.Tensor, *, m
 
 
 def evaluate_reference_controllers(*, model, task_config: TaskConfig, episodes: int, seed: int = 0,
-                                   device: str = "cpu", bar=None) -> dict:
+                                   yaw_deg: float = EPISODE_YAW_DEG, device: str = "cpu", bar=None) -> dict:
     """The reference controllers (stationary, straight, random, oracle) on the moving target, with
-    the episodes and sides of the learned controllers, in physics and on ``model``: ``{name: summary}``,
-    each summary shaped like :attr:`ConfigurationEvaluation.result` (physics at the top, ``"model"``,
-    ``"model_minus_physics"``; no per-episode record). The measures do not depend on the reward;
-    the envs compute the adjusted one. ``seed`` seeds the random controller."""
+    experiment 0's episodes of :func:`evaluate_configuration` (the same ``seed`` and ``yaw_deg``), in
+    physics and on ``model``: ``{name: summary}``, each summary shaped like
+    :attr:`ConfigurationEvaluation.result` (physics at the top, ``"model"``, ``"model_minus_physics"``;
+    no per-episode record). The measures do not depend on the reward; the envs compute the adjusted
+    one. ``seed`` also seeds the random controller."""
+    if isinstance(model, CorrectedModel):  # the references learn nothing: the model as measured
+        model = model.base
     physics_env = LeggedRobotEnv(target="moving", reward="adjusted", task_config=task_config)
     model_env = _model_env_factory(model, reward="adjusted", task_config=task_config, device=device)
     if bar is not None:
         bar.set_description(f"evaluate the reference controllers ({', '.join(REFERENCES)})")
     try:
         references = evaluate_references(physics_env=physics_env, model_env_factory=model_env,
-                                         episodes=episodes, hold_steps=task_config.hold_steps, seed=seed)
+                                         episodes=evaluation_episodes(episodes, seed=seed, stream=0, yaw_deg=yaw_deg),
+                                         hold_steps=task_config.hold_steps, seed=seed)
     finally:
         physics_env.close()
     for r in references.values():
