@@ -38,6 +38,7 @@ import torch
 from envs.robot import RobotConfig
 from envs.task import TaskConfig
 from envs.transitions.models import make_transition_model
+from qdsega_torch.evaluation.correction import correct_trained
 from qdsega_torch.evaluation.measures import physics_gains
 from qdsega_torch.paper import METHODS, PAPER_GENERATIONS, THRESHOLD
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
@@ -50,6 +51,7 @@ from qdsega_torch.runs.recipe_run import (
 )
 from qdsega_torch.runs.run_args import QDSEGARunArgs
 from qdsega_torch.runs.training_loop import run_generations
+from qdsega_torch.stats.correction import correction_line, correction_summary
 from qdsega_torch.stats.fig2 import fig2_lines, fig2_summary
 from qdsega_torch.stats.plots import plot_fig2
 
@@ -87,7 +89,7 @@ def effective_config(args: Args) -> dict:
               for method, crossover in METHODS.items()}
     return {"preset": args.preset, "model": args.model, **values, "seed": args.seed, "threshold": THRESHOLD,
             "qdsega": qdsega, "robot": RobotConfig().to_dict(), "task": dataclasses.asdict(TaskConfig()),
-            "calibration": TaskConfig().calibration}
+            "calibration": TaskConfig().calibration, "correction": {"rounds": args.correction_rounds}}
 
 
 def main(argv=None) -> dict:
@@ -160,8 +162,16 @@ def main(argv=None) -> dict:
                                     save=save)
                 bar.set_description(f"physics replay {method}")
                 final = progress["qdsega"]
-                state["results"][method] = {"physics_gain": physics_gains(final["population"].cpu(),
-                                                                          final["q_table"].cpu())}
+                if args.correction_rounds:  # round 0 of the correction is the plain physics replay
+                    _, correction = correct_trained(
+                        config["qdsega"][method], final, model, experiments=config["experiments"],
+                        seed=config["seed"], rounds=args.correction_rounds, backend=args.qlearning_backend,
+                        device=args.device, log=lambda msg, m=method: bar.set_description(f"{m}: {msg}"))
+                    record = correction.to_dict()
+                    state["results"][method] = {"physics_gain": record["physics_gain"][0], "correction": record}
+                else:
+                    state["results"][method] = {"physics_gain": physics_gains(final["population"].cpu(),
+                                                                              final["q_table"].cpu())}
                 save()
                 bar.update(1)
         except Interrupted as exc:
@@ -187,6 +197,9 @@ def main(argv=None) -> dict:
             "final_physics_gain": state["results"][method]["physics_gain"],
             "paper_generations_to_38": PAPER_GENERATIONS[method],
         }
+        if "correction" in state["results"][method]:
+            corr = state["results"][method]["correction"]
+            methods[method]["correction"] = {**corr, "summary": correction_summary(corr, seed=config["seed"])}
     results = {"preset": args.preset, "model": config["model"], "evaluation_model": "physics", "config": config,
                "methods": methods, "comparison": summary["comparison"], "fig2": summary,
                "run": {"elapsed_s": round(time.time() - t0, 1), "host": host_info(), "transitions": model.stats(),
@@ -211,6 +224,8 @@ def main(argv=None) -> dict:
     for method, m in methods.items():
         print(f"{method:13s} final mean gain ({config['model']}) {m['gain_curve'][-1]:6.2f} (physics replay "
               f"{sum(m['final_physics_gain']) / len(m['final_physics_gain']):6.2f})")
+        if "correction" in m:
+            print("  " + correction_line(m["correction"]["summary"]))
     print("\n".join(fig2_lines(summary)))
     print(f"results: {out / 'results.json'}; figure: {out / 'fig2.png'}")
     return results

@@ -39,7 +39,7 @@ from envs.transitions.on_policy import steps_from_rollout
 from .measures import rollout_physics
 from .policy import qtable_policy
 
-__all__ = ["CorrectionResult", "physics_episode", "correct_in_physics"]
+__all__ = ["CorrectionResult", "physics_episode", "correct_in_physics", "correct_trained"]
 
 
 @dataclass
@@ -149,3 +149,18 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0,
         observed_pairs=torch.tensor(observed, dtype=torch.int64), physics_steps=steps_taken,
         elapsed_s=time.perf_counter() - t0, episodes=episodes,
     )
+
+
+def correct_trained(config: dict, state: dict, model, *, experiments: int, seed: int, rounds: int,
+                    task_config=None, backend: str = "auto", device: str = "cpu",
+                    log: Callable[[str], None] | None = None):
+    """:func:`correct_in_physics` on a trained configuration: ``config`` (a ``QDSEGAConfig`` as a dict) and
+    ``state`` (its runner's ``state_dict()`` after the last generation) on ``model``, the run's
+    ``experiments`` and ``seed``. Returns ``(runner, CorrectionResult)``; ``runner.q_table`` holds the
+    kept controllers and ``runner.model`` the corrected model."""
+    from ..qdsega import QDSEGA, QDSEGAConfig
+
+    runner = QDSEGA(QDSEGAConfig.from_dict(config), model, experiments=experiments, seed=seed,
+                    task_config=task_config, backend=backend, device=device)
+    runner.load_state_dict(state)
+    return runner, correct_in_physics(runner, rounds=rounds, log=log)

@@ -61,6 +61,9 @@ def check_run_options(args) -> None:
         raise ValueError(f"--device must be cpu or cuda[:i], got {args.device!r}")
     if args.device.startswith("cuda") and not torch.cuda.is_available():
         raise ValueError(f"--device {args.device}: CUDA is not available on this machine")
+    rounds = getattr(args, "correction_rounds", 0)
+    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
+        raise ValueError(f"--correction-rounds must be an int >= 0 (0: no correction), got {rounds!r}")
 
 
 def qdsega_config(args, values: dict, *, crossover: str, target: str, reward: str, state: str | None = None) -> dict:
@@ -106,4 +109,9 @@ def run_cost(config: dict, *, configurations: int, target: str, reward: str, epi
         pairs = configurations * e * n * n * (1 + (g - 1) * NEW_PAIRS_PER_GENERATION)
         out["measure_core_hours"] = round(pairs / PAIRS_PER_CORE_S / 3600, 1)
     out["physics_eval_core_hours"] = round(configurations * e * episodes * 100 * 0.02 / 3600, 2)
+    rounds = config.get("correction", {}).get("rounds", 0)
+    if rounds:  # per round: one physics episode per experiment and side, one generation of Q-learning
+        sides = 1 if target == "fixed" else 2
+        out["correction_physics_core_hours"] = round(configurations * e * (rounds + 1) * sides * 100 * 0.02 / 3600, 2)
+        out["correction_learn_hours"] = round(configurations * e * rounds * config["trials"] * 100 / rate / 3600, 2)
     return out
