@@ -10,8 +10,9 @@ the problem ... during the allotted time". Two calibrations of ``D0`` are named
 (:data:`CALIBRATIONS`, :meth:`TaskConfig.for_calibration`; ``recipes/calibrate_target.py`` measures
 both): ``fastest-gait``, the default, where 40 units are what the fastest gait found
 (:func:`envs.gaits.fastest_cycle`) walks in 100 steps of full physics, and ``canonical-80``,
-where the canonical forward gait closes D0 in 80 of 100 steps. The moving target uses
-``canonical-80``, the unit its path and reference controllers were derived in (:func:`default_task`).
+where the canonical forward gait closes D0 in 80 of 100 steps. Both targets use ``fastest-gait``
+(:func:`default_task`); the moving target's path was chosen in that unit by what the reference
+controllers score on it in full physics (docs/algorithm.md, "The moving target").
 
 Bearing ``L_z`` (degrees) is the direction of the target seen from the robot's head:
 0 straight ahead, positive to the robot's left (counter-clockwise), negative to its right.
@@ -54,8 +55,8 @@ CALIBRATIONS = {"fastest-gait": 1.4851, "canonical-80": 0.435}
 - ``fastest-gait`` (the default): 40 units = the head's progress of
   :func:`envs.gaits.fastest_cycle` in 100 steps of full physics from all-down-front, the paper's
   "maximum gain of the problem ... during the allotted time" (unit 37.13 mm);
-- ``canonical-80``: the canonical forward gait closes D0 in 80 of 100 steps (unit 10.875 mm);
-  the moving target uses it (:func:`default_task`).
+- ``canonical-80``: the canonical forward gait closes D0 in 80 of 100 steps (unit 10.875 mm), the
+  calibration of the runs under ``docs/results/canonical-80/``.
 """
 
 
@@ -77,11 +78,13 @@ class TaskConfig:
     its side, then it stays there. ``arc``: along the circle of
     radius head offset + D0 about the robot's start, without end. See :func:`target_position`."""
     sweep_deg: float = 45.0
-    """``sweep`` path: the angle (deg, about the head's start) the target travels before it stops."""
+    """``sweep`` path: the angle (deg, about the head's start) the target travels before it stops. Chosen
+    with ``target_speed`` and ``hold_steps`` from a grid by the reference controllers' scores in full
+    physics (``qdsega_torch.evaluation.target_paths``, docs/algorithm.md section 0)."""
     hold_steps: int = 5
     """Moving target: steps it stays at its start before it moves (the ``arc`` path: 20)."""
     target_speed: float = 0.5
-    """Moving target: speed along its path (paper units per step; the forward gait walks ~0.5)."""
+    """Moving target: speed along its path (paper units per step; the fastest gait walks 0.40)."""
 
     # ---- reward and episode end: every threshold and coefficient of the paper's eqs. (1)-(6).
     # (One block: the Q-learning kernel receives each of these fields by name.)
@@ -123,7 +126,7 @@ class TaskConfig:
     def for_calibration(cls, name: str, **overrides) -> "TaskConfig":
         """The task at the named calibration's ``D0`` (:data:`CALIBRATIONS`), then ``overrides``::
 
-            TaskConfig.for_calibration("canonical-80")   # D0 = 0.435 m, unit 10.875 mm (the moving target's)
+            TaskConfig.for_calibration("canonical-80")   # D0 = 0.435 m, unit 10.875 mm
         """
         check_choice("calibration", name, tuple(CALIBRATIONS))
         return cls(**{"target_distance_m": CALIBRATIONS[name], **overrides})
@@ -131,10 +134,10 @@ class TaskConfig:
     @classmethod
     def for_moving_path(cls, path: str, **overrides) -> "TaskConfig":
         """The task with the moving target on ``path`` at that path's documented hold and speed
-        (``sweep``: 5 steps, 0.5 units/step; ``arc``: 20 steps, 0.25 units/step) in the moving
-        target's calibration (``canonical-80``, :func:`default_task`), then ``overrides``."""
+        (``sweep``: 5 steps, 0.5 units/step; ``arc``: 20 steps, 0.25 units/step) in the default
+        calibration (``fastest-gait``), then ``overrides``."""
         check_choice("moving_path", path, MOVING_PATHS)
-        return cls(**{"target_distance_m": CALIBRATIONS["canonical-80"], "moving_path": path, **PATH_DEFAULTS[path],
+        return cls(**{"moving_path": path, **PATH_DEFAULTS[path],
                       **overrides})
 
     def validate(self) -> None:
@@ -167,10 +170,10 @@ class TaskConfig:
 
 def default_task(target: str) -> "TaskConfig":
     """The task an env or runner gets when none is given: ``TaskConfig()`` (``fastest-gait``) for the
-    fixed target; ``canonical-80`` for the moving target, whose path, speed and reference controllers
-    were derived in that unit (docs/algorithm.md, "The moving target")."""
+    fixed target and the moving target alike (the ``fastest-gait`` calibration; the moving target's path,
+    speed and sweep were chosen in that unit, docs/algorithm.md, "The moving target")."""
     check_choice("target", target, TARGETS)
-    return TaskConfig() if target == "fixed" else TaskConfig.for_calibration("canonical-80")
+    return TaskConfig()
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -109,7 +109,7 @@ def effective_config(args: Args) -> dict:
         "qdsega": qdsega,
         "robot": RobotConfig().to_dict(),
         "task": dataclasses.asdict(default_task("moving")),
-        "calibration": default_task("moving").calibration,  # the moving target keeps canonical-80 (envs.task)
+        "calibration": default_task("moving").calibration,
     }
 
 

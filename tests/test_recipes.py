@@ -87,8 +87,8 @@ def test_moving_target_smoke_outputs(smoke_run):
     from envs.task import TaskConfig, default_task
 
     config = json.loads((out / "config.json").read_text())
-    assert TaskConfig(**config["task"]) == default_task("moving") == TaskConfig.for_calibration("canonical-80")
-    assert config["calibration"] == "canonical-80"  # the moving target keeps the calibration it was derived in
+    assert TaskConfig(**config["task"]) == default_task("moving") == TaskConfig()
+    assert config["calibration"] == "fastest-gait"  # the unit the moving target's path was chosen in
     assert config["task"]["moving_path"] == "sweep"
 
 

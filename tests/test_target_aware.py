@@ -18,7 +18,7 @@ from qdsega_torch.evaluation.policy import qtable_policy
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
 from qdsega_torch.learning.qlearning import QLearningConfig, fast_backend_available, greedy_trial, learn, table_sectors
 
-TASK = default_task("moving")  # the moving target's calibration (canonical-80)
+TASK = default_task("moving")
 UNIT = TASK.unit_m
 HEAD = 0.15
 needs_fast = pytest.mark.skipif(not fast_backend_available(), reason="no working C compiler")

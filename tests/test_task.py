@@ -114,7 +114,7 @@ def test_arc_target_is_the_earlier_path_and_still_available():
     cfg = TaskConfig.for_moving_path("arc")
     assert (cfg.moving_path, cfg.hold_steps, cfg.target_speed) == ("arc", 20, 0.25)
     assert TaskConfig.for_moving_path("arc", hold_steps=3).hold_steps == 3
-    assert cfg.calibration == TaskConfig.for_moving_path("sweep").calibration == "canonical-80"  # the moving unit
+    assert cfg.calibration == TaskConfig.for_moving_path("sweep").calibration == "fastest-gait"  # one unit
     head = 0.25
     left, right = _paths(cfg, head=head)
     assert torch.allclose(left[:21], left[0].expand(21, 2))                      # holds for 20 steps
@@ -186,11 +186,13 @@ def test_unit_length_sets_the_unit_apart_from_the_target_distance():
             TaskConfig(unit_length_m=bad).validate()
 
 
-def test_the_moving_target_keeps_its_calibration():
+def test_both_targets_use_the_fastest_gait_calibration():
     from envs.task import default_task
 
-    assert default_task("fixed") == TaskConfig()
-    assert default_task("moving") == TaskConfig.for_calibration("canonical-80")
+    assert default_task("fixed") == TaskConfig() == default_task("moving")
+    assert default_task("moving").calibration == "fastest-gait"
+    # the moving target's path, chosen in this unit (docs/algorithm.md section 0)
+    assert (TaskConfig().target_speed, TaskConfig().sweep_deg, TaskConfig().hold_steps) == (0.5, 45.0, 5)
     with pytest.raises(ValueError, match="unknown target 'still'"):
         default_task("still")
 
@@ -201,7 +203,7 @@ def test_envs_and_runner_default_to_the_targets_calibration():
     from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
 
     model = QuasiStaticModel()
-    for target, name in (("fixed", "fastest-gait"), ("moving", "canonical-80")):
+    for target, name in (("fixed", "fastest-gait"), ("moving", "fastest-gait")):
         env = PostureModelEnv(1, model=model, target=target, reward="progress")
         assert env.task_config.calibration == name
         assert float(env.reset()["target_distance"].squeeze()) == pytest.approx(40.0, rel=1e-6)  # float32 obs
