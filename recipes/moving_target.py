@@ -38,6 +38,8 @@ from envs.robot import RobotConfig
 from envs.task import TaskConfig, default_task
 from envs.transitions.models import make_transition_model
 from qdsega_torch.evaluation import moving_target
+from qdsega_torch.evaluation.correction import correct_trained
+from qdsega_torch.evaluation.measures import EPISODE_YAW_DEG
 from qdsega_torch.paper import METHODS, PAPER_TABLES, TABLE_REWARDS
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
 from qdsega_torch.runs import tensorboard as tb
@@ -49,6 +51,7 @@ from qdsega_torch.runs.recipe_run import (
 )
 from qdsega_torch.runs.run_args import EXTENSION, QDSEGARunArgs, table_configs
 from qdsega_torch.runs.training_loop import run_generations
+from qdsega_torch.stats.correction import correction_line, correction_summary
 from qdsega_torch.stats.moving_target_tables import (
     format_extension, format_extension_statistics, format_tables, models_note,
 )
@@ -110,6 +113,8 @@ def effective_config(args: Args) -> dict:
         "robot": RobotConfig().to_dict(),
         "task": dataclasses.asdict(default_task("moving")),
         "calibration": default_task("moving").calibration,
+        "correction": {"rounds": args.correction_rounds},
+        "evaluation": {"episodes": values["episodes"], "start_yaw_deg": EPISODE_YAW_DEG},
     }
 
 
@@ -148,15 +153,26 @@ def train_configuration_ray(name: str, cfg_dict: dict, config: dict, out: Path, 
 
 
 def evaluate_configuration(name: str, progress: dict, config: dict, model, out: Path, args: Args, bar) -> dict:
-    """Evaluate every experiment's final greedy controller in physics and on the model
+    """Correct the configuration's final controllers in physics (``--correction-rounds``), evaluate every
+    experiment's controller in physics and on its training model
     (:func:`qdsega_torch.evaluation.moving_target.evaluate_configuration`) and log it to the
     configuration's TensorBoard run, with its trajectory figure (and GIF with ``--video``)."""
     cfg_dict = config["qdsega"][name]
+    task = TaskConfig(**config["task"])
+    population, q_table, correction = progress["qdsega"]["population"], progress["qdsega"]["q_table"], None
+    if args.correction_rounds:
+        runner, corrected = correct_trained(
+            cfg_dict, progress["qdsega"], model, experiments=config["experiments"], seed=config["seed"],
+            rounds=args.correction_rounds, task_config=task, backend=args.qlearning_backend, device=args.device,
+            log=lambda msg: bar.set_description(f"{name}: {msg}"))
+        population, q_table, model = runner.population.cpu(), runner.q_table.cpu(), runner.model
+        correction = corrected.to_dict()
     evaluation = moving_target.evaluate_configuration(
-        progress["qdsega"]["population"], progress["qdsega"]["q_table"], model=model, reward=cfg_dict["reward"],
-        task_config=TaskConfig(**config["task"]), episodes=config["episodes"], device=args.device, video=args.video,
-        bar=bar, name=name)
+        population, q_table, model=model, reward=cfg_dict["reward"], task_config=task, episodes=config["episodes"],
+        seed=config["seed"], device=args.device, video=args.video, bar=bar, name=name)
     result = evaluation.result
+    if correction is not None:
+        result["correction"] = {**correction, "summary": correction_summary(correction, seed=config["seed"])}
     result["final_model_gain_mean"] = progress["history"][-1]["gain_mean"]
     stem = name.replace("/", "-")
     kind = tb.log_evaluation(
@@ -255,6 +271,13 @@ def main(argv: list[str] | None = None) -> dict:
     model.close()
     _ray_shutdown(args)
     table = models_note(config["model"]) + "\n\n" + format_tables(configs, state["references"])
+    corrected = {n: r["correction"]["summary"] for n, r in state["results"].items() if "correction" in r}
+    if corrected:
+        table += "\n\n" + "\n".join(f"- {n}: {correction_line(s)}" for n, s in corrected.items()) + "\n"
+    distinct = {n: (r["episodes"], r["distinct_episodes"]) for n, r in state["results"].items()}
+    table += ("\nPhysics evaluation episodes (all, distinct): "
+              + "; ".join(f"{n} {e}, {d}" for n, (e, d) in distinct.items())
+              + f" (each experiment's start yaws drawn within +/-{EPISODE_YAW_DEG:g} deg)\n")
     if EXTENSION in state["results"]:
         extension = state["results"][EXTENSION]
         extension["gain_curve"] = [h["gain_mean"] for h in state["configs"][EXTENSION]["history"]]
