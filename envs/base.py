@@ -104,6 +104,19 @@ def check_target_side(side: torch.Tensor) -> torch.Tensor:
     return side.to(torch.int64)
 
 
+def start_yaw(tensordict, batch_size: tuple) -> float | torch.Tensor:
+    """A reset's optional ``"start_yaw"`` (rad, finite): a float for an unbatched env, ``[B]`` float64
+    for a batch; 0 when the reset tensordict has none."""
+    if tensordict is None or "start_yaw" not in tensordict.keys():
+        return 0.0 if not batch_size else torch.zeros(tuple(batch_size), dtype=torch.float64)
+    yaw = tensordict["start_yaw"].detach().cpu().to(torch.float64)
+    if not bool(torch.isfinite(yaw).all()):
+        raise ValueError(f"start_yaw must be finite (rad), got {yaw.tolist()}")
+    if not batch_size:
+        return float(yaw.reshape(()))
+    return yaw.reshape(tuple(batch_size))
+
+
 def seeded_generator(seed: int | None) -> torch.Generator:
     """The CPU generator an env draws its target sides from (``seed`` None: seed 0)."""
     return torch.Generator().manual_seed(int(seed) if seed is not None else 0)

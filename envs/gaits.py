@@ -131,13 +131,37 @@ def wave3_cycle() -> torch.Tensor:
     return wave_cycle(phases=3, phase_map=(1, 0, 0), leg_cycle=(0, 1, 2))
 
 
+def spin_left_cycle() -> torch.Tensor:
+    """The fastest turn in place to the left found, ``[4, 12]`` int64: :func:`fastest_cycle` with the swing
+    bit inverted on the left legs (they step backwards). SPIN_NOTE"""
+    return _invert_swing(fastest_cycle(), _LEFT)
+
+
+def spin_right_cycle() -> torch.Tensor:
+    """The fastest turn in place to the right found, ``[4, 12]`` int64: :func:`fastest_cycle` with the swing
+    bit inverted on the right legs. SPIN_NOTE"""
+    return _invert_swing(fastest_cycle(), ~_LEFT)
+
+
+def arc_left_cycle() -> torch.Tensor:
+    """The fastest forward arc to the left found, ``[12, 12]`` int64: one cycle of :func:`fastest_cycle`,
+    then two of :func:`spin_left_cycle`. ARC_NOTE"""
+    return torch.cat((fastest_cycle(), spin_left_cycle(), spin_left_cycle()))
+
+
+def arc_right_cycle() -> torch.Tensor:
+    """The fastest forward arc to the right found, ``[12, 12]`` int64: one cycle of :func:`fastest_cycle`,
+    then two of :func:`spin_right_cycle`. ARC_NOTE"""
+    return torch.cat((fastest_cycle(), spin_right_cycle(), spin_right_cycle()))
+
+
 GAITS = {"forward": forward_cycle, "turn_left": turn_left_cycle, "turn_right": turn_right_cycle,
-         "fastest": fastest_cycle, "wave3": wave3_cycle}
+         "fastest": fastest_cycle, "wave3": wave3_cycle, "spin_left": spin_left_cycle, "spin_right": spin_right_cycle,
+         "arc_left": arc_left_cycle, "arc_right": arc_right_cycle}
 
 
 def gait_sequence(name: str, steps: int) -> torch.Tensor:
-    """``[steps, 12]`` postures of the named gait (``forward``, ``turn_left``, ``turn_right``,
-    ``fastest``, ``wave3``), cycled."""
+    """``[steps, 12]`` postures of the named gait (a key of :data:`GAITS`), cycled."""
     if name not in GAITS:
         raise ValueError(f"unknown gait {name!r}; choose one of {sorted(GAITS)}")
     cycle = GAITS[name]()

@@ -20,7 +20,7 @@ from torchrl.envs import EnvBase
 
 from .base import (
     as_tensordict, build_specs, check_action, check_target_side, initial_observation, make_options, make_task,
-    seeded_generator, task_outcome,
+    seeded_generator, start_yaw, task_outcome,
 )
 from .robot import RobotConfig
 from .task import Task, TaskConfig, sample_target_side
@@ -36,7 +36,8 @@ class PostureModelEnv(EnvBase):
             quasi-static); default: a new :class:`PostureTransitionModel` for ``robot_config``.
         target, reward, task_config, task, max_steps, start_posture, seed: as in ``LeggedRobotEnv``.
 
-    ``reset`` takes an optional ``"target_side"`` ``[B, 1]`` (+1 / -1) like the physics env.
+    ``reset`` takes an optional ``"target_side"`` ``[B, 1]`` (+1 / -1) and ``"start_yaw"`` ``[B, 1]``
+    (rad) like the physics env.
     The start pose is the origin facing +x (the physics env starts from its settled pose, within
     about a millimetre of it).
     """
@@ -92,7 +93,7 @@ class PostureModelEnv(EnvBase):
     def _set_seed(self, seed: int | None) -> None:
         self.rng = seeded_generator(seed)
 
-    def _fresh_state(self, side: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    def _fresh_state(self, side: torch.Tensor | None = None, yaw: torch.Tensor | float = 0.0) -> dict[str, torch.Tensor]:
         (b,) = self.batch_size
         if side is not None:
             side = check_target_side(side.reshape(b).to(self.device))
@@ -101,6 +102,7 @@ class PostureModelEnv(EnvBase):
         else:
             side = torch.ones(b, dtype=torch.int64, device=self.device)
         pose = torch.zeros(b, 3, dtype=torch.float32, device=self.device)
+        pose[:, 2] = torch.as_tensor(yaw, dtype=torch.float32, device=self.device).reshape(-1)
         posture = self._start.expand(b, -1).clone()
         return initial_observation(pose, posture, side, task=self.task)
 
@@ -108,7 +110,7 @@ class PostureModelEnv(EnvBase):
         side = None
         if tensordict is not None and "target_side" in tensordict.keys() and "_reset" not in tensordict.keys():
             side = tensordict["target_side"]  # a chosen side per robot (evaluation)
-        fresh = self._fresh_state(side)
+        fresh = self._fresh_state(side, start_yaw(tensordict, self.batch_size))
         fresh.pop("_distance")
         if tensordict is not None and "_reset" in tensordict.keys() and all(
             k in tensordict.keys() for k in fresh

@@ -8,7 +8,7 @@ from torchrl.envs import EnvBase
 
 from .base import (
     as_tensordict, build_specs, check_action, check_target_side, initial_observation, make_options, make_task,
-    seeded_generator, task_outcome,
+    seeded_generator, start_yaw, task_outcome,
 )
 from .robot import LeggedRobot, RobotConfig
 from .task import Task, TaskConfig, sample_target_side
@@ -28,7 +28,8 @@ class LeggedRobotEnv(EnvBase):
 
     ``reset`` draws the moving target's side from the env's generator (``seed``), unless the
     reset tensordict holds a ``"target_side"`` (+1 / -1), and takes an optional
-    ``"start_posture"``.
+    ``"start_posture"`` and ``"start_yaw"`` (rad: the robot starts at the origin turned by this
+    much from facing +x, the target's side of the world; default 0).
 
     The task: ``target`` (``"fixed"``, the default, or ``"moving"``), ``reward`` (``"progress"``,
     the default, or ``"adjusted"``) and ``task_config`` (default :func:`envs.task.default_task` of the
@@ -94,7 +95,7 @@ class LeggedRobotEnv(EnvBase):
         start = self._start
         if tensordict is not None and "start_posture" in tensordict.keys():
             start = check_action(tensordict["start_posture"].cpu(), torch.Size([]))
-        self.robot.reset(start.tolist())
+        self.robot.reset(start.tolist(), pose=(0.0, 0.0, start_yaw(tensordict, ())))
         if tensordict is not None and "target_side" in tensordict.keys():  # a chosen side (evaluation)
             side = check_target_side(tensordict["target_side"].reshape(()).cpu())
         elif self.task.moving:

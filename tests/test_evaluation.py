@@ -1,5 +1,7 @@
 """The Tables 1-2 measures on hand-made bearings and distances."""
 
+import math
+
 import pytest
 import torch
 
@@ -61,3 +63,61 @@ def test_stats_helpers():
     apart = permutation_test([1.0, 1.1, 0.9, 1.0, 1.05], [9.0, 9.1, 8.9, 9.0, 9.05], permutations=2000)
     assert same["p_value"] > 0.5 and apart["p_value"] < 0.05
     assert permutation_test([1.0], [2.0], seed=3) == permutation_test([1.0], [2.0], seed=3)
+
+
+# --------------------------------------------------------------------------- distinct evaluation episodes
+def test_evaluation_episodes_are_seeded_balanced_and_distinct():
+    from qdsega_torch.evaluation.measures import EPISODE_YAW_DEG, evaluation_episodes
+
+    eps = evaluation_episodes(6, seed=3, stream=1)
+    assert [e.side for e in eps] == [1, -1, 1, -1, 1, -1]
+    assert all(abs(e.start_yaw_deg) <= EPISODE_YAW_DEG for e in eps)
+    assert len({e.start_yaw_deg for e in eps}) == 6
+    assert eps == evaluation_episodes(6, seed=3, stream=1)  # the same generator, the same episodes
+    assert eps != evaluation_episodes(6, seed=3, stream=2) and eps != evaluation_episodes(6, seed=4, stream=1)
+    assert all(e.start_yaw_deg == 0.0 for e in evaluation_episodes(4, seed=3, yaw_deg=0.0))
+    with pytest.raises(ValueError, match="episodes must be an int >= 1"):
+        evaluation_episodes(0, seed=0)
+    with pytest.raises(ValueError, match="yaw_deg"):
+        evaluation_episodes(2, seed=0, yaw_deg=-1.0)
+
+
+def test_summaries_count_distinct_episodes_and_a_start_yaw_makes_them_distinct():
+    from envs import PostureModelEnv, QuasiStaticModel
+    from qdsega_torch.evaluation.measures import evaluate_policy, evaluation_episodes
+    from qdsega_torch.evaluation.references import reference_policy
+
+    model = QuasiStaticModel()
+
+    def factory(batch, start):
+        return PostureModelEnv(batch, model=model, target="moving", reward="adjusted", start_posture=start.tolist(),
+                               max_steps=30)
+
+    start = torch.zeros(12, dtype=torch.int64)
+    _, repeated, _, _ = evaluate_policy(reference_policy("straight"), start, physics_env=None, model_env_factory=factory,
+                                        episodes=4, hold_steps=5)
+    assert summarize(repeated)["episodes"] == 4 and summarize(repeated)["distinct_episodes"] == 2
+    eps = evaluation_episodes(4, seed=0)
+    _, varied, _, logs = evaluate_policy(reference_policy("straight"), start, physics_env=None,
+                                         model_env_factory=factory, episodes=eps, hold_steps=5)
+    assert summarize(varied)["distinct_episodes"] == 4
+    for ep, log in zip(eps, logs):  # the model env starts each robot at its episode's yaw
+        assert float(log.poses[0, 2]) == pytest.approx(math.radians(ep.start_yaw_deg), abs=1e-6)
+        assert log.side == ep.side
+
+
+@pytest.mark.slow
+def test_the_physics_env_starts_at_the_start_yaw():
+    from tensordict import TensorDict
+
+    from envs import LeggedRobotEnv
+
+    env = LeggedRobotEnv(target="moving", max_steps=3)
+    straight = env.reset(TensorDict({"target_side": torch.tensor([1])}, []))
+    turned = env.reset(TensorDict({"target_side": torch.tensor([1]), "start_yaw": torch.tensor([0.1])}, []))
+    assert float(turned["pose"][2]) == pytest.approx(0.1, abs=0.01)
+    # the target has not moved: turning the robot left puts it to the right (a smaller bearing)
+    assert float(turned["target_bearing"]) < float(straight["target_bearing"]) - 5.0
+    with pytest.raises(ValueError, match="start_yaw must be finite"):
+        env.reset(TensorDict({"target_side": torch.tensor([1]), "start_yaw": torch.tensor([float("nan")])}, []))
+    env.close()

@@ -5,8 +5,10 @@ import torch
 from tensordict import TensorDict
 
 from envs import LeggedRobotEnv, PostureModelEnv, PostureTransitionModel
-from envs.gaits import forward_cycle, turn_left_cycle, turn_right_cycle
-from qdsega_torch.evaluation.references import REFERENCES, OracleActor, evaluate_references, reference_policy
+from envs.gaits import GAITS, fastest_cycle, forward_cycle, spin_left_cycle, spin_right_cycle, turn_left_cycle, turn_right_cycle
+from qdsega_torch.evaluation.references import (
+    ORACLE_GAITS, REFERENCES, STRAIGHT_GAIT, OracleActor, evaluate_references, reference_policy,
+)
 
 ZERO = torch.zeros(12, dtype=torch.int64)
 
@@ -34,9 +36,9 @@ def test_stationary_never_changes_posture(model):
     assert td["next", "pose"][..., :2].abs().max() < 0.005
 
 
-def test_straight_plays_the_forward_gait_whatever_the_target(model):
+def test_straight_plays_the_fastest_gait_whatever_the_target(model):
     td = rollout(model_env(model, 2, 8), reference_policy("straight"), [1, -1])
-    expected = forward_cycle()[torch.arange(8) % 4]
+    expected = fastest_cycle()[torch.arange(8) % 4]
     assert (td["action"] == expected.expand(2, 8, 12)).all()
 
 
@@ -56,8 +58,25 @@ def oracle_td(bearing, step, posture):
                        "posture": posture.reshape(1, 12)}, [1])
 
 
+def test_the_oracle_and_the_straight_walker_use_the_named_fastest_gaits():
+    assert ORACLE_GAITS == ("spin_left", "fastest", "spin_right") and STRAIGHT_GAIT == "fastest"
+    oracle = reference_policy("oracle").module
+    assert torch.equal(oracle.cycles, torch.stack((spin_left_cycle(), fastest_cycle(), spin_right_cycle())))
+    assert torch.equal(reference_policy("straight").module.cycle, fastest_cycle())
+    # the spins are the fastest gait with one side stepping backwards (the swing bit inverted)
+    left = torch.tensor([leg % 2 == 0 for leg in range(12)])
+    assert torch.equal(spin_left_cycle() ^ fastest_cycle(), left.to(torch.int64).expand(4, 12))
+    assert torch.equal(spin_right_cycle() ^ fastest_cycle(), (~left).to(torch.int64).expand(4, 12))
+    with pytest.raises(ValueError, match="one length"):
+        OracleActor(gaits=("spin_left", "wave3", "spin_right"))
+    with pytest.raises(ValueError, match="gaits must be 3 names"):
+        OracleActor(gaits=("spin_left", "nope", "spin_right"))
+    assert set(ORACLE_GAITS) <= set(GAITS)
+
+
 def test_oracle_picks_the_gait_by_bearing_at_a_cycle_start_and_keeps_it():
-    policy = reference_policy("oracle")  # turns past 7.5 deg
+    # the canonical gaits, whose postures the assertions below name
+    policy = reference_policy("oracle", oracle_gaits=("turn_left", "forward", "turn_right"))  # turns past 7.5 deg
     act = lambda bearing, step, posture=ZERO: policy(oracle_td(bearing, step, posture))["action"][0]  # noqa: E731
     assert torch.equal(act(30.0, 0), turn_left_cycle()[0])
     assert torch.equal(act(-30.0, 4), turn_right_cycle()[0])

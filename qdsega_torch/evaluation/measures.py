@@ -8,6 +8,7 @@ to move: ``max_t (d(t_move) - d(t))`` in paper units, ``t >= t_move``.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -84,7 +85,16 @@ def episode_measures(log: EpisodeLog, hold_steps: int) -> dict:
         "final_distance": float(log.distances[-1]),
         "steps": int(log.rewards.shape[0]),
         "return": float(log.rewards.sum()),
+        "fingerprint": episode_fingerprint(log),
     }
+
+
+def episode_fingerprint(log: EpisodeLog) -> str:
+    """A short digest of an episode's trajectory (poses and bearings to 1e-4): episodes with the same
+    fingerprint are one episode replayed, and count once in ``distinct_episodes``."""
+    values = torch.cat((log.poses.reshape(-1), log.bearings.reshape(-1))).to(torch.float64)
+    rounded = torch.round(values * 1e4).to(torch.int64).numpy().tobytes()
+    return hashlib.sha256(rounded + bytes([log.side & 0xFF])).hexdigest()[:16]
 
 
 def summarize(measures: list[dict]) -> dict:
@@ -101,6 +111,8 @@ def summarize(measures: list[dict]) -> dict:
         max_gain_min=round(float(gains.min()), 3),
         max_gain_max=round(float(gains.max()), 3),
         episodes=len(measures),
+        distinct_episodes=len({m["fingerprint"] for m in measures}) if all("fingerprint" in m for m in measures)
+        else len(measures),
     )
     return out
 
@@ -122,6 +134,37 @@ def alternating_sides(episodes: int) -> list[int]:
     return [1 if i % 2 == 0 else -1 for i in range(episodes)]
 
 
+EPISODE_YAW_DEG = 5.0
+"""Evaluation episodes start the robot turned by a yaw drawn uniformly from +/- this many degrees
+[ours]: physics is deterministic, so without it the episodes of one side replay each other; 5 deg
+is a third of the 15 deg Ahead bin, small beside the 45 deg the target sweeps."""
+
+
+@dataclass(frozen=True)
+class Episode:
+    """What varies between evaluation episodes: the target's side and the robot's start yaw."""
+
+    side: int
+    """+1: the target moves to the robot's left; -1: to its right."""
+    start_yaw_deg: float
+    """The robot's yaw at the start (deg, + = left), about facing the target's start."""
+
+
+def evaluation_episodes(episodes: int, *, seed: int, stream: int = 0, yaw_deg: float = EPISODE_YAW_DEG) -> list[Episode]:
+    """``episodes`` evaluation episodes: sides left, right, left, ... (:func:`alternating_sides`,
+    balanced) and start yaws uniform in ``[-yaw_deg, yaw_deg]`` from a generator seeded by
+    ``(seed, stream)`` (``stream``: e.g. the experiment, so experiments get their own episodes while
+    every controller of one experiment, and the references, meet the same ones). ``yaw_deg = 0``:
+    every episode of one side is the same episode."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an int >= 1, got {episodes!r}")
+    if not (math.isfinite(yaw_deg) and 0.0 <= yaw_deg < 90.0):
+        raise ValueError(f"yaw_deg must be in [0, 90) degrees, got {yaw_deg}")
+    g = torch.Generator().manual_seed((int(seed) * 1_000_003 + int(stream)) % (2**63))
+    yaws = (torch.rand(episodes, generator=g, dtype=torch.float64) * 2.0 - 1.0) * yaw_deg
+    return [Episode(side, round(float(y), 6)) for side, y in zip(alternating_sides(episodes), yaws)]
+
+
 def _first_done_cut(td):
     """Keep a single-robot rollout up to and including its first done step."""
     done = td["next", "done"].reshape(-1)
@@ -131,14 +174,17 @@ def _first_done_cut(td):
     return td
 
 
-def rollout_physics(env, policy, start_posture: torch.Tensor, side: int, *, frames: list | None = None):
-    """One episode of ``policy`` in a physics env from ``start_posture``; returns the rollout
-    tensordict. With ``frames``, appends an RGB frame after the reset and after every step."""
+def rollout_physics(env, policy, start_posture: torch.Tensor, side: int, *, frames: list | None = None,
+                    start_yaw_deg: float = 0.0):
+    """One episode of ``policy`` in a physics env from ``start_posture`` (turned by ``start_yaw_deg``);
+    returns the rollout tensordict. With ``frames``, appends an RGB frame after the reset and after
+    every step."""
     from tensordict import TensorDict
     from torchrl.envs.utils import step_mdp
 
-    td = env.reset(TensorDict({"start_posture": start_posture, "target_side": torch.tensor([side])}, []))
-    td = td.exclude("start_posture")  # a reset option, not part of the trajectory
+    td = env.reset(TensorDict({"start_posture": start_posture, "target_side": torch.tensor([side]),
+                               "start_yaw": torch.tensor([math.radians(start_yaw_deg)], dtype=torch.float64)}, []))
+    td = td.exclude("start_posture", "start_yaw")  # reset options, not part of the trajectory
     if frames is None:
         return env.rollout(env.options.max_steps, policy, auto_reset=False, tensordict=td, break_when_any_done=True)
     steps = []
@@ -155,12 +201,13 @@ def rollout_physics(env, policy, start_posture: torch.Tensor, side: int, *, fram
 
 
 def evaluate_policy(
-    policy, start_genes: torch.Tensor, *, physics_env, model_env_factory, episodes: int, hold_steps: int,
-    video_frames: list | None = None, model_policy=None,
+    policy, start_genes: torch.Tensor, *, physics_env, model_env_factory, episodes: int | list[Episode],
+    hold_steps: int, video_frames: list | None = None, model_policy=None,
 ) -> tuple[list, list, list, list]:
     """Evaluate ``policy`` (a ``TensorDictModule`` writing ``"action"``) on the moving target.
 
-    ``episodes`` episodes with the sides of :func:`alternating_sides`, each from ``start_genes``:
+    ``episodes``: a list of :class:`Episode` (:func:`evaluation_episodes`), or a count for that many
+    with the sides of :func:`alternating_sides` and no start yaw; each from ``start_genes``:
     one at a time in ``physics_env`` (skipped when it is None), and all at once on the model env
     ``model_env_factory(episodes, start_genes)``, run by ``model_policy`` (default ``policy``; a
     policy that draws random numbers can be given a fresh copy so both start from its seed).
@@ -171,18 +218,23 @@ def evaluate_policy(
     """
     from tensordict import TensorDict
 
-    sides = alternating_sides(episodes)
+    if isinstance(episodes, int):
+        episodes = [Episode(side, 0.0) for side in alternating_sides(episodes)]
+    count = len(episodes)
     phys_logs, model_logs = [], []
     if physics_env is not None:
-        for i, side in enumerate(sides):
+        for i, ep in enumerate(episodes):
             frames = video_frames if (video_frames is not None and i == 0) else None
-            td = rollout_physics(physics_env, policy, start_genes, side, frames=frames)
+            td = rollout_physics(physics_env, policy, start_genes, ep.side, frames=frames, start_yaw_deg=ep.start_yaw_deg)
             phys_logs.append(EpisodeLog.from_rollout(td))
-    env = model_env_factory(episodes, start_genes)
-    reset = env.reset(TensorDict({"target_side": torch.tensor(sides).reshape(-1, 1)}, [episodes]))
+    env = model_env_factory(count, start_genes)
+    reset = env.reset(TensorDict({
+        "target_side": torch.tensor([ep.side for ep in episodes]).reshape(-1, 1),
+        "start_yaw": torch.tensor([math.radians(ep.start_yaw_deg) for ep in episodes], dtype=torch.float64).reshape(-1, 1),
+    }, [count]))
     td = env.rollout(env.options.max_steps, model_policy if model_policy is not None else policy, auto_reset=False,
-                     tensordict=reset, break_when_any_done=False, break_when_all_done=True)
-    for i in range(episodes):
+                     tensordict=reset.exclude("start_yaw"), break_when_any_done=False, break_when_all_done=True)
+    for i in range(count):
         model_logs.append(EpisodeLog.from_rollout(_first_done_cut(td[i])))
     phys = [episode_measures(log, hold_steps) for log in phys_logs]
     model = [episode_measures(log, hold_steps) for log in model_logs]
@@ -191,7 +243,7 @@ def evaluate_policy(
 
 def evaluate_controller(
     population: torch.Tensor, q_table: torch.Tensor, start: int, *, physics_env, model_env_factory,
-    episodes: int, hold_steps: int, video_frames: list | None = None,
+    episodes: int | list[Episode], hold_steps: int, video_frames: list | None = None,
 ) -> tuple[list, list, list, list]:
     """Evaluate one experiment's greedy controller on the moving target from individual ``start``
     (:func:`evaluate_policy` of :func:`~qdsega_torch.evaluation.policy.qtable_policy`).

@@ -6,13 +6,14 @@ robot that never moves can score "Ahead" on a slow target. These four controller
 
 ===============  ============================================================================
 ``stationary``   the current posture every step (from the start posture: it never moves)
-``straight``     the canonical forward gait (``envs.gaits``), whatever the target does
+``straight``     the fastest straight gait found (``envs.gaits.fastest_cycle``), whatever the target does
 ``random``       uniformly random postures (12 genes in 0..3), from a seeded generator
-``oracle``       the canonical gaits chosen by the target's bearing ``L_z`` every 4-step cycle::
+``oracle``       the fastest gaits found (:data:`ORACLE_GAITS`) chosen by the target's bearing ``L_z``
+                 every 4-step cycle::
 
-                     L_z >  turn_deg        -> turn_left   (target on the left)
-                     |L_z| <= turn_deg      -> forward
-                     L_z < -turn_deg        -> turn_right  (target on the right)
+                     L_z >  turn_deg        -> spin_left   (target on the left: turn in place)
+                     |L_z| <= turn_deg      -> fastest     (walk)
+                     L_z < -turn_deg        -> spin_right  (target on the right)
 
                  at the gait phase ``step_index % 4``, chosen when the phase is 0 and kept
                  for the cycle (:class:`OracleActor`).
@@ -37,20 +38,25 @@ import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
 
-from envs.gaits import forward_cycle, turn_left_cycle, turn_right_cycle
+from envs.gaits import GAITS
 from envs.posture import NUM_GENE_VALUES, NUM_LEGS
 
 from .measures import evaluate_policy, summarize
 
 REFERENCES = ("stationary", "straight", "random", "oracle")
+STRAIGHT_GAIT = "fastest"
+"""The ``straight`` controller's gait (a name of ``envs.gaits.GAITS``): the fastest straight gait found."""
+ORACLE_GAITS = ("spin_left", "fastest", "spin_right")
+"""The ``oracle``'s gaits (turn left, walk, turn right; names of ``envs.gaits.GAITS``, cycles of one
+length): the fastest turns in place and the fastest straight gait found."""
 """The reference controllers, in the order tables list them."""
 ORACLE_TURN_DEG = 7.5
 """Default bearing (deg) past which the oracle turns: half the paper's 15 deg Ahead bin [ours]."""
 
 
-def _phase(step_index: torch.Tensor) -> torch.Tensor:
-    """``step_index [..., 1]`` -> gait phase ``[...]`` (0..3)."""
-    return step_index.squeeze(-1).to(torch.int64) % forward_cycle().shape[0]
+def _phase(step_index: torch.Tensor, length: int) -> torch.Tensor:
+    """``step_index [..., 1]`` -> gait phase ``[...]`` (0..length-1)."""
+    return step_index.squeeze(-1).to(torch.int64) % length
 
 
 class StationaryActor(nn.Module):
@@ -61,14 +67,17 @@ class StationaryActor(nn.Module):
 
 
 class StraightActor(nn.Module):
-    """``step_index [..., 1] -> action [..., 12]``: the forward gait's posture for that step."""
+    """``step_index [..., 1] -> action [..., 12]``: the posture of gait ``gait`` (default
+    :data:`STRAIGHT_GAIT`) for that step."""
 
-    def __init__(self):
+    def __init__(self, gait: str = STRAIGHT_GAIT):
         super().__init__()
-        self.register_buffer("cycle", forward_cycle())
+        if gait not in GAITS:
+            raise ValueError(f"unknown gait {gait!r}; choose one of {sorted(GAITS)}")
+        self.register_buffer("cycle", GAITS[gait]())
 
     def forward(self, step_index: torch.Tensor) -> torch.Tensor:
-        return self.cycle.to(step_index.device)[_phase(step_index)]
+        return self.cycle.to(step_index.device)[_phase(step_index, self.cycle.shape[0])]
 
 
 class RandomActor(nn.Module):
@@ -87,20 +96,30 @@ class OracleActor(nn.Module):
     """``(target_bearing [..., 1], step_index [..., 1], posture [..., 12]) -> action [..., 12]``:
     turn toward the target while it is more than ``turn_deg`` off the heading, walk otherwise.
 
-    The gait is chosen at the start of each 4-step cycle (``step_index % 4 == 0``) and kept for
-    the cycle: the current posture tells which gait's previous phase it is. Choosing every step
+    ``gaits``: (turn left, walk, turn right), names of ``envs.gaits.GAITS`` with cycles of one
+    length ``k`` (default :data:`ORACLE_GAITS`; ``("turn_left", "forward", "turn_right")``: the
+    canonical gaits). The gait is chosen at the start of each ``k``-step cycle (``step_index % k == 0``)
+    and kept for the cycle: the current posture tells which gait's previous phase it is. Choosing every step
     chatters between turn and walk steps near the threshold, and in physics a walk step right
     after a turn step barely moves the robot (one left episode, default target: max gain 18.5
     choosing per step, 20.6 per cycle; about 33 either way on the model).
     """
 
-    def __init__(self, turn_deg: float = ORACLE_TURN_DEG):
+    def __init__(self, turn_deg: float = ORACLE_TURN_DEG, gaits: tuple[str, str, str] = ORACLE_GAITS):
         super().__init__()
         if not 0.0 <= turn_deg < 180.0:
             raise ValueError(f"turn_deg must be in [0, 180), got {turn_deg}")
+        unknown = [g for g in gaits if g not in GAITS]
+        if len(gaits) != 3 or unknown:
+            raise ValueError(f"gaits must be 3 names of envs.gaits.GAITS (turn left, walk, turn right), got {gaits!r}; "
+                             f"choose from {sorted(GAITS)}")
+        cycles = [GAITS[g]() for g in gaits]
+        if len({c.shape[0] for c in cycles}) != 1:
+            raise ValueError(f"the oracle's gaits must have cycles of one length, got {[c.shape[0] for c in cycles]}")
         self.turn_deg = float(turn_deg)
-        # gait g's posture at phase p: cycles[g, p]; g = 0 turn_left, 1 forward, 2 turn_right
-        self.register_buffer("cycles", torch.stack((turn_left_cycle(), forward_cycle(), turn_right_cycle())))
+        self.gaits = tuple(gaits)
+        # gait g's posture at phase p: cycles[g, p]; g = 0 turn left, 1 walk, 2 turn right
+        self.register_buffer("cycles", torch.stack(cycles))
 
     def gait_of(self, bearing_deg: torch.Tensor) -> torch.Tensor:
         """``[...]`` gait index for a bearing: 0 turn left (``L_z > turn_deg``), 1 forward, 2 turn right."""
@@ -110,7 +129,7 @@ class OracleActor(nn.Module):
 
     def forward(self, target_bearing: torch.Tensor, step_index: torch.Tensor, posture: torch.Tensor) -> torch.Tensor:
         cycles = self.cycles.to(posture.device)
-        phase = _phase(step_index)
+        phase = _phase(step_index, cycles.shape[1])
         chosen = self.gait_of(target_bearing.squeeze(-1))
         # the gait whose previous phase is the current posture (-1: none, e.g. at the start)
         previous = cycles[:, (phase - 1) % cycles.shape[1]]                    # [3, ..., 12]
@@ -121,7 +140,9 @@ class OracleActor(nn.Module):
         return cycles[gait, phase]
 
 
-def reference_policy(name: str, *, seed: int = 0, turn_deg: float = ORACLE_TURN_DEG) -> TensorDictModule:
+def reference_policy(name: str, *, seed: int = 0, turn_deg: float = ORACLE_TURN_DEG,
+                     oracle_gaits: tuple[str, str, str] = ORACLE_GAITS, straight_gait: str = STRAIGHT_GAIT,
+                     ) -> TensorDictModule:
     """The reference controller ``name`` (one of :data:`REFERENCES`) as a ``TensorDictModule``.
 
     ``seed`` seeds the ``random`` controller's generator (the others draw nothing); ``turn_deg``
@@ -130,13 +151,13 @@ def reference_policy(name: str, *, seed: int = 0, turn_deg: float = ORACLE_TURN_
     if name == "stationary":
         return TensorDictModule(StationaryActor(), in_keys=["posture"], out_keys=["action"])
     if name == "straight":
-        return TensorDictModule(StraightActor(), in_keys=["step_index"], out_keys=["action"])
+        return TensorDictModule(StraightActor(straight_gait), in_keys=["step_index"], out_keys=["action"])
     if name == "random":
         actor = RandomActor(torch.Generator().manual_seed(int(seed)))
         return TensorDictModule(actor, in_keys=["posture"], out_keys=["action"])
     if name == "oracle":
         return TensorDictModule(
-            OracleActor(turn_deg), in_keys=["target_bearing", "step_index", "posture"], out_keys=["action"]
+            OracleActor(turn_deg, oracle_gaits), in_keys=["target_bearing", "step_index", "posture"], out_keys=["action"]
         )
     raise ValueError(f"unknown reference controller {name!r}; valid choices: {', '.join(REFERENCES)}")
 

@@ -1,0 +1,154 @@
+"""The in-context correction: the corrected model, the on-policy errors, the correction loop."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from envs.frames import compose
+from envs.transitions.corrected import CorrectedModel
+from envs.transitions.on_policy import error_table, step_errors
+from envs.transitions.quasi_static import QuasiStaticConfig, QuasiStaticModel
+
+
+def _path(steps: int = 12, seed: int = 0) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    return torch.randint(0, 4, (steps + 1, 12), generator=g)
+
+
+def _truth_steps(truth, path):
+    """The steps of a walk along ``path`` as a 'physics' that is another model (the known truth)."""
+    src, dst = path[:-1], path[1:]
+    out = truth(src, dst)
+    return {"src": src, "dst": dst, "delta": out["delta"].to(torch.float64), "stuck": out["stuck"],
+            "fallen": out["fallen"]}
+
+
+@pytest.fixture(scope="module")
+def base_and_truth():
+    # the truth slips less than the base model: every stance push goes 1.5x as far
+    return QuasiStaticModel(), QuasiStaticModel(quasi_static=QuasiStaticConfig(displacement_scale=0.62))
+
+
+def test_replacing_observed_pairs_removes_the_error_on_them_and_only_on_them(base_and_truth):
+    base, truth = base_and_truth
+    path = _path()
+    steps = _truth_steps(truth, path)
+    model = CorrectedModel(base, experiments=1)
+    before = error_table(step_errors([steps], base))["all"]
+    assert before["forward_mae_mm"] > 0.5  # the two models differ on this path
+    model.observations[0].add(steps["src"], steps["dst"], steps["delta"], steps["stuck"], steps["fallen"])
+    after = error_table(step_errors([steps], model.for_experiment(0)))["all"]
+    assert after["forward_mae_mm"] < 1e-3 and after["yaw_mae_deg"] < 1e-3
+    other = _path(seed=1)
+    assert torch.equal(model.for_experiment(0)(other[:-1], other[1:])["delta"], base(other[:-1], other[1:])["delta"])
+
+
+def test_a_blend_weight_keeps_that_share_of_the_base_error(base_and_truth):
+    base, truth = base_and_truth
+    steps = _truth_steps(truth, _path())
+    model = CorrectedModel(base, experiments=1, weight=0.25)
+    model.observations[0].add(steps["src"], steps["dst"], steps["delta"], steps["stuck"], steps["fallen"])
+    got = model.for_experiment(0)(steps["src"], steps["dst"])["delta"].to(torch.float64)
+    expected = 0.75 * base(steps["src"], steps["dst"])["delta"].to(torch.float64) + 0.25 * steps["delta"]
+    assert torch.allclose(got, expected, atol=1e-6)
+
+
+def test_repeated_observations_are_averaged_and_flags_go_by_majority(base_and_truth):
+    base, _ = base_and_truth
+    path = _path(1)
+    model = CorrectedModel(base, experiments=1)
+    obs = model.observations[0]
+    for d, stuck in (([0.1, 0.0, 0.0], True), ([0.3, 0.0, 0.0], False), ([0.2, 0.03, 0.0], True)):
+        obs.add(path[:1], path[1:], torch.tensor([d]), torch.tensor([stuck]), torch.tensor([False]))
+    out = model.for_experiment(0)(path[:1], path[1:])
+    assert torch.allclose(out["delta"][0].double(), torch.tensor([0.2, 0.01, 0.0], dtype=torch.float64), atol=1e-6)
+    assert bool(out["stuck"][0]) and not bool(out["fallen"][0])
+
+
+def test_tables_correct_each_experiment_with_its_own_observations(base_and_truth):
+    base, truth = base_and_truth
+    pop = torch.stack([_path(4, seed=s)[:5] for s in (3, 4)])  # [2, 5, 12]
+    model = CorrectedModel(base, experiments=2)
+    src, dst = pop[1, 1:2], pop[1, 3:4]
+    model.observations[1].add(src, dst, torch.tensor([[0.5, 0.0, 0.1]]), torch.tensor([False]), torch.tensor([False]))
+    table, plain = model.table(pop), base.table(pop)
+    changed = (table["delta"] != plain["delta"]).any(-1)
+    assert changed.nonzero().tolist() == [[1, 1, 3]]
+    assert torch.equal(model.for_experiment(1).table(pop[1])["delta"], table["delta"][1])
+    assert model.kind == "quasi-static+corrected" and model.config == base.config
+
+
+def test_bad_options_are_named(base_and_truth):
+    base, _ = base_and_truth
+    with pytest.raises(ValueError, match="weight"):
+        CorrectedModel(base, experiments=1, weight=0.0)
+    with pytest.raises(ValueError, match="experiments"):
+        CorrectedModel(base, experiments=0)
+    model = CorrectedModel(base, experiments=2)
+    with pytest.raises(ValueError, match="population must have shape"):
+        model.table(_path(4)[:5])
+    with pytest.raises(ValueError, match="same steps"):
+        model.observations[0].add(_path(2)[:2], _path(2)[:1], torch.zeros(2, 3), torch.zeros(2, dtype=torch.bool),
+                                  torch.zeros(2, dtype=torch.bool))
+
+
+def test_on_policy_contexts_on_a_tiny_case(base_and_truth):
+    base, _ = base_and_truth
+    a, b, c = (torch.full((12,), v) for v in (0, 1, 2))
+    src = torch.stack([a, b, c, a, b])
+    dst = torch.stack([b, c, a, b, c])  # steps 3 and 4 repeat steps 0 and 1
+    turn = math.radians(5.0)
+    delta = torch.tensor([[0.01, 0, 0], [0.01, 0, turn], [0.01, 0, 0], [0.01, 0, 0], [0.01, 0, 0]], dtype=torch.float64)
+    steps = {"src": src, "dst": dst, "delta": delta, "stuck": torch.zeros(5, dtype=torch.bool),
+             "fallen": torch.zeros(5, dtype=torch.bool)}
+    rows = step_errors([steps], base)
+    assert [r["contexts"] for r in rows] == [
+        ["all", "first", "no_turn"], ["all", "no_turn"], ["all", "after_turn_1"],
+        ["all", "revisit", "after_turn_2-4"], ["all", "revisit", "after_turn_2-4"]]
+    table = error_table(rows)
+    assert table["all"]["steps"] == 5 and table["revisit"]["steps"] == 2 and "after_turn_5+" not in table
+    predicted = base(src, dst)["delta"].to(torch.float64)
+    assert table["all"]["forward_bias_mm"] == pytest.approx(1e3 * float((delta[:, 0] - predicted[:, 0]).mean()), abs=1e-3)
+
+
+@pytest.mark.slow
+def test_the_correction_never_keeps_a_controller_worse_in_physics_and_matches_along_its_path():
+    from qdsega_torch.evaluation.correction import correct_in_physics
+    from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
+
+    data = QDSEGAConfig().to_dict()
+    data["ga"]["population_size"] = 12
+    data["qlearning"]["trials"] = 200
+    runner = QDSEGA(QDSEGAConfig.from_dict(data), QuasiStaticModel(), experiments=2, seed=3)
+    runner.step(evolve=False)
+    result = correct_in_physics(runner, rounds=2)
+    assert result.physics_gain.shape == (3, 2) and result.model_gain.shape == (3, 2)
+    kept = result.kept_physics_gain
+    assert bool((kept >= result.physics_gain[0]).all())
+    assert torch.equal(result.best_round, result.physics_gain.argmax(0))
+    assert result.observed_pairs[0].tolist() == [0, 0] and bool((result.observed_pairs[1] > 0).all())
+    assert result.physics_steps > 0 and isinstance(runner.model, CorrectedModel)
+    # an experiment whose controller walks a path the correction has fully observed: model == physics
+    for r in range(1, 3):
+        for b in range(2):
+            steps = result.episodes[r][b][0]
+            prior = result.episodes[r - 1][b][0]
+            if torch.equal(steps["src"], prior["src"]) and torch.equal(steps["dst"], prior["dst"]):
+                assert float(result.model_gain[r, b]) == pytest.approx(float(result.physics_gain[r, b]), abs=0.05)
+
+
+def test_the_corrected_models_motion_composes_to_the_observed_path(base_and_truth):
+    base, truth = base_and_truth
+    path = _path(20, seed=7)
+    steps = _truth_steps(truth, path)
+    model = CorrectedModel(base, experiments=1)
+    model.observations[0].add(steps["src"], steps["dst"], steps["delta"], steps["stuck"], steps["fallen"])
+    pose_truth = pose_model = torch.zeros(3, dtype=torch.float64)
+    corrected = model.for_experiment(0)(steps["src"], steps["dst"])["delta"].to(torch.float64)
+    for t in range(20):
+        pose_truth = compose(pose_truth, steps["delta"][t])
+        pose_model = compose(pose_model, corrected[t])
+    assert torch.allclose(pose_model, pose_truth, atol=1e-5)
