@@ -131,28 +131,77 @@ def wave3_cycle() -> torch.Tensor:
     return wave_cycle(phases=3, phase_map=(1, 0, 0), leg_cycle=(0, 1, 2))
 
 
+# The turning gaits found by ``envs.turning_search`` (``recipes/gait_search.py --turning``): each the
+# best of its kind and direction in 100 steps of full physics from all-down-front (docs/robot.md).
+_SPIN_LEFT = (
+    (0, 3, 3, 2, 2, 1, 3, 2, 0, 3, 3, 2),
+    (3, 2, 0, 3, 3, 2, 2, 1, 3, 2, 0, 3),
+    (2, 1, 3, 2, 0, 3, 3, 2, 2, 1, 3, 2),
+    (3, 2, 2, 1, 3, 2, 0, 3, 3, 2, 2, 1),
+)
+_SPIN_RIGHT = (
+    (1, 3, 2, 3, 2, 0, 2, 3, 1, 3, 2, 3),
+    (2, 3, 1, 3, 2, 3, 2, 0, 2, 3, 1, 3),
+    (2, 0, 2, 3, 1, 3, 2, 3, 2, 0, 2, 3),
+    (2, 3, 2, 0, 2, 3, 1, 3, 2, 3, 2, 0),
+)
+_ARC_LEFT = (
+    (1, 3, 2, 3, 3, 1, 3, 2, 1, 3, 2, 3),
+    (3, 2, 1, 3, 2, 3, 3, 1, 3, 2, 1, 3),
+    (3, 1, 3, 2, 1, 3, 2, 3, 3, 1, 3, 2),
+    (2, 3, 3, 1, 3, 2, 1, 3, 2, 3, 3, 1),
+    (0, 3, 3, 3, 2, 1, 2, 2, 0, 3, 3, 3),
+    (2, 2, 0, 3, 3, 3, 2, 1, 2, 2, 0, 3),
+    (2, 1, 2, 2, 0, 3, 3, 3, 2, 1, 2, 2),
+    (3, 3, 2, 1, 2, 2, 0, 3, 3, 3, 2, 1),
+    (0, 3, 3, 3, 2, 1, 2, 2, 0, 3, 3, 3),
+    (2, 2, 0, 3, 3, 3, 2, 1, 2, 2, 0, 3),
+    (2, 1, 2, 2, 0, 3, 3, 3, 2, 1, 2, 2),
+    (3, 3, 2, 1, 2, 2, 0, 3, 3, 3, 2, 1),
+)
+_ARC_RIGHT = (
+    (1, 3, 2, 3, 3, 1, 3, 2, 1, 3, 2, 3),
+    (3, 2, 1, 3, 2, 3, 3, 1, 3, 2, 1, 3),
+    (3, 1, 3, 2, 1, 3, 2, 3, 3, 1, 3, 2),
+    (2, 3, 3, 1, 3, 2, 1, 3, 2, 3, 3, 1),
+    (1, 2, 2, 2, 3, 0, 3, 3, 1, 2, 2, 2),
+    (3, 3, 1, 2, 2, 2, 3, 0, 3, 3, 1, 2),
+    (3, 0, 3, 3, 1, 2, 2, 2, 3, 0, 3, 3),
+    (2, 2, 3, 0, 3, 3, 1, 2, 2, 2, 3, 0),
+    (1, 2, 2, 2, 3, 0, 3, 3, 1, 2, 2, 2),
+    (3, 3, 1, 2, 2, 2, 3, 0, 3, 3, 1, 2),
+    (3, 0, 3, 3, 1, 2, 2, 2, 3, 0, 3, 3),
+    (2, 2, 3, 0, 3, 3, 1, 2, 2, 2, 3, 0),
+)
+
+
 def spin_left_cycle() -> torch.Tensor:
-    """The fastest turn in place to the left found, ``[4, 12]`` int64: :func:`fastest_cycle` with the swing
-    bit inverted on the left legs (they step backwards). SPIN_NOTE"""
-    return _invert_swing(fastest_cycle(), _LEFT)
+    """The fastest turn in place to the left found, ``[4, 12]`` int64: +209.8 deg in 100 steps of full
+    physics, the body centre 12 mm from its start. The 4-phase wave ``phase_map=(3, 2, 0),
+    leg_cycle=(1, 2, 3, 2)`` (1.475 m straight in 100 steps, :func:`fastest_cycle` 1.485 m) with the swing bit inverted
+    on the left legs, so they step backwards while the right legs step forwards."""
+    return torch.tensor(_SPIN_LEFT, dtype=torch.int64)
 
 
 def spin_right_cycle() -> torch.Tensor:
-    """The fastest turn in place to the right found, ``[4, 12]`` int64: :func:`fastest_cycle` with the swing
-    bit inverted on the right legs. SPIN_NOTE"""
-    return _invert_swing(fastest_cycle(), ~_LEFT)
+    """The fastest turn in place to the right found, ``[4, 12]`` int64: -209.2 deg in 100 steps of full
+    physics, 16 mm from its start. The wave ``phase_map=(3, 2, 0), leg_cycle=(1, 2, 2, 2)`` (1.476 m straight) with
+    the swing bit inverted on the right legs."""
+    return torch.tensor(_SPIN_RIGHT, dtype=torch.int64)
 
 
 def arc_left_cycle() -> torch.Tensor:
-    """The fastest forward arc to the left found, ``[12, 12]`` int64: one cycle of :func:`fastest_cycle`,
-    then two of :func:`spin_left_cycle`. ARC_NOTE"""
-    return torch.cat((fastest_cycle(), spin_left_cycle(), spin_left_cycle()))
+    """The fastest forward arc to the left found, ``[12, 12]`` int64: one cycle of the fastest straight
+    gait, then two of it with the left legs inverted (a spin); +99.5 deg and 0.361 m in 100 steps of full
+    physics. Inverting fewer legs of one side (a third to all but one) turned at most 15 deg in 100 steps,
+    and one straight cycle per spin cycle 9 deg: after a straight cycle the first spin steps barely turn."""
+    return torch.tensor(_ARC_LEFT, dtype=torch.int64)
 
 
 def arc_right_cycle() -> torch.Tensor:
-    """The fastest forward arc to the right found, ``[12, 12]`` int64: one cycle of :func:`fastest_cycle`,
-    then two of :func:`spin_right_cycle`. ARC_NOTE"""
-    return torch.cat((fastest_cycle(), spin_right_cycle(), spin_right_cycle()))
+    """The fastest forward arc to the right found, ``[12, 12]`` int64: as :func:`arc_left_cycle`, mirrored;
+    -58.8 deg and 0.392 m in 100 steps of full physics (the robot's left-right asymmetry shows here)."""
+    return torch.tensor(_ARC_RIGHT, dtype=torch.int64)
 
 
 GAITS = {"forward": forward_cycle, "turn_left": turn_left_cycle, "turn_right": turn_right_cycle,

@@ -128,7 +128,8 @@ def test_the_correction_never_keeps_a_controller_worse_in_physics_and_matches_al
     assert result.physics_gain.shape == (3, 2) and result.model_gain.shape == (3, 2)
     kept = result.kept_physics_gain
     assert bool((kept >= result.physics_gain[0]).all())
-    assert torch.equal(result.best_round, result.physics_gain.argmax(0))
+    last_max = 2 - result.physics_gain.flip(0).argmax(0)  # ties: the later round
+    assert torch.equal(result.best_round, last_max)
     assert result.observed_pairs[0].tolist() == [0, 0] and bool((result.observed_pairs[1] > 0).all())
     assert result.physics_steps > 0 and isinstance(runner.model, CorrectedModel)
     # an experiment whose controller walks a path the correction has fully observed: model == physics

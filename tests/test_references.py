@@ -5,7 +5,9 @@ import torch
 from tensordict import TensorDict
 
 from envs import LeggedRobotEnv, PostureModelEnv, PostureTransitionModel
-from envs.gaits import GAITS, fastest_cycle, forward_cycle, spin_left_cycle, spin_right_cycle, turn_left_cycle, turn_right_cycle
+from envs.gaits import (
+    GAITS, fastest_cycle, forward_cycle, spin_left_cycle, spin_right_cycle, turn_left_cycle, turn_right_cycle, wave_cycle,
+)
 from qdsega_torch.evaluation.references import (
     ORACLE_GAITS, REFERENCES, STRAIGHT_GAIT, OracleActor, evaluate_references, reference_policy,
 )
@@ -63,10 +65,11 @@ def test_the_oracle_and_the_straight_walker_use_the_named_fastest_gaits():
     oracle = reference_policy("oracle").module
     assert torch.equal(oracle.cycles, torch.stack((spin_left_cycle(), fastest_cycle(), spin_right_cycle())))
     assert torch.equal(reference_policy("straight").module.cycle, fastest_cycle())
-    # the spins are the fastest gait with one side stepping backwards (the swing bit inverted)
-    left = torch.tensor([leg % 2 == 0 for leg in range(12)])
-    assert torch.equal(spin_left_cycle() ^ fastest_cycle(), left.to(torch.int64).expand(4, 12))
-    assert torch.equal(spin_right_cycle() ^ fastest_cycle(), (~left).to(torch.int64).expand(4, 12))
+    # the spins are fast straight waves with one side stepping backwards (the swing bit inverted)
+    left = torch.tensor([leg % 2 == 0 for leg in range(12)]).to(torch.int64).expand(4, 12)
+    wave = lambda cycle: wave_cycle(phases=4, phase_map=(3, 2, 0), leg_cycle=cycle)  # noqa: E731
+    assert torch.equal(spin_left_cycle() ^ wave((1, 2, 3, 2)), left)
+    assert torch.equal(spin_right_cycle() ^ wave((1, 2, 2, 2)), 1 - left)
     with pytest.raises(ValueError, match="one length"):
         OracleActor(gaits=("spin_left", "wave3", "spin_right"))
     with pytest.raises(ValueError, match="gaits must be 3 names"):

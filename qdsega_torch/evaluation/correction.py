@@ -51,7 +51,8 @@ class CorrectionResult:
     physics_gain: torch.Tensor
     """``[R + 1, B]`` float64: the same controllers' gain in full physics (mean over the correction sides)."""
     best_round: torch.Tensor
-    """``[B]`` int64: the round kept per experiment (the largest physics gain; ties: the earlier)."""
+    """``[B]`` int64: the round kept per experiment (the largest physics gain; ties: the later round, whose
+    model has observed more of the path)."""
     observed_pairs: torch.Tensor
     """``[R + 1, B]`` int64: distinct pairs observed in context before each round's controller was learned."""
     physics_steps: int
@@ -140,7 +141,7 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0,
     finally:
         env.close()
     physics = torch.stack(physics_gain)
-    best = physics.argmax(0)  # the first maximum: ties keep the earlier round
+    best = physics.shape[0] - 1 - physics.flip(0).argmax(0)  # the last maximum: its model has seen the most
     runner.q_table = torch.stack([kept_q[int(best[b])][b] for b in range(B)]).to(runner.q_table)
     return CorrectionResult(
         model_gain=torch.stack(model_gain), physics_gain=physics, best_round=best,
