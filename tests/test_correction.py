@@ -132,13 +132,14 @@ def test_the_correction_never_keeps_a_controller_worse_in_physics_and_matches_al
     assert torch.equal(result.best_round, last_max)
     assert result.observed_pairs[0].tolist() == [0, 0] and bool((result.observed_pairs[1] > 0).all())
     assert result.physics_steps > 0 and isinstance(runner.model, CorrectedModel)
-    # an experiment whose controller walks a path the correction has fully observed: model == physics
+    # an experiment whose controller walks a path the correction has fully observed: model ~ physics (a pair
+    # taken twice in an episode, from two histories, gets the mean of both, so not exactly)
     for r in range(1, 3):
         for b in range(2):
             steps = result.episodes[r][b][0]
             prior = result.episodes[r - 1][b][0]
             if torch.equal(steps["src"], prior["src"]) and torch.equal(steps["dst"], prior["dst"]):
-                assert float(result.model_gain[r, b]) == pytest.approx(float(result.physics_gain[r, b]), abs=0.05)
+                assert float(result.model_gain[r, b]) == pytest.approx(float(result.physics_gain[r, b]), rel=0.05)
 
 
 def test_the_corrected_models_motion_composes_to_the_observed_path(base_and_truth):

@@ -18,7 +18,8 @@ posture), never the evaluation episodes (those draw a start yaw: ``measures.eval
 so the controllers are not fitted to what they are judged on.
 
 When the relearned controller walks the same path as the one observed, the model *is* physics along
-that path and the two gains agree; a controller that leaves the path meets uncorrected pairs, which
+that path (up to pairs taken twice in an episode, which get the mean of their two histories) and the
+two gains agree; a controller that leaves the path meets uncorrected pairs, which
 the next round observes. Choosing the best round by its physics gain never returns a controller worse
 in physics than the uncorrected one (round 0).
 """
