@@ -53,7 +53,16 @@ its walking requirements (forward gait >= 1 body length with ``|heading| < 15`` 
 vs fidelity margin. ``physics_cpu_ms_per_step`` (process CPU time) is the steadier speed figure
 on a loaded machine; the wall-clock one is reported too.
 
+``--on-policy`` measures instead how far each model is from physics on the steps controllers actually
+take (:mod:`qdsega_torch.evaluation.on_policy_report`, contexts of :mod:`envs.transitions.on_policy`):
+a small QDSEGA trains on each model (``--on-policy-models``) on the fixed target, its final greedy
+controllers and the oracle reference (moving target, both sides) are rolled out in full physics, and
+every step's body-frame motion is set beside the model's prediction for its (source, destination)
+pair; the error is reported by what precedes the step (the first step, a revisited pair, steps since a
+turn), for every model and controller group, with each episode's physics and model gains.
+
     python recipes/fidelity.py --json /tmp/fid.json
+    python recipes/fidelity.py --on-policy --workers 2 --json docs/results/fidelity-on-policy.json
     python recipes/fidelity.py --trade-off --variants "default;substeps=30;substeps=45;global_cfm=8e-3"
 """
 
@@ -66,7 +75,9 @@ from pathlib import Path
 from envs.robot import RobotConfig
 from envs.transitions.fidelity_report import CANONICAL_GAITS, format_report
 from envs.transitions.fidelity_trade_off import DEFAULT_VARIANTS, format_trade_off, parse_variants, trade_off
+from envs.transitions.models import TRANSITION_MODELS, check_model_kind, make_transition_model
 from qdsega_torch.evaluation.fidelity import fidelity_report
+from qdsega_torch.evaluation.on_policy_report import ON_POLICY_DEFAULTS, format_on_policy, on_policy_report
 from qdsega_torch.runs.recipe_run import atomic_write_json, cli, parse_dataclass_args
 
 DEFAULT_CACHE_DIR = str(Path(__file__).resolve().parents[1] / ".cache" / "transitions")
@@ -93,6 +104,21 @@ class Args:
     variants: str = DEFAULT_VARIANTS
     """Trade-off variants: ``;``-separated, each ``default`` or ``field=value[,field=value]`` over
     RobotConfig(); setting ``substeps`` alone also sets ``min_substeps`` to it (fixed-length steps)."""
+    on_policy: bool = False
+    """Instead of the fidelity report: each model's error on the steps learned controllers (trained on
+    it) and the oracle take in full physics, by what precedes the step."""
+    on_policy_models: str = ",".join(TRANSITION_MODELS)
+    """On-policy: the transition models (comma-separated names) that train controllers and are compared."""
+    on_policy_experiments: int = ON_POLICY_DEFAULTS["experiments"]
+    """On-policy: QDSEGA experiments per model (each one controller rolled out in physics)."""
+    on_policy_generations: int = ON_POLICY_DEFAULTS["generations"]
+    """On-policy: QDSEGA generations per experiment."""
+    on_policy_population: int = ON_POLICY_DEFAULTS["population"]
+    """On-policy: QDSEGA population size n (the physics-measured model measures its n x n pairs)."""
+    on_policy_trials: int = ON_POLICY_DEFAULTS["trials"]
+    """On-policy: Q-learning trials per generation."""
+    oracle_episodes: int = ON_POLICY_DEFAULTS["oracle_episodes"]
+    """On-policy: oracle episodes on the moving target in physics (sides left, right, ..., seeded start yaws; 0 = none)."""
 
     def validate(self) -> "Args":
         if self.steps < 1:
@@ -101,12 +127,41 @@ class Args:
             raise ValueError(f"--random-walks must be >= 0, got {self.random_walks}")
         if self.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {self.workers}")
+        if self.on_policy and self.trade_off:
+            raise ValueError("choose one of --on-policy and --trade-off")
+        for kind in self.model_kinds():
+            check_model_kind(kind)
+        for name in ("on_policy_experiments", "on_policy_generations", "on_policy_population", "on_policy_trials"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+        if self.oracle_episodes < 0:
+            raise ValueError(f"--oracle-episodes must be >= 0, got {self.oracle_episodes}")
         return self
+
+    def model_kinds(self) -> list[str]:
+        kinds = [k.strip() for k in self.on_policy_models.split(",") if k.strip()]
+        if not kinds:
+            raise ValueError("--on-policy-models must name at least one model")
+        return kinds
 
 
 def main(argv=None) -> dict:
     args = parse_dataclass_args(Args, argv, description=__doc__).validate()
-    if args.trade_off:
+    if args.on_policy:
+        log = lambda s: print(s, file=sys.stderr)  # noqa: E731
+        models = {kind: make_transition_model(kind, workers=args.workers, cache_dir=args.cache_dir)
+                  for kind in args.model_kinds()}
+        try:
+            out = on_policy_report(models=models, experiments=args.on_policy_experiments,
+                                   generations=args.on_policy_generations, population=args.on_policy_population,
+                                   trials=args.on_policy_trials, seed=args.seed, oracle_episodes=args.oracle_episodes,
+                                   log=log)
+        finally:
+            for model in models.values():
+                model.close()
+        out["robot_config"] = RobotConfig().to_dict()
+        print(format_on_policy(out))
+    elif args.trade_off:
         variants = parse_variants(args.variants)
         print(f"trade-off: {len(variants)} variants x {len(CANONICAL_GAITS)} gaits x {args.steps} steps",
               file=sys.stderr)
