@@ -49,6 +49,7 @@ def test_on_policy_report_of_a_model_against_itself_has_no_error(tiny):
             for key in ("forward_mae_mm", "lateral_mae_mm", "forward_bias_mm"):
                 assert abs(row[key]) < 1e-2, (group, row)
             assert abs(row["yaw_mae_deg"]) < 1e-3 and abs(row["yaw_bias_deg"]) < 1e-3
+            assert row["turn_ratio"] is None or abs(row["turn_ratio"] - 1) < 1e-3
     # the controllers' gains on the model are those its stand-in "physics" replay made
     learned = tiny["gains"]["trained_on_quasi-static"]
     assert learned["physics"] == pytest.approx(learned["model"]["quasi-static"], abs=1e-3)

@@ -6,7 +6,9 @@
   episodes that produce them, in physics and on a model; Fig. 2's physics replay.
 - ``moving_target``: a trained configuration and the reference controllers on the moving target.
 - ``fidelity``: the fidelity report with random walks over a random GA population.
+- ``on_policy_report``: both transition models against physics on the steps learned controllers
+  (a small QDSEGA on each model) and the oracle take, by what precedes the step.
 
-May import: the algorithm below it (``qdsega.start_individual``, ``ga.operators.random_population``), ``envs``, TensorDict / TorchRL
+May import: the algorithm below it (``qdsega`` (``QDSEGA``, ``start_individual``), ``learning`` and ``ga`` configs, ``ga.operators.random_population``), ``envs``, TensorDict / TorchRL
 and torch. Never the statistics or the run plumbing (``tests/test_layering.py``).
 """

@@ -103,12 +103,31 @@ def train_controllers(model, *, experiments: int, generations: int, population: 
 def _table(rows: Sequence[dict]) -> dict[str, dict]:
     """:func:`envs.transitions.on_policy.error_table` with ``yaw_bias_deg`` (physics - model yaw per
     step, mean, deg) added to each context: on a turning gait the heading drift, not the per-step
-    size of the error, is what moves the robot off its course."""
+    size of the error, is what moves the robot off its course; and ``turn_ratio``, the yaw physics
+    made in the direction the model turns over the yaw the model turns (sums over the steps; below 1,
+    the model promises more turning than physics makes; ``None`` where the model turns under 1 deg in all)."""
     table = error_table(rows)
     for ctx, row in table.items():
-        sel = [r["physics"][2] - r["model"][2] for r in rows if ctx in r["contexts"]]
-        row["yaw_bias_deg"] = round(math.degrees(sum(sel) / len(sel)), 3)
+        sel = [r for r in rows if ctx in r["contexts"]]
+        row["yaw_bias_deg"] = round(math.degrees(sum(r["physics"][2] - r["model"][2] for r in sel) / len(sel)), 3)
+        promised = sum(abs(r["model"][2]) for r in sel)
+        made = sum(r["physics"][2] * (1.0 if r["model"][2] >= 0 else -1.0) for r in sel)
+        row["turn_ratio"] = round(made / promised, 4) if promised > math.radians(1.0) else None
     return table
+
+
+def _episode_totals(rows: Sequence[dict]) -> dict:
+    """One episode's sums along its physics path: forward (m) and yaw (deg) in physics and as the
+    model predicts the same steps, and the steps' mean absolute errors (``"all"`` of :func:`_table`)."""
+    phys_fwd = sum(r["physics"][0] for r in rows)
+    model_fwd = sum(r["model"][0] for r in rows)
+    return {
+        "steps": len(rows),
+        "forward_physics_m": round(phys_fwd, 4), "forward_model_m": round(model_fwd, 4),
+        "yaw_physics_deg": round(math.degrees(sum(r["physics"][2] for r in rows)), 2),
+        "yaw_model_deg": round(math.degrees(sum(r["model"][2] for r in rows)), 2),
+        **{k: v for k, v in _table(rows)["all"].items() if k not in ("steps", "yaw_bias_deg")},
+    }
 
 
 def _oracle_model_gains(model, episodes: Sequence[Episode]) -> list[float]:
@@ -147,9 +166,10 @@ def on_policy_report(
         log: progress lines (e.g. ``print`` to stderr), or None.
 
     Returns ``{"errors": {model kind: {controller group: error_table}}, "own": {kind: its group},
-    "gains": {group: {"physics": [...], "model": {kind: [...]}, "measure": ...}}, "episodes":
+    "gains": {group: {"physics": [...], "model": {kind: [...]}, "measure": ...}}, "per_episode":
+    {kind: {group: [forward and yaw sums along each physics episode, physics and model]}}, "episodes":
     {group: count}, "steps": {group: count}, "fallen": {group: count}, "config": {...}}`` (error
-    tables: :func:`envs.transitions.on_policy.error_table` with ``yaw_bias_deg``, physics - model).
+    tables: :func:`envs.transitions.on_policy.error_table` with ``yaw_bias_deg`` and ``turn_ratio``).
     """
     for name, value in (("experiments", experiments), ("generations", generations), ("population", population),
                         ("trials", trials), ("oracle_episodes", oracle_episodes)):
@@ -199,12 +219,18 @@ def on_policy_report(
     finally:
         if own_rollout:
             rollout.close()
-    errors = {kind: {group: _table(step_errors(eps, model)) for group, eps in episodes.items()}
-              for kind, model in models.items()}
+    errors, per_episode = {}, {}
+    for kind, model in models.items():
+        errors[kind], per_episode[kind] = {}, {}
+        for group, eps in episodes.items():
+            rows = step_errors(eps, model)
+            errors[kind][group] = _table(rows)
+            per_episode[kind][group] = [_episode_totals([r for r in rows if r["episode"] == e]) for e in range(len(eps))]
     return {
         "errors": errors,
         "own": {kind: _group(kind) for kind in models},
         "gains": gains,
+        "per_episode": per_episode,
         "episodes": {group: len(eps) for group, eps in episodes.items()},
         "steps": {group: sum(int(e["src"].shape[0]) for e in eps) for group, eps in episodes.items()},
         "fallen": {group: sum(int(e["fallen"].sum()) for e in eps) for group, eps in episodes.items()},
@@ -217,7 +243,7 @@ def on_policy_report(
 _COLUMNS = (("steps", "steps", "{:d}"), ("forward_mae_mm", "fwd MAE mm", "{:.2f}"),
             ("lateral_mae_mm", "lat MAE mm", "{:.2f}"), ("yaw_mae_deg", "yaw MAE deg", "{:.3f}"),
             ("forward_bias_mm", "fwd bias mm", "{:+.2f}"), ("forward_ratio", "fwd ratio", "{:.3f}"),
-            ("yaw_bias_deg", "yaw bias deg", "{:+.3f}"))
+            ("yaw_bias_deg", "yaw bias deg", "{:+.3f}"), ("turn_ratio", "turn ratio", "{:.3f}"))
 
 
 def format_on_policy(report: dict) -> str:
@@ -231,6 +257,12 @@ def format_on_policy(report: dict) -> str:
             for ctx, row in table.items():
                 cells = "".join(f"{'-' if row[key] is None else fmt.format(row[key]):>13}" for key, _, fmt in _COLUMNS)
                 lines.append(f"{ctx:<16}{cells}")
+    lines += ["", "per episode, along its physics path: forward m and yaw deg, physics / model"]
+    for kind, groups in report.get("per_episode", {}).items():
+        for group, eps in groups.items():
+            cells = "; ".join(f"{e['forward_physics_m']:.3f}/{e['forward_model_m']:.3f} m, "
+                              f"{e['yaw_physics_deg']:+.1f}/{e['yaw_model_deg']:+.1f} deg" for e in eps)
+            lines.append(f"  {kind} model, {group}: {cells}")
     lines += ["", "gains per episode (physics | model)"]
     for group, g in report["gains"].items():
         models = "; ".join(f"{kind}: {', '.join(f'{x:.1f}' for x in v)}" for kind, v in g["model"].items())
