@@ -131,7 +131,7 @@ def wave3_cycle() -> torch.Tensor:
     return wave_cycle(phases=3, phase_map=(1, 0, 0), leg_cycle=(0, 1, 2))
 
 
-# The turning gaits found by ``envs.turning_search`` (``recipes/gait_search.py --turning``): each the
+# The turning gaits found by ``envs.turning_search`` (``python recipes/gait_search.py --turning``): each the
 # best of its kind and direction in 100 steps of full physics from all-down-front (docs/robot.md).
 _SPIN_LEFT = (
     (0, 3, 3, 2, 2, 1, 3, 2, 0, 3, 3, 2),

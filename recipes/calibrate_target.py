@@ -21,6 +21,7 @@ or ``arc``), on the posture-transition model and, with ``--physics``, in PyBulle
     python recipes/calibrate_target.py
     python recipes/calibrate_target.py --calibration canonical-80
     python recipes/calibrate_target.py --references --episodes 4 --physics --cache-dir .cache/transitions
+    python recipes/calibrate_target.py --paths      # the moving target's candidate paths (docs/algorithm.md)
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 
 import numpy as np
 
@@ -92,6 +94,9 @@ def main() -> None:
     parser.add_argument("--calibration", default="fastest-gait", choices=tuple(CALIBRATION_GAITS),
                         help="which D0 to measure (envs.task.CALIBRATIONS)")
     parser.add_argument("--references", action="store_true", help="score the reference controllers instead")
+    parser.add_argument("--paths", action="store_true",
+                        help="score the moving target's candidate paths (qdsega_torch.evaluation.target_paths: "
+                             "stationary, straight and oracle in full physics, ~6 min) and print the chosen one")
     parser.add_argument("--path", default="sweep", choices=MOVING_PATHS, help="the moving target's path")
     parser.add_argument("--episodes", type=int, default=4, help="episodes per controller (sides alternate)")
     parser.add_argument("--physics", action="store_true", help="also in PyBullet (~2 s per episode)")
@@ -99,11 +104,33 @@ def main() -> None:
     args = parser.parse_args()
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    if args.paths:
+        print(json.dumps(score_candidate_paths(), indent=2))
+        return
     if args.references:
         scores = reference_scores(args.path, episodes=args.episodes, physics=args.physics, cache_dir=args.cache_dir)
         print(json.dumps(scores, indent=2))
         return
     print(json.dumps(calibrate(args.calibration), indent=2))
+
+
+def score_candidate_paths() -> dict:
+    """The references' physics (and quasi-static model) scores on every path of ``target_paths.path_grid()``
+    and the path the criteria choose (docs/algorithm.md section 0)."""
+    from envs import LeggedRobotEnv, PostureModelEnv
+    from envs.transitions.quasi_static import QuasiStaticModel
+    from qdsega_torch.evaluation.target_paths import choose_path, path_grid, score_paths
+
+    quasi = QuasiStaticModel()
+
+    def model_factory(task):
+        return lambda batch, start: PostureModelEnv(batch, model=quasi, target="moving", reward="adjusted",
+                                                    start_posture=start.tolist(), task_config=task)
+
+    rows = score_paths(path_grid(), physics_env_factory=lambda task: LeggedRobotEnv(
+        target="moving", reward="adjusted", task_config=task), model_env_factory=model_factory,
+        log=lambda msg: print(msg, file=sys.stderr, flush=True))
+    return {"model": "quasi-static", "rows": rows, "chosen": choose_path(rows)}
 
 
 def calibrate(name: str) -> dict:

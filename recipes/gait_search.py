@@ -29,6 +29,7 @@ Distances are the body centre's straight-line displacement in 100 steps from the
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +44,7 @@ from envs.robot import LeggedRobot
 from envs.task import CALIBRATIONS, TaskConfig
 from envs.transitions.measured_model import PostureTransitionModel
 from envs.transitions.quasi_static import QuasiStaticModel
+from envs.turning_search import search_turning_gaits
 from qdsega_torch.ga.generation import GAConfig
 from qdsega_torch.learning.qlearning import QLearningConfig
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
@@ -97,6 +99,13 @@ class Args:
     """Base seed of the QDSEGA experiments (the search draws nothing)."""
     top: int = 15
     """Rows of the printed table."""
+    turning: bool = False
+    """Search the turning gaits instead (``envs.turning_search``: turns in place and forward arcs, each
+    way, built from the straight search's best ``--turning-base`` gaits and a quasi-static screen of the
+    family with one side inverted; ~5 min in full physics): writes ``turning.json`` in ``--out``."""
+    turning_base: int = 4
+    """The straight gaits (the committed straight search's best, ``docs/results/gait_search``) the
+    turning candidates are built from."""
 
     def validate(self) -> "Args":
         for name, allowed in (("screen", MODELS), ("qdsega_model", MODELS), ("qdsega_crossover", CROSSOVERS)):
@@ -181,6 +190,17 @@ def main(argv=None) -> dict:
     out = prepare_out_dir(args.out, default_prefix="runs/gait_search", resume=False, overwrite=args.overwrite)
     save_options(out, args)
     log = lambda msg: print(msg, flush=True)  # noqa: E731
+    if args.turning:
+        straight = json.loads((ROOT / "docs" / "results" / "gait_search" / "results.json").read_text())
+        base = [g for g in straight["search"]["gaits"] if g["phase_map"] is not None][:args.turning_base]
+        result = search_turning_gaits(base=base, screen_model=QuasiStaticModel(), steps=args.steps, log=log)
+        result["base"] = [g["name"] for g in base]
+        atomic_write_json(out / "turning.json", result)
+        for kind, best in result["best"].items():
+            print(f"{kind}: " + ("none qualifies" if best is None else
+                                 f"{best['name']} yaw {best['physics']['yaw_deg']:+.1f} deg, "
+                                 f"{best['physics']['distance_m']:.3f} m"))
+        return result
     measured = PostureTransitionModel(workers=1, cache_dir=args.cache_dir or None)
     quasi = QuasiStaticModel()
     t0 = time.perf_counter()
