@@ -25,8 +25,8 @@ def test_every_table_lists_the_references_and_the_sentence_quotes_them():
     assert "reference:" not in format_tables(configs)  # runs from before the references
 
 
-def test_the_moving_target_keeps_its_calibration():
+def test_the_moving_target_is_in_the_fastest_gait_unit():
     """What ``moving_target.py`` saves as its task (``config.json``; the smoke run checks the file)."""
     task = default_task("moving")
-    assert task == TaskConfig.for_calibration("canonical-80")
-    assert task.calibration == "canonical-80" and task.moving_path == "sweep"
+    assert task == TaskConfig()
+    assert task.calibration == "fastest-gait" and task.moving_path == "sweep"

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from envs import LeggedRobotEnv, PostureModelEnv, QuasiStaticModel, forward_cycle, turn_left_cycle, turn_right_cycle
-from envs.task import SECTOR_LABELS, Task, TaskConfig, bearing_classes, default_task, target_sector
+from envs.task import CALIBRATIONS, SECTOR_LABELS, Task, TaskConfig, bearing_classes, default_task, target_sector
 from qdsega_torch.evaluation.measures import rollout_physics
 from qdsega_torch.ga.fitness import FitnessConfig, qdsega_fitness
 from qdsega_torch.ga.generation import GAConfig, ga_step, restructure_q_table
@@ -106,13 +106,14 @@ def test_table_shape_is_checked():
 # Three postures whose step depends only on the posture taken: 0 turns left, 1 walks, 2 turns right.
 # On the "arc" moving target (0.25 units/step), which their 0.15 rad turns can follow to the end.
 TURN_LEFT, WALK, TURN_RIGHT = 0, 1, 2
-ARC = TaskConfig.for_moving_path("arc")
+ARC = TaskConfig.for_moving_path("arc", target_distance_m=CALIBRATIONS["canonical-80"])
+"""The toy world below is drawn at the canonical-80 calibration: its head offset is 14 units."""
 
 
 def toy_tables(B=1):
     n = 3
     delta = torch.zeros(B, n, n, 3)
-    delta[..., 0] = torch.tensor([0.15 * UNIT, 0.5 * UNIT, 0.15 * UNIT])
+    delta[..., 0] = torch.tensor([0.15, 0.5, 0.15]) * ARC.unit_m
     delta[..., 2] = torch.tensor([0.15, 0.0, -0.15])
     never = torch.zeros(B, n, n, dtype=torch.bool)
     return delta, never, never.clone(), torch.full((B,), WALK)
