@@ -154,3 +154,38 @@ def test_the_corrected_models_motion_composes_to_the_observed_path(base_and_trut
         pose_truth = compose(pose_truth, steps["delta"][t])
         pose_model = compose(pose_model, corrected[t])
     assert torch.allclose(pose_model, pose_truth, atol=1e-5)
+
+
+def test_the_correction_option_is_checked_and_costed():
+    from types import SimpleNamespace
+
+    from qdsega_torch.runs.options import check_run_options, run_cost
+
+    args = SimpleNamespace(model="quasi-static", backend="local", address=None, workers=None, qlearning_backend="auto",
+                           device="cpu", correction_rounds=-1)
+    with pytest.raises(ValueError, match="--correction-rounds must be an int >= 0"):
+        check_run_options(args)
+    args.correction_rounds = 2
+    check_run_options(args)
+    config = {"population": 8, "generations": 2, "experiments": 2, "trials": 10, "model": "quasi-static",
+              "correction": {"rounds": 2}}
+    cost = run_cost(config, configurations=5, target="moving", reward="adjusted", episodes=2)
+    # 5 configurations x 2 experiments x 3 controllers x 2 sides x 100 steps x 20 ms
+    assert cost["correction_physics_core_hours"] == round(5 * 2 * 3 * 2 * 100 * 0.02 / 3600, 2)
+    assert "correction_learn_hours" in cost
+    assert "correction_physics_core_hours" not in run_cost({**config, "correction": {"rounds": 0}}, configurations=5,
+                                                           target="moving", reward="adjusted", episodes=2)
+
+
+def test_the_summary_gives_ratios_their_intervals_and_the_paired_change():
+    from qdsega_torch.stats.correction import correction_line, correction_summary
+
+    result = {"model_gain": [[10.0, 20.0, 8.0], [9.0, 19.0, 9.0]], "physics_gain": [[5.0, 10.0, 8.0], [9.0, 18.0, 7.0]],
+              "best_round": [1, 1, 0], "kept_model_gain": [9.0, 19.0, 8.0], "kept_physics_gain": [9.0, 18.0, 8.0],
+              "physics_steps": 600, "observed_pairs": [[0, 0, 0], [3, 3, 3]], "elapsed_s": 1.0}
+    s = correction_summary(result, seed=0)
+    assert s["uncorrected"]["ratio"]["mean"] == pytest.approx((0.5 + 0.5 + 1.0) / 3, abs=1e-4)
+    assert s["corrected"]["ratio"]["mean"] == pytest.approx((1.0 + 18 / 19 + 1.0) / 3, abs=1e-4)
+    assert s["physics_gain_change"]["mean"] == pytest.approx((4 + 8 + 0) / 3, abs=1e-4)
+    assert s["ratio_min"]["corrected"] == pytest.approx(18 / 19, abs=1e-4) and s["rounds"] == 1
+    assert "in-context correction (1 rounds, 3 experiments)" in correction_line(s)
