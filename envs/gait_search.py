@@ -37,7 +37,8 @@ from .robot import LeggedRobot, RobotConfig
 
 __all__ = [
     "DEFAULT_PHASES", "canonical_cycle", "wave_family", "cycle_sequence", "trajectory_metrics", "measure_sequence",
-    "measure_cycle", "model_cycles", "model_cycle", "rank_key", "search_gaits", "periodic_part", "compact",
+    "measure_cycle", "model_cycles", "model_cycle", "rank_key", "search_gaits", "periodic_part", "compact", "both_models",
+    "gait_table",
 ]
 
 DEFAULT_PHASES = (2, 3, 4)
@@ -265,3 +266,20 @@ def periodic_part(states: Sequence[int]) -> tuple[int, int]:
                 start -= 1
             return start - period + 1, period
     return len(states), 0
+
+
+def both_models(cycle, measured, quasi, steps: int) -> dict:
+    """``cycle`` on the physics-measured and on the quasi-static model."""
+    return {"physics_model": model_cycle(cycle, measured, steps), "quasi_static": model_cycle(cycle, quasi, steps)}
+
+
+def gait_table(rows: list[dict]) -> list[str]:
+    """Searched gaits (each with ``name``, ``cycle`` and its ``physics``, ``physics_model`` and
+    ``quasi_static`` measures) as the lines of the printed table."""
+    head = f"{'gait':<16} {'k':>2} {'physics m':>9} {'yaw':>6} {'model m':>8} {'yaw':>6} {'q-s m':>6}  genes"
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        p, m, q = r["physics"], r["physics_model"], r["quasi_static"]
+        lines.append(f"{r['name'][:16]:<16} {len(r['cycle']):>2} {p['distance_m']:9.3f} {p['yaw_deg']:+6.1f} "
+                     f"{m['distance_m']:8.3f} {m['yaw_deg']:+6.1f} {q['distance_m']:6.3f}  {compact(torch.tensor(r['cycle']))}")
+    return lines

@@ -42,7 +42,7 @@ from qdsega_torch.runs.recipe_run import (
     Interrupted, atomic_write_json, handle_signals, host_info, open_checkpointed_run, parse_dataclass_args, progress_bar,
     resume_command,
 )
-from qdsega_torch.stats.resampling import generations_to_reach, mean_ci, paired_permutation_test
+from qdsega_torch.stats.ga_ablation import format_table, summarize
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -127,57 +127,6 @@ def effective_config(args: Args) -> dict:
     return {"preset": args.preset, **values, "seed": args.seed, "model": args.model, "crossover": args.crossover,
             "threshold": THRESHOLD, "variants": list(args.variants), "qdsega": qdsega,
             "task": dataclasses.asdict(TaskConfig()), "calibration": TaskConfig().calibration}
-
-
-def summarize(gains: torch.Tensor, reference: torch.Tensor | None, seed: int, *, proposals: torch.Tensor,
-              relearn_final: list, relearn_initial: list) -> dict:
-    """``gains [G, B]`` of one variant (and of ``paper-ga``), its proposals' gains ``[G, B]`` and the
-    fresh-Q-learning gains ``[B, repeats]`` of its final and the initial populations -> the table's
-    entries."""
-    G = gains.shape[0]
-    curve = gains.mean(1)
-    at = {f"gain_at_{g}": mean_ci(gains[g - 1].tolist()) for g in (1, 10, 50, 100, 200) if g <= G}
-    last = gains[-min(10, G):].mean(0)
-    out = {
-        **at,
-        "gain_last10": mean_ci(last.tolist()),
-        "generations_to_mean_gain_38": generations_to_reach(curve[None], THRESHOLD)[0],
-        "experiments_ever_above_38": sum(r is not None for r in generations_to_reach(gains.T, THRESHOLD)),
-        "gain_curve": [round(float(x), 3) for x in curve],
-        "proposal_gain_last10": mean_ci(proposals[-min(10, G):].mean(0).tolist()),
-        # per experiment: mean over the repeats; then final - initial, paired by experiment
-        "relearn_initial": mean_ci(torch.tensor(relearn_initial).mean(1).tolist()),
-        "relearn_final": mean_ci(torch.tensor(relearn_final).mean(1).tolist()),
-        "relearn_final_vs_initial": paired_permutation_test(torch.tensor(relearn_final).mean(1).tolist(),
-                                                            torch.tensor(relearn_initial).mean(1).tolist(), seed=seed),
-    }
-    if reference is not None:
-        ref_last = reference[-min(10, G):].mean(0)
-        out["vs_paper_ga_last10"] = paired_permutation_test(last.tolist(), ref_last.tolist(), seed=seed)
-    return out
-
-
-def format_table(config: dict, variants: dict) -> str:
-    cols = [g for g in (1, 10, 50, 100, 200) if g <= config["generations"]]
-    head = ("| variant | " + " | ".join(f"gain @ {g}" for g in cols)
-            + " | last 10 gens | gens to mean > 38 | experiments ever > 38 | vs paper-ga (paired p) "
-              "| new controllers, last 10 | final population relearned (initial: "
-            + f"{variants[next(iter(variants))]['relearn_initial']['mean']:.2f}) |")
-    lines = [head, "|" + "---|" * (len(cols) + 7)]
-
-    def cell(ci):
-        return f"{ci['mean']:.2f} [{ci['ci95'][0]:.2f}, {ci['ci95'][1]:.2f}]" if ci.get("ci95") else f"{ci['mean']:.2f}"
-
-    for name, v in variants.items():
-        test = v.get("vs_paper_ga_last10")
-        vs = f"{test['difference']:+.2f} (p = {test['p_value']:.2f})" if test else "-"
-        lines.append(f"| {name} | " + " | ".join(cell(v[f"gain_at_{g}"]) for g in cols)
-                     + f" | {cell(v['gain_last10'])} | {v['generations_to_mean_gain_38'] or 'not reached'}"
-                     f" | {v['experiments_ever_above_38']} / {config['experiments']} | {vs}"
-                     f" | {cell(v['proposal_gain_last10'])}"
-                     f" | {cell(v['relearn_final'])} ({v['relearn_final_vs_initial']['difference']:+.2f},"
-                     f" p = {v['relearn_final_vs_initial']['p_value']:.2f}) |")
-    return "\n".join(lines)
 
 
 def main(argv=None) -> dict:

@@ -36,18 +36,14 @@ from pathlib import Path
 
 import torch
 
-from envs.gait_search import (
-    DEFAULT_PHASES, compact, measure_cycle, measure_sequence, model_cycle, periodic_part, search_gaits,
-)
+from envs.gait_search import DEFAULT_PHASES, both_models, compact, gait_table, search_gaits
 from envs.gaits import fastest_cycle, forward_cycle, wave_cycle
 from envs.robot import LeggedRobot
-from envs.task import CALIBRATIONS, TaskConfig
+from envs.task import CALIBRATIONS
 from envs.transitions.measured_model import PostureTransitionModel
 from envs.transitions.quasi_static import QuasiStaticModel
 from envs.turning_search import search_turning_gaits
-from qdsega_torch.ga.generation import GAConfig
-from qdsega_torch.learning.qlearning import QLearningConfig
-from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
+from qdsega_torch.evaluation.far_target import qdsega_far_target
 from qdsega_torch.runs.recipe_run import atomic_write_json, cli, host_info, parse_dataclass_args, prepare_out_dir, save_options
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -123,67 +119,6 @@ class Args:
         return self
 
 
-def both_models(cycle, measured, quasi, steps: int) -> dict:
-    """``cycle`` on the physics-measured and on the quasi-static model."""
-    return {"physics_model": model_cycle(cycle, measured, steps), "quasi_static": model_cycle(cycle, quasi, steps)}
-
-
-def qdsega_far_target(args: Args, model, measured, quasi, robot: LeggedRobot, log) -> dict:
-    """QDSEGA with the target out of reach; each final greedy controller replayed in physics and the
-    cycle its path ends in walked from the start posture (physics and both models)."""
-    cfg = QDSEGAConfig(ga=GAConfig(population_size=args.qdsega_population, crossover=args.qdsega_crossover),
-                       qlearning=QLearningConfig(trials=args.qdsega_trials), target="fixed", reward="progress",
-                       generations=args.qdsega_generations)
-    task = TaskConfig(target_distance_m=args.qdsega_target_m, unit_length_m=args.qdsega_unit_m)
-    runner = QDSEGA(cfg, model, experiments=args.qdsega_experiments, seed=args.seed, task_config=task)
-    gains = []
-    t0 = time.perf_counter()
-    for gen in range(args.qdsega_generations):
-        record = runner.step(evolve=gen < args.qdsega_generations - 1)
-        gains.append([round(float(g), 2) for g in record.gain])
-        log(f"qdsega generation {gen + 1}/{args.qdsega_generations}: gain {gains[-1]} "
-            f"({record.pairs_measured} pairs measured, {time.perf_counter() - t0:.0f} s)")
-    greedy = runner.greedy(runner.transition_tables())
-    out = []
-    for b in range(runner.experiments):
-        n = int(greedy.steps_taken[b])
-        states = greedy.states[b, : n + 1].tolist()
-        postures = runner.population[b, states].cpu()  # [n + 1, 12], row 0 the start individual
-        start, period = periodic_part(states)
-        entry = {
-            "experiment": b, "model_gain_units": round(float(greedy.gain[b]), 2), "steps": n,
-            "model_distance_m": float(torch.linalg.vector_norm(greedy.poses[b, n, :2])),
-            "start_individual": postures[0].tolist(),
-            "replay": measure_sequence(postures[1:], start=postures[0].tolist(), robot=robot),
-            "periodic_from_step": start, "period": period,
-        }
-        entry["replay"]["gain_units"] = None  # filled below: distance closed toward the target
-        if period:
-            cycle = postures[start: start + period]
-            entry["cycle"] = cycle.tolist()
-            entry["cycle_physics"] = measure_cycle(cycle, args.steps, robot=robot)
-            entry.update(both_models(cycle, measured, quasi, args.steps))
-        entry["replay"]["gain_units"] = round(entry["replay"]["forward_m"] / task.unit_m, 2)
-        out.append(entry)
-        log(f"qdsega {b}: model {entry['model_gain_units']} units, replay {entry['replay']['distance_m']:.3f} m "
-            f"(yaw {entry['replay']['yaw_deg']:+.1f} deg); its {period}-cycle "
-            + (f"{entry['cycle_physics']['distance_m']:.3f} m" if period else "-"))
-    return {"config": cfg.to_dict(), "task": {**dataclasses.asdict(task), "unit_m": task.unit_m,
-                                              "calibration": task.calibration},
-            "model": model.kind, "gain_by_generation": gains, "experiments": out,
-            "seconds": time.perf_counter() - t0}
-
-
-def table(rows: list[dict]) -> list[str]:
-    head = f"{'gait':<16} {'k':>2} {'physics m':>9} {'yaw':>6} {'model m':>8} {'yaw':>6} {'q-s m':>6}  genes"
-    lines = [head, "-" * len(head)]
-    for r in rows:
-        p, m, q = r["physics"], r["physics_model"], r["quasi_static"]
-        lines.append(f"{r['name'][:16]:<16} {len(r['cycle']):>2} {p['distance_m']:9.3f} {p['yaw_deg']:+6.1f} "
-                     f"{m['distance_m']:8.3f} {m['yaw_deg']:+6.1f} {q['distance_m']:6.3f}  {compact(torch.tensor(r['cycle']))}")
-    return lines
-
-
 def main(argv=None) -> dict:
     args = parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0]).validate()
     torch.set_num_threads(1)
@@ -216,7 +151,11 @@ def main(argv=None) -> dict:
     try:
         if args.qdsega_experiments:
             model = measured if args.qdsega_model == "physics" else quasi
-            results["qdsega"] = qdsega_far_target(args, model, measured, quasi, robot, log)
+            results["qdsega"] = qdsega_far_target(
+                model, measured, quasi, robot, log, population=args.qdsega_population,
+                crossover=args.qdsega_crossover, trials=args.qdsega_trials, generations=args.qdsega_generations,
+                experiments=args.qdsega_experiments, target_m=args.qdsega_target_m, unit_m=args.qdsega_unit_m,
+                seed=args.seed, steps=args.steps)
     finally:
         robot.close()
     results["seconds"] = time.perf_counter() - t0
@@ -235,7 +174,7 @@ def main(argv=None) -> dict:
     log("")
     log(f"{search['family_size']} wave gaits (k in {tuple(args.phases)}) screened on {search['screen_model']}, "
         f"{args.measure} measured in physics; {args.steps} steps from all-down-front:")
-    for line in table([{**r, "name": r.get("alias", r["name"])} for r in rows]):
+    for line in gait_table([{**r, "name": r.get("alias", r["name"])} for r in rows]):
         log(line)
     for e in results.get("qdsega", {}).get("experiments", []):
         log(f"QDSEGA {e['experiment']} ({results['qdsega']['model']}, target {args.qdsega_target_m} m): model "

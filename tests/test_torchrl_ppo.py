@@ -1,4 +1,6 @@
-"""End-to-end check of ``recipes/torchrl_ppo.py``: the smoke preset trains, evaluates and logs."""
+"""The TorchRL PPO baseline: ``recipes/torchrl_ppo.py`` end to end through its command line (the smoke
+preset trains, evaluates and logs; stop and resume; Ray), and its library parts
+(``qdsega_torch.runs.ppo_run``: options, checks, refusals; ``qdsega_torch.baselines.ppo_training``: the envs)."""
 
 from __future__ import annotations
 
@@ -69,11 +71,8 @@ def test_smoke_tensorboard_tags(smoke_run):
 
 
 def test_args_presets_and_overrides():
-    sys.path.insert(0, str(REPO / "recipes"))
-    try:
-        import torchrl_ppo
-    finally:
-        sys.path.remove(str(REPO / "recipes"))
+    from qdsega_torch.runs import ppo_run as torchrl_ppo
+
     smoke = torchrl_ppo.parse_args(["--preset", "smoke", "--out", "x"])
     default = torchrl_ppo.parse_args(["--out", "x"])
     assert smoke.total_frames < default.total_frames and smoke.preset == "smoke"
@@ -92,11 +91,12 @@ def test_per_leg_policy_matches_action_spec():
 
     from envs import PostureTransitionModel
     from qdsega_torch.baselines.ppo import TaskFeatures, make_actor_critic
+    from qdsega_torch.baselines.ppo_training import make_model_env
+    from qdsega_torch.runs.ppo_run import parse_args
 
-    torchrl_ppo = _recipe()
-    args = torchrl_ppo.parse_args(["--preset", "smoke", "--out", "x"])
+    args = parse_args(["--preset", "smoke", "--out", "x"])
     model = PostureTransitionModel(workers=1, private_cache=True)
-    env = torchrl_ppo.make_model_env(3, model, args, seed=0)
+    env = make_model_env(3, model, args, seed=0)
     actor, critic = make_actor_critic(env.action_spec_unbatched, hidden=args.hidden, device="cpu")
     td = env.reset()
     assert td["observation"].shape == (3, TaskFeatures.SIZE)
@@ -114,13 +114,10 @@ def test_per_leg_policy_matches_action_spec():
 
 
 # ============================================================================ config validation, refusals
-def _recipe():
-    sys.path.insert(0, str(REPO / "recipes"))
-    try:
-        import torchrl_ppo
-    finally:
-        sys.path.remove(str(REPO / "recipes"))
-    return torchrl_ppo
+def _ppo_run():
+    from qdsega_torch.runs import ppo_run
+
+    return ppo_run
 
 
 @pytest.mark.parametrize("argv, words", [
@@ -140,7 +137,7 @@ def _recipe():
 ])
 def test_invalid_options_are_named(argv, words, capsys):
     with pytest.raises(SystemExit) as exc:
-        _recipe().parse_args(["--out", "x", *argv])
+        _ppo_run().parse_args(["--out", "x", *argv])
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert all(w in err for w in words), err
@@ -148,18 +145,25 @@ def test_invalid_options_are_named(argv, words, capsys):
 
 def test_refusals_before_any_work(tmp_path):
     from qdsega_torch.runs.checkpoint import CheckpointError, save_checkpoint
+    from qdsega_torch.runs.recipe_run import prepare_out_dir
 
-    ppo = _recipe()
+    ppo = _ppo_run()
+
+    def out_dir(argv):
+        args = ppo.parse_args(argv)
+        return args, prepare_out_dir(args.out, default_prefix="runs/torchrl_ppo", resume=bool(args.resume),
+                                     overwrite=bool(args.overwrite))
+
     with pytest.raises(ValueError, match="--out .* is not writable"):
-        ppo.main(["--preset", "smoke", "--out", "/proc/no/such/run"])
+        out_dir(["--preset", "smoke", "--out", "/proc/no/such/run"])
     done = tmp_path / "done"
     done.mkdir()
     (done / "results.json").write_text("{}")
     with pytest.raises(FileExistsError, match="--resume"):
-        ppo.main(["--preset", "smoke", "--out", str(done)])
+        out_dir(["--preset", "smoke", "--out", str(done)])
     with pytest.raises(FileNotFoundError, match="no checkpoint.pt"):
-        ppo.main(["--resume", str(tmp_path / "nothing")])
-    # a truncated checkpoint, then one of another config
+        out_dir(["--resume", str(tmp_path / "nothing")])
+    # a truncated checkpoint, then one of another config: refused when the seed loads it, before training
     run = tmp_path / "run"
     run.mkdir()
     config = ppo.effective_config(ppo.parse_args(["--preset", "smoke", "--out", str(run)]))
@@ -167,17 +171,18 @@ def test_refusals_before_any_work(tmp_path):
     save_checkpoint(run / "checkpoint.pt", {"iteration": 1}, config_fingerprint="someone-else")
     blob = (run / "checkpoint.pt").read_bytes()
     (run / "checkpoint.pt").write_bytes(blob[:-10])
+    args, out = out_dir(["--resume", str(run), "--cache-dir", ""])
     with pytest.raises(CheckpointError, match="truncated or corrupt"):
-        ppo.main(["--resume", str(run), "--cache-dir", ""])
+        ppo.train_seed(args, args.seed, ppo.seed_dir(args, out, args.seed))
     (run / "checkpoint.pt").write_bytes(blob)
     with pytest.raises(CheckpointError, match="another config"):
-        ppo.main(["--resume", str(run), "--cache-dir", ""])
+        ppo.train_seed(args, args.seed, ppo.seed_dir(args, out, args.seed))
 
 
 def test_resume_takes_saved_options(tmp_path):
     from qdsega_torch.runs.recipe_run import save_options
 
-    ppo = _recipe()
+    ppo = _ppo_run()
     started = ppo.parse_args(["--preset", "smoke", "--reward", "adjusted", "--out", "x"])
     save_options(tmp_path, started)
     args = ppo.parse_args(["--resume", str(tmp_path)])

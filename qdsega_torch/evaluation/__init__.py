@@ -8,7 +8,11 @@
 - ``fidelity``: the fidelity report with random walks over a random GA population.
 - ``on_policy_report``: both transition models against physics on the steps learned controllers
   (a small QDSEGA on each model) and the oracle take, by what precedes the step.
+- ``target_paths``: the moving target's path chosen by what the reference controllers score on it.
+- ``ga_diagnostics``: why the GA does not climb, four measurements (its intervals from
+  ``stats.resampling``, a leaf module).
+- ``far_target``: QDSEGA with the target out of reach, its controllers replayed in physics.
 
-May import: the algorithm below it (``qdsega`` (``QDSEGA``, ``start_individual``), ``learning`` and ``ga`` configs, ``ga.operators.random_population``), ``envs``, TensorDict / TorchRL
-and torch. Never the statistics or the run plumbing (``tests/test_layering.py``).
+May import: the algorithm below it (``qdsega``, ``learning``, ``ga``), ``envs``, TensorDict / TorchRL
+and torch. Never the run plumbing, nor the statistics beyond ``stats.resampling`` (``tests/test_layering.py``).
 """

@@ -10,6 +10,9 @@ a path where not following scores low, so a path is chosen by three reference co
 
 so the learned controllers' "Ahead" has room between what not following and what following score,
 and their max gain has the largest range a candidate path allows.
+
+:func:`score_candidate_paths` runs that choice (``recipes/calibrate_target.py --paths``);
+:func:`reference_scores`, what the references score on one named path (``--references``).
 """
 
 from __future__ import annotations
@@ -18,13 +21,16 @@ import dataclasses
 import itertools
 from collections.abc import Callable, Sequence
 
+from envs import LeggedRobotEnv, PostureModelEnv, PostureTransitionModel
 from envs.task import TaskConfig
+from envs.transitions.quasi_static import QuasiStaticModel
 
 from .measures import Episode
 from .references import evaluate_references
 
 __all__ = ["MAX_IDLE_AHEAD", "MIN_ORACLE_AHEAD", "SPEEDS", "SWEEPS", "HOLDS", "path_grid", "score_paths",
-           "choose_path"]
+           "choose_path",
+           "score_candidate_paths", "reference_scores"]
 
 MAX_IDLE_AHEAD = 35.0
 """Standing still and walking straight score at most this Ahead % on the chosen path."""
@@ -89,3 +95,45 @@ def choose_path(rows: Sequence[dict]) -> dict | None:
         if feasible(row) and (best is None or row["physics"]["oracle"]["max_gain"] > best["physics"]["oracle"]["max_gain"]):
             best = row
     return best
+
+
+def score_candidate_paths(log: Callable[[str], None] = lambda msg: None) -> dict:
+    """The references' physics (and quasi-static model) scores on every path of :func:`path_grid`
+    and the path the criteria choose (docs/algorithm.md section 0); ``log`` gets the progress."""
+    quasi = QuasiStaticModel()
+
+    def model_factory(task):
+        return lambda batch, start: PostureModelEnv(batch, model=quasi, target="moving", reward="adjusted",
+                                                    start_posture=start.tolist(), task_config=task)
+
+    rows = score_paths(path_grid(), physics_env_factory=lambda task: LeggedRobotEnv(
+        target="moving", reward="adjusted", task_config=task), model_env_factory=model_factory,
+        log=log)
+    return {"model": "quasi-static", "rows": rows, "chosen": choose_path(rows)}
+
+
+def reference_scores(path: str, *, episodes: int, physics: bool, cache_dir: str | None) -> dict:
+    """``{controller: {"model": shares and max gain, "physics": ...}}`` on the moving target ``path``."""
+    task = TaskConfig.for_moving_path(path)
+    model = PostureTransitionModel(workers=1, cache_dir=cache_dir)
+
+    def model_env(batch, start_genes):
+        return PostureModelEnv(batch, model=model, target="moving", reward="adjusted",
+                               start_posture=start_genes.tolist(), task_config=task)
+
+    env = LeggedRobotEnv(target="moving", reward="adjusted", task_config=task) if physics else None
+    try:
+        summaries = evaluate_references(physics_env=env, model_env_factory=model_env, episodes=episodes,
+                                        hold_steps=task.hold_steps)
+    finally:
+        if env is not None:
+            env.close()
+        model.close()
+    keys = ("left", "ahead", "right", "max_gain", "max_gain_min", "max_gain_max")
+    out = {}
+    for name, s in summaries.items():
+        out[name] = {"model": {k: s["model"][k] for k in keys}}
+        if physics:
+            out[name]["physics"] = {k: s[k] for k in keys}
+    return {"path": path, "task": {k: getattr(task, k) for k in ("hold_steps", "target_speed", "sweep_deg")},
+            "episodes": episodes, "references": out}

@@ -5,7 +5,9 @@
 - ``tables``: the paper's Tables 1-2 statistics (Left / Ahead / Right shares, max gain).
 - ``plots``: the Fig. 2 plot (matplotlib).
 - ``moving_target_tables``: the moving-target job's Tables 1-3 as markdown.
+- ``ga_ablation``: the GA ablation's per-variant summaries and table.
+- ``task_sensitivity``: the task-sensitivity grid (D0 x unit), its per-cell summaries and table.
 
-May import: ``qdsega_torch.evaluation`` (the bearing labels), ``qdsega_torch.paper``, numpy, scipy, matplotlib. Never the
+May import: ``qdsega_torch.evaluation`` (the bearing labels), ``qdsega_torch.paper``, ``envs.task`` (the grid's tasks), numpy, scipy, matplotlib. Never the
 GA, Q-learning or the run plumbing (``tests/test_layering.py``).
 """
