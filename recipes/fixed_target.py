@@ -43,11 +43,11 @@ from qdsega_torch.evaluation.measures import physics_gains
 from qdsega_torch.paper import METHODS, PAPER_GENERATIONS, THRESHOLD
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
 from qdsega_torch.runs import tensorboard as tb
-from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint
+from qdsega_torch.runs.checkpoint import save_checkpoint
 from qdsega_torch.runs.options import check_run_options, preset_values, qdsega_config, run_cost
 from qdsega_torch.runs.recipe_run import (
-    Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
-    resume_command, save_options,
+    Interrupted, atomic_write_json, handle_signals, host_info, open_checkpointed_run, parse_dataclass_args, progress_bar,
+    resume_command,
 )
 from qdsega_torch.runs.run_args import QDSEGARunArgs
 from qdsega_torch.runs.training_loop import run_generations
@@ -114,17 +114,8 @@ def main(argv=None) -> dict:
             print(f"dry run: {len(METHODS)} methods x {config['experiments']} experiments x {config['generations']} "
                   f"generations (n = {config['population']}, {config['trials']} trials); nothing was run")
             return {"config": config, "cost": cost}
-    out = prepare_out_dir(args.resume or args.out, default_prefix="runs/fixed_target",
-                          resume=args.resume is not None, overwrite=args.overwrite)
-    fp = fingerprint(config)
-    ckpt = out / "checkpoint.pt"
-    if args.resume:
-        state = load_checkpoint(ckpt, config_fingerprint=fp)
-        print(f"resuming {out} ({sum(len(c['history']) for c in state['configs'].values())} generations done)")
-    else:
-        state = {"configs": {}, "results": {}}
-        save_options(out, args)
-    atomic_write_json(out / "config.json", config)
+    out, ckpt, fp, state = open_checkpointed_run(args, config, default_prefix="runs/fixed_target",
+                                                 fresh_state={"configs": {}, "results": {}})
     if args.backend == "ray":
         from qdsega_torch.runs.distributed import ray_init
 

@@ -43,11 +43,11 @@ from qdsega_torch.evaluation.measures import EPISODE_YAW_DEG
 from qdsega_torch.paper import METHODS, PAPER_TABLES, TABLE_REWARDS
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
 from qdsega_torch.runs import tensorboard as tb
-from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint
+from qdsega_torch.runs.checkpoint import save_checkpoint
 from qdsega_torch.runs.options import check_run_options, preset_values, run_cost
 from qdsega_torch.runs.recipe_run import (
-    Interrupted, atomic_write_json, handle_signals, host_info, parse_dataclass_args, prepare_out_dir, progress_bar,
-    atomic_write_text, resume_command, save_options,
+    Interrupted, atomic_write_json, atomic_write_text, handle_signals, host_info, open_checkpointed_run,
+    parse_dataclass_args, progress_bar, resume_command,
 )
 from qdsega_torch.runs.run_args import EXTENSION, QDSEGARunArgs, table_configs
 from qdsega_torch.runs.training_loop import run_generations
@@ -201,17 +201,8 @@ def main(argv: list[str] | None = None) -> dict:
                   f"{config['generations']} generations (n = {config['population']}, {config['trials']} trials, "
                   f"{config['episodes']} evaluation episodes); nothing was run")
             return {"config": config, "cost": cost}
-    out = prepare_out_dir(args.resume or args.out, default_prefix="runs/moving_target",
-                          resume=args.resume is not None, overwrite=args.overwrite)
-    fp = fingerprint(config)
-    ckpt_path = out / "checkpoint.pt"
-    if args.resume is not None:
-        state = load_checkpoint(ckpt_path, config_fingerprint=fp)
-        print(f"resuming {out} ({sum(len(c['history']) for c in state['configs'].values())} generations done)")
-    else:
-        state = {"configs": {}, "results": {}, "started": time.time()}
-        save_options(out, args)
-    atomic_write_json(out / "config.json", config)
+    out, ckpt_path, fp, state = open_checkpointed_run(args, config, default_prefix="runs/moving_target",
+                                                      fresh_state={"configs": {}, "results": {}, "started": time.time()})
 
     if args.backend == "ray":
         from qdsega_torch.runs.distributed import ray_init
