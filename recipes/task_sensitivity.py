@@ -4,7 +4,8 @@ The unit and D0 are [ours] (the paper defines only "the maximum gain of the prob
 the allotted time"), so before choosing them this recipe measures them: QDSEGA at the paper's
 settings on the quasi-static model (``envs.QuasiStaticModel``, a labelled kinematic model; not
 physics), each cell of the grid below with both crossovers, experiment b of every run starting from
-the same population and seed (common random numbers). Cells (``CELLS``):
+the same population and seed (common random numbers). Cells
+(``qdsega_torch.stats.task_sensitivity.CELLS``):
 
     D0 \\ unit              10.875 mm (canonical-80)     D0 / 40
     0.435 m (canonical-80)  canonical-80                 (the same cell)
