@@ -16,6 +16,8 @@ resets in between) and for a model (:func:`model_cycles`: composed per-pair moti
 ``distance_m`` (the body centre's straight-line displacement), ``forward_m`` / ``lateral_m`` (its
 components along / left of the start heading), ``yaw_deg`` (total turn, unwrapped) and
 ``stuck_steps`` (belly contact or fallen after the step; on a model its stuck flag).
+:func:`both_models` walks a gait on the two transition models; :func:`gait_table` prints the
+ranked gaits (``recipes/gait_search.py``).
 """
 
 from __future__ import annotations
@@ -268,7 +270,7 @@ def periodic_part(states: Sequence[int]) -> tuple[int, int]:
     return len(states), 0
 
 
-def both_models(cycle, measured, quasi, steps: int) -> dict:
+def both_models(cycle, measured: TransitionModel, quasi: TransitionModel, steps: int) -> dict:
     """``cycle`` on the physics-measured and on the quasi-static model."""
     return {"physics_model": model_cycle(cycle, measured, steps), "quasi_static": model_cycle(cycle, quasi, steps)}
 
