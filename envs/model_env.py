@@ -23,11 +23,11 @@ from .base import (
     seeded_generator, start_yaw, task_outcome,
 )
 from .robot import RobotConfig
-from .task import Task, TaskConfig, sample_target_side
+from .task import Task, TaskConfig, TaskHolder, sample_target_side
 from .transitions.protocol import TransitionModel
 
 
-class PostureModelEnv(EnvBase):
+class PostureModelEnv(EnvBase, TaskHolder):
     """``batch_size=[B]`` robots on the posture-transition model; CPU or CUDA (``device=``).
 
     Args:
@@ -79,16 +79,6 @@ class PostureModelEnv(EnvBase):
         self._start = torch.tensor(self.options.start_posture, dtype=torch.int64, device=self.device)
         build_specs(self)
         self.set_seed(0 if seed is None else seed)
-
-    @property
-    def task_config(self) -> TaskConfig:
-        """The task's :class:`envs.task.TaskConfig` (``self.task.config``)."""
-        return self.task.config
-
-    @property
-    def head_offset_m(self) -> float:
-        """The robot's head offset (m), as the task holds it."""
-        return self.task.head_offset_m
 
     def _set_seed(self, seed: int | None) -> None:
         self.rng = seeded_generator(seed)

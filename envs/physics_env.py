@@ -11,10 +11,10 @@ from .base import (
     seeded_generator, start_yaw, task_outcome,
 )
 from .robot import LeggedRobot, RobotConfig
-from .task import Task, TaskConfig, sample_target_side
+from .task import Task, TaskConfig, TaskHolder, sample_target_side
 
 
-class LeggedRobotEnv(EnvBase):
+class LeggedRobotEnv(EnvBase, TaskHolder):
     """One robot in its own PyBullet client (headless ``DIRECT`` unless ``gui=True``).
 
     One step commands the posture in ``"action"`` (12 genes in 0..3, see :mod:`envs.posture`) to
@@ -73,16 +73,6 @@ class LeggedRobotEnv(EnvBase):
         build_specs(self)
         self._state: dict[str, torch.Tensor] = {}
         self.set_seed(0 if seed is None else seed)
-
-    @property
-    def task_config(self) -> TaskConfig:
-        """The task's :class:`envs.task.TaskConfig` (``self.task.config``)."""
-        return self.task.config
-
-    @property
-    def head_offset_m(self) -> float:
-        """The robot's head offset (m), as the task holds it."""
-        return self.task.head_offset_m
 
     # ------------------------------------------------------------------ TorchRL hooks
     def _set_seed(self, seed: int | None) -> None:

@@ -235,6 +235,23 @@ class Task:
         return observe_target(pose, target_xy, self.head_offset_m, self.config)
 
 
+class TaskHolder:
+    """``task_config`` and ``head_offset_m`` read from ``self.task`` (a :class:`Task`): the envs and
+    ``QDSEGA`` hold their task so."""
+
+    task: Task
+
+    @property
+    def task_config(self) -> TaskConfig:
+        """The task's :class:`envs.task.TaskConfig` (``self.task.config``)."""
+        return self.task.config
+
+    @property
+    def head_offset_m(self) -> float:
+        """The robot's head offset (m), as the task holds it."""
+        return self.task.head_offset_m
+
+
 # ---------------------------------------------------------------- target
 MOVING_PATHS = ("sweep", "arc")
 """Paths of the moving target (``TaskConfig.moving_path``); ``sweep`` is the default."""

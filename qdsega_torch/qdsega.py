@@ -28,7 +28,7 @@ import torch
 
 from envs.posture import NUM_LEGS, NUM_POSTURES, validate_genes
 from envs.robot import RobotConfig
-from envs.task import REWARDS, SECTOR_COUNTS, TARGETS, Task, TaskConfig, check_choice
+from envs.task import REWARDS, SECTOR_COUNTS, TARGETS, Task, TaskConfig, TaskHolder, check_choice
 from envs.transitions.protocol import TransitionModel
 
 from .ga.fitness import FitnessConfig, qdsega_fitness
@@ -165,7 +165,7 @@ class GenerationRecord:
     q_values: torch.Tensor             # [B, S*n, n] the learned table (before restructuring)
 
 
-class QDSEGA:
+class QDSEGA(TaskHolder):
     """``B`` independent QDSEGA experiments as one tensor program.
 
     Args:
@@ -224,16 +224,6 @@ class QDSEGA:
     @property
     def experiments(self) -> int:
         return len(self.generators)
-
-    @property
-    def task_config(self) -> TaskConfig:
-        """The task's :class:`envs.task.TaskConfig` (``self.task.config``)."""
-        return self.task.config
-
-    @property
-    def head_offset_m(self) -> float:
-        """The robot's head offset (m), as the task holds it."""
-        return self.task.head_offset_m
 
     # ------------------------------------------------------------------ pieces
     def start_index(self) -> torch.Tensor:
