@@ -74,12 +74,14 @@ class CorrectionResult:
         return self.physics_gain.gather(0, self.best_round[None]).squeeze(0)
 
     def to_dict(self) -> dict:
+        """JSON-able, everything but the episodes and the wall time (a run's results reproduce bit for bit;
+        the time belongs in its ``"run"`` entry)."""
         r4 = lambda t: [[round(float(v), 4) for v in row] for row in t]  # noqa: E731
         return {"model_gain": r4(self.model_gain), "physics_gain": r4(self.physics_gain),
                 "best_round": self.best_round.tolist(), "observed_pairs": self.observed_pairs.tolist(),
                 "kept_model_gain": [round(float(v), 4) for v in self.kept_model_gain],
                 "kept_physics_gain": [round(float(v), 4) for v in self.kept_physics_gain],
-                "physics_steps": self.physics_steps, "elapsed_s": round(self.elapsed_s, 2)}
+                "physics_steps": self.physics_steps}  # no wall time: results must reproduce
 
 
 def physics_episode(env: LeggedRobotEnv, population: torch.Tensor, q_table: torch.Tensor, start: int,
