@@ -38,7 +38,7 @@ from .posture import NUM_GENE_VALUES, NUM_LEGS, posture_index
 from .robot import LeggedRobot, RobotConfig
 
 __all__ = [
-    "DEFAULT_PHASES", "canonical_cycle", "wave_family", "cycle_sequence", "trajectory_metrics", "measure_sequence",
+    "DEFAULT_PHASES", "canonical_cycle", "cycle_key", "wave_family", "cycle_sequence", "trajectory_metrics", "measure_sequence",
     "measure_cycle", "model_cycles", "model_cycle", "rank_key", "search_gaits", "periodic_part", "compact", "both_models",
     "gait_table",
 ]
@@ -65,7 +65,8 @@ def canonical_cycle(cycle: torch.Tensor) -> torch.Tensor:
     return torch.roll(cycle[:period], -best, dims=0)
 
 
-def _key(cycle: torch.Tensor) -> tuple[int, ...]:
+def cycle_key(cycle: torch.Tensor) -> tuple[int, ...]:
+    """The posture ids of ``cycle``'s :func:`canonical_cycle`: equal keys, one gait."""
     return tuple(posture_index(canonical_cycle(cycle)).tolist())
 
 
@@ -228,14 +229,14 @@ def search_gaits(*, phases: Iterable[int] = DEFAULT_PHASES, screen_model: Transi
         chosen.append({"name": f"wave{g['phases']}-{rank + 1}", "phases": g["phases"], "phase_map": g["phase_map"],
                        "leg_cycle": g["leg_cycle"], "cycle": g["cycle"], "screen_rank": rank + 1,
                        "screen": screened[i]})
-    keys = {_key(g["cycle"]) for g in chosen}
+    keys = {cycle_key(g["cycle"]) for g in chosen}
     for name, cycle in (extra or {}).items():
         cycle = check_sequence(cycle)
-        found = [g for g in chosen if _key(g["cycle"]) == _key(cycle)]
+        found = [g for g in chosen if cycle_key(g["cycle"]) == cycle_key(cycle)]
         if found:  # an extra gait in the measured set keeps its place and gets its name as an alias
             found[0]["alias"] = name
             continue
-        keys.add(_key(cycle))
+        keys.add(cycle_key(cycle))
         chosen.append({"name": name, "phases": int(cycle.shape[0]), "phase_map": None, "leg_cycle": None,
                        "cycle": cycle, "screen_rank": None, "screen": model_cycle(cycle, screen_model, steps)})
     t1 = time.perf_counter()

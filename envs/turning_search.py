@@ -36,9 +36,9 @@ from collections.abc import Callable, Sequence
 
 import torch
 
-from .gait_search import canonical_cycle, measure_cycle, model_cycles, wave_family
+from .gait_search import cycle_key, measure_cycle, model_cycles, wave_family
 from .gaits import wave_cycle
-from .posture import NUM_LEGS, leg_row, leg_side, posture_index
+from .posture import NUM_LEGS, leg_row, leg_side
 from .robot import LeggedRobot, RobotConfig
 
 __all__ = ["DIRECTIONS", "KINDS", "ARC_ROWS", "ARC_MIXES", "IN_PLACE_M", "ARC_MIN_DEG", "ARC_MIN_M", "invert_legs", "side_legs",
@@ -88,10 +88,6 @@ def turn_rank_key(metrics: dict, *, kind: str, direction: str) -> tuple:
     raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
 
 
-def _key(cycle: torch.Tensor) -> tuple[int, ...]:
-    return tuple(posture_index(canonical_cycle(cycle)).tolist())
-
-
 def turning_candidates(*, base: Sequence[dict], screen_model, screen: int = 15, steps: int = 100) -> list[dict]:
     """The candidates of the module docstring, deduplicated: ``{"name", "source", "direction",
     "cycle" [k, 12], "inverted" (rows of the inverted side)}``.
@@ -102,7 +98,7 @@ def turning_candidates(*, base: Sequence[dict], screen_model, screen: int = 15, 
     out, seen = [], set()
 
     def add(name, source, direction, cycle, rows):
-        key = _key(cycle)
+        key = cycle_key(cycle)
         if key not in seen:
             seen.add(key)
             out.append({"name": name, "source": source, "direction": direction, "cycle": cycle,
