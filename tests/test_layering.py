@@ -20,7 +20,7 @@ ALGORITHM = ("qdsega_torch.ga", "qdsega_torch.learning", "qdsega_torch.qdsega")
 """The algorithm: the GA, Q-learning, and the generation loop that joins them."""
 RUN_PLUMBING = ("qdsega_torch.runs",)
 """Run folders, options, checkpoints, the training loop, TensorBoard, Ray."""
-REPORTING = ("qdsega_torch.evaluation", "qdsega_torch.stats", "qdsega_torch.baselines")
+REPORTING = ("qdsega_torch.evaluation", "qdsega_torch.stats", "qdsega_torch.baselines", "qdsega_torch.reports")
 """What judges or competes with a learned controller: it builds on the algorithm, never under it."""
 
 RULES: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...] = (

@@ -1,0 +1,5 @@
+"""Generated blocks: moving_target (see qdsega_torch.reports)."""
+
+from __future__ import annotations
+
+from ..registry import fragment  # noqa: F401
