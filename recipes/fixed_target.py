@@ -159,7 +159,7 @@ def main(argv=None) -> dict:
                         seed=config["seed"], rounds=args.correction_rounds, backend=args.qlearning_backend,
                         device=args.device, log=lambda msg, m=method: bar.set_description(f"{m}: {msg}"))
                     record = correction.to_dict()
-                    state["results"][method] = {"physics_gain": record["physics_gain"][0], "correction": record}
+                    state["results"][method] = {"physics_gain": record["selection_gain"][0], "correction": record}
                 else:
                     state["results"][method] = {"physics_gain": physics_gains(final["population"].cpu(),
                                                                               final["q_table"].cpu())}
@@ -184,6 +184,7 @@ def main(argv=None) -> dict:
             "per_experiment_generations_to_38": ms["first_above"],
             "reached": ms["reached"],
             "experiments": ms["experiments"],
+            "gain_curves": [[round(float(x), 4) for x in row] for row in gains[method]],  # [B][G], for the tests
             "final_model_gain": [round(float(x), 4) for x in gains[method][:, -1]],
             "final_physics_gain": state["results"][method]["physics_gain"],
             "paper_generations_to_38": PAPER_GENERATIONS[method],

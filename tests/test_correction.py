@@ -114,8 +114,78 @@ def test_on_policy_contexts_on_a_tiny_case(base_and_truth):
     assert table["all"]["forward_bias_mm"] == pytest.approx(1e3 * float((delta[:, 0] - predicted[:, 0]).mean()), abs=1e-3)
 
 
+def _tiny_runner(experiments: int, seed: int):
+    from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
+
+    data = QDSEGAConfig().to_dict()
+    data["ga"]["population_size"] = 6
+    data["qlearning"]["trials"] = 20
+    runner = QDSEGA(QDSEGAConfig.from_dict(data), QuasiStaticModel(), experiments=experiments, seed=seed)
+    runner.step(evolve=False)
+    return runner
+
+
+def test_where_the_correction_cannot_help_the_reported_change_is_about_zero_not_positive_by_construction():
+    """A world where the controller does not matter: every episode's gain is fresh noise. Choosing the best
+    of 4 rounds on the selection episodes always 'rises' there; on the report episodes the change is noise
+    about 0, and negative for many experiments."""
+    from qdsega_torch.evaluation.correction import correct_in_physics
+    from qdsega_torch.stats.correction import correction_summary
+
+    g = torch.Generator().manual_seed(11)
+    empty = {"src": torch.zeros(0, 12, dtype=torch.int64), "dst": torch.zeros(0, 12, dtype=torch.int64),
+             "delta": torch.zeros(0, 3, dtype=torch.float64), "stuck": torch.zeros(0, dtype=torch.bool),
+             "fallen": torch.zeros(0, dtype=torch.bool)}
+
+    def noise(population, q_table, start, side, start_yaw_deg):
+        return float(torch.randn((), generator=g, dtype=torch.float64)), empty
+
+    B = 64
+    result = correct_in_physics(_tiny_runner(B, seed=5), rounds=3, episode=noise, seed=2)
+    assert result.selection_gain.shape == result.report_gain.shape == (4, B)
+    chosen = result.kept_selection_gain - result.selection_gain[0]
+    reported = result.kept_report_gain - result.report_gain[0]
+    assert bool((chosen >= 0).all()) and float(chosen.mean()) > 0.5  # the selection bias, by construction
+    se = float(reported.std()) / B ** 0.5
+    assert abs(float(reported.mean())) < 3 * se  # about 0
+    assert int((reported < 0).sum()) >= B // 4  # and it can, and does, come out negative
+    summary = correction_summary(result.to_dict(), seed=0)
+    change = summary["physics_gain_change"]
+    assert change["ci95"][0] < 0 < change["ci95"][1] and change["test"]["p_value"] > 0.01
+    assert summary["selection_gain_change"]["mean"] > 0.5
+
+
+def test_report_episodes_are_their_own_stream_and_never_observed():
+    from qdsega_torch.evaluation.correction import correct_in_physics, report_episodes
+    from qdsega_torch.evaluation.measures import evaluation_episodes
+
+    eps = report_episodes(4, seed=0, experiment=1)
+    assert [e.side for e in eps] == [1, -1, 1, -1]
+    assert {e.start_yaw_deg for e in eps}.isdisjoint({e.start_yaw_deg for b in range(8)
+                                                      for e in evaluation_episodes(4, seed=0, stream=b)})
+    assert eps == report_episodes(4, seed=0, experiment=1) != report_episodes(4, seed=0, experiment=0)
+    seen = []
+
+    def recording(population, q_table, start, side, start_yaw_deg):  # a step only the report episodes take
+        seen.append(start_yaw_deg)
+        src = population[start][None]
+        steps = {"src": src, "dst": src, "delta": torch.zeros(1, 3, dtype=torch.float64),
+                 "stuck": torch.zeros(1, dtype=torch.bool), "fallen": torch.zeros(1, dtype=torch.bool)}
+        empty = {k: v[:0] for k, v in steps.items()}
+        return 0.0, (steps if start_yaw_deg != 0.0 else empty)
+
+    runner = _tiny_runner(2, seed=1)
+    result = correct_in_physics(runner, rounds=1, report=3, episode=recording, seed=4)
+    assert sorted(set(seen) - {0.0}) == sorted({e.start_yaw_deg for b in range(2)
+                                                for e in report_episodes(3, seed=4, experiment=b)})
+    assert result.observed_pairs.tolist() == [[0, 0], [0, 0]]  # the report episodes' steps were not observed
+    assert result.report_steps == 2 * 2 * 3 and result.physics_steps == result.report_steps
+    with pytest.raises(ValueError, match="report must be an int >= 1"):
+        correct_in_physics(runner, rounds=1, report=0, episode=recording)
+
+
 @pytest.mark.slow
-def test_the_correction_never_keeps_a_controller_worse_in_physics_and_matches_along_its_path():
+def test_the_correction_keeps_the_best_selection_round_and_matches_along_its_path():
     from qdsega_torch.evaluation.correction import correct_in_physics
     from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
 
@@ -124,14 +194,13 @@ def test_the_correction_never_keeps_a_controller_worse_in_physics_and_matches_al
     data["qlearning"]["trials"] = 200
     runner = QDSEGA(QDSEGAConfig.from_dict(data), QuasiStaticModel(), experiments=2, seed=3)
     runner.step(evolve=False)
-    result = correct_in_physics(runner, rounds=2)
-    assert result.physics_gain.shape == (3, 2) and result.model_gain.shape == (3, 2)
-    kept = result.kept_physics_gain
-    assert bool((kept >= result.physics_gain[0]).all())
-    last_max = 2 - result.physics_gain.flip(0).argmax(0)  # ties: the later round
-    assert torch.equal(result.best_round, last_max)
+    result = correct_in_physics(runner, rounds=2, report=1)
+    assert result.selection_gain.shape == result.report_gain.shape == result.model_gain.shape == (3, 2)
+    assert bool((result.kept_selection_gain >= result.selection_gain[0]).all())
+    last_max = 2 - result.selection_gain.flip(0).argmax(0)  # ties: the later round
+    assert torch.equal(result.kept_round, last_max)
     assert result.observed_pairs[0].tolist() == [0, 0] and bool((result.observed_pairs[1] > 0).all())
-    assert result.physics_steps > 0 and isinstance(runner.model, CorrectedModel)
+    assert result.physics_steps > result.report_steps > 0 and isinstance(runner.model, CorrectedModel)
     # an experiment whose controller walks a path the correction has fully observed: model ~ physics (a pair
     # taken twice in an episode, from two histories, gets the mean of both, so not exactly)
     for r in range(1, 3):
@@ -139,7 +208,7 @@ def test_the_correction_never_keeps_a_controller_worse_in_physics_and_matches_al
             steps = result.episodes[r][b][0]
             prior = result.episodes[r - 1][b][0]
             if torch.equal(steps["src"], prior["src"]) and torch.equal(steps["dst"], prior["dst"]):
-                assert float(result.model_gain[r, b]) == pytest.approx(float(result.physics_gain[r, b]), rel=0.05)
+                assert float(result.model_gain[r, b]) == pytest.approx(float(result.selection_gain[r, b]), rel=0.05)
 
 
 def test_the_corrected_models_motion_composes_to_the_observed_path(base_and_truth):
@@ -170,22 +239,33 @@ def test_the_correction_option_is_checked_and_costed():
     config = {"population": 8, "generations": 2, "experiments": 2, "trials": 10, "model": "quasi-static",
               "correction": {"rounds": 2}}
     cost = run_cost(config, configurations=5, target="moving", reward="adjusted", episodes=2)
-    # 5 configurations x 2 experiments x 3 controllers x 2 sides x 100 steps x 20 ms
-    assert cost["correction_physics_core_hours"] == round(5 * 2 * 3 * 2 * 100 * 0.02 / 3600, 2)
+    # 5 configurations x 2 experiments x 3 controllers x (2 sides + 2 report episodes) x 100 steps x 20 ms
+    assert cost["correction_physics_core_hours"] == round(5 * 2 * 3 * 4 * 100 * 0.02 / 3600, 2)
     assert "correction_learn_hours" in cost
     assert "correction_physics_core_hours" not in run_cost({**config, "correction": {"rounds": 0}}, configurations=5,
                                                            target="moving", reward="adjusted", episodes=2)
 
 
-def test_the_summary_gives_ratios_their_intervals_and_the_paired_change():
+def test_the_summary_reports_the_report_episodes_and_flags_the_old_selection():
     from qdsega_torch.stats.correction import correction_line, correction_summary
 
-    result = {"model_gain": [[10.0, 20.0, 8.0], [9.0, 19.0, 9.0]], "physics_gain": [[5.0, 10.0, 8.0], [9.0, 18.0, 7.0]],
-              "best_round": [1, 1, 0], "kept_model_gain": [9.0, 19.0, 8.0], "kept_physics_gain": [9.0, 18.0, 8.0],
-              "physics_steps": 600, "observed_pairs": [[0, 0, 0], [3, 3, 3]], "elapsed_s": 1.0}
+    result = {"model_gain": [[10.0, 20.0, 8.0], [9.0, 19.0, 9.0]], "selection_gain": [[5.0, 10.0, 8.0], [9.0, 18.0, 7.0]],
+              "report_gain": [[6.0, 12.0, 8.0], [5.0, 19.0, 6.0]], "kept_round": [1, 1, 0],
+              "kept_model_gain": [9.0, 19.0, 8.0], "kept_selection_gain": [9.0, 18.0, 8.0],
+              "kept_report_gain": [5.0, 19.0, 8.0], "physics_steps": 1500, "report_steps": 900,
+              "observed_pairs": [[0, 0, 0], [3, 3, 3]]}
     s = correction_summary(result, seed=0)
-    assert s["uncorrected"]["ratio"]["mean"] == pytest.approx((0.5 + 0.5 + 1.0) / 3, abs=1e-4)
-    assert s["corrected"]["ratio"]["mean"] == pytest.approx((1.0 + 18 / 19 + 1.0) / 3, abs=1e-4)
-    assert s["physics_gain_change"]["mean"] == pytest.approx((4 + 8 + 0) / 3, abs=1e-4)
-    assert s["ratio_min"]["corrected"] == pytest.approx(18 / 19, abs=1e-4) and s["rounds"] == 1
-    assert "in-context correction (1 rounds, 3 experiments)" in correction_line(s)
+    assert s["uncorrected"]["ratio"]["mean"] == pytest.approx((0.6 + 0.6 + 1.0) / 3, abs=1e-4)
+    assert s["corrected"]["ratio"]["mean"] == pytest.approx((5 / 9 + 1.0 + 1.0) / 3, abs=1e-4)
+    assert s["physics_gain_change"]["mean"] == pytest.approx((-1 + 7 + 0) / 3, abs=1e-4)  # report episodes
+    assert s["selection_gain_change"]["mean"] == pytest.approx((4 + 8 + 0) / 3, abs=1e-4)
+    assert s["last_round_change"]["mean"] == pytest.approx((-1 + 7 - 2) / 3, abs=1e-4)
+    assert s["per_round"]["report_gain"] == [pytest.approx(26 / 3, abs=1e-4), 10.0]
+    assert s["ratio_min"]["corrected"] == pytest.approx(5 / 9, abs=1e-4) and s["rounds"] == 1
+    line = correction_line(s)
+    assert "in-context correction (1 rounds, 3 experiments; physics on report episodes)" in line
+    assert "(>= 0 by construction)" in line
+    old = {"model_gain": [[10.0, 20.0]], "physics_gain": [[5.0, 10.0]], "best_round": [0, 0], "physics_steps": 200}
+    legacy = correction_summary(old)
+    assert legacy["selected_on_reported_episodes"] and "physics_gain_change" not in legacy
+    assert "no change is estimated" in correction_line(legacy)

@@ -5,23 +5,27 @@ physics each of those steps starts from what the previous ones left behind, so i
 from the model's, measured from a settle (or computed statically), and the controller loses gain.
 The correction closes that gap on the path the controller actually walks::
 
-    round 0:  greedy controllers --physics episodes--> physics gain, the steps' motions in context
-    round r:  model += those motions for the pairs taken (envs.transitions.CorrectedModel, per experiment)
+    round 0:  greedy controllers --selection episodes--> physics gain, the steps' motions in context
+                                 --report episodes-----> physics gain (only measured)
+    round r:  model += the selection episodes' motions for the pairs taken (envs.transitions.CorrectedModel)
               Q-learning for one more generation on the corrected tables (QDSEGA.step(evolve=False))
-              greedy controllers --physics episodes--> physics gain, more observed steps
-    result:   per experiment, the round whose controller gained most in physics
+              greedy controllers --selection / report episodes--> physics gains, more observed steps
+    kept:     per experiment, the round whose controller gained most on the *selection* episodes
+    reported: every round's gain on the *report* episodes, the kept round's among them
 
-Every round costs one physics episode per experiment and correction side (about 100 steps, 2-3 s on
-one core) and one generation of Q-learning; nothing new is measured for the model. The episodes are
-the training task's own (the fixed target, or the moving target to each side from the start
-posture), never the evaluation episodes (those draw a start yaw: ``measures.evaluation_episodes``),
-so the controllers are not fitted to what they are judged on.
+Two sets of episodes, so that what is reported is not what was selected on [ours]: the *selection*
+episodes are the training task's own (the fixed target, or the moving target to each side, from the
+start posture, facing it); they correct the model and choose the round. The *report* episodes start
+the robot turned by a yaw drawn from a stream of its own (:func:`report_episodes`: stream ``-(b + 1)``
+of the run's seed, never an evaluation episode's stream ``b``); they are measured only, never
+observed by the model and never used to choose. So "kept minus round 0" on the report episodes can
+come out negative, and does where the correction does not help: choosing the best of R + 1 noisy
+selection gains always looks like a rise on those same episodes, which is why the selection gain is
+recorded but is not the estimate.
 
-When the relearned controller walks the same path as the one observed, the model *is* physics along
-that path (up to pairs taken twice in an episode, which get the mean of their two histories) and the
-two gains agree; a controller that leaves the path meets uncorrected pairs, which
-the next round observes. Choosing the best round by its physics gain never returns a controller worse
-in physics than the uncorrected one (round 0).
+Every round costs, per experiment, one selection episode per correction side and ``report`` report
+episodes (about 100 steps each, 2-3 s on one core), and one generation of Q-learning; nothing new is
+measured for the model.
 """
 
 from __future__ import annotations
@@ -36,10 +40,21 @@ from envs import LeggedRobotEnv
 from envs.transitions.corrected import CorrectedModel
 from envs.transitions.on_policy import steps_from_rollout
 
-from .measures import rollout_physics
+from .measures import EPISODE_YAW_DEG, evaluation_episodes, rollout_physics
 from .policy import qtable_policy
 
-__all__ = ["CorrectionResult", "physics_episode", "correct_in_physics", "correct_trained"]
+__all__ = ["REPORT_EPISODES", "CorrectionResult", "report_episodes", "physics_episode", "correct_in_physics",
+           "correct_trained"]
+
+
+REPORT_EPISODES = 2
+"""Report episodes per experiment and round (sides left, right; a start yaw each) [ours]."""
+
+
+def report_episodes(count: int, *, seed: int, experiment: int) -> list:
+    """The report episodes of ``experiment``: :func:`~qdsega_torch.evaluation.measures.evaluation_episodes`
+    from stream ``-(experiment + 1)`` of ``seed``, which no evaluation (streams ``b >= 0``) draws from."""
+    return evaluation_episodes(count, seed=seed, stream=-(int(experiment) + 1), yaw_deg=EPISODE_YAW_DEG)
 
 
 @dataclass
@@ -49,59 +64,85 @@ class CorrectionResult:
     model_gain: torch.Tensor
     """``[R + 1, B]`` float64: each round's greedy gain on the model it was learned on (corrected by the
     rounds before it)."""
-    physics_gain: torch.Tensor
-    """``[R + 1, B]`` float64: the same controllers' gain in full physics (mean over the correction sides)."""
-    best_round: torch.Tensor
-    """``[B]`` int64: the round kept per experiment (the largest physics gain; ties: the later round, whose
+    selection_gain: torch.Tensor
+    """``[R + 1, B]`` float64: the same controllers' gain in full physics on the selection episodes (the mean
+    over the correction sides): what corrects the model and chooses the round, so not an estimate."""
+    report_gain: torch.Tensor
+    """``[R + 1, B]`` float64: the same controllers' gain in full physics on the report episodes (their mean),
+    which neither correct nor choose: the estimate of each round's physics gain."""
+    kept_round: torch.Tensor
+    """``[B]`` int64: the round kept per experiment (the largest selection gain; ties: the later round, whose
     model has observed more of the path)."""
     observed_pairs: torch.Tensor
     """``[R + 1, B]`` int64: distinct pairs observed in context before each round's controller was learned."""
     physics_steps: int
-    """Physics steps taken in all (the correction's cost)."""
+    """Physics steps taken in all, selection and report episodes (the correction's cost)."""
+    report_steps: int
+    """Of those, the report episodes' steps."""
     elapsed_s: float
     """Wall time (s)."""
     episodes: list = field(default_factory=list, repr=False)
-    """Per round, per experiment, the physics episodes' steps (:func:`envs.transitions.on_policy.steps_from_rollout`)."""
+    """Per round, per experiment, the selection episodes' steps (:func:`envs.transitions.on_policy.steps_from_rollout`)."""
+
+    def _kept(self, gains: torch.Tensor) -> torch.Tensor:
+        return gains.gather(0, self.kept_round[None]).squeeze(0)
 
     @property
     def kept_model_gain(self) -> torch.Tensor:
         """``[B]``: the kept round's model gain."""
-        return self.model_gain.gather(0, self.best_round[None]).squeeze(0)
+        return self._kept(self.model_gain)
 
     @property
-    def kept_physics_gain(self) -> torch.Tensor:
-        """``[B]``: the kept round's physics gain."""
-        return self.physics_gain.gather(0, self.best_round[None]).squeeze(0)
+    def kept_selection_gain(self) -> torch.Tensor:
+        """``[B]``: the kept round's selection gain (its maximum over rounds, by construction)."""
+        return self._kept(self.selection_gain)
+
+    @property
+    def kept_report_gain(self) -> torch.Tensor:
+        """``[B]``: the kept round's report gain (the corrected controllers' physics gain)."""
+        return self._kept(self.report_gain)
 
     def to_dict(self) -> dict:
         """JSON-able, everything but the episodes and the wall time (a run's results reproduce bit for bit;
         the time belongs in its ``"run"`` entry)."""
-        r4 = lambda t: [[round(float(v), 4) for v in row] for row in t]  # noqa: E731
-        return {"model_gain": r4(self.model_gain), "physics_gain": r4(self.physics_gain),
-                "best_round": self.best_round.tolist(), "observed_pairs": self.observed_pairs.tolist(),
-                "kept_model_gain": [round(float(v), 4) for v in self.kept_model_gain],
-                "kept_physics_gain": [round(float(v), 4) for v in self.kept_physics_gain],
-                "physics_steps": self.physics_steps}  # no wall time: results must reproduce
+        r4 = lambda t: [round(float(v), 4) for v in t]  # noqa: E731
+        return {"model_gain": [r4(row) for row in self.model_gain],
+                "selection_gain": [r4(row) for row in self.selection_gain],
+                "report_gain": [r4(row) for row in self.report_gain],
+                "kept_round": self.kept_round.tolist(), "observed_pairs": self.observed_pairs.tolist(),
+                "kept_model_gain": r4(self.kept_model_gain), "kept_selection_gain": r4(self.kept_selection_gain),
+                "kept_report_gain": r4(self.kept_report_gain),
+                "physics_steps": self.physics_steps, "report_steps": self.report_steps}
+
+
+EpisodeRunner = Callable[[torch.Tensor, torch.Tensor, int, int, float], "tuple[float, dict]"]
+"""``(population [n, 12], q_table [n, n], start, side, start_yaw_deg) -> (gain, steps)``: one greedy episode."""
 
 
 def physics_episode(env: LeggedRobotEnv, population: torch.Tensor, q_table: torch.Tensor, start: int,
-                    side: int) -> tuple[float, dict]:
-    """One greedy episode of a controller in ``env`` (its task) from individual ``start``: (gain
-    ``d(0) - d(end)`` in paper units, its steps)."""
+                    side: int, start_yaw_deg: float = 0.0) -> tuple[float, dict]:
+    """One greedy episode of a controller in ``env`` (its task) from individual ``start``, the robot turned
+    by ``start_yaw_deg``: (gain ``d(0) - d(end)`` in paper units, its steps)."""
     config = env.task.config
-    td = rollout_physics(env, qtable_policy(population, q_table, task=config), population[start], side)
+    td = rollout_physics(env, qtable_policy(population, q_table, task=config), population[start], side,
+                         start_yaw_deg=start_yaw_deg)
     gain = float(td[0]["target_distance"]) - float(td[-1]["next", "target_distance"])
     return gain, steps_from_rollout(td, reach_radius=config.reach_radius)
 
 
-def correct_in_physics(runner, *, rounds: int, weight: float = 1.0,
+def correct_in_physics(runner, *, rounds: int, weight: float = 1.0, report: int = REPORT_EPISODES, seed: int = 0,
+                       episode: EpisodeRunner | None = None,
                        log: Callable[[str], None] | None = None) -> CorrectionResult:
     """Run the correction of the module docstring on a trained ``runner`` (a ``QDSEGA`` after its last
-    generation) for ``rounds`` rounds; on return ``runner.q_table`` holds each experiment's kept
+    generation) for ``rounds`` rounds, with ``report`` report episodes per experiment and round drawn
+    from ``seed`` (:func:`report_episodes`). On return ``runner.q_table`` holds each experiment's kept
     controller and ``runner.model`` is the corrected model (a :class:`~envs.transitions.CorrectedModel`,
-    its ``base`` the model trained on). ``rounds = 0`` only measures the controllers in physics."""
-    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
-        raise ValueError(f"rounds must be an int >= 0, got {rounds!r}")
+    its ``base`` the model trained on). ``rounds = 0`` only measures the controllers in physics.
+    ``episode`` runs one greedy episode (default: full physics, :func:`physics_episode`; tests pass a
+    known truth)."""
+    for name, value, low in (("rounds", rounds, 0), ("report", report, 1)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
     log = log or (lambda _msg: None)
     t0 = time.perf_counter()
     B = runner.experiments
@@ -109,10 +150,14 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0,
     model = CorrectedModel(base, experiments=B, weight=weight)
     runner.model = model
     sides = (1,) if runner.config.target == "fixed" else (1, -1)
-    env = LeggedRobotEnv(task=runner.task, robot_config=base.config, max_steps=runner.config.qlearning.steps)
+    env = None
+    if episode is None:
+        env = LeggedRobotEnv(task=runner.task, robot_config=base.config, max_steps=runner.config.qlearning.steps)
+        episode = lambda pop, q, start, side, yaw: physics_episode(env, pop, q, start, side, yaw)  # noqa: E731
+    reports = [report_episodes(report, seed=seed, experiment=b) for b in range(B)]
     population = runner.population.cpu()
-    model_gain, physics_gain, observed, kept_q, episodes = [], [], [], [], []
-    steps_taken = 0
+    model_gain, selection_gain, report_gain, observed, kept_q, episodes = [], [], [], [], [], []
+    steps_taken = report_steps = 0
     try:
         for r in range(rounds + 1):
             if r > 0:
@@ -120,35 +165,46 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0,
             gain_m, _ = runner.evaluate_greedy(runner.transition_tables())
             starts = runner.start_index().cpu()
             q = runner.q_table.cpu()
-            gains_p, round_eps = [], []
+            gains_s, gains_r, round_eps = [], [], []
             for b in range(B):
+                args = (population[b], q[b], int(starts[b]))
                 g_b, eps_b = [], []
                 for side in sides:
-                    g, steps = physics_episode(env, population[b], q[b], int(starts[b]), side)
+                    g, steps = episode(*args, side, 0.0)
                     g_b.append(g)
                     eps_b.append(steps)
                     steps_taken += int(steps["src"].shape[0])
-                gains_p.append(sum(g_b) / len(g_b))
+                gains_s.append(sum(g_b) / len(g_b))
                 round_eps.append(eps_b)
+                g_r = []
+                for ep in reports[b]:  # measured, never observed: they neither correct nor choose
+                    g, steps = episode(*args, ep.side, ep.start_yaw_deg)
+                    g_r.append(g)
+                    report_steps += int(steps["src"].shape[0])
+                gains_r.append(sum(g_r) / len(g_r))
             observed.append([len(o) for o in model.observations])
             for b, eps_b in enumerate(round_eps):  # what this round's controllers met, for the next round
                 for steps in eps_b:
-                    model.observations[b].add(steps["src"], steps["dst"], steps["delta"], steps["stuck"],
-                                              steps["fallen"])
+                    if steps["src"].shape[0]:
+                        model.observations[b].add(steps["src"], steps["dst"], steps["delta"], steps["stuck"],
+                                                  steps["fallen"])
             model_gain.append(gain_m.cpu().to(torch.float64))
-            physics_gain.append(torch.tensor(gains_p, dtype=torch.float64))
+            selection_gain.append(torch.tensor(gains_s, dtype=torch.float64))
+            report_gain.append(torch.tensor(gains_r, dtype=torch.float64))
             kept_q.append(q.clone())
             episodes.append(round_eps)
-            log(f"correction round {r}/{rounds}: model gain {float(gain_m.mean()):.2f}, "
-                f"physics gain {sum(gains_p) / B:.2f}")
+            log(f"correction round {r}/{rounds}: model gain {float(gain_m.mean()):.2f}, physics gain "
+                f"{sum(gains_s) / B:.2f} (selection) / {sum(gains_r) / B:.2f} (report)")
     finally:
-        env.close()
-    physics = torch.stack(physics_gain)
-    best = physics.shape[0] - 1 - physics.flip(0).argmax(0)  # the last maximum: its model has seen the most
-    runner.q_table = torch.stack([kept_q[int(best[b])][b] for b in range(B)]).to(runner.q_table)
+        if env is not None:
+            env.close()
+    selection = torch.stack(selection_gain)
+    kept = selection.shape[0] - 1 - selection.flip(0).argmax(0)  # the last maximum: its model has seen the most
+    runner.q_table = torch.stack([kept_q[int(kept[b])][b] for b in range(B)]).to(runner.q_table)
     return CorrectionResult(
-        model_gain=torch.stack(model_gain), physics_gain=physics, best_round=best,
-        observed_pairs=torch.tensor(observed, dtype=torch.int64), physics_steps=steps_taken,
+        model_gain=torch.stack(model_gain), selection_gain=selection, report_gain=torch.stack(report_gain),
+        kept_round=kept, observed_pairs=torch.tensor(observed, dtype=torch.int64),
+        physics_steps=steps_taken + report_steps, report_steps=report_steps,
         elapsed_s=time.perf_counter() - t0, episodes=episodes,
     )
 
@@ -165,4 +221,4 @@ def correct_trained(config: dict, state: dict, model, *, experiments: int, seed:
     runner = QDSEGA(QDSEGAConfig.from_dict(config), model, experiments=experiments, seed=seed,
                     task_config=task_config, backend=backend, device=device)
     runner.load_state_dict(state)
-    return runner, correct_in_physics(runner, rounds=rounds, log=log)
+    return runner, correct_in_physics(runner, rounds=rounds, seed=seed, log=log)

@@ -110,8 +110,11 @@ def run_cost(config: dict, *, configurations: int, target: str, reward: str, epi
         out["measure_core_hours"] = round(pairs / PAIRS_PER_CORE_S / 3600, 1)
     out["physics_eval_core_hours"] = round(configurations * e * episodes * 100 * 0.02 / 3600, 2)
     rounds = config.get("correction", {}).get("rounds", 0)
-    if rounds:  # per round: one physics episode per experiment and side, one generation of Q-learning
-        sides = 1 if target == "fixed" else 2
-        out["correction_physics_core_hours"] = round(configurations * e * (rounds + 1) * sides * 100 * 0.02 / 3600, 2)
+    if rounds:  # per round and experiment: a selection episode per side, the report episodes, a generation
+        from ..evaluation.correction import REPORT_EPISODES
+
+        episodes_per_round = (1 if target == "fixed" else 2) + REPORT_EPISODES
+        out["correction_physics_core_hours"] = round(
+            configurations * e * (rounds + 1) * episodes_per_round * 100 * 0.02 / 3600, 2)
         out["correction_learn_hours"] = round(configurations * e * rounds * config["trials"] * 100 / rate / 3600, 2)
     return out

@@ -74,7 +74,23 @@ def method_summary(gains: torch.Tensor, *, threshold: float = THRESHOLD, confide
         "censored_at": g + 1,
         "first_above_mean": {"estimate": stat["mean"], "ci": stat["ci"], "lower_bound": len(reached) < b},
         "first_above_mean_reached_only": rounded(float(np.mean(reached))) if reached else None,
+        "climb": climb_summary(gains, confidence=confidence, seed=seed),
     }
+
+
+def climb_summary(gains: torch.Tensor, *, confidence: float = 0.95, seed: int = 0) -> dict | None:
+    """Does the gain rise over the run? Per experiment, the last generation's gain minus the first's
+    (``gains [B, G]``), its mean with a t interval and the paired sign-flip test (None for G < 2). A rise
+    of the mean curve alone is no evidence: its generation-1 and last-generation bands can overlap."""
+    gains = torch.as_tensor(gains, dtype=torch.float64)
+    if gains.shape[1] < 2:
+        return None
+    first, last = gains[:, 0].tolist(), gains[:, -1].tolist()
+    return {"statistic": f"gain at generation {gains.shape[1]} minus generation 1, per experiment",
+            **mean_ci([b - a for a, b in zip(first, last)], confidence=confidence),
+            "paired": ({"test": "two-sided paired (sign-flip) permutation test over experiments",
+                        **paired_permutation_test(last, first, seed=seed)} if len(first) > 1 else None),
+            "rose": int(sum(b > a for a, b in zip(first, last)))}
 
 
 def fig2_summary(
