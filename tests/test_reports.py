@@ -78,5 +78,5 @@ def test_the_verdict_follows_the_interval_and_the_test(difference, ci, p, expect
 
 
 def test_evidence_says_when_the_exact_test_cannot_decide():
-    assert evidence(0.125, 4) == "paired permutation p = 0.12, 4 experiments (the exact test cannot go below 0.12 with so few)"
+    assert evidence(0.125, 4) == "paired permutation p = 0.12, 4 experiments; the exact test cannot go below 0.12 with so few"
     assert evidence(0.0002, 100) == "paired permutation p = 0.0002, 100 experiments"

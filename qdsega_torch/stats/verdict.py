@@ -17,7 +17,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-__all__ = ["HOLDS", "REVERSED", "NOT_ESTABLISHED", "verdict", "smallest_exact_p", "evidence", "signed_ci"]
+__all__ = ["HOLDS", "REVERSED", "NOT_ESTABLISHED", "ABOVE", "BELOW", "LEVEL", "verdict", "smallest_exact_p", "evidence",
+           "signed_ci", "against_reference"]
 
 HOLDS, REVERSED, NOT_ESTABLISHED = "holds", "is reversed", "is not established"
 
@@ -40,15 +41,15 @@ def smallest_exact_p(n: int) -> float:
 
 
 def evidence(p_value: float | None, n: int, *, test: str = "paired permutation", alpha: float = 0.05) -> str:
-    """``"paired permutation p = 0.0002, 100 experiments"``, with a warning where ``n`` is too small for the
-    exact test ever to reach ``alpha``."""
+    """``"paired permutation p = 0.0002, 100 experiments"``, with a warning (after a semicolon) where ``n`` is
+    too small for the exact test ever to reach ``alpha``."""
     words = f"{n} experiment{'s' if n != 1 else ''}"
     if p_value is None:
         return f"no test, {words}"
     text = f"{test} p = {p_value:.2g}, {words}"
     floor = smallest_exact_p(n)
     if floor >= alpha:
-        text += f" (the exact test cannot go below {floor:.2g} with so few)"
+        text += f"; the exact test cannot go below {floor:.2g} with so few"
     return text
 
 
@@ -57,3 +58,19 @@ def signed_ci(mean: float | None, ci: Sequence[float] | None, fmt: str = "+.2f")
     if mean is None:
         return "n/a"
     return f"{mean:{fmt}}" + ("" if ci is None else f" [{ci[0]:{fmt}}, {ci[1]:{fmt}}]")
+
+
+ABOVE, BELOW, LEVEL = "above", "below", "not distinguishable from"
+
+
+def against_reference(estimate: float | None, ci: Sequence[float] | None, reference: float | None) -> str:
+    """Where a configuration stands against a reference controller's value (a number measured once, with no
+    interval of its own): :data:`ABOVE` if the configuration's whole interval is above it, :data:`BELOW` if
+    below, else :data:`LEVEL` (also with no interval or no reference)."""
+    if estimate is None or ci is None or reference is None:
+        return LEVEL
+    if ci[0] > reference:
+        return ABOVE
+    if ci[1] < reference:
+        return BELOW
+    return LEVEL

@@ -1,5 +1,175 @@
-"""Generated blocks: moving_target (see qdsega_torch.reports)."""
+"""Generated blocks: the moving target's Tables 1-3 and the correction (``recipes/moving_target.py`` runs).
+
+Each run's ``results.json`` gives three blocks, the same for every run, so the default run's and the
+reproduce run's text cannot drift apart::
+
+    <run>-table        the configurations and the references, in physics and on the model, beside the paper
+    <run>-findings     per method, the paper's direction (Ahead with minus without the adjustment, paired),
+                       each adjusted configuration against standing still, and the target-aware state
+    <run>-correction   the in-context correction, per configuration, on its report episodes
+
+A verdict is :func:`qdsega_torch.stats.verdict.verdict` of the paired statistics the run recorded
+(``results["statistics"]``); a comparison with a reference controller (measured once, on experiment 0's
+episodes) is :func:`~qdsega_torch.stats.verdict.against_reference`.
+"""
 
 from __future__ import annotations
 
-from ..registry import fragment  # noqa: F401
+from ...paper import METHODS, TABLE_REWARDS
+from ...stats.correction import correction_summary
+from ...stats.verdict import HOLDS, evidence, signed_ci, verdict, against_reference
+from ..registry import fragment
+
+__all__ = ["configurations_table", "findings", "correction_block"]
+
+EXTENSION = "proposed/with_adjustment/target-aware"
+REFERENCE_ROWS = {"stationary": "stationary", "straight": "straight (fastest gait)", "random": "random postures",
+                  "oracle": "oracle (fastest gaits and spins by bearing)"}
+REWARD_WORDS = {"without_adjustment": "without adjustment", "with_adjustment": "with adjustment"}
+
+
+def _est(x: dict, fmt: str = ".1f") -> str:
+    ci = "" if x.get("ci") is None else f" [{x['ci'][0]:{fmt}}, {x['ci'][1]:{fmt}}]"
+    return f"{x['estimate']:{fmt}}{ci}"
+
+
+def _rows(results: dict) -> list[tuple[str, dict, dict, str]]:
+    """``(label, physics row, model row, paper Ahead)`` per configuration, the target-aware one last."""
+    try:
+        stats = results["statistics"]
+    except KeyError:
+        raise KeyError("results.json has no 'statistics': the tables are generated from the run's paired "
+                       "statistics, which runs with every configuration's per-episode record have") from None
+    rows = []
+    for method in METHODS:
+        for reward in TABLE_REWARDS:
+            paper = results.get("paper", {}).get(method, {}).get(reward, {}).get("ahead")
+            rows.append((f"{method}, {REWARD_WORDS[reward]}", stats["physics"]["configs"][method][reward],
+                         stats["model"]["configs"][method][reward], "" if paper is None else f"{paper:g}"))
+    if "extension" in stats:
+        rows.append(("proposed, with adjustment, target-aware state [ours]",
+                     stats["extension"]["physics"]["configs"]["proposed"]["target_aware"],
+                     stats["extension"]["model"]["configs"]["proposed"]["target_aware"], ""))
+    return rows
+
+
+def configurations_table(results: dict) -> str:
+    """The Tables 1-3 rows of a run: physics shares and max gain with their intervals over experiments, the
+    training model's Ahead and max gain, the paper's Ahead; then the reference controllers."""
+    n = results["config"]["experiments"]
+    lines = [f"| configuration (physics, {n} experiments) | Left % | Ahead % [95%] | Right % | max gain [95%] | "
+             f"on the {results['model']} model: Ahead %, max gain | paper Ahead % |",
+             "|---|---|---|---|---|---|---|"]
+    for label, phys, mod, paper in _rows(results):
+        lines.append(f"| {label} | {phys['left']['estimate']:.1f} | {_est(phys['ahead'])} | "
+                     f"{phys['right']['estimate']:.1f} | {_est(phys['max_gain'], '.2f')} | "
+                     f"{mod['ahead']['estimate']:.1f}, {mod['max_gain']['estimate']:.2f} | {paper} |")
+    for name, label in REFERENCE_ROWS.items():
+        ref = results["references"][name]
+        lines.append(f"| reference: {label} | {ref['left']:.1f} | {ref['ahead']:.1f} | {ref['right']:.1f} | "
+                     f"{ref['max_gain']:.2f} | {ref['model']['ahead']:.1f}, {ref['model']['max_gain']:.2f} | |")
+    return "\n".join(lines)
+
+
+def _difference_words(d: dict, *, n: int, unit: str, alpha: float) -> tuple[str, str]:
+    test = d["paired_test"]
+    p = None if test is None else test["p_value"]
+    return (verdict(d["estimate"], d["ci"], p, alpha=alpha),
+            f"{signed_ci(d['estimate'], d['ci'], '+.1f')} {unit} ({evidence(p, n)})")
+
+
+def _against_still(row: dict, still: dict) -> str:
+    ahead = against_reference(row["ahead"]["estimate"], row["ahead"]["ci"], still["ahead"])
+    gain = against_reference(row["max_gain"]["estimate"], row["max_gain"]["ci"], still["max_gain"])
+    return (f"Ahead {_est(row['ahead'])} % is {ahead} standing still's {still['ahead']:.1f} %, and max gain "
+            f"{_est(row['max_gain'], '.2f')} is {gain} its {still['max_gain']:.2f}")
+
+
+def findings(results: dict) -> str:
+    """The findings of a run, each from its statistics: the paper's direction per method (Ahead with minus
+    without the adjustment, paired over experiments), the adjusted controllers against standing still, and
+    the target-aware state against the posture-only one and the oracle."""
+    phys = results["statistics"]["physics"]
+    alpha = 1.0 - phys["confidence"]
+    still, oracle = results["references"]["stationary"], results["references"]["oracle"]
+    lines = []
+    for method in METHODS:
+        d = phys["differences"][method]["with_adjustment"]
+        word, ahead = _difference_words(d["ahead"], n=d["experiments"], unit="points", alpha=alpha)
+        _, gain = _difference_words(d["max_gain"], n=d["experiments"], unit="units", alpha=alpha)
+        paper = results["paper"][method]
+        adjusted = phys["configs"][method]["with_adjustment"]
+        follows = (word == HOLDS and against_reference(adjusted["ahead"]["estimate"], adjusted["ahead"]["ci"],
+                                                       still["ahead"]) == "above"
+                   and against_reference(adjusted["max_gain"]["estimate"], adjusted["max_gain"]["ci"],
+                                         still["max_gain"]) == "above")
+        lines.append(
+            f"- **{method}**: the paper's direction (Ahead rises with the adjustment) **{word}**: Ahead {ahead}, "
+            f"max gain {gain} (paper: Ahead {paper['without_adjustment']['ahead']:g} -> "
+            f"{paper['with_adjustment']['ahead']:g}). With the adjustment, {_against_still(adjusted, still)}: "
+            + ("the adjusted controllers follow better than standing still." if follows else
+               "no following is shown (a rise that stays at or below standing still's Ahead and max gain comes "
+               "from stopping, not from following)."))
+    ext = results["statistics"].get("extension")
+    if ext is not None:
+        d = ext["physics"]["differences"]["proposed"]["target_aware"]
+        row = ext["physics"]["configs"]["proposed"]["target_aware"]
+        word_a, ahead = _difference_words(d["ahead"], n=d["experiments"], unit="points", alpha=alpha)
+        word_g, gain = _difference_words(d["max_gain"], n=d["experiments"], unit="units", alpha=alpha)
+        share = row["max_gain"]["estimate"] / oracle["max_gain"] if oracle["max_gain"] > 0 else float("nan")
+        lines.append(
+            f"- **target-aware state [ours]** minus posture-only (proposed, adjusted): Ahead {ahead}, "
+            f"**{word_a}**; max gain {gain}, **{word_g}**. {_against_still(row, still)}; against the oracle: Ahead "
+            f"{row['ahead']['estimate']:.1f} % vs {oracle['ahead']:.1f} %, max gain {share:.2f} of its "
+            f"{oracle['max_gain']:.2f}.")
+    return "\n".join(lines)
+
+
+def correction_block(results: dict) -> str:
+    """The in-context correction of every configuration of a run: physics gain on the report episodes before
+    and after (the kept round minus round 0, paired), the selection episodes' change beside it, and the
+    per-round report means; a run whose round was chosen on the episodes that reported it says so."""
+    configs = {f"{m}/{c}": results["configs"][m][c] for m in METHODS for c in TABLE_REWARDS}
+    configs.update(results.get("extension", {}))
+    lines = ["| configuration | rounds | physics gain per round (report episodes) | kept minus round 0 [95%] | "
+             "test | verdict | on the selection episodes |", "|---|---|---|---|---|---|---|"]
+    legacy = False
+    alpha = 1.0 - results["statistics"]["physics"]["confidence"]
+    for name, r in configs.items():
+        if "correction" not in r:
+            continue
+        s = correction_summary(r["correction"], seed=results["config"]["seed"])
+        if s.get("selected_on_reported_episodes"):
+            legacy = True
+            per = " / ".join(f"{g:.2f}" for g in s["per_round"]["physics_gain"])
+            lines.append(f"| {name} | {s['rounds']} | {per} (the episodes it was chosen on) | not estimated | | | |")
+            continue
+        c = s["physics_gain_change"]
+        p = None if c["test"] is None else c["test"]["p_value"]
+        per = " / ".join(f"{g:.2f}" for g in s["per_round"]["report_gain"])
+        lines.append(f"| {name} | {s['rounds']} | {per} | {signed_ci(c['mean'], c['ci95'])} | "
+                     f"{evidence(p, c['n'])} | {verdict(c['mean'], c['ci95'], p, alpha=alpha)} | "
+                     f"{s['selection_gain_change']['mean']:+.2f} |")
+    if len(lines) == 2:
+        return "This run used no in-context correction (`--correction-rounds 0`)."
+    if legacy:
+        lines += ["", "This run predates the report episodes: each experiment kept the round with the largest "
+                      "physics gain on the same episodes that report it, so its \"corrected minus uncorrected\" is "
+                      ">= 0 by construction and is not an estimate; only the per-round gains are shown."]
+    else:
+        lines += ["", "The round is kept on the selection episodes (the training task's, from the start posture); "
+                      "the gains are on report episodes (start yaws from a stream of their own) that neither "
+                      "corrected the model nor chose the round, so the change can come out negative. The last "
+                      "column is the same change on the selection episodes, >= 0 by construction."]
+    return "\n".join(lines)
+
+
+def _register(run: str) -> None:
+    source = f"docs/results/{run}/results.json"
+    fragment(f"{run}-table", source)(configurations_table)
+    fragment(f"{run}-findings", source)(findings)
+    fragment(f"{run}-correction", source)(correction_block)
+
+
+for _run in ("moving_target-default", "moving_target-reproduce-16x100"):
+    _register(_run)
