@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 from ...stats.verdict import HOLDS, evidence, signed_ci, verdict
 from ..registry import fragment
 
-__all__ = ["require", "fig2_qs", "fig2_physics", "physics_protocol_cost", "moving_target_paths"]
+__all__ = ["require", "fig2_qs", "fig2_qs_finding", "fig2_physics", "physics_protocol_cost", "moving_target_paths"]
 
 QS_100x200 = "docs/results/fixed_target-qs-100x200/results.json"
 PHYSICS_4x10 = "docs/results/fixed_target-physics-4x10/results.json"
@@ -108,11 +108,9 @@ def _fig2_rows(results: Mapping, *, generations: Sequence[int], model_words: str
     ]
 
 
-@fragment("fig2-qs", QS_100x200)
-def fig2_qs(results: dict) -> str:
-    """The README's Fig. 2 table on the quasi-static model and its bold finding: the crossover
-    finding's word comes from the paired last-10-generation comparison, the threshold's from how many
-    experiments ever crossed it."""
+def _fig2_qs_finding(results: Mapping) -> str:
+    """The bold finding of Fig. 2 on the quasi-static model: the crossover's word from the paired
+    last-10-generation comparison, the threshold's from how many experiments ever crossed it."""
     summary = require(results, "fig2")
     word, numbers = _crossover_finding(summary)
     reached = {m: require(summary, f"methods.{m}.reached") for m in METHODS}
@@ -120,21 +118,31 @@ def fig2_qs(results: dict) -> str:
     g = require(results, "config.generations")
     threshold = require(summary, "threshold")
     curves = {m: require(summary, f"methods.{m}.mean_curve") for m in METHODS}
-    crossover = ("reproduces on this model" if word == HOLDS else f"{word} on this model")
+    crossover = "reproduces on this model" if word == HOLDS else f"{word} on this model"
     threshold_words = (f"its threshold cannot: no experiment of either method exceeds {threshold:g} in {g} "
                        f"generations" if not any(reached.values()) else
                        f"{reached['conventional']} and {reached['proposed']} of {b} experiments exceed "
                        f"{threshold:g}")
     final = {m: require(summary, f"final_gain_comparison.{m}_last10.mean") for m in METHODS}
     share = 100 * require(summary, "final_gain_comparison.difference.mean") / 40.0
-    return "\n".join(_fig2_rows(results, generations=(1, 10, 50, 100, 200), model_words="quasi-static model") + [
-        "",
-        f"**The paper's crossover finding {crossover}; {threshold_words}.** The neighboring crossover is "
-        f"ahead over the last 10 generations: {numbers} (the difference is {share:.0f} % of the maximum "
-        f"gain of 40). The mean curves go from {curves['proposed'][0]:.2f} to {final['proposed']:.2f} "
-        f"(proposed) and from {curves['conventional'][0]:.2f} to {final['conventional']:.2f} (conventional, "
-        f"means over the last 10 generations).",
-    ])
+    return (f"**The paper's crossover finding {crossover}; {threshold_words}.** Proposed minus conventional "
+            f"over the last 10 generations: {numbers} ({share:.0f} % of the maximum gain of 40). The mean "
+            f"curves go from {curves['proposed'][0]:.2f} to {final['proposed']:.2f} (proposed) and from "
+            f"{curves['conventional'][0]:.2f} to {final['conventional']:.2f} (conventional; means over the last "
+            f"10 generations).")
+
+
+@fragment("fig2-qs", QS_100x200)
+def fig2_qs(results: dict) -> str:
+    """The README's Fig. 2 table on the quasi-static model and its bold finding."""
+    return "\n".join(_fig2_rows(results, generations=(1, 10, 50, 100, 200), model_words="quasi-static model")
+                     + ["", _fig2_qs_finding(results)])
+
+
+@fragment("fig2-qs-finding", QS_100x200)
+def fig2_qs_finding(results: dict) -> str:
+    """The same finding alone, for docs/algorithm.md section 9."""
+    return _fig2_qs_finding(results)
 
 
 @fragment("fig2-physics", PHYSICS_4x10)
@@ -218,10 +226,11 @@ def physics_protocol_cost(physics: dict, paper_run: dict, canonical: dict) -> st
         f"experiment-generations, generation 1 shared by the methods) at the 4 x 10 run's rates, "
         f"{per:,.0f} new pairs per experiment-generation ({pairs:,} pairs over {units} experiment-generations) "
         f"and {rate:.0f} pairs per worker CPU-second ({measured:,} pairs measured in {cpu:,.0f} CPU-seconds), is "
-        f"about {_sci(total)} pairs, **about {_sig(hours):,.0f} core-hours of measurement** (about "
+        f"about {_sci(total)} pairs, **about {_sig(hours):,g} core-hours of measurement** (about "
         f"{_sig(hours / 64):g} hours on 64 cores). The canonical-80 4 x {require(canonical, 'config.generations')} "
         f"run measured {c_per:,.0f} pairs per experiment-generation at {c_rate:.0f} per CPU-second, which gives "
-        f"about {_sig(c_hours):,.0f} core-hours; that task's runs visit more distinct postures.")
+        f"about {_sig(c_hours):,g} core-hours at the same protocol; the estimate above is from the newer run, "
+        f"at the default calibration.")
 
 
 @fragment("moving-target-paths", PATHS)
