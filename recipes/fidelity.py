@@ -75,7 +75,7 @@ from pathlib import Path
 from envs.robot import RobotConfig
 from envs.transitions.fidelity_report import CANONICAL_GAITS, format_report
 from envs.transitions.fidelity_trade_off import DEFAULT_VARIANTS, format_trade_off, parse_variants, trade_off
-from envs.transitions.models import TRANSITION_MODELS, check_model_kind, make_transition_model
+from envs.transitions.models import check_model_kind, make_transition_model
 from qdsega_torch.evaluation.fidelity import fidelity_report
 from qdsega_torch.evaluation.on_policy_report import ON_POLICY_DEFAULTS, format_on_policy, on_policy_report
 from qdsega_torch.runs.recipe_run import atomic_write_json, cli, parse_dataclass_args
@@ -107,8 +107,9 @@ class Args:
     on_policy: bool = False
     """Instead of the fidelity report: each model's error on the steps learned controllers (trained on
     it) and the oracle take in full physics, by what precedes the step."""
-    on_policy_models: str = ",".join(TRANSITION_MODELS)
-    """On-policy: the transition models (comma-separated names) that train controllers and are compared."""
+    on_policy_models: str = "physics,quasi-static"
+    """On-policy: the transition models (comma-separated names among ``TRANSITION_MODELS``: physics,
+    quasi-static, learned) that train controllers and are compared."""
     on_policy_experiments: int = ON_POLICY_DEFAULTS["experiments"]
     """On-policy: QDSEGA experiments per model (each one controller rolled out in physics)."""
     on_policy_generations: int = ON_POLICY_DEFAULTS["generations"]

@@ -72,7 +72,8 @@ class Args(QDSEGARunArgs):
     preset: str = "default"
     """``smoke`` (tests), ``default`` (< 20 min here) or ``paper`` (the paper's protocol)."""
     model: str = "physics"
-    """Training model: ``physics`` (PyBullet, measured once) or ``quasi-static``; the replay stays physics."""
+    """Training model: ``physics`` (PyBullet, measured once), ``quasi-static`` or ``learned`` (the shipped fit to
+    measured pairs; a labelled fast model); the replay stays physics."""
     replot: str | None = None
     """Only redraw ``fig2.png`` of the finished run in this folder (from its results.json)."""
 

@@ -86,7 +86,7 @@ class Args:
     crossover: str = "uniform"
     """``uniform`` (conventional) or ``neighboring`` (proposed)."""
     model: str = "quasi-static"
-    """Transition model for learning: ``quasi-static`` or ``physics``."""
+    """Transition model for learning: ``quasi-static``, ``physics`` or ``learned``."""
     experiments: int | None = None
     """Experiments per variant."""
     generations: int | None = None

@@ -38,7 +38,7 @@ class Args:
     """Options of the diagnostics."""
 
     model: str = "quasi-static"
-    """Transition model: ``quasi-static`` or ``physics``."""
+    """Transition model: ``quasi-static``, ``physics`` or ``learned``."""
     experiments: int = 8
     """Experiments (populations) per measurement."""
     repeats: int = 6

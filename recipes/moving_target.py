@@ -81,7 +81,7 @@ class Args(QDSEGARunArgs):
     on 2 cores), ``paper`` (the paper's protocol in physics) or ``reproduce`` (the paper's protocol on the
     quasi-static model, every final controller evaluated in physics)."""
     model: str | None = None
-    """Training model: ``physics`` (PyBullet, measured once) or ``quasi-static`` (default: physics; the
+    """Training model: ``physics`` (PyBullet, measured once), ``quasi-static`` or ``learned`` (default: physics; the
     ``reproduce`` preset: quasi-static); the evaluation stays physics."""
     episodes: int | None = None
     """Moving-target evaluation episodes per experiment, in physics and on the model."""

@@ -12,7 +12,7 @@ checkpointed seed from :mod:`qdsega_torch.runs.ppo_run`. Training uses ``ClipPPO
 - ``--env model`` (default): a batched ``PostureModelEnv``: B robots on the ``--model``
   transition model (``physics``: pairs not measured yet are measured in PyBullet on demand and
   cached, on disk with ``--cache-dir``, so reruns only look them up; ``quasi-static``: tensor
-  math), or
+  math; ``learned``: the shipped network fitted to measured pairs), or
 - ``--env physics``: a ``ParallelEnv`` of full-physics ``LeggedRobotEnv``.
 
 After training, the greedy (mode) policy is evaluated for ``--episodes`` episodes in full physics

@@ -6,12 +6,12 @@ from envs import TRANSITION_MODELS, make_transition_model
 
 
 def test_model_names():
-    assert TRANSITION_MODELS == ("physics", "quasi-static")
+    assert TRANSITION_MODELS == ("physics", "quasi-static", "learned")
 
 
 @pytest.mark.parametrize("kind", ["mujoco", "Physics", ""])
 def test_unknown_model_names_the_option_and_the_choices(kind):
-    with pytest.raises(ValueError, match=rf"--model '{kind}' is unknown; choose one of physics, quasi-static"):
+    with pytest.raises(ValueError, match=rf"--model '{kind}' is unknown; choose one of physics, quasi-static, learned"):
         make_transition_model(kind)
 
 

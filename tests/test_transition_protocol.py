@@ -1,4 +1,4 @@
-"""Both transition models satisfy envs.transitions.TransitionModel: what PostureModelEnv, QDSEGA,
+"""Every transition model satisfies envs.transitions.TransitionModel: what PostureModelEnv, QDSEGA,
 the fidelity tools and the recipes call on a model."""
 
 import pytest
@@ -8,6 +8,7 @@ from tensordict import TensorDict
 import envs
 from envs.robot import RobotConfig
 from envs.transitions import TransitionModel
+from envs.transitions.learned import LearnedTransitionModel
 from envs.transitions.measured_model import PostureTransitionModel
 from envs.transitions.models import TRANSITION_MODELS
 from envs.transitions.quasi_static import QuasiStaticModel
@@ -28,9 +29,10 @@ def test_the_protocol_is_exported_and_names_what_the_users_call():
     assert not isinstance(NoTable(), TransitionModel)
 
 
-@pytest.mark.parametrize("make", [QuasiStaticModel, lambda: PostureTransitionModel(private_cache=True)],
-                         ids=["quasi-static", "physics"])
-def test_both_models_satisfy_the_protocol(make):
+@pytest.mark.parametrize("make", [QuasiStaticModel, lambda: PostureTransitionModel(private_cache=True),
+                                  LearnedTransitionModel.default],
+                         ids=["quasi-static", "physics", "learned"])
+def test_every_model_satisfies_the_protocol(make):
     with make() as model:
         assert isinstance(model, TransitionModel)
         assert model.kind in TRANSITION_MODELS

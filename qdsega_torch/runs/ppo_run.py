@@ -48,7 +48,8 @@ class PPOArgs:
     env: str = "model"
     """Training env: ``model`` (batched PostureModelEnv on --model) or ``physics`` (ParallelEnv of LeggedRobotEnv)."""
     model: str = "physics"
-    """Transition model of --env model and the model evaluation: ``physics`` (PyBullet) or ``quasi-static``."""
+    """Transition model of --env model and the model evaluation: ``physics`` (PyBullet), ``quasi-static``
+    or ``learned``."""
     reward: str = "progress"
     """Reward: ``progress`` (the paper's "without adjustment") or ``adjusted`` (its eqs. 1-6)."""
     total_frames: int = 3072

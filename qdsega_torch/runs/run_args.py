@@ -32,7 +32,8 @@ class QDSEGARunArgs:
     preset: str = "default"
     """The run's sizes by name (each recipe lists its presets)."""
     model: str | None = "physics"
-    """Training model: ``physics`` (PyBullet, measured once) or ``quasi-static``; the evaluation stays physics."""
+    """Training model: ``physics`` (PyBullet, measured once), ``quasi-static`` or ``learned`` (the shipped fit to
+    measured pairs; a labelled fast model); the evaluation stays physics."""
     experiments: int | None = None
     """Independent experiments per configuration (the paper: 100)."""
     generations: int | None = None
