@@ -63,6 +63,7 @@ turn), for every model and controller group, with each episode's physics and mod
 
     python recipes/fidelity.py --json /tmp/fid.json
     python recipes/fidelity.py --on-policy --workers 2 --json docs/results/fidelity-on-policy.json
+    python recipes/fidelity.py --gaits --json /tmp/gaits.json   # the named gaits on every model and in physics
     python recipes/fidelity.py --trade-off --variants "default;substeps=30;substeps=45;global_cfm=8e-3"
 """
 
@@ -118,6 +119,11 @@ class Args:
     """On-policy: QDSEGA population size n (the physics-measured model measures its n x n pairs)."""
     on_policy_trials: int = ON_POLICY_DEFAULTS["trials"]
     """On-policy: Q-learning trials per generation."""
+    gaits: bool = False
+    """Instead of the fidelity report: the named gaits (``envs.transitions.fidelity.WALKED_GAITS``) walked
+    ``--steps`` steps on each of ``--gait-models`` and in full physics: forward distance and heading."""
+    gait_models: str = "physics,quasi-static,learned"
+    """Gaits: the transition models (comma-separated names) walked beside full physics."""
     oracle_episodes: int = ON_POLICY_DEFAULTS["oracle_episodes"]
     """On-policy: oracle episodes on the moving target in physics (sides left, right, ..., seeded start yaws; 0 = none)."""
 
@@ -128,8 +134,10 @@ class Args:
             raise ValueError(f"--random-walks must be >= 0, got {self.random_walks}")
         if self.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {self.workers}")
-        if self.on_policy and self.trade_off:
-            raise ValueError("choose one of --on-policy and --trade-off")
+        if self.on_policy + self.trade_off + self.gaits > 1:
+            raise ValueError("choose one of --on-policy, --trade-off and --gaits")
+        for kind in [k.strip() for k in self.gait_models.split(",") if k.strip()]:
+            check_model_kind(kind)
         for kind in self.model_kinds():
             check_model_kind(kind)
         for name in ("on_policy_experiments", "on_policy_generations", "on_policy_population", "on_policy_trials"):
@@ -162,6 +170,22 @@ def main(argv=None) -> dict:
                 model.close()
         out["robot_config"] = RobotConfig().to_dict()
         print(format_on_policy(out))
+    elif args.gaits:
+        from envs.robot import LeggedRobot
+        from envs.transitions.fidelity import format_gait_walks, gait_walks
+
+        models = {kind: make_transition_model(kind, workers=args.workers, cache_dir=args.cache_dir)
+                  for kind in [k.strip() for k in args.gait_models.split(",") if k.strip()]}
+        robot = LeggedRobot(RobotConfig())
+        try:
+            table = gait_walks(models, steps=args.steps, robot=robot)
+            out = {"steps": args.steps, "gaits": table, "models": {k: m.stats() for k, m in models.items()},
+                   "robot_config": RobotConfig().to_dict()}
+        finally:
+            robot.close()
+            for model in models.values():
+                model.close()
+        print(format_gait_walks(table, args.steps))
     elif args.trade_off:
         variants = parse_variants(args.variants)
         print(f"trade-off: {len(variants)} variants x {len(CANONICAL_GAITS)} gaits x {args.steps} steps",

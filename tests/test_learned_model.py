@@ -288,3 +288,41 @@ def test_measured_pairs_check_their_shapes():
     with pytest.raises(ValueError, match="describe the same"):
         MeasuredPairs(torch.zeros(2, 12, dtype=torch.int64), torch.zeros(2, 12, dtype=torch.int64),
                       torch.zeros(3, 3), torch.zeros(2, dtype=torch.bool), torch.zeros(2, dtype=torch.bool))
+
+
+# ------------------------------------------------------------------------------ the recipe and the gait table
+def test_the_training_recipe_reports_the_held_out_table_and_saves(truth, tmp_path):
+    import json
+    import sys
+
+    from envs.posture import posture_index
+    from envs.transitions.store import SHARD_RECORD, encode_shard
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "recipes"))
+    import train_transition_model
+
+    config = RobotConfig()
+    src, dst = random_pairs(4, 24, seed=6)
+    out = truth(src, dst)
+    rec = np.zeros(len(src), dtype=SHARD_RECORD)
+    rec["src"], rec["dst"] = posture_index(src).numpy(), posture_index(dst).numpy()
+    rec["delta"] = out["delta"].double().numpy()
+    rec["flags"] = out["belly_contact"].numpy().astype(np.uint8)
+    (tmp_path / config.digest()).mkdir()
+    (tmp_path / config.digest() / "pairs-x.shard").write_bytes(encode_shard(rec, config.digest()))
+    results = train_transition_model.main(["--cache-dir", str(tmp_path), "--epochs", "2", "--hidden", "16",
+                                           "--members", "2", "--save", str(tmp_path / "m.pt"),
+                                           "--json", str(tmp_path / "r.json")])
+    assert set(results["held_out"]["rows"]) == {"learned", "quasi-static", "training mean"}
+    assert results["split"]["test_pairs"] > 0 and results["pairs"] == len(src)
+    assert json.loads((tmp_path / "r.json").read_text())["final"]["weights"] == str(tmp_path / "m.pt")
+    assert LearnedTransitionModel.load(tmp_path / "m.pt").metadata["pairs"] == len(src)
+
+
+def test_the_gait_table_walks_every_model(trained):
+    from envs.transitions.fidelity import format_gait_walks, gait_walks
+
+    table = gait_walks({"quasi-static": QuasiStaticModel(), "learned": trained}, steps=12)
+    assert set(table) == {"forward", "wave3", "fastest", "spin_left", "spin_right"}
+    assert table["forward"]["quasi-static"]["forward_m"] > 0.02
+    assert "| spin_left |" in format_gait_walks(table, 12)

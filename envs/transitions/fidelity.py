@@ -11,6 +11,9 @@ here measure the gap; ``recipes/fidelity.py`` and ``recipes/calibrate_quasi_stat
 - :func:`sequence_metrics`: the gap of one sequence from the two pose trajectories.
 - :func:`pair_agreement`: per-pair agreement of two models' tables (correlation of dx, dy,
   dyaw and agreement of the stuck flag), e.g. the quasi-static model over the measured pairs.
+- :func:`gait_walks` / :func:`format_gait_walks`: the named gaits walked on several models (and
+  optionally in full physics), forward distance and heading after ``steps`` steps: the quick
+  side-by-side of the models (``recipes/fidelity.py --gaits``).
 """
 
 from __future__ import annotations
@@ -33,7 +36,8 @@ if TYPE_CHECKING:
 
 __all__ = [
     "POSITION_TARGET_PCT", "HEADING_TARGET_DEG", "default_denominator", "sequence_metrics", "check_sequence",
-    "physics_rollout", "model_rollout", "pair_agreement", "cached_pairs",
+    "physics_rollout", "model_rollout", "pair_agreement", "cached_pairs", "WALKED_GAITS", "walk_summary",
+    "gait_walks", "format_gait_walks",
 ]
 
 POSITION_TARGET_PCT = 10.0
@@ -217,3 +221,48 @@ def cached_pairs(model: PostureTransitionModel) -> tuple[torch.Tensor, torch.Ten
     pair stored there, read on construction): ``(src, dst)`` ``[N, 12]`` int64 genes, in store order
     (:meth:`PostureTransitionModel.cached_pairs`)."""
     return model.cached_pairs()
+
+
+# =============================================================================== the named gaits on every model
+WALKED_GAITS = ("forward", "wave3", "fastest", "spin_left", "spin_right")
+"""The gaits :func:`gait_walks` walks by default: the straight ones (canonical, 3-phase wave, fastest)
+and the turns on the spot."""
+
+
+def walk_summary(poses) -> dict:
+    """Forward distance (m, along the start heading, from the start position) and heading turned (deg,
+    unwrapped: the sum of the wrapped per-step yaw changes) of a pose trajectory ``[N + 1, 3]``."""
+    p = _as_poses(poses)
+    c, s = math.cos(float(p[0, 2])), math.sin(float(p[0, 2]))
+    d = p[-1, :2] - p[0, :2]
+    turned = wrap_angle(p[1:, 2] - p[:-1, 2]).sum()
+    return {"forward_m": float(c * d[0] + s * d[1]), "heading_deg": math.degrees(float(turned))}
+
+
+def gait_walks(models: dict, gaits=WALKED_GAITS, steps: int = 100, *, robot: LeggedRobot | None = None) -> dict:
+    """``{gait: {model name: walk_summary}}``: every gait of ``gaits`` (names of
+    :data:`envs.gaits.GAITS`) walked ``steps`` steps from the all-zero posture on each model of
+    ``models`` (name -> :class:`TransitionModel`, composed from the origin) and, with ``robot``, in full
+    physics (one reset per gait, under ``"full physics"``)."""
+    from ..gaits import gait_sequence
+
+    start = np.zeros(NUM_LEGS, dtype=np.int64)
+    out = {}
+    for gait in gaits:
+        seq = gait_sequence(gait, steps)
+        row = {name: walk_summary(model_rollout(model, seq, start, np.zeros(3))["poses"])
+               for name, model in models.items()}
+        if robot is not None:
+            row["full physics"] = walk_summary(physics_rollout(robot, seq, start)["poses"])
+        out[gait] = row
+    return out
+
+
+def format_gait_walks(table: dict, steps: int = 100) -> str:
+    """:func:`gait_walks`'s table as Markdown: per gait and model, forward distance and heading."""
+    names = list(next(iter(table.values())))
+    lines = [f"| gait ({steps} steps) | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    for gait, row in table.items():
+        lines.append(f"| {gait} | " + " | ".join(f"{row[n]['forward_m']:.3f} m, {row[n]['heading_deg']:+.1f} deg"
+                                                   for n in names) + " |")
+    return "\n".join(lines)

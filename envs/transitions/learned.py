@@ -79,6 +79,9 @@ MIRROR_LEGS = tuple(leg ^ 1 for leg in range(NUM_LEGS))
 _MOTION_MIRROR = (1.0, -1.0, -1.0)  # dx stays, dy and dyaw change sign
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 """Where the package's shipped weights live (one file per robot digest)."""
+_NOT_DIGESTED = ("train_seconds", "torch")
+"""Metadata that says how the training went, not what the model is: left out of the digest, so the
+same seed and data give the same digest."""
 _QS_INPUTS = 4  # quasi-static dx, dy, dyaw (standardised) and belly contact
 _CHUNK_PAIRS = 32768  # pairs per forward pass of a large query (bounds the memory of table())
 
@@ -387,7 +390,8 @@ class LearnedTransitionModel:
         return src, dst
 
     def _weights_digest(self) -> str:
-        h = hashlib.sha256(json.dumps({"model": self.kind, **self.metadata}, sort_keys=True).encode())
+        facts = {k: v for k, v in self.metadata.items() if k not in _NOT_DIGESTED}
+        h = hashlib.sha256(json.dumps({"model": self.kind, **facts}, sort_keys=True).encode())
         for name, value in sorted(self.network.state_dict().items()):
             h.update(name.encode())
             h.update(value.detach().to("cpu", torch.float32).contiguous().numpy().tobytes())
