@@ -326,3 +326,20 @@ def test_the_gait_table_walks_every_model(trained):
     assert set(table) == {"forward", "wave3", "fastest", "spin_left", "spin_right"}
     assert table["forward"]["quasi-static"]["forward_m"] > 0.02
     assert "| spin_left |" in format_gait_walks(table, 12)
+
+
+@pytest.mark.slow
+def test_physics_is_mirror_symmetric_to_a_fraction_of_a_millimetre():
+    """The mirror augmentation's premise in physics itself: 16 measured steps and their mirrors (about
+    10 s). Measured: mean |difference| 0.1 mm (dx, dy) and 0.02 deg, against mean motions of 5.5 mm,
+    1.6 mm and 1.2 deg; the flags agree on all."""
+    from envs.transitions.measured_model import PostureTransitionModel
+
+    g = torch.Generator().manual_seed(0)
+    src = torch.randint(0, 4, (1, 12), generator=g).expand(16, 12)  # one source: one settle
+    dst = torch.randint(0, 4, (16, 12), generator=g)
+    with PostureTransitionModel(private_cache=True) as model:
+        out, mirrored = model(src, dst), model(*mirror_pairs(src, dst))
+    gap = (out["delta"] - mirror_motion(mirrored["delta"])).abs().mean(0)
+    assert float(gap[0]) < 1e-3 and float(gap[1]) < 1e-3 and float(gap[2]) < 0.002  # m, m, rad
+    assert torch.equal(out["stuck"], mirrored["stuck"])
