@@ -155,12 +155,14 @@ class PairEnsemble(torch.nn.Module):
         """``codes`` ``[N, 12]`` (the same pairs for every member) or ``[members, N, 12]`` (each
         member its own batch); ``extra`` ``[N, k]`` / ``[members, N, k]``. Returns ``[members, N, 5]``."""
         m = self.members
-        member = torch.arange(m, device=codes.device).view(m, 1)
         if codes.ndim == 2:
             codes = codes.unsqueeze(0).expand(m, -1, -1)
-        h = self.bias0
-        for leg in range(NUM_LEGS):  # embedding rows summed leg by leg: [members, N, hidden]
-            h = h + self.embed[member, codes[..., leg]]
+        n = codes.shape[1]
+        # member e's rows of E are rows e * 192 + code of the stacked table; one bag of 12 rows per pair
+        offset = (torch.arange(m, device=codes.device) * (NUM_LEGS * CODES_PER_LEG)).view(m, 1, 1)
+        table = self.embed.reshape(m * NUM_LEGS * CODES_PER_LEG, self.hidden)
+        h = torch.nn.functional.embedding_bag((codes + offset).reshape(m * n, NUM_LEGS), table, mode="sum")
+        h = h.view(m, n, self.hidden) + self.bias0
         if self.extra_weight is not None:
             if extra is None:
                 raise ValueError(f"this ensemble takes {self.extra} extra inputs per pair; none were given")
