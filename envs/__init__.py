@@ -5,7 +5,10 @@
 - :class:`PostureModelEnv`: ``B`` robots stepped by composing measured motions (``batch_size=[B]``).
 - :class:`QuasiStaticModel` (:class:`QuasiStaticConfig`): the robot as a statically stable walker, computed
   from its geometry in tensor math: an instant, idealised second model with the transition model's interface.
-- :func:`make_transition_model`: a transition model by name (``TRANSITION_MODELS``: physics, quasi-static);
+- :class:`LearnedTransitionModel`: an ensemble of small networks fitted to measured pairs, the package's
+  shipped weights for the default robot (a labelled fast model, not physics).
+- :func:`make_transition_model`: a transition model by name (``TRANSITION_MODELS``: physics, quasi-static,
+  learned);
   :class:`TransitionModel`: the protocol both models satisfy.
 - :class:`Task` (:class:`TaskConfig`): the task (target, reward, settings, head offset) as one value.
 """
@@ -17,6 +20,7 @@ from .task import Task, TaskConfig
 
 __all__ = [
     "LeggedRobotEnv", "PostureModelEnv", "PostureTransitionModel", "QuasiStaticModel", "QuasiStaticConfig",
+    "LearnedTransitionModel",
     "LeggedRobot", "RobotConfig", "Task", "TaskConfig", "TransitionModel",
     "forward_cycle", "turn_left_cycle", "turn_right_cycle", "gait_sequence", "wave_cycle", "fastest_cycle",
     "genes_to_bits", "bits_to_genes", "posture_index", "posture_from_index", "validate_genes",
@@ -37,6 +41,9 @@ def __getattr__(name):  # lazy: importing envs must not import torchrl or start 
     if name in ("QuasiStaticModel", "QuasiStaticConfig"):
         from .transitions import quasi_static
         return getattr(quasi_static, name)
+    if name == "LearnedTransitionModel":
+        from .transitions.learned import LearnedTransitionModel
+        return LearnedTransitionModel
     if name == "TransitionModel":
         from .transitions.protocol import TransitionModel
         return TransitionModel
