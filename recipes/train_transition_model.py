@@ -46,7 +46,6 @@ COMPARISON = {
     "no mirror": {"mirror": False, "symmetrize": False},
     "mse loss": {"loss": "mse"},
     "hidden 128": {"hidden": 128},
-    "3 layers": {"layers": 3},
     "onehot+qs-residual": {"features": "onehot+qs-residual"},
 }
 """``--compare``: the variants trained beside the chosen settings, each a change of them."""
