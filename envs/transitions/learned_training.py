@@ -201,7 +201,7 @@ class TrainingConfig:
     """Motion loss on the standardised targets: ``huber`` or ``mse``."""
     flag_weight: float = 0.5
     """Weight of the flags' binary cross-entropy beside the motion loss."""
-    epochs: int = 30
+    epochs: int = 20
     """Passes over the training pairs (mirrors included)."""
     batch_size: int = 512
     """Pairs per step and member."""
