@@ -339,11 +339,13 @@ class QDSEGA(TaskHolder):
                 f"checkpoint holds a Q-table of shape {tuple(state['q_table'].shape)}, this run needs {want} "
                 f"(QDSEGAConfig.state={self.config.state!r}, sectors={self.config.num_sectors})"
             )
-        self.population = state["population"].to(self.device)
-        self.q_table = state["q_table"].to(self.device)
+        # copies: learning updates the Q-table in place, and must never change the caller's state (a checkpoint,
+        # or the trained state that the correction and its control both start from)
+        self.population = state["population"].to(self.device, copy=True)
+        self.q_table = state["q_table"].to(self.device, copy=True)
         self.generation = int(state["generation"])
         best = state.get("best")
-        self.best = None if best is None else {k: v.to(self.device) for k, v in best.items()}
+        self.best = None if best is None else {k: v.to(self.device, copy=True) for k, v in best.items()}
         for g, s in zip(self.generators, state["generators"]):
             g.set_state(s)
 

@@ -75,6 +75,10 @@ class Args(QDSEGARunArgs):
     """Training model: ``physics`` (PyBullet, measured once) or ``quasi-static``; the replay stays physics."""
     replot: str | None = None
     """Only redraw ``fig2.png`` of the finished run in this folder (from its results.json)."""
+    correction_control: bool = False
+    """Also run the in-context correction's choose-only control (the same rounds, episodes and choice on a
+    model that never observes a step): the correction's own effect is the corrected minus the control
+    (``docs/algorithm.md`` section 11). Doubles the correction's cost."""
 
 
 def parse_args(argv=None) -> Args:
@@ -85,11 +89,14 @@ def effective_config(args: Args) -> dict:
     """The whole effective configuration (validated), saved with the results."""
     values = preset_values(args, PRESETS)
     check_run_options(args)
+    if args.correction_control and not args.correction_rounds:
+        raise ValueError("--correction-control needs --correction-rounds >= 1 (the control repeats the correction's "
+                         "rounds without correcting)")
     qdsega = {method: qdsega_config(args, values, crossover=crossover, target="fixed", reward="progress")
               for method, crossover in METHODS.items()}
     return {"preset": args.preset, "model": args.model, **values, "seed": args.seed, "threshold": THRESHOLD,
             "qdsega": qdsega, "robot": RobotConfig().to_dict(), "task": dataclasses.asdict(TaskConfig()),
-            "calibration": TaskConfig().calibration, "correction": {"rounds": args.correction_rounds}}
+            "calibration": TaskConfig().calibration, "correction": {"rounds": args.correction_rounds, "control": args.correction_control}}
 
 
 def main(argv=None) -> dict:
@@ -160,6 +167,13 @@ def main(argv=None) -> dict:
                         device=args.device, log=lambda msg, m=method: bar.set_description(f"{m}: {msg}"))
                     record = correction.to_dict()
                     state["results"][method] = {"physics_gain": record["selection_gain"][0], "correction": record}
+                    if args.correction_control:  # the same rounds and choice, the model never corrected
+                        _, control = correct_trained(
+                            config["qdsega"][method], final, model, experiments=config["experiments"],
+                            seed=config["seed"], rounds=args.correction_rounds, backend=args.qlearning_backend,
+                            device=args.device, observe=False,
+                            log=lambda msg, m=method: bar.set_description(f"{m} (control): {msg}"))
+                        state["results"][method]["correction_control"] = control.to_dict()
                 else:
                     state["results"][method] = {"physics_gain": physics_gains(final["population"].cpu(),
                                                                               final["q_table"].cpu())}
@@ -192,6 +206,9 @@ def main(argv=None) -> dict:
         if "correction" in state["results"][method]:
             corr = state["results"][method]["correction"]
             methods[method]["correction"] = {**corr, "summary": correction_summary(corr, seed=config["seed"])}
+        if "correction_control" in state["results"][method]:
+            ctrl = state["results"][method]["correction_control"]
+            methods[method]["correction_control"] = {**ctrl, "summary": correction_summary(ctrl, seed=config["seed"])}
     results = {"preset": args.preset, "model": config["model"], "evaluation_model": "physics", "config": config,
                "methods": methods, "comparison": summary["comparison"], "fig2": summary,
                "run": {"elapsed_s": round(time.time() - t0, 1), "host": host_info(), "transitions": model.stats(),
@@ -218,6 +235,8 @@ def main(argv=None) -> dict:
               f"{sum(m['final_physics_gain']) / len(m['final_physics_gain']):6.2f})")
         if "correction" in m:
             print("  " + correction_line(m["correction"]["summary"]))
+        if "correction_control" in m:
+            print("  choose-only control: " + correction_line(m["correction_control"]["summary"]))
     print("\n".join(fig2_lines(summary)))
     print(f"results: {out / 'results.json'}; figure: {out / 'fig2.png'}")
     return results

@@ -269,3 +269,28 @@ def test_the_summary_reports_the_report_episodes_and_flags_the_old_selection():
     legacy = correction_summary(old)
     assert legacy["selected_on_reported_episodes"] and "physics_gain_change" not in legacy
     assert "no change is estimated" in correction_line(legacy)
+
+
+def test_loading_a_state_never_aliases_it_so_the_correction_and_its_control_start_alike():
+    from qdsega_torch.evaluation.correction import correct_in_physics
+
+    runner = _tiny_runner(2, seed=7)
+    state = runner.state_dict()
+    before = state["q_table"].clone()
+    runner.load_state_dict(state)
+    runner.step(evolve=False)  # learning updates the runner's table in place
+    assert torch.equal(state["q_table"], before)
+
+    def constant(population, q_table, start, side, start_yaw_deg):
+        src = population[start][None]
+        return 1.0, {"src": src, "dst": src, "delta": torch.zeros(1, 3, dtype=torch.float64),
+                     "stuck": torch.zeros(1, dtype=torch.bool), "fallen": torch.zeros(1, dtype=torch.bool)}
+
+    results = []
+    for observe in (True, False):
+        r = _tiny_runner(2, seed=7)
+        r.load_state_dict(state)
+        results.append(correct_in_physics(r, rounds=1, episode=constant, observe=observe))
+    corrected, control = results
+    assert torch.equal(corrected.model_gain[0], control.model_gain[0])  # the same round 0
+    assert control.observed_pairs.sum() == 0 and corrected.observed_pairs[1].sum() > 0

@@ -23,6 +23,12 @@ come out negative, and does where the correction does not help: choosing the bes
 selection gains always looks like a rise on those same episodes, which is why the selection gain is
 recorded but is not the estimate.
 
+Choosing the best of R + 1 controllers helps by itself, whatever the model learns; the *choose-only
+control* (``observe=False``: the same rounds, episodes and choice on a model that never observes a step)
+measures that part, so the correction's own effect is the corrected run's kept gain minus the control's
+(``recipes/fixed_target.py --correction-control``), and "round R alone minus round 0" is the effect of a
+number of rounds fixed in advance, with no choice at all.
+
 Every round costs, per experiment, one selection episode per correction side and ``report`` report
 episodes (about 100 steps each, 2-3 s on one core), and one generation of Q-learning; nothing new is
 measured for the model.
@@ -131,13 +137,16 @@ def physics_episode(env: LeggedRobotEnv, population: torch.Tensor, q_table: torc
 
 
 def correct_in_physics(runner, *, rounds: int, weight: float = 1.0, report: int = REPORT_EPISODES, seed: int = 0,
-                       episode: EpisodeRunner | None = None,
+                       observe: bool = True, episode: EpisodeRunner | None = None,
                        log: Callable[[str], None] | None = None) -> CorrectionResult:
     """Run the correction of the module docstring on a trained ``runner`` (a ``QDSEGA`` after its last
     generation) for ``rounds`` rounds, with ``report`` report episodes per experiment and round drawn
     from ``seed`` (:func:`report_episodes`). On return ``runner.q_table`` holds each experiment's kept
     controller and ``runner.model`` is the corrected model (a :class:`~envs.transitions.CorrectedModel`,
     its ``base`` the model trained on). ``rounds = 0`` only measures the controllers in physics.
+    ``observe = False`` is the *choose-only control*: the same rounds of Q-learning, episodes and choice,
+    but the model never observes a step (it stays the model trained on), so what the control's kept
+    round gains is what choosing among ``rounds + 1`` relearned controllers in physics gives by itself.
     ``episode`` runs one greedy episode (default: full physics, :func:`physics_episode`; tests pass a
     known truth)."""
     for name, value, low in (("rounds", rounds, 0), ("report", report, 1)):
@@ -185,7 +194,7 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0, report: int 
             observed.append([len(o) for o in model.observations])
             for b, eps_b in enumerate(round_eps):  # what this round's controllers met, for the next round
                 for steps in eps_b:
-                    if steps["src"].shape[0]:
+                    if observe and steps["src"].shape[0]:
                         model.observations[b].add(steps["src"], steps["dst"], steps["delta"], steps["stuck"],
                                                   steps["fallen"])
             model_gain.append(gain_m.cpu().to(torch.float64))
@@ -210,15 +219,15 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0, report: int 
 
 
 def correct_trained(config: dict, state: dict, model, *, experiments: int, seed: int, rounds: int,
-                    task_config=None, backend: str = "auto", device: str = "cpu",
+                    task_config=None, backend: str = "auto", device: str = "cpu", observe: bool = True,
                     log: Callable[[str], None] | None = None):
     """:func:`correct_in_physics` on a trained configuration: ``config`` (a ``QDSEGAConfig`` as a dict) and
     ``state`` (its runner's ``state_dict()`` after the last generation) on ``model``, the run's
-    ``experiments`` and ``seed``. Returns ``(runner, CorrectionResult)``; ``runner.q_table`` holds the
-    kept controllers and ``runner.model`` the corrected model."""
+    ``experiments`` and ``seed`` (``observe = False``: the choose-only control). Returns ``(runner,
+    CorrectionResult)``; ``runner.q_table`` holds the kept controllers and ``runner.model`` the corrected model."""
     from ..qdsega import QDSEGA, QDSEGAConfig
 
     runner = QDSEGA(QDSEGAConfig.from_dict(config), model, experiments=experiments, seed=seed,
                     task_config=task_config, backend=backend, device=device)
     runner.load_state_dict(state)
-    return runner, correct_in_physics(runner, rounds=rounds, seed=seed, log=log)
+    return runner, correct_in_physics(runner, rounds=rounds, seed=seed, observe=observe, log=log)

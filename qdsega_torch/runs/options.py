@@ -114,7 +114,9 @@ def run_cost(config: dict, *, configurations: int, target: str, reward: str, epi
         from ..evaluation.correction import REPORT_EPISODES
 
         episodes_per_round = (1 if target == "fixed" else 2) + REPORT_EPISODES
+        runs = 2 if config["correction"].get("control") else 1  # the choose-only control repeats it all
         out["correction_physics_core_hours"] = round(
-            configurations * e * (rounds + 1) * episodes_per_round * 100 * 0.02 / 3600, 2)
-        out["correction_learn_hours"] = round(configurations * e * rounds * config["trials"] * 100 / rate / 3600, 2)
+            runs * configurations * e * (rounds + 1) * episodes_per_round * 100 * 0.02 / 3600, 2)
+        out["correction_learn_hours"] = round(
+            runs * configurations * e * rounds * config["trials"] * 100 / rate / 3600, 2)
     return out
