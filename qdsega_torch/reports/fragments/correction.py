@@ -41,24 +41,28 @@ def _change_cells(after: list[float], before: list[float], *, seed: int) -> str:
             f"{verdict(diff['mean'], diff['ci95'], p)}")
 
 
+def _kept_gains(correction: dict, k: int) -> tuple[list[float], list[float], list[float]]:
+    """What ``--correction-rounds k`` keeps: per experiment (report gain, model gain, selection gain)."""
+    kept = kept_by_round(correction["selection_gain"], k)
+    return ([correction["report_gain"][r][b] for b, r in enumerate(kept)],
+            [correction["model_gain"][r][b] for b, r in enumerate(kept)],
+            [correction["selection_gain"][r][b] for b, r in enumerate(kept)])
+
+
 def ablation_rows(correction: dict, *, label: str, seed: int) -> list[str]:
     """One Markdown row per ``k`` of one configuration's correction record (``CorrectionResult.to_dict``)."""
     if "report_gain" not in correction:
         raise KeyError(f"{label}: the correction record has no 'report_gain' (a run from before the report "
                        "episodes, whose rounds were chosen on the episodes that report them)")
-    model, selection, report = correction["model_gain"], correction["selection_gain"], correction["report_gain"]
+    report, selection = correction["report_gain"], correction["selection_gain"]
     rows = []
-    for k in range(len(model)):
-        kept = kept_by_round(selection, k)
-        phys = [report[r][b] for b, r in enumerate(kept)]
-        mod = [model[r][b] for b, r in enumerate(kept)]
-        sel = [selection[r][b] for b, r in enumerate(kept)]
+    for k in range(len(report)):
+        phys, mod, sel = _kept_gains(correction, k)
         ratio, lowest = _ratio(phys, mod)
         ratio_txt = "n/a" if ratio["mean"] is None else signed_ci(ratio["mean"], ratio["ci95"], ".2f")
         low_txt = "n/a" if lowest is None else f"{lowest:.2f}"
-        first = label if k == 0 else ""
-        cells = (f"| {first} | {k} | {sum(mod) / len(mod):.2f} | {sum(phys) / len(phys):.2f} | {ratio_txt} | "
-                 f"{low_txt} | ")
+        cells = (f"| {label if k == 0 else ''} | {k} | {sum(mod) / len(mod):.2f} | {sum(phys) / len(phys):.2f} | "
+                 f"{ratio_txt} | {low_txt} | ")
         if k == 0:
             rows.append(cells + "- | | | - | - |")
             continue
@@ -69,20 +73,43 @@ def ablation_rows(correction: dict, *, label: str, seed: int) -> list[str]:
     return rows
 
 
+def control_rows(correction: dict, control: dict, *, label: str, seed: int) -> list[str]:
+    """The correction's own effect: the kept controllers' report gain, corrected minus the choose-only control
+    (the same rounds and choice on a model that never observed a step), paired by experiment."""
+    rounds = len(correction["report_gain"]) - 1
+    corrected, _, _ = _kept_gains(correction, rounds)
+    chosen, _, _ = _kept_gains(control, rounds)
+    first = control["report_gain"][0]
+    if first != correction["report_gain"][0]:
+        raise ValueError(f"{label}: the control's round 0 differs from the correction's: they must start from the "
+                         "same trained controllers")
+    return [f"| {label} | {rounds} | {sum(first) / len(first):.2f} | {sum(chosen) / len(chosen):.2f} | "
+            f"{sum(corrected) / len(corrected):.2f} | " + _change_cells(corrected, chosen, seed=seed) + " |"]
+
+
 def ablation_table(*runs: dict) -> str:
-    """The ablation table over the runs of :data:`RUNS`, both methods each."""
+    """The ablation table over the runs of :data:`RUNS`, both methods each, then the choose-only control."""
     lines = ["| training model, method | rounds k | model gain | physics gain (report episodes) | ratio [95%] | "
              "lowest ratio | physics gain minus round 0 [95%] | test | verdict | on the selection episodes | "
              "round k alone minus round 0 |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
+    controls = []
     for name, results in zip(RUNS, runs):
         seed = results["config"]["seed"]
         for method, m in results["methods"].items():
-            n = len(m["correction"]["report_gain"][0])
-            lines += ablation_rows(m["correction"], label=f"{name}, {method} ({n} exp.)", seed=seed)
+            label = f"{name}, {method} ({len(m['correction']['report_gain'][0])} exp.)"
+            lines += ablation_rows(m["correction"], label=label, seed=seed)
+            if "correction_control" in m:
+                controls += control_rows(m["correction"], m["correction_control"], label=label, seed=seed)
     steps = ", ".join(f"{name} {sum(m['correction']['physics_steps'] for m in r['methods'].values()):,}"
                       for name, r in zip(RUNS, runs))
     lines += ["", f"Physics steps of the correction, both methods (selection and report episodes): {steps}."]
+    if controls:
+        lines += ["", "The correction's own effect: the kept controllers' physics gain (report episodes), corrected "
+                      "minus the choose-only control, which relearns and chooses in the same rounds on a model that "
+                      "never observes a step:", "",
+                  "| training model, method | rounds | round 0 | control, kept | corrected, kept | "
+                  "corrected minus control [95%] | test | verdict |", "|---|---|---|---|---|---|---|---|", *controls]
     return "\n".join(lines)
 
 

@@ -20,7 +20,7 @@ from ...stats.correction import correction_summary
 from ...stats.verdict import HOLDS, evidence, signed_ci, verdict, against_reference
 from ..registry import fragment
 
-__all__ = ["configurations_table", "findings", "correction_block"]
+__all__ = ["configurations_table", "findings", "target_aware", "correction_block"]
 
 EXTENSION = "proposed/with_adjustment/target-aware"
 REFERENCE_ROWS = {"stationary": "stationary", "straight": "straight (fastest gait)", "random": "random postures",
@@ -110,19 +110,32 @@ def findings(results: dict) -> str:
             + ("the adjusted controllers follow better than standing still." if follows else
                "no following is shown (a rise that stays at or below standing still's Ahead and max gain comes "
                "from stopping, not from following)."))
+    line = target_aware(results)
+    if line:
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def target_aware(results: dict) -> str:
+    """The target-aware state [ours] against the posture-only one (paired), standing still and the oracle, in
+    physics and on the training model (where following is learned, before any transfer); "" without it."""
     ext = results["statistics"].get("extension")
-    if ext is not None:
-        d = ext["physics"]["differences"]["proposed"]["target_aware"]
-        row = ext["physics"]["configs"]["proposed"]["target_aware"]
-        word_a, ahead = _difference_words(d["ahead"], n=d["experiments"], unit="points", alpha=alpha)
-        word_g, gain = _difference_words(d["max_gain"], n=d["experiments"], unit="units", alpha=alpha)
-        share = row["max_gain"]["estimate"] / oracle["max_gain"] if oracle["max_gain"] > 0 else float("nan")
-        lines.append(
-            f"- **target-aware state [ours]** minus posture-only (proposed, adjusted): Ahead {ahead}, "
+    if ext is None:
+        return ""
+    alpha = 1.0 - ext["physics"]["confidence"]
+    still, oracle = results["references"]["stationary"], results["references"]["oracle"]
+    d = ext["physics"]["differences"]["proposed"]["target_aware"]
+    row = ext["physics"]["configs"]["proposed"]["target_aware"]
+    on_model = ext["model"]["configs"]["proposed"]["target_aware"]
+    word_a, ahead = _difference_words(d["ahead"], n=d["experiments"], unit="points", alpha=alpha)
+    word_g, gain = _difference_words(d["max_gain"], n=d["experiments"], unit="units", alpha=alpha)
+    share = row["max_gain"]["estimate"] / oracle["max_gain"] if oracle["max_gain"] > 0 else float("nan")
+    return (f"- **target-aware state [ours]** minus posture-only (proposed, adjusted): Ahead {ahead}, "
             f"**{word_a}**; max gain {gain}, **{word_g}**. {_against_still(row, still)}; against the oracle: Ahead "
             f"{row['ahead']['estimate']:.1f} % vs {oracle['ahead']:.1f} %, max gain {share:.2f} of its "
-            f"{oracle['max_gain']:.2f}.")
-    return "\n".join(lines)
+            f"{oracle['max_gain']:.2f}. On its training model it has the target Ahead "
+            f"{on_model['ahead']['estimate']:.1f} % of the steps (max gain {on_model['max_gain']['estimate']:.2f}), "
+            f"the oracle there {oracle['model']['ahead']:.1f} % ({oracle['model']['max_gain']:.2f}).")
 
 
 def correction_block(results: dict) -> str:
@@ -132,7 +145,8 @@ def correction_block(results: dict) -> str:
     configs = {f"{m}/{c}": results["configs"][m][c] for m in METHODS for c in TABLE_REWARDS}
     configs.update(results.get("extension", {}))
     lines = ["| configuration | rounds | physics gain per round (report episodes) | kept minus round 0 [95%] | "
-             "test | verdict | on the selection episodes |", "|---|---|---|---|---|---|---|"]
+             "test | verdict | on the selection episodes | last round alone minus round 0 |",
+             "|---|---|---|---|---|---|---|---|"]
     legacy = False
     alpha = 1.0 - results["statistics"]["physics"]["confidence"]
     for name, r in configs.items():
@@ -142,14 +156,14 @@ def correction_block(results: dict) -> str:
         if s.get("selected_on_reported_episodes"):
             legacy = True
             per = " / ".join(f"{g:.2f}" for g in s["per_round"]["physics_gain"])
-            lines.append(f"| {name} | {s['rounds']} | {per} (the episodes it was chosen on) | not estimated | | | |")
+            lines.append(f"| {name} | {s['rounds']} | {per} (the episodes it was chosen on) | not estimated | | | | |")
             continue
         c = s["physics_gain_change"]
         p = None if c["test"] is None else c["test"]["p_value"]
         per = " / ".join(f"{g:.2f}" for g in s["per_round"]["report_gain"])
         lines.append(f"| {name} | {s['rounds']} | {per} | {signed_ci(c['mean'], c['ci95'])} | "
                      f"{evidence(p, c['n'])} | {verdict(c['mean'], c['ci95'], p, alpha=alpha)} | "
-                     f"{s['selection_gain_change']['mean']:+.2f} |")
+                     f"{s['selection_gain_change']['mean']:+.2f} | {s['last_round_change']['mean']:+.2f} |")
     if len(lines) == 2:
         return "This run used no in-context correction (`--correction-rounds 0`)."
     if legacy:
@@ -159,8 +173,12 @@ def correction_block(results: dict) -> str:
     else:
         lines += ["", "The round is kept on the selection episodes (the training task's, from the start posture); "
                       "the gains are on report episodes (start yaws from a stream of their own) that neither "
-                      "corrected the model nor chose the round, so the change can come out negative. The last "
-                      "column is the same change on the selection episodes, >= 0 by construction."]
+                      "corrected the model nor chose the round, so the change can come out negative. \"On the "
+                      "selection episodes\" is the same change where the round was chosen (>= 0 by construction); "
+                      "the last column keeps the last round whatever it gained (a number of rounds fixed in advance, "
+                      "no choice). Report and selection episodes differ only in the start yaw (+/-5 deg), so "
+                      "choosing among the rounds' controllers helps on both: the correction's own effect is measured "
+                      "against the choose-only control on the fixed target (`docs/algorithm.md` section 11)."]
     return "\n".join(lines)
 
 
@@ -168,6 +186,7 @@ def _register(run: str) -> None:
     source = f"docs/results/{run}/results.json"
     fragment(f"{run}-table", source)(configurations_table)
     fragment(f"{run}-findings", source)(findings)
+    fragment(f"{run}-target-aware", source)(target_aware)
     fragment(f"{run}-correction", source)(correction_block)
 
 
