@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from ...stats.task_sensitivity import CROSSOVERS, format_table as sensitivity_table
-from ...stats.verdict import HOLDS, evidence, signed_ci, verdict
+from ...stats.verdict import HOLDS, NOT_ESTABLISHED, evidence, signed_ci, verdict
 from ..registry import fragment
 from .fixed_target import require
 
@@ -200,3 +200,262 @@ def ga_ablation(results: dict) -> str:
                   f"permutation tests over the {b} experiments; the run recorded no interval for the paired "
                   f"differences."]
     return "\n".join(lines)
+
+
+# ================================================================================ GA diagnostics and findings
+DIAGNOSTICS = "docs/results/ga_diagnostics-qs.json"
+DIAGNOSTICS_C80 = "docs/results/canonical-80/ga_diagnostics-qs.json"
+ABLATION_C80 = "docs/results/canonical-80/ga_ablation-qs-200/results.json"
+FIG2_QS_C80 = "docs/results/canonical-80/fixed_target-qs-100x200/results.json"
+ALPHA = 0.05
+HIGHER, LOWER = "higher", "lower"
+"""The words of a paired test recorded with its p and no interval: the direction is said where p alone
+rejects no difference (p < :data:`ALPHA`); :data:`~qdsega_torch.stats.verdict.verdict`'s "holds" needs an
+interval too, which the ablation runs did not record."""
+STRAIGHT_YAW_DEG = 5.0
+"""A generation-1 controller "walks straight" when its final heading is within this many degrees."""
+CEILING_SHARE = 0.99
+"""A variant is "at the model's ceiling" at a generation when its mean gain is at least this share of
+the gain wave3 (the quasi-static model's fastest gait of the search) makes on it."""
+
+
+def _by_p(test: Mapping, experiments: int) -> tuple[str, str]:
+    """``(word, "+7.83 (paired permutation p = 0.0002, 16 experiments, no interval recorded)")`` of a
+    recorded paired test (``difference``, ``p_value``): :data:`HIGHER` / :data:`LOWER` where p < 0.05,
+    else :data:`~qdsega_torch.stats.verdict.NOT_ESTABLISHED`."""
+    d, p = require(test, "difference"), require(test, "p_value")
+    word = (HIGHER if d > 0 else LOWER) if p < ALPHA and d != 0 else NOT_ESTABLISHED
+    return word, f"{d:+.2f} ({evidence(p, experiments)}, no interval recorded)"
+
+
+def _luck(diag: Mapping) -> tuple[float, float, bool]:
+    """``(std within a population over Q-learning runs, std between populations, the population decides)``."""
+    within, between = require(diag, "2_luck.mean_std"), require(diag, "2_luck.std_of_population_means")
+    return within, between, between > within
+
+
+def _luck_words(decides: bool) -> str:
+    return ("the population decides the gain, not the luck of one Q-learning run" if decides else
+            "the luck of one Q-learning run decides the gain more than the population does")
+
+
+def _share_range(shares: list[float]) -> str:
+    return f"{100 * min(shares):.0f}-{100 * max(shares):.0f} %"
+
+
+def _measurement(diag: Mapping, key: str) -> Mapping:
+    """``diag[key]`` for a key with a dot in it (``"3_gait_gamma_0.7"``), or a KeyError naming it."""
+    if key not in diag:
+        raise KeyError(f"{key!r}: no such measurement in the diagnostics")
+    return diag[key]
+
+
+def _wave3(diag: Mapping) -> tuple[Mapping, list[float]]:
+    w = _measurement(diag, "3_wave3_gamma_0.7")
+    if require(w, "gait") != "wave3":
+        raise KeyError(f"{DIAGNOSTICS}: '3_wave3_gamma_0.7' measured {w['gait']!r}, not wave3")
+    return require(w, "gain"), require(w, "gait_share_of_steps")
+
+
+def _used(shares: list[float]) -> str:
+    """Whether a gait put into every population is used: in most steps of every controller, of some, or not."""
+    if min(shares) >= 0.5:
+        return "is used"
+    return "is used in part" if max(shares) > 0 else "is not used"
+
+
+def _check_calibration(diag: Mapping, source: str) -> None:
+    if require(diag, "calibration") != DEFAULT_CALIBRATION:
+        raise ValueError(f"{source}: measured at {diag['calibration']!r}, the text quotes it as the default "
+                         f"calibration {DEFAULT_CALIBRATION!r}")
+
+
+@fragment("ga-diagnostics-readme", DIAGNOSTICS, DIAGNOSTICS_C80)
+def ga_diagnostics_readme(diag: dict, c80: dict) -> str:
+    """The README's summary of the diagnostics: who decides a generation's gain (the spread between
+    populations against the spread within one over Q-learning runs, here and at canonical-80) and
+    whether a faster gait put into the populations is used."""
+    _check_calibration(diag, DIAGNOSTICS)
+    within, between, decides = _luck(diag)
+    c_within, c_between, c_decides = _luck(c80)
+    gain, shares = _wave3(diag)
+    was = "the same" if c_decides == decides else "the other way round"
+    return (f"At the default calibration {_luck_words(decides)} (std {between:.2f} between "
+            f"{require(diag, 'experiments')} populations, {within:.2f} within one over Q-learning runs; at "
+            f"canonical-80 it was {was}, {c_between:.2f} between against {c_within:.2f} within), and a faster gait "
+            f"put into every population {_used(shares)} (wave3: gain {signed_ci(gain['mean'], gain['ci95'], '.2f')}, "
+            f"{_share_range(shares)} of the greedy controller's steps).")
+
+
+@fragment("ga-diagnostics", DIAGNOSTICS, DIAGNOSTICS_C80, "docs/results/fidelity.json")
+def ga_diagnostics(diag: dict, c80: dict, fidelity: dict) -> str:
+    """docs/algorithm.md section 9's list of what a generation-1 controller is and what a GA step does
+    to it, every number from the diagnostics' JSON (the gaits' own gains from ``fidelity.json``)."""
+    from .robot import FIDELITY, _reach
+
+    _check_calibration(diag, DIAGNOSTICS)
+    n = require(diag, "experiments")
+    t = require(diag, "1_trajectories")
+    gain, speed = require(t, "gain"), require(t, "speed_units_per_step")
+    yaw = [abs(y) for y in require(t, "final_yaw_deg")]
+    straight = [y for y in yaw if y <= STRAIGHT_YAW_DEG]
+    lateral = max(abs(y) for y in require(t, "final_lateral_units"))
+    distance = require(t, "final_distance")
+    reached = require(t, "reached")
+    reach_words = ("none reaches the target" if reached == 0 else f"{reached} of {n} reach the target")
+    heading = (f"the final heading is within {max(straight):.1f} deg in {len(straight)} of {n}"
+               + (f", up to {max(yaw):.1f} deg in the others" if len(straight) < n else "")
+               if straight else f"none ends within {STRAIGHT_YAW_DEG:g} deg of straight (up to {max(yaw):.1f} deg)")
+    within, between, decides = _luck(diag)
+    c_within, c_between, c_decides = _luck(c80)
+    means, stds = require(diag, "2_luck.per_population_mean"), require(diag, "2_luck.per_population_std")
+    zero = sum(1 for s in stds if s == 0)
+    r = _reach(fidelity, calibration_units=40.0, source=FIDELITY)
+    forward_units = 40.0 * r["walked"]["forward"] / r["fastest_physics"]
+    w_gain, w_shares = _wave3(diag)
+    fwd = {g: _measurement(diag, f"3_gait_gamma_{g}") for g in ("0.7", "0.95")}
+    for g, f in fwd.items():
+        if require(f, "gait") != "forward":
+            raise KeyError(f"{DIAGNOSTICS}: '3_gait_gamma_{g}' measured {f['gait']!r}, not the forward gait")
+    steps = require(diag, "4_ga_steps")
+    curve = require(steps, "gain_by_generation")
+    window = min(10, len(curve))
+    c_gain = require(c80, "1_trajectories.gain")
+    return "\n".join([
+        f"- Its greedy gain is {signed_ci(gain['mean'], gain['ci95'], '.1f')} of 40, at "
+        f"{signed_ci(speed['mean'], speed['ci95'], '.3f')} units per step; {reach_words} (final distance "
+        f"{min(distance):.1f} to {max(distance):.1f} units), the final lateral offset is within {lateral:.1f} units, "
+        f"and {heading}.",
+        f"- **{_luck_words(decides)[0].upper() + _luck_words(decides)[1:]}**: the same {n} populations, Q-learning "
+        f"run again with other random streams, give a spread *within* a population of std {within:.2f} (0 in {zero} "
+        f"of {n}) against std {between:.2f} *between* populations (means {min(means):.1f} to {max(means):.1f}). At "
+        f"canonical-80 (`{DIAGNOSTICS_C80}`, generation-1 gain {c_gain['mean']:.1f} of that calibration's 40) it was "
+        f"{'the same' if c_decides == decides else 'the other way round'} ({c_within:.2f} within, {c_between:.2f} "
+        f"between).",
+        f"- **A better gait in the population {_used(w_shares)}**: with `wave3` put into each population, the gain is "
+        f"{signed_ci(w_gain['mean'], w_gain['ci95'], '.2f')} (the gait's own {r['wave3_units']:.1f} on this model) and "
+        f"the greedy controller spends {_share_range(w_shares)} of its steps in it. The canonical forward gait "
+        f"({forward_units:.1f} units per 100 steps on this model) is used in {_share_range(fwd['0.7']['gait_share_of_steps'])} "
+        f"of the steps and the gain is {require(fwd['0.7'], 'gain.mean'):.1f} (gamma 0.95: "
+        f"{require(fwd['0.95'], 'gain.mean'):.1f}, {_share_range(fwd['0.95']['gait_share_of_steps'])} of the steps).",
+        f"- **A GA step** (conventional crossover, {len(curve)} generations): "
+        f"{100 * require(steps, 'path_postures_surviving_a_ga_step.mean'):.0f} % of the postures the greedy controller "
+        f"used survive into the next population, and after "
+        f"{100 * require(steps, 'share_of_ga_steps_after_which_the_gain_fell'):.0f} % of GA steps the next controller "
+        f"gains less; the mean gain wanders between {min(curve):.1f} and {max(curve):.1f} (first {window} generations "
+        f"{sum(curve[:window]) / window:.1f}, last {window} {sum(curve[-window:]) / window:.1f}; one run of "
+        f"{n} experiments, no test of last against first).",
+    ])
+
+
+def _relearned_by_p(results: Mapping) -> dict[str, tuple[str, str]]:
+    b = require(results, "config.experiments")
+    return {name: _by_p(require(v, "relearn_final_vs_initial"), b) for name, v in require(results, "variants").items()}
+
+
+def _listing(names: list[str], tests: Mapping[str, tuple[str, str]]) -> str:
+    return "; ".join(f"`{n}` {tests[n][1]}" for n in names)
+
+
+@fragment("ga-climbs", ABLATION)
+def ga_climbs(results: dict) -> str:
+    """The answer to "does the GA climb?" on the speed task, from the relearned-population control
+    (fresh Q-learning on the final population against the initial one, paired over the experiments):
+    the run recorded p and no interval, so the words are p's alone."""
+    tests = _relearned_by_p(results)
+    paper = tests.get("paper-ga")
+    others = [n for n in tests if n != "paper-ga"]
+    by_word = {w: [n for n in others if tests[n][0] == w] for w in (HIGHER, LOWER, NOT_ESTABLISHED)}
+    out = []
+    if paper is not None:
+        head = ("the climb is not established" if paper[0] == NOT_ESTABLISHED else
+                f"the final populations relearn {paper[0]} than the initial ones")
+        out.append(f"**With the paper's GA (conventional crossover) {head}**: its final populations relearned "
+                   f"{paper[1]} over the initial ones.")
+    if by_word[HIGHER]:
+        out.append(f"The final populations relearn higher than the initial ones with {_listing(by_word[HIGHER], tests)}.")
+    if by_word[LOWER]:
+        out.append(f"They relearn lower with {_listing(by_word[LOWER], tests)}.")
+    if by_word[NOT_ESTABLISHED]:
+        out.append(f"Not established with {_listing(by_word[NOT_ESTABLISHED], tests)}.")
+    return " ".join(out)
+
+
+@fragment("ga-ablation-findings", ABLATION, DIAGNOSTICS, "docs/results/fidelity.json")
+def ga_ablation_findings(results: dict, diag: dict, fidelity: dict) -> str:
+    """What the ablation says, variant by variant, from its JSON: the relearned-population control and
+    the paired test against the paper's GA (p alone: no interval recorded), and when a variant's mean
+    reaches the model's ceiling (wave3's gain on it, ``fidelity.json``)."""
+    from .robot import FIDELITY, _reach
+
+    variants = require(results, "variants")
+    b = require(results, "config.experiments")
+    g = require(results, "config.generations")
+    tests = _relearned_by_p(results)
+    ceiling = _reach(fidelity, calibration_units=40.0, source=FIDELITY)["wave3_units"]
+    cols = [k for k in (1, 10, 50, 100, 200) if k <= g]
+    within, between, decides = _luck(diag)
+    out = [f"Relearned: fresh Q-learning on each experiment's final population against its initial one, "
+           f"paired over the {b} experiments: whether the GA made the *postures* better. The run recorded each "
+           f"paired difference and its permutation p but no interval, so a direction is said only where p < "
+           f"{ALPHA:g}, and no verdict is given."]
+    for name, v in variants.items():
+        word, numbers = tests[name]
+        relearn = ("the climb is not established" if word == NOT_ESTABLISHED
+                   else f"the final populations relearn {word} than the initial ones")
+        text = f"- `{name}`: {relearn}, {numbers}"
+        vs = v.get("vs_paper_ga_last10")
+        if vs is not None:
+            vs_word, vs_numbers = _by_p(vs, b)
+            text += (f"; against the paper's GA over the last 10 generations "
+                     + ("not established" if vs_word == NOT_ESTABLISHED else vs_word) + f", {vs_numbers}")
+        at = next((k for k in cols if require(v, f"gain_at_{k}.mean") >= CEILING_SHARE * ceiling), None)
+        if at is not None:
+            text += (f"; at the model's ceiling (wave3 gains {ceiling:.1f} on it) by generation {at} "
+                     f"({require(v, f'gain_at_{at}.mean'):.2f})")
+        out.append(text + ".")
+    climbing = [n for n in variants if tests[n][0] == HIGHER]
+    if climbing:
+        out.append(f"A generation's luck is {'small' if decides else 'large'} at this calibration (std {within:.2f} "
+                   f"within a population against {between:.2f} between populations, `{DIAGNOSTICS}`), so where the "
+                   f"final populations relearn higher ({_names(climbing)}) "
+                   + ("that is accumulated progress in the postures, not kept luck." if decides else
+                      "kept luck is not ruled out."))
+    return "\n".join(out)
+
+
+@fragment("ga-canonical-80", DIAGNOSTICS_C80, ABLATION_C80, FIG2_QS_C80)
+def ga_canonical_80(diag: dict, ablation: dict, fig2: dict) -> str:
+    """docs/algorithm.md section 9: what the same studies measured at canonical-80 (D0 = 0.435 m)."""
+    within, between, decides = _luck(diag)
+    tests = _relearned_by_p(ablation)
+    higher = [n for n, t in tests.items() if t[0] == HIGHER]
+    lower = [n for n, t in tests.items() if t[0] == LOWER]
+    diffs = [require(v, "relearn_final_vs_initial.difference") for v in require(ablation, "variants").values()]
+    ps = [require(v, "relearn_final_vs_initial.p_value") for v in require(ablation, "variants").values()]
+    last10 = {n: require(v, "gain_last10.mean") for n, v in require(ablation, "variants").items()}
+    top = max(last10, key=last10.get)
+    curves = {m: require(fig2, f"fig2.methods.{m}.mean_curve") for m in METHODS_QS}
+    firsts = " and ".join(f"{require(fig2, f'fig2.methods.{m}.first_above_mean_reached_only'):.2f}" for m in METHODS_QS)
+    reached = " and ".join(f"{require(fig2, f'fig2.methods.{m}.reached')} of "
+                           f"{require(fig2, f'fig2.methods.{m}.experiments')}" for m in METHODS_QS)
+    spread = max(max(c) - min(c) for c in curves.values())
+    flat = "stayed flat" if spread < FLAT_UNITS else f"moved by up to {spread:.1f} units"
+    relearn = (f"the final populations relearned higher in {_names(higher)}" if higher else
+               f"no GA variant of the {len(tests)} made the final populations relearn higher")
+    relearn += (f" ({min(diffs):+.1f} to {max(diffs):+.1f} units, paired permutation p from {min(ps):.2g} to "
+                f"{max(ps):.2g}, {require(ablation, 'config.experiments')} experiments, no interval recorded")
+    relearn += f"; lower by p alone in {_names(lower)})" if lower else ")"
+    return (f"The generation-1 controller gained {require(diag, '1_trajectories.gain.mean'):.1f} of that "
+            f"calibration's 40, {_luck_words(decides)} (std {within:.2f} within a population against {between:.2f} "
+            f"between populations), {relearn}, the highest mean over the last 10 generations was `{top}`'s "
+            f"{last10[top]:.2f} (`paper-ga` {last10.get('paper-ga', float('nan')):.2f}), and Fig. 2 at the paper's "
+            f"protocol {flat} with both crossovers (mean curves "
+            + "; ".join(f"{m} {min(c):.1f} to {max(c):.1f}" for m, c in curves.items())
+            + f"; first generation above 38, mean over the experiments that reached it: {firsts}, reached by "
+            f"{reached}).")
+
+
+METHODS_QS = ("conventional", "proposed")
+FLAT_UNITS = 2.0
+"""A mean curve "stayed flat" when its range over the generations is under this many units (5 % of 40)."""
