@@ -203,8 +203,9 @@ def test_dry_run_prints_the_paper_cost_and_does_nothing_else(tmp_path):
     cost = printed_cost(proc.stdout, "paper", "physics")
     # 2 methods x 100 experiments x 200 generations x 3,000 trials x 100 steps
     assert cost["agent_steps"] == 2 * 100 * 200 * 3000 * 100
-    # the 50 x 50 pairs of the first generation, then 72% of them new per generation (docs/ray.md), 50 pairs/core-s
-    assert cost["measure_core_hours"] == round(2 * 100 * 2500 * (1 + 199 * 0.72) / 50 / 3600, 1) == 400.8
+    # 100 x (generation 1 shared + 2 methods x 199) experiment-generations of 0.873 x 50^2 new pairs at 81
+    # pairs per CPU-second (both measured on the 4 x 10 physics run, as the physics-protocol-cost fragment)
+    assert cost["measure_core_hours"] == round(100 * (1 + 2 * 199) * 0.873 * 2500 / 81 / 3600, 1) == 298.6
     assert cost["physics_eval_core_hours"] == round(2 * 100 * 1 * 100 * 0.02 / 3600, 2)
     check_learn_hours(cost)
     assert "dry run: 2 methods x 100 experiments x 200 generations (n = 50, 3000 trials); nothing was run" in proc.stdout
@@ -224,5 +225,5 @@ def test_dry_run_cost_follows_the_options(tmp_path):
                                     "--model", "physics", "--dry-run", "--out", tmp_path / "never",
                                     timeout=200).stdout, "smoke", "physics")
     assert fewer["agent_steps"] == 4 * 1 * 2 * 100 * 100  # the smoke preset: 1 experiment x 2 generations x 100
-    assert fewer["measure_core_hours"] == round(4 * 1 * 100 * (1 + 1 * 0.72) / 50 / 3600, 1)
+    assert fewer["measure_core_hours"] == round(1 * (1 + 4 * 1) * 0.873 * 100 / 81 / 3600, 1)
     assert not (tmp_path / "never").exists()

@@ -167,3 +167,25 @@ def test_the_ablation_names_a_missing_test():
     del variant["relearn_final_vs_initial"]
     with pytest.raises(KeyError, match="relearn_final_vs_initial"):
         ga_studies.ga_ablation(results)
+
+
+def test_the_moving_target_cost_uses_the_same_model():
+    # 2 experiments x (1 + 2 x 4) = 18 experiment-generations, 1,800 pairs: 100 per experiment-generation, 100/s
+    physics = _transitions(pairs=1800, misses=3600, cpu=36.0, experiments=2, generations=5)
+    paper = {"config": {"experiments": 10, "generations": 3}, "methods": {"conventional": {}, "proposed": {}}}
+    moving = {"config": {"qdsega": {"a/x": {}, "a/y": {}, "a/y/target-aware": {}}}}
+    text = fixed_target.moving_target_protocol_cost(physics, paper, moving)
+    # 3 configurations: 10 x (1 + 3 x 2) = 70 experiment-generations x 100 pairs / 100 per s = 70 s; 2: 50 s
+    assert "(3 configurations x 10 experiments x 3 generations: 70 experiment-generations)" in text
+    assert "about 0.019 core-hours of measurement" in text and "about 0.014 with the paper's 2 configurations" in text
+
+
+def test_the_ray_rates_come_from_the_benchmark():
+    from qdsega_torch.reports.fragments import speed
+
+    bench = {"transitions": {"reuse_pairs_per_s": 40.4, "workers2_pairs_per_s": 79.6, "cpu_count": 2}}
+    assert speed.ray_transition_rates(bench).startswith(
+        "`python recipes/benchmark.py`: about 40 pairs/s per core with one settle per source, 80 with 2 workers")
+    del bench["transitions"]["workers2_pairs_per_s"]
+    with pytest.raises(KeyError, match="workers2_pairs_per_s"):
+        speed.ray_transition_rates(bench)

@@ -87,17 +87,31 @@ __all__ = ["BACKENDS", "QLEARNING_BACKENDS", "OPTION_NAMES", "as_option_error", 
            "qdsega_config", "run_cost"]
 
 
-PAIRS_PER_CORE_S = 50.0
-"""PyBullet transition measurement per core, pairs/s (``recipes/benchmark.py``, ``transitions`` section)."""
-NEW_PAIRS_PER_GENERATION = 0.72
-"""New pairs per generation after the first, as a share of n^2 (n = 50, paper trials: ~1,790; docs/ray.md)."""
+PAIRS_PER_CORE_S = 81.0
+"""PyBullet transition measurement, pairs per worker CPU-second, measured on the 4 x 10 physics run
+(``docs/results/fixed_target-physics-4x10/results.json``, ``run.transitions``): 128,719 pairs measured
+(``misses``) in 1,592.3 worker CPU-seconds = 80.8 pairs/s. CPU time, not wall time: the cores were shared
+with other runs while it measured. The same derivation as the ``physics-protocol-cost`` fragment
+(``qdsega_torch.reports.fragments.fixed_target``); ``tests/test_run_cost.py`` keeps the two in step."""
+NEW_PAIRS_PER_GENERATION = 0.873
+"""New (not yet cached) pairs per experiment-generation, as a share of n^2, measured on the same run:
+165,855 cached pairs over 4 experiments x (1 generation shared by the 2 methods + 2 x 9 later
+generations) = 76 experiment-generations = 2,182 pairs, / 50^2 = 0.873 (generation 1 included in the
+average, as the fragment derives it)."""
 
 
 def run_cost(config: dict, *, configurations: int, target: str, reward: str, episodes: int = 0) -> dict:
     """What a run will cost, printed before it starts: Q-learning hours from the rate *measured
     now* on this machine (``qlearning.measure_rate``, half a second, at this run's n and up to 64
     experiments), and, for ``--model physics``, the core-hours of PyBullet measurement (from the
-    measured constants above) and of physics evaluation episodes."""
+    measured constants above) and of physics evaluation episodes.
+
+    The measurement model is the ``physics-protocol-cost`` fragment's: generation 1 is measured once per
+    experiment (every configuration starts from the same population, common random numbers, and the
+    transition cache serves the rest), every later generation once per configuration, each
+    experiment-generation ``NEW_PAIRS_PER_GENERATION * n^2`` new pairs at ``PAIRS_PER_CORE_S``: for the
+    paper's Fig. 2 (2 methods x 100 x 200, n = 50) 100 x (1 + 2 x 199) x 2,182 / 80.8 / 3600 = about
+    300 core-hours."""
     from ..learning.qlearning import measure_rate
 
     n, g, e = config["population"], config["generations"], config["experiments"]
@@ -106,7 +120,7 @@ def run_cost(config: dict, *, configurations: int, target: str, reward: str, epi
     out = {"agent_steps": steps, "measured_agent_steps_per_s": round(rate),
            "learn_hours": round(steps / rate / 3600, 2)}
     if config.get("model", "physics") == "physics":
-        pairs = configurations * e * n * n * (1 + (g - 1) * NEW_PAIRS_PER_GENERATION)
+        pairs = e * (1 + configurations * (g - 1)) * NEW_PAIRS_PER_GENERATION * n * n
         out["measure_core_hours"] = round(pairs / PAIRS_PER_CORE_S / 3600, 1)
     out["physics_eval_core_hours"] = round(configurations * e * episodes * 100 * 0.02 / 3600, 2)
     rounds = config.get("correction", {}).get("rounds", 0)

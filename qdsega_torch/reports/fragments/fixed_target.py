@@ -253,3 +253,30 @@ def moving_target_paths(paths: dict) -> str:
             cells = [f"**{c}**" for c in cells]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+MOVING_DEFAULT = "docs/results/moving_target-default/results.json"
+
+
+@fragment("moving-target-protocol-cost", PHYSICS_4x10, QS_100x200, MOVING_DEFAULT)
+def moving_target_protocol_cost(physics: dict, paper_run: dict, moving: dict) -> str:
+    """docs/ray.md: the moving target's paper preset in physics at the same rates and by the same model
+    as :func:`physics_protocol_cost` (the one ``run_cost`` prints): generation 1 shared by the
+    configurations, every later one measured per configuration."""
+    _, _, per = _pairs_per_experiment_generation(physics)
+    _, _, rate = _rate(physics)
+    b = require(paper_run, "config.experiments")
+    g = require(paper_run, "config.generations")
+    configs = list(require(moving, "config.qdsega"))
+    paper_configs = [c for c in configs if c.count("/") == 1]
+
+    def hours(k: int) -> float:
+        return b * (1 + k * (g - 1)) * per / rate / 3600
+
+    return (f"The moving target's paper preset in physics ({len(configs)} configurations x {b} experiments x {g} "
+            f"generations: {b * (1 + len(configs) * (g - 1)):,} experiment-generations) at the same "
+            f"{per:,.0f} new pairs per experiment-generation and {rate:.0f} pairs per worker CPU-second is **about "
+            f"{_sig(hours(len(configs))):,g} core-hours of measurement** (about {_sig(hours(len(paper_configs))):,g} "
+            f"with the paper's {len(paper_configs)} configurations alone, `--no-target-aware`), less where pairs "
+            f"repeat across configurations; the rates are the fixed target's, and the moving target's populations "
+            f"may revisit fewer or more pairs.")

@@ -96,3 +96,12 @@ def speed_qlearning(qlearning: dict, *, columns: Sequence[str] = QLEARNING_COLUM
               f"{reference / 1e3:.0f} k. At that rate the Q-learning of the paper's Fig. 2 protocol ({mantissa}e{int(exponent)} "
               f"agent-steps) takes about {steps / fast / 60:.0f} min here, against {steps / baseline / 60:.0f} min at the "
               "baseline kernel's.")
+
+
+@fragment("ray-transition-rates", BENCH)
+def ray_transition_rates(bench: dict) -> str:
+    """docs/ray.md: the transition measurement rates ``recipes/benchmark.py`` measured on this machine."""
+    tr = field(bench, "transitions", source=BENCH)
+    return (f"`python recipes/benchmark.py`: about {field(tr, 'reuse_pairs_per_s', source=BENCH):.0f} pairs/s per "
+            f"core with one settle per source, {field(tr, 'workers2_pairs_per_s', source=BENCH):.0f} with 2 workers "
+            f"({field(tr, 'cpu_count', source=BENCH)} CPUs, `{BENCH}`).")
