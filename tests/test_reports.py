@@ -80,3 +80,10 @@ def test_the_verdict_follows_the_interval_and_the_test(difference, ci, p, expect
 def test_evidence_says_when_the_exact_test_cannot_decide():
     assert evidence(0.125, 4) == "paired permutation p = 0.12, 4 experiments; the exact test cannot go below 0.12 with so few"
     assert evidence(0.0002, 100) == "paired permutation p = 0.0002, 100 experiments"
+
+
+def test_the_correction_ablation_states_the_recipes_default_rounds():
+    from qdsega_torch.reports.fragments.correction import DEFAULT_ROUNDS
+    from qdsega_torch.runs.run_args import QDSEGARunArgs
+
+    assert DEFAULT_ROUNDS == QDSEGARunArgs.correction_rounds

@@ -22,6 +22,12 @@ __all__ = ["kept_by_round", "ablation_rows", "ablation_table"]
 RUNS = {"physics-measured": "docs/results/fixed_target-physics-4x3-correction/results.json",
         "quasi-static": "docs/results/fixed_target-qs-8x20-correction/results.json"}
 
+DEFAULT_ROUNDS = 3
+"""The recipes' default ``--correction-rounds`` (``QDSEGARunArgs.correction_rounds``; a test holds them equal)."""
+AIMS = {"physics-measured": (0.95, 0.85), "quasi-static": (0.80, None)}
+"""Issue 19's aims for the kept controllers' physics / model ratio at the default rounds: (mean at least,
+no experiment below)."""
+
 
 def kept_by_round(selection: list[list[float]], k: int) -> list[int]:
     """Per experiment, the round among ``0..k`` with the largest selection gain (ties: the later round)."""
@@ -87,23 +93,39 @@ def control_rows(correction: dict, control: dict, *, label: str, seed: int) -> l
             f"{sum(corrected) / len(corrected):.2f} | " + _change_cells(corrected, chosen, seed=seed) + " |"]
 
 
+def aim_line(correction: dict, *, label: str, model: str) -> str:
+    """Whether the controllers kept at :data:`DEFAULT_ROUNDS` meet the model's aim of :data:`AIMS`."""
+    k = min(DEFAULT_ROUNDS, len(correction["report_gain"]) - 1)
+    phys, mod, _ = _kept_gains(correction, k)
+    ratio, lowest = _ratio(phys, mod)
+    mean_aim, low_aim = AIMS[model]
+    if ratio["mean"] is None:
+        return f"- {label}: no experiment has a positive model gain at {k} rounds, so no ratio."
+    met = ratio["mean"] >= mean_aim and (low_aim is None or lowest >= low_aim)
+    aim = f"mean >= {mean_aim:g}" + ("" if low_aim is None else f", none below {low_aim:g}")
+    return (f"- {label}, {k} rounds: the kept controllers keep {signed_ci(ratio['mean'], ratio['ci95'], '.2f')} of "
+            f"their model gain in physics (lowest {lowest:.2f}): the aim ({aim}) is **{'met' if met else 'not met'}**.")
+
+
 def ablation_table(*runs: dict) -> str:
     """The ablation table over the runs of :data:`RUNS`, both methods each, then the choose-only control."""
     lines = ["| training model, method | rounds k | model gain | physics gain (report episodes) | ratio [95%] | "
              "lowest ratio | physics gain minus round 0 [95%] | test | verdict | on the selection episodes | "
              "round k alone minus round 0 |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
-    controls = []
+    controls, aims = [], []
     for name, results in zip(RUNS, runs):
         seed = results["config"]["seed"]
         for method, m in results["methods"].items():
             label = f"{name}, {method} ({len(m['correction']['report_gain'][0])} exp.)"
             lines += ablation_rows(m["correction"], label=label, seed=seed)
+            aims.append(aim_line(m["correction"], label=label, model=name))
             if "correction_control" in m:
                 controls += control_rows(m["correction"], m["correction_control"], label=label, seed=seed)
     steps = ", ".join(f"{name} {sum(m['correction']['physics_steps'] for m in r['methods'].values()):,}"
                       for name, r in zip(RUNS, runs))
-    lines += ["", f"Physics steps of the correction, both methods (selection and report episodes): {steps}."]
+    lines += ["", f"Physics steps of the correction, both methods (selection and report episodes): {steps}.",
+              "", "Against issue 19's aims (the kept controllers' physics / model ratio, report episodes):", "", *aims]
     if controls:
         lines += ["", "The correction's own effect: the kept controllers' physics gain (report episodes), corrected "
                       "minus the choose-only control, which relearns and chooses in the same rounds on a model that "
