@@ -109,7 +109,9 @@ def score_candidate_paths(log: Callable[[str], None] = lambda msg: None) -> dict
     rows = score_paths(path_grid(), physics_env_factory=lambda task: LeggedRobotEnv(
         target="moving", reward="adjusted", task_config=task), model_env_factory=model_factory,
         log=log)
-    return {"model": "quasi-static", "rows": rows, "chosen": choose_path(rows)}
+    base = TaskConfig()
+    return {"model": "quasi-static", "calibration": base.calibration, "target_distance_m": base.target_distance_m,
+            "rows": rows, "chosen": choose_path(rows)}
 
 
 def reference_scores(path: str, *, episodes: int, physics: bool, cache_dir: str | None) -> dict:
