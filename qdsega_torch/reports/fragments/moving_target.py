@@ -182,13 +182,14 @@ def correction_block(results: dict) -> str:
     return "\n".join(lines)
 
 
-def _register(run: str) -> None:
+def _register(run: str, *, target_aware_alone: bool = False) -> None:
     source = f"docs/results/{run}/results.json"
     fragment(f"{run}-table", source)(configurations_table)
     fragment(f"{run}-findings", source)(findings)
-    fragment(f"{run}-target-aware", source)(target_aware)
     fragment(f"{run}-correction", source)(correction_block)
+    if target_aware_alone:  # docs/algorithm.md section 10 quotes the default run's
+        fragment(f"{run}-target-aware", source)(target_aware)
 
 
-for _run in ("moving_target-default", "moving_target-reproduce-16x100"):
-    _register(_run)
+_register("moving_target-default", target_aware_alone=True)
+_register("moving_target-reproduce-16x100")
