@@ -91,6 +91,8 @@ README_BLOCKS = python_blocks(README.read_text(encoding="utf-8"))
 EXPECTED_STDOUT = {
     # the TorchRL block: a 3-step rollout's reward of 8 model robots, then target_bearing of 2 physics envs
     "StepCounter()).rollout(3)": "torch.Size([8, 3, 1])\ntorch.Size([2, 3, 1])\n",
+    # the Gymnasium block: the action space, the step index after 3 steps and the info; PPO's steps
+    'gym.make("qdsega/LeggedRobot-v0"': "[4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4] [3] {'model': 'physics'}\n64\n",
 }
 """What a README block prints (its distinct lines), by a line of its code: running is not enough."""
 
