@@ -153,7 +153,7 @@ class LeggedRobotGymEnv(gymnasium.Env):
     def step(self, action):
         if self._obs is None:
             raise RuntimeError("call reset() before step()")
-        genes = torch.as_tensor(np.asarray(action), dtype=torch.int64).reshape(*self._batch, NUM_LEGS)
+        genes = torch.tensor(np.array(action, dtype=np.int64)).reshape(*self._batch, NUM_LEGS)  # a copy
         td = self._env.step(self._obs.clone(False).set("action", genes))["next"]
         self._obs = td.exclude("reward", "terminated", "truncated", "done")
         reward = float(td["reward"].reshape(()))
