@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Create ./.venv with qdsega-torch (editable) and its extras (QDSEGA_EXTRAS, default "dev,ray,gym":
-# the test tools, Ray, and Gymnasium with Stable-Baselines3), reusing a torch that is already installed instead of downloading
-# another (a plain `pip install torch` on a CPU machine pulls a multi-GB CUDA build).
+# Create ./.venv with qdsega-torch (editable) and its extras (QDSEGA_EXTRAS, default "dev,ray,gym,peers":
+# the test tools, Ray, Gymnasium with Stable-Baselines3, EvoTorch for recipes/peers.py), reusing a
+# torch that is already installed instead of downloading another (a plain `pip install torch` on a
+# CPU machine pulls a multi-GB CUDA build).
 #   1. .venv already has torch          -> keep it
 #   2. the base python3 has torch       -> the venv sees it (--system-site-packages)
 #   3. otherwise                        -> pip install "$TORCH_SPEC" (default torch==2.13.0; pip takes
@@ -27,5 +28,5 @@ if ! .venv/bin/python -c "import torch" >/dev/null 2>&1; then
 fi
 echo "setup: torch $(.venv/bin/python -W ignore -c 'import torch; print(torch.__version__)')"
 # torch is now satisfied, so this installs only the rest (torchrl, tensordict, pybullet, ...)
-"${PIP[@]}" install -e ".[${QDSEGA_EXTRAS:-dev,ray,gym}]" 2> >(grep -v "^WARNING: Location" >&2)
+"${PIP[@]}" install -e ".[${QDSEGA_EXTRAS:-dev,ray,gym,peers}]" 2> >(grep -v "^WARNING: Location" >&2)
 echo "setup: done (.venv)"
