@@ -50,11 +50,12 @@ OBSERVATION_KEYS = (
     "posture", "pose", "target_position", "target_distance", "target_bearing", "target_side", "stuck",
     "step_index",
 )
-"""The keys of the ``Dict`` observation: the TorchRL envs' observation keys, in their order."""
+"""The keys of the ``Dict`` observation: the TorchRL envs' observation keys (``spaces.Dict`` sorts them)."""
 
 RESET_OPTIONS = ("target_side", "start_posture", "start_yaw")
 """What ``reset(options=...)`` accepts: the moving target's side (+1 left, -1 right; default drawn
-from the seeded generator), the start posture (12 genes in 0..3) and the start yaw (rad)."""
+from the seeded generator), the start posture (12 genes in 0..3; physics only: the quasi-static env
+starts from its ``start_posture`` option) and the start yaw (rad)."""
 
 
 def observation_space(max_steps: int) -> spaces.Dict:

@@ -41,6 +41,16 @@ def test_check_env_passes_on_the_quasi_static_backend():
     env.close()
 
 
+def test_sb3s_own_checker_accepts_the_spaces():
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker", reason='the gym extra')
+    env = make(model="quasi-static")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sb3_checker.check_env(env.unwrapped)
+    assert [str(w.message) for w in caught] == []
+    env.close()
+
+
 @pytest.mark.slow
 def test_check_env_passes_in_physics_with_rendering():
     env = make(target="moving", reward="adjusted", render_mode="rgb_array")
