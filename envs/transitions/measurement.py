@@ -38,6 +38,10 @@ Both start methods re-run the main script in every worker, so a script that asks
 ``workers >= 2`` needs the ``if __name__ == "__main__":`` guard around its top-level code. Without
 it the pool breaks; the measurer looks for that case before it starts the pool and raises a
 ``RuntimeError`` that names the script's line and the fix.
+
+The workers and the forkserver end with the run that started them, whatever signal ended it
+(SIGKILL included): each watches the run and exits about a second after it is gone (see
+:mod:`envs.transitions.lifeline`).
 """
 
 from __future__ import annotations
@@ -61,6 +65,7 @@ import torch
 from ..frames import relative
 from ..posture import NUM_POSTURES, posture_from_index
 from ..robot import LeggedRobot, RobotConfig
+from .lifeline import arm_worker, process_start_time
 from .store import FLAG_BELLY, FLAG_FALLEN
 
 __all__ = [
@@ -115,8 +120,10 @@ def measure_group(robot: LeggedRobot, src: np.ndarray, dsts: np.ndarray):
 _WORKER_ROBOT: LeggedRobot | None = None
 
 
-def _worker_init(config: RobotConfig) -> None:
+def _worker_init(config: RobotConfig, run_pid: int | None = None, run_start_time: str | None = None) -> None:
     global _WORKER_ROBOT
+    if run_pid is not None:
+        arm_worker(run_pid, run_start_time)  # end with the run, whatever signal ended it
     # Ctrl-C reaches the whole foreground process group; the parent decides when to stop (the
     # recipes finish the generation and checkpoint), and a worker killed by it would break the pool
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -142,7 +149,8 @@ def _pool_context():
     if _start_method() == "forkserver":
         ctx = _mp.get_context("forkserver")
         # workers fork from a server that already imported this module (torch, pybullet): fast start
-        ctx.set_forkserver_preload([__name__])
+        # (the lifeline first: it ends the forkserver when the run is gone, see envs.transitions.lifeline)
+        ctx.set_forkserver_preload([f"{__package__}._forkserver_lifeline", __name__])
         return ctx
     return _mp.get_context("spawn")
 
@@ -366,6 +374,7 @@ class TransitionMeasurer:
                 raise RuntimeError(_guard_message(*where, self.workers))
             self._pool = _cf.ProcessPoolExecutor(
                 max_workers=self.workers, mp_context=_pool_context(),
-                initializer=_worker_init, initargs=(self.config,),
+                initializer=_worker_init,
+                initargs=(self.config, os.getpid(), process_start_time(os.getpid())),
             )
         return self._pool
