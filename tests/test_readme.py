@@ -91,6 +91,8 @@ README_BLOCKS = python_blocks(README.read_text(encoding="utf-8"))
 EXPECTED_STDOUT = {
     # the TorchRL block: a 3-step rollout's reward of 8 model robots, then target_bearing of 2 physics envs
     "StepCounter()).rollout(3)": "torch.Size([8, 3, 1])\ntorch.Size([2, 3, 1])\n",
+    # the public API block: a greedy gain per experiment and their Q-tables, then a 5-step rollout of 4 robots
+    "qtable_policy(qdsega.population[0]": "torch.Size([2]) torch.Size([2, 10, 10])\ntorch.Size([4, 5, 1])\n",
 }
 """What a README block prints (its distinct lines), by a line of its code: running is not enough."""
 
