@@ -14,7 +14,8 @@ Sections (JSON keys):
   qlearning    agent-steps/s, the library's kernel beside the plain baseline kernel (ratio), B = 1, 64, 1024
                (n = 50) and n = 20, 100 (B = 64), both targets and rewards; the reference; compile_s
 
-Each section is a module of the ``benchmarks`` package (installed with the library).
+Each section is a module of the ``benchmarks`` package, which is not installed with the library: this
+recipe runs from a checkout and finds it at the checkout's root.
 """
 
 from __future__ import annotations
@@ -25,6 +26,10 @@ import json
 import sys
 import time
 from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if (ROOT / "benchmarks" / "__init__.py").is_file() and str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))  # benchmarks/ lives in the checkout only (pyproject's packages leave it out)
 
 SECTIONS = {"env": "benchmarks.env", "transitions": "benchmarks.transitions", "model_env": "benchmarks.model_env",
             "qlearning": "benchmarks.qlearning"}
