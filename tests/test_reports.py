@@ -84,6 +84,6 @@ def test_evidence_says_when_the_exact_test_cannot_decide():
 
 def test_the_correction_ablation_states_the_recipes_default_rounds():
     from qdsega_torch.reports.fragments.correction import DEFAULT_ROUNDS
-    from qdsega_torch.runs.run_args import QDSEGARunArgs
+    from qdsega_torch.runs.options import CORRECTION_ROUNDS  # every preset's but smoke's
 
-    assert DEFAULT_ROUNDS == QDSEGARunArgs.correction_rounds
+    assert DEFAULT_ROUNDS == CORRECTION_ROUNDS

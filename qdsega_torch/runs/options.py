@@ -34,15 +34,31 @@ def as_option_error(exc: ValueError) -> ValueError:
     return ValueError(message)
 
 
+CORRECTION_ROUNDS = 3
+"""The in-context correction's rounds when ``--correction-rounds`` is not given, in every preset but those
+of :data:`PRESET_CORRECTION_ROUNDS`."""
+PRESET_CORRECTION_ROUNDS = {"smoke": 1}
+"""The presets whose correction has other rounds by default: ``smoke`` checks that the correction runs and
+is recorded, not what it gains, so one round (each round pays physics episodes and a generation)."""
+
+
+def preset_correction_rounds(preset: str) -> int:
+    """The correction's rounds of ``preset`` when ``--correction-rounds`` is not given."""
+    return PRESET_CORRECTION_ROUNDS.get(preset, CORRECTION_ROUNDS)
+
+
 def preset_values(args, presets: dict[str, dict]) -> dict:
     """The sizes of the run: ``presets[args.preset]`` with every option the user set (not
-    ``None``) in its place; each must be an integer >= 1."""
+    ``None``) in its place; each must be an integer >= 1. For options with a ``correction_rounds``
+    field left ``None``, it also sets that field to the preset's (:func:`preset_correction_rounds`)."""
     if args.preset not in presets:
         raise ValueError(f"--preset {args.preset!r} is unknown; choose one of {', '.join(presets)}")
     values = {k: (getattr(args, k) if getattr(args, k) is not None else v) for k, v in presets[args.preset].items()}
     for name, value in values.items():
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"--{name} must be an integer >= 1, got {value!r}")
+    if hasattr(args, "correction_rounds") and args.correction_rounds is None:
+        args.correction_rounds = preset_correction_rounds(args.preset)
     return values
 
 
@@ -83,7 +99,8 @@ def qdsega_config(args, values: dict, *, crossover: str, target: str, reward: st
         raise as_option_error(exc) from None
 
 
-__all__ = ["BACKENDS", "QLEARNING_BACKENDS", "OPTION_NAMES", "as_option_error", "preset_values", "check_run_options",
+__all__ = ["BACKENDS", "QLEARNING_BACKENDS", "OPTION_NAMES", "CORRECTION_ROUNDS", "PRESET_CORRECTION_ROUNDS",
+           "as_option_error", "preset_correction_rounds", "preset_values", "check_run_options",
            "qdsega_config", "run_cost"]
 
 

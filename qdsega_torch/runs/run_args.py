@@ -72,11 +72,12 @@ class QDSEGARunArgs:
     sector, posture), sectors from the reward's +/-15 deg bins; docs/algorithm.md)."""
     qlearning_backend: str = "auto"
     """Q-learning kernel: ``auto`` (compiled C on CPU when available), ``fast`` or ``reference``."""
-    correction_rounds: int = 3
+    correction_rounds: int | None = None
     """[ours] Rounds of the in-context correction after training (docs/algorithm.md, "The in-context
     correction"): each rolls every final controller out in full physics, corrects the training model on
     the steps it took and relearns for one generation; the round whose controller gains most in physics
-    is kept. 0: off (the controllers as trained)."""
+    is kept. 0: off (the controllers as trained). Default: the preset's, 1 for ``smoke`` (it checks that
+    the correction runs), 3 for every other."""
     backend: str = "local"
     """Where the work runs: ``local`` (this machine) or ``ray`` (experiments as Ray tasks; docs/ray.md)."""
     address: str | None = None
