@@ -220,6 +220,10 @@ class QDSEGA(TaskHolder):
         self.fitness_fn = fitness_fn
         # survival="best-controller": the best (population, learned Q-table, usage) per experiment
         self.best: dict | None = None
+        self.last_greedy: tuple[torch.Tensor, list[GreedyResult]] | None = None
+        """The population ``[B, n, 12]`` and the greedy trials of the last :meth:`evaluate_greedy` (in
+        :meth:`step`: the newly learned controller, before the GA), for who wants its path (active
+        measurement); not part of the state."""
 
     @property
     def experiments(self) -> int:
@@ -239,13 +243,21 @@ class QDSEGA(TaskHolder):
             steps=self.config.qlearning.steps, task=self.task, side=side,
         )
 
+    def greedy_results(self, tables) -> list[GreedyResult]:
+        """The greedy trials of the current Q-table: one for the fixed target, a left-moving and a
+        right-moving one for the moving target."""
+        if self.config.target == "fixed":
+            return [self.greedy(tables)]
+        return [self.greedy(tables, side=1), self.greedy(tables, side=-1)]
+
     def evaluate_greedy(self, tables) -> tuple[torch.Tensor, torch.Tensor]:
         """(gain [B], usage [B, n]) of the greedy controller; for the moving target the mean of a
         left-moving and a right-moving trial."""
-        if self.config.target == "fixed":
-            result = self.greedy(tables)
-            return result.gain, result.usage
-        left, right = self.greedy(tables, side=1), self.greedy(tables, side=-1)
+        results = self.greedy_results(tables)
+        self.last_greedy = (self.population, results)
+        if len(results) == 1:
+            return results[0].gain, results[0].usage
+        left, right = results
         return (left.gain + right.gain) / 2, (left.usage + right.usage) / 2
 
     # ------------------------------------------------------------------ one generation

@@ -13,12 +13,16 @@ held-out error table.
   augmentation cannot bring a test posture into training.
 - :class:`TrainingConfig` and :func:`train_model`: the ensemble fitted by AdamW with a cosine
   learning rate, every draw from one seeded ``torch.Generator``.
+- :func:`refit_model`: a trained model fitted further to new pairs (warm start from its weights, its
+  standardisation kept, a few epochs): what active measurement does after it measured
+  (:mod:`envs.transitions.active`); :func:`merge_pairs` joins measured pairs, each pair once.
 - :func:`error_table` / :func:`format_error_table`: dx, dy, dyaw MAE and R², and the stuck accuracy
   against the base rate, of several predictors on the same test pairs.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import math
@@ -41,7 +45,7 @@ from .store import FLAG_BELLY, FLAG_FALLEN, SHARD_SUFFIX, CorruptShard, read_sha
 
 __all__ = [
     "MeasuredPairs", "read_measured_pairs", "pairs_from_model", "with_mirrors", "PostureSplit", "split_by_posture",
-    "TrainingConfig", "LOSSES", "train_model", "mean_predictor", "error_metrics", "error_table",
+    "TrainingConfig", "LOSSES", "train_model", "REFIT_LR_SCALE", "refit_model", "merge_pairs", "mean_predictor", "error_metrics", "error_table",
     "format_error_table",
 ]
 
@@ -242,45 +246,41 @@ def _quasi_static_inputs(config: RobotConfig, src: torch.Tensor, dst: torch.Tens
     return out["delta"].to(torch.float32), out["belly_contact"].to(torch.float32)
 
 
-def train_model(pairs: MeasuredPairs, training: TrainingConfig | None = None, robot_config: RobotConfig | None = None,
-                *, log: Callable[[str], None] | None = None) -> LearnedTransitionModel:
-    """A :class:`LearnedTransitionModel` fitted to ``pairs`` (measured for ``robot_config``, default
-    ``RobotConfig()``). ``training.epochs = 0`` gives the untrained model (initial weights, the
-    targets' standardisation). ``log``: called with a line per epoch."""
-    training = (training if training is not None else TrainingConfig()).validate()
-    config = robot_config if robot_config is not None else RobotConfig()
-    if len(pairs) == 0:
-        raise ValueError("train_model needs at least one measured pair")
-    t0 = time.perf_counter()
-    data = with_mirrors(pairs) if training.mirror else pairs
+def _training_inputs(data: MeasuredPairs, mean: torch.Tensor, std: torch.Tensor, features: str,
+                     config: RobotConfig) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor, torch.Tensor]:
+    """The network's inputs and targets for ``data``: per-leg codes, the extra (quasi-static) inputs or
+    ``None``, the motion standardised with ``mean`` / ``std`` (on the quasi-static motion for the
+    residual features), and the (belly, fallen) flags as floats ``[N, 2]``."""
     target = data.delta.to(torch.float32)
-    mean, std = target.mean(0), target.std(0, unbiased=False).clamp_min(1e-6)
-    residual = training.features != "onehot"
     extra = None
     centre = mean.expand_as(target)
-    if residual:
+    if features != "onehot":
         qs_delta, qs_belly = _quasi_static_inputs(config, data.src, data.dst)
         extra = torch.cat(((qs_delta - mean) / std, qs_belly.unsqueeze(-1)), dim=-1)
         centre = qs_delta
     z = (target - centre) / std
     flags = torch.stack((data.belly, data.fallen), dim=-1).to(torch.float32)
-    codes = pair_codes(data.src, data.dst)
+    return pair_codes(data.src, data.dst), extra, z, flags
 
-    g = torch.Generator().manual_seed(int(training.seed))
-    network = PairEnsemble(members=training.members, hidden=training.hidden, layers=training.layers,
-                           extra=extra.shape[-1] if extra is not None else 0, generator=g)
-    optimiser = torch.optim.AdamW(network.parameters(), lr=training.lr, weight_decay=training.weight_decay)
-    n, m, bs = len(data), training.members, min(training.batch_size, len(data))
+
+def _fit(network: PairEnsemble, codes: torch.Tensor, extra: torch.Tensor | None, z: torch.Tensor,
+         flags: torch.Tensor, training: TrainingConfig, *, epochs: int, lr: float, generator: torch.Generator,
+         log: Callable[[str], None] | None, t0: float) -> None:
+    """``epochs`` passes of AdamW (cosine learning rate from ``lr`` to 0) over the pairs (``codes``, ``extra``)
+    with standardised motion targets ``z`` and flags ``[N, 2]``; every member its own batch order drawn
+    from ``generator``; ``network`` is trained in place."""
+    optimiser = torch.optim.AdamW(network.parameters(), lr=lr, weight_decay=training.weight_decay)
+    n, m, bs = codes.shape[0], network.members, min(training.batch_size, codes.shape[0])
     steps_per_epoch = math.ceil(n / bs)
-    total = steps_per_epoch * training.epochs
+    total = steps_per_epoch * epochs
     step = 0
-    for epoch in range(training.epochs):
-        order = torch.stack([torch.randperm(n, generator=g) for _ in range(m)])  # [members, n]: each its own order
+    for epoch in range(epochs):
+        order = torch.stack([torch.randperm(n, generator=generator) for _ in range(m)])  # [members, n]: own orders
         running = 0.0
         for lo in range(0, n, bs):
             idx = order[:, lo: lo + bs]
             for group in optimiser.param_groups:
-                group["lr"] = training.lr * 0.5 * (1.0 + math.cos(math.pi * step / total))
+                group["lr"] = lr * 0.5 * (1.0 + math.cos(math.pi * step / total))
             out = network(codes[idx], extra[idx] if extra is not None else None)
             if training.loss == "huber":
                 motion_loss = torch.nn.functional.huber_loss(out[..., :3], z[idx], delta=1.0)
@@ -294,8 +294,30 @@ def train_model(pairs: MeasuredPairs, training: TrainingConfig | None = None, ro
             running += loss.item() / m
             step += 1
         if log is not None:
-            log(f"epoch {epoch + 1}/{training.epochs}: loss {running / steps_per_epoch:.4f} "
+            log(f"epoch {epoch + 1}/{epochs}: loss {running / steps_per_epoch:.4f} "
                 f"({time.perf_counter() - t0:.0f} s)")
+
+
+def train_model(pairs: MeasuredPairs, training: TrainingConfig | None = None, robot_config: RobotConfig | None = None,
+                *, log: Callable[[str], None] | None = None) -> LearnedTransitionModel:
+    """A :class:`LearnedTransitionModel` fitted to ``pairs`` (measured for ``robot_config``, default
+    ``RobotConfig()``). ``training.epochs = 0`` gives the untrained model (initial weights, the
+    targets' standardisation). ``log``: called with a line per epoch."""
+    training = (training if training is not None else TrainingConfig()).validate()
+    config = robot_config if robot_config is not None else RobotConfig()
+    if len(pairs) == 0:
+        raise ValueError("train_model needs at least one measured pair")
+    t0 = time.perf_counter()
+    data = with_mirrors(pairs) if training.mirror else pairs
+    target = data.delta.to(torch.float32)
+    mean, std = target.mean(0), target.std(0, unbiased=False).clamp_min(1e-6)
+    codes, extra, z, flags = _training_inputs(data, mean, std, training.features, config)
+
+    g = torch.Generator().manual_seed(int(training.seed))
+    network = PairEnsemble(members=training.members, hidden=training.hidden, layers=training.layers,
+                           extra=extra.shape[-1] if extra is not None else 0, generator=g)
+    _fit(network, codes, extra, z, flags, training, epochs=training.epochs, lr=training.lr, generator=g, log=log,
+         t0=t0)
     metadata = {
         "robot_digest": config.digest(), "robot_config": config.to_dict(), "pairs": len(pairs),
         "pairs_sha256": pairs.fingerprint(), "training": training.to_dict(), "seed": training.seed,
@@ -306,6 +328,63 @@ def train_model(pairs: MeasuredPairs, training: TrainingConfig | None = None, ro
         "train_seconds": round(time.perf_counter() - t0, 1), "torch": torch.__version__,
     }
     return LearnedTransitionModel(network, metadata, config)
+
+
+REFIT_LR_SCALE = 0.25
+"""[ours] A refit's peak learning rate as a share of the model's training rate (when not given): the warm
+start is already near a minimum, so a smaller step keeps what it learned from the earlier pairs."""
+
+
+def refit_model(model: LearnedTransitionModel, pairs: MeasuredPairs, *, epochs: int, lr: float | None = None,
+                seed: int = 0, log: Callable[[str], None] | None = None) -> LearnedTransitionModel:
+    """``model`` fitted further to ``pairs``: a new :class:`LearnedTransitionModel` whose ensemble starts from
+    ``model``'s weights (warm start; ``model`` itself is not changed) and takes ``epochs`` passes of the
+    training's optimiser (AdamW, cosine learning rate from ``lr``, default :data:`REFIT_LR_SCALE` x the
+    training's rate) over the pairs (with their mirrors if the training used them), batch orders drawn
+    from ``torch.Generator().manual_seed(seed)``. The motion's standardisation is the model's (the
+    inputs and outputs keep their meaning); the loss, batch size, weight decay and flag weight are its
+    training's. The new model's metadata appends ``{"pairs", "pairs_sha256", "epochs", "lr", "seed"}``
+    to ``"refits"``, so its digest names the refits too. Deterministic on one machine (float32 CPU
+    arithmetic, like the training)."""
+    if not isinstance(model, LearnedTransitionModel):
+        raise TypeError(f"refit_model refits a LearnedTransitionModel, got {type(model).__name__}")
+    if isinstance(epochs, bool) or not isinstance(epochs, int) or epochs < 1:
+        raise ValueError(f"refit epochs must be an int >= 1, got {epochs!r}")
+    if len(pairs) == 0:
+        raise ValueError("refit_model needs at least one measured pair")
+    meta = model.metadata
+    training = TrainingConfig(**meta["training"]).validate()
+    lr = training.lr * REFIT_LR_SCALE if lr is None else lr
+    if isinstance(lr, bool) or not isinstance(lr, (int, float)) or not math.isfinite(lr) or lr <= 0:
+        raise ValueError(f"refit lr must be a finite number > 0, got {lr!r}")
+    t0 = time.perf_counter()
+    network = copy.deepcopy(model.network).to("cpu")
+    for p in network.parameters():
+        p.requires_grad_(True)
+    network.train()
+    mean = torch.tensor(meta["target_mean"], dtype=torch.float32)
+    std = torch.tensor(meta["target_std"], dtype=torch.float32)
+    data = with_mirrors(pairs) if training.mirror else pairs
+    codes, extra, z, flags = _training_inputs(data, mean, std, meta["features"], model.config)
+    _fit(network, codes, extra, z, flags, training, epochs=epochs, lr=float(lr),
+         generator=torch.Generator().manual_seed(int(seed)), log=log, t0=t0)
+    metadata = dict(meta)
+    metadata["refits"] = [*meta.get("refits", []), {"pairs": len(pairs), "pairs_sha256": pairs.fingerprint(),
+                                                    "epochs": epochs, "lr": float(lr), "seed": int(seed)}]
+    return LearnedTransitionModel(network, metadata, model.config, device=model.device, source=model.source)
+
+
+def merge_pairs(*parts: MeasuredPairs) -> MeasuredPairs:
+    """The pairs of ``parts`` in order, each pair (store key) once: its first occurrence is kept."""
+    parts = [p for p in parts if p is not None]
+    if not parts:
+        raise ValueError("merge_pairs needs at least one MeasuredPairs")
+    joined = MeasuredPairs(*(torch.cat([getattr(p, f) for p in parts]) for f in
+                             ("src", "dst", "delta", "belly", "fallen")))
+    _, inverse = torch.unique(joined.keys(), return_inverse=True)
+    first = torch.full((int(inverse.max()) + 1 if len(joined) else 0,), len(joined), dtype=torch.int64)
+    first.scatter_reduce_(0, inverse, torch.arange(len(joined)), reduce="amin")
+    return joined.subset(torch.sort(first).values)
 
 
 # =============================================================================== judging

@@ -156,6 +156,15 @@ class PostureTransitionModel:
             self._check_open()
             self._measurer.start()
 
+    def is_cached(self, src: torch.Tensor, dst: torch.Tensor) -> torch.Tensor:
+        """``bool [...]``: whether each step ``src[i] -> dst[i]`` is already in the cache (memory, and the
+        cache directory's shards read so far: :meth:`reload` first to see other processes' pairs);
+        measures nothing and counts no hits."""
+        self._check_open()
+        src_idx, dst_idx, batch = self._pair_indices(src, dst)
+        keys = np.ascontiguousarray(src_idx.reshape(-1), dtype=np.int64) * NUM_POSTURES + dst_idx.reshape(-1)
+        return torch.from_numpy(self._store.lookup(keys) >= 0).reshape(batch)
+
     def cached_pairs(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Every pair in the in-memory cache (with a ``cache_dir``: every pair stored there, read on
         construction): ``(src, dst)`` ``[N, 12]`` int64 genes, in the order they were stored."""
