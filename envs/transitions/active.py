@@ -16,7 +16,8 @@ them and models; it knows no GA (``qdsega_torch.active_measurement`` runs it onc
   the paths (individual index pairs per experiment) and the model, it returns exactly the visited pairs
   and, per experiment, the ``budget`` most uncertain pairs that are neither measured already nor
   visited, ranked by score, ties broken by the smaller store key (``src_index * 4**12 + dst_index``).
-- :class:`PairSource`: measures pairs with a "truth" model and remembers what it measured. With a
+- :class:`PairSource`: measures pairs with a "truth" model and remembers what it measured ("already
+  measured" means measured by this source, i.e. this run's configuration). With a
   :class:`~envs.transitions.measured_model.PostureTransitionModel` (``cache_dir`` given) that is
   physics, and the pairs go to the same on-disk cache ``.cache/transitions/<digest>/`` that
   ``--model physics`` runs read and write; in the tests a quasi-static model with another slip stands
@@ -126,14 +127,17 @@ def select_pairs(population: torch.Tensor, paths: Sequence[torch.Tensor], model,
 
 
 class PairSource:
-    """Pairs measured by ``truth`` (any :class:`TransitionModel`), with what has been measured.
+    """Pairs measured by ``truth`` (any :class:`TransitionModel`), with what this source has measured.
 
-    ``known(src, dst)`` says which pairs are measured already: those this source measured, and, when
-    ``truth`` keeps a cache (:meth:`PostureTransitionModel.is_cached`: its store, with every pair of
-    its ``cache_dir``), those in it. :meth:`measure` asks ``truth`` for the pairs (a physics model
-    measures the missing ones, adds them to its store and writes them to its cache directory) and
-    returns them as :class:`MeasuredPairs`. ``pairs_measured``: pairs this source found unmeasured and
-    had measured (physics cost); ``pairs_asked``: all pairs it was asked for."""
+    :meth:`known` marks the pairs this source measured already (not whatever else ``truth``'s cache
+    holds: so a run's choice of pairs does not depend on what other runs left in a shared cache; a pair
+    the cache holds costs nothing to "measure" again). :meth:`measure` asks ``truth`` for the pairs (a
+    :class:`~envs.transitions.measured_model.PostureTransitionModel` measures the ones its store lacks,
+    adds them and writes them to its ``cache_dir``) and returns them as :class:`MeasuredPairs`.
+
+    Counts: ``pairs_measured``, the pairs ``truth`` had to measure (for a model with ``is_cached``: not in
+    its cache before; else: not measured by this source before), the physics cost; ``pairs_asked``,
+    every pair asked for."""
 
     def __init__(self, truth: TransitionModel):
         self.truth = truth
@@ -141,27 +145,37 @@ class PairSource:
         self.pairs_measured = 0
         self.pairs_asked = 0
 
+    def __len__(self) -> int:
+        return len(self._mine)
+
     def known(self, src: torch.Tensor, dst: torch.Tensor) -> torch.Tensor:
-        keys = _keys(src, dst).reshape(-1)
-        mine = torch.tensor([k in self._mine for k in keys.tolist()], dtype=torch.bool)
-        cached = getattr(self.truth, "is_cached", None)
-        if cached is not None:
-            mine |= cached(src.reshape(-1, NUM_LEGS), dst.reshape(-1, NUM_LEGS)).reshape(-1).cpu()
-        return mine.reshape(src.shape[:-1])
+        """``bool [...]``: whether this source measured each step ``src[i] -> dst[i]`` already."""
+        keys = _keys(src.reshape(-1, NUM_LEGS), dst.reshape(-1, NUM_LEGS))
+        mine = self._mine
+        return torch.tensor([k in mine for k in keys.tolist()], dtype=torch.bool).reshape(src.shape[:-1])
 
     def measure(self, src: torch.Tensor, dst: torch.Tensor) -> MeasuredPairs:
+        """The steps ``src[i] -> dst[i]`` (``[N, 12]``) as ``truth`` measures them."""
         src, dst = src.reshape(-1, NUM_LEGS), dst.reshape(-1, NUM_LEGS)
-        new = int((~self.known(src, dst)).sum()) if src.shape[0] else 0
+        if src.shape[0] == 0:
+            return pairs_from_model(self.truth, src, dst)
+        cached = getattr(self.truth, "is_cached", None)
+        missing = ~(cached(src, dst) if cached is not None else self.known(src, dst))
+        new = int(torch.unique(_keys(src[missing], dst[missing])).numel())
         pairs = pairs_from_model(self.truth, src, dst)
         self._mine.update(pairs.keys().tolist())
         self.pairs_measured += new
         self.pairs_asked += src.shape[0]
         return pairs
 
+    def keys(self) -> torch.Tensor:
+        """The store keys of every pair this source measured, sorted."""
+        return torch.tensor(sorted(self._mine), dtype=torch.int64)
+
     def state_dict(self) -> dict:
-        return {"measured": sorted(self._mine), "pairs_measured": self.pairs_measured, "pairs_asked": self.pairs_asked}
+        return {"keys": self.keys(), "pairs_measured": self.pairs_measured, "pairs_asked": self.pairs_asked}
 
     def load_state_dict(self, state: dict) -> None:
-        self._mine = set(int(k) for k in state["measured"])
+        self._mine = set(torch.as_tensor(state["keys"], dtype=torch.int64).tolist())
         self.pairs_measured = int(state["pairs_measured"])
         self.pairs_asked = int(state["pairs_asked"])

@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Callable
 
 from . import tensorboard as tb
+from ..active_measurement import ActiveMeasurement
 from ..qdsega import QDSEGA, GenerationRecord
 
 
@@ -26,10 +27,15 @@ def history_entry(record: GenerationRecord) -> dict:
 
 def run_generations(
     runner: QDSEGA, *, name: str, progress: dict, writer_dir: Path, bar, save: Callable[[], None],
+    active: ActiveMeasurement | None = None,
 ) -> None:
     """Run ``runner`` to its last generation: log each to TensorBoard, append it to
     ``progress["history"]``, store the runner's state in ``progress["qdsega"]`` and call ``save``
-    (which checkpoints and honours a pending Ctrl-C). The last generation keeps its population."""
+    (which checkpoints and honours a pending Ctrl-C). The last generation keeps its population.
+
+    ``active``: after each generation, active measurement (measure, refit, the runner's model replaced);
+    its round goes into the generation's history entry (``"active"``) and its state (the refitted
+    weights) into ``progress["active"]``, checkpointed with the runner's."""
     generations = runner.config.generations
     # resume: drop events from the generation we restart at, so no step is duplicated
     writer = tb.open_writer(writer_dir, resume_step=runner.generation + 1)
@@ -40,7 +46,14 @@ def run_generations(
             record = runner.step(evolve=runner.generation + 1 < generations)
             tb.log_generation(writer, record, cache_hit_rate=runner.model.hit_rate)
             writer.flush()
-            progress["history"].append(history_entry(record))
+            entry = history_entry(record)
+            if active is not None:
+                bar.set_description(f"active measurement {name} gen {runner.generation}/{generations}")
+                round_ = active.after_generation(runner)
+                if round_ is not None:
+                    entry["active"] = round_
+                progress["active"] = active.state_dict()
+            progress["history"].append(entry)
             progress["qdsega"] = runner.state_dict()
             save()
             bar.update(1)
