@@ -15,6 +15,15 @@ generation above 38 (its mean with a bootstrap CI, unreached experiments censore
     python recipes/fixed_target.py --preset paper --dry-run   # only print the cost
     python recipes/fixed_target.py --backend ray       # experiments as Ray tasks (docs/ray.md)
 
+With ``--model learned``, ``--active-every G`` turns on active measurement [ours]: after every G-th
+generation the pairs the new greedy controllers visit and ``--active-budget K`` pairs per experiment
+where the ensemble disagrees most (default 64) are measured in physics (into the ``--cache-dir``
+store the physics model uses) and the learned model is refitted from its current weights for
+``--active-epochs E`` epochs (default 3); each method refits its own copy, and the refitted weights
+are checkpointed. The dry run prints its physics cost (an upper bound: ``active_measure_core_hours_max``).
+
+    python recipes/fixed_target.py --model learned --active-every 1 --active-budget 64 --active-epochs 3
+
 Outputs in ``--out``: ``results.json``, ``fig2.png``, ``config.json``, ``options.json``,
 TensorBoard runs under ``tb/<model>/<method>/`` and ``checkpoint.pt`` (after every generation;
 with Ray after each method). ``--resume DIR`` continues a stopped run with the options saved in
@@ -37,14 +46,16 @@ import torch
 
 from envs.robot import RobotConfig
 from envs.task import TaskConfig
+from envs.transitions.active import PairSource
 from envs.transitions.models import make_transition_model
 from qdsega_torch.evaluation.correction import correct_trained
 from qdsega_torch.evaluation.measures import physics_gains
+from qdsega_torch.active_measurement import ActiveConfig, ActiveMeasurement
 from qdsega_torch.paper import METHODS, PAPER_GENERATIONS, THRESHOLD
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
 from qdsega_torch.runs import tensorboard as tb
 from qdsega_torch.runs.checkpoint import save_checkpoint
-from qdsega_torch.runs.options import check_run_options, preset_values, qdsega_config, run_cost
+from qdsega_torch.runs.options import active_options, check_run_options, preset_values, qdsega_config, run_cost
 from qdsega_torch.runs.recipe_run import (
     Interrupted, atomic_write_json, handle_signals, host_info, open_checkpointed_run, parse_dataclass_args, progress_bar,
     resume_command,
@@ -93,11 +104,16 @@ def effective_config(args: Args) -> dict:
     if args.correction_control and not args.correction_rounds:
         raise ValueError("--correction-control needs --correction-rounds >= 1 (the control repeats the correction's "
                          "rounds without correcting)")
+    active = active_options(args)
     qdsega = {method: qdsega_config(args, values, crossover=crossover, target="fixed", reward="progress")
               for method, crossover in METHODS.items()}
-    return {"preset": args.preset, "model": args.model, **values, "seed": args.seed, "threshold": THRESHOLD,
-            "qdsega": qdsega, "robot": RobotConfig().to_dict(), "task": dataclasses.asdict(TaskConfig()),
-            "calibration": TaskConfig().calibration, "correction": {"rounds": args.correction_rounds, "control": args.correction_control}}
+    config = {"preset": args.preset, "model": args.model, **values, "seed": args.seed, "threshold": THRESHOLD,
+              "qdsega": qdsega, "robot": RobotConfig().to_dict(), "task": dataclasses.asdict(TaskConfig()),
+              "calibration": TaskConfig().calibration,
+              "correction": {"rounds": args.correction_rounds, "control": args.correction_control}}
+    if active is not None:  # only when on: a run without it keeps its configuration (and fingerprint)
+        config["active"] = active
+    return config
 
 
 def main(argv=None) -> dict:
@@ -130,6 +146,11 @@ def main(argv=None) -> dict:
         ray_init(args.address)
     model = make_transition_model(args.model, workers=args.workers or os.cpu_count() or 1,
                                   cache_dir=args.cache_dir or None)  # --workers default: every core
+    physics = None  # active measurement's truth: the physics model on the same cache
+    if config.get("active"):
+        physics = make_transition_model("physics", workers=args.workers or os.cpu_count() or 1,
+                                        cache_dir=args.cache_dir or None)
+    trained_models = {}  # per method: the model its controllers were trained on (refitted by active measurement)
     t0 = time.time()
     with handle_signals() as stop, progress_bar(len(METHODS) * (config["generations"] + 1)) as bar:
         def save():
@@ -157,20 +178,29 @@ def main(argv=None) -> dict:
                                     backend=args.qlearning_backend, device=args.device)
                     if progress["qdsega"] is not None:
                         runner.load_state_dict(progress["qdsega"])
+                    active = None
+                    if physics is not None:  # each method its own refitted model, from the same start
+                        active = ActiveMeasurement(ActiveConfig(**config["active"]), model, PairSource(physics),
+                                                   seed=config["seed"])
+                        if progress.get("active") is not None:
+                            active.load_state_dict(progress["active"])
+                        runner.model = active.model
                     run_generations(runner, name=method, progress=progress, writer_dir=writer_dir, bar=bar,
-                                    save=save)
+                                    save=save, active=active)
+                    trained_models[method] = runner.model
                 bar.set_description(f"physics replay {method}")
                 final = progress["qdsega"]
+                trained = trained_models.get(method, model)
                 if args.correction_rounds:  # round 0 of the correction is the plain physics replay
                     _, correction = correct_trained(
-                        config["qdsega"][method], final, model, experiments=config["experiments"],
+                        config["qdsega"][method], final, trained, experiments=config["experiments"],
                         seed=config["seed"], rounds=args.correction_rounds, backend=args.qlearning_backend,
                         device=args.device, log=lambda msg, m=method: bar.set_description(f"{m}: {msg}"))
                     record = correction.to_dict()
                     state["results"][method] = {"physics_gain": record["selection_gain"][0], "correction": record}
                     if args.correction_control:  # the same rounds and choice, the model never corrected
                         _, control = correct_trained(
-                            config["qdsega"][method], final, model, experiments=config["experiments"],
+                            config["qdsega"][method], final, trained, experiments=config["experiments"],
                             seed=config["seed"], rounds=args.correction_rounds, backend=args.qlearning_backend,
                             device=args.device, observe=False,
                             log=lambda msg, m=method: bar.set_description(f"{m} (control): {msg}"))
@@ -182,6 +212,8 @@ def main(argv=None) -> dict:
                 bar.update(1)
         except Interrupted as exc:
             model.close()
+            if physics is not None:
+                physics.close()
             _ray_shutdown(args)
             print(f"\n{exc}: stopped; the last checkpoint is {ckpt}.\n"
                   f"Resume with: {resume_command(__file__, out)}", file=sys.stderr)
@@ -207,6 +239,12 @@ def main(argv=None) -> dict:
         if "correction" in state["results"][method]:
             corr = state["results"][method]["correction"]
             methods[method]["correction"] = {**corr, "summary": correction_summary(corr, seed=config["seed"])}
+        if state["configs"][method].get("active") is not None:  # what active measurement measured and refitted
+            rounds = state["configs"][method]["active"]["rounds"]
+            methods[method]["active"] = {
+                "rounds": rounds, "physics_pairs": sum(r["physics_pairs"] for r in rounds),
+                "run_pairs": rounds[-1]["run_pairs"] if rounds else 0,
+                "model_digest": rounds[-1]["model_digest"] if rounds else None}
         if "correction_control" in state["results"][method]:
             ctrl = state["results"][method]["correction_control"]
             methods[method]["correction_control"] = {**ctrl, "summary": correction_summary(ctrl, seed=config["seed"])}
@@ -216,6 +254,9 @@ def main(argv=None) -> dict:
                        "backend": args.backend}}
     if args.backend == "ray":
         results["run"]["ray"] = {m: state["configs"][m].get("ray", []) for m in METHODS}
+    if physics is not None:
+        results["run"]["active_transitions"] = physics.stats()
+        physics.close()
     model.close()
     _ray_shutdown(args)
     for method, m in methods.items():  # hparams with the final metrics, one run per method

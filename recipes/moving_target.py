@@ -14,6 +14,13 @@ and the tables are printed beside the paper's numbers; results say which model m
     python recipes/moving_target.py --preset paper --dry-run   # only print the cost
     tensorboard --logdir runs                            # watch it
 
+With ``--model learned``, ``--active-every G`` turns on active measurement [ours]: after every G-th
+generation the pairs of the new greedy controllers' left and right trials and ``--active-budget K``
+pairs per experiment where the ensemble disagrees most (default 64) are measured in physics (into
+the ``--cache-dir`` store) and the configuration's own copy of the learned model is refitted from its
+current weights for ``--active-epochs E`` epochs (default 3); the refitted weights are checkpointed,
+and the evaluation on the training model uses them. docs/algorithm.md, "Active measurement".
+
 Outputs in ``--out`` (default ``runs/moving_target-<timestamp>``): ``results.json``,
 ``results.md``, ``config.json``, ``options.json``, TensorBoard runs under
 ``tb/<model>/<method>-<reward>/``, trajectory images, and ``checkpoint.pt`` (written after every
@@ -36,7 +43,9 @@ from typing import ClassVar
 
 from envs.robot import RobotConfig
 from envs.task import TaskConfig, default_task
+from envs.transitions.active import PairSource
 from envs.transitions.models import make_transition_model
+from qdsega_torch.active_measurement import ActiveConfig, ActiveMeasurement
 from qdsega_torch.evaluation import moving_target
 from qdsega_torch.evaluation.correction import correct_trained
 from qdsega_torch.evaluation.measures import EPISODE_YAW_DEG
@@ -44,7 +53,7 @@ from qdsega_torch.paper import METHODS, PAPER_TABLES, TABLE_REWARDS
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
 from qdsega_torch.runs import tensorboard as tb
 from qdsega_torch.runs.checkpoint import save_checkpoint
-from qdsega_torch.runs.options import check_run_options, preset_values, run_cost
+from qdsega_torch.runs.options import active_options, check_run_options, preset_values, run_cost
 from qdsega_torch.runs.recipe_run import (
     Interrupted, atomic_write_json, atomic_write_text, handle_signals, host_info, open_checkpointed_run,
     parse_dataclass_args, progress_bar, resume_command,
@@ -103,8 +112,9 @@ def effective_config(args: Args) -> dict:
     if args.model is None:
         args.model = PRESET_MODELS.get(args.preset, "physics")
     check_run_options(args)
+    active = active_options(args)
     qdsega = table_configs(args, values, target_aware=args.target_aware)
-    return {
+    config = {
         "preset": args.preset,
         "model": args.model,
         **values,
@@ -116,20 +126,32 @@ def effective_config(args: Args) -> dict:
         "correction": {"rounds": args.correction_rounds},
         "evaluation": {"episodes": values["episodes"], "start_yaw_deg": EPISODE_YAW_DEG},
     }
+    if active is not None:  # only when on: a run without it keeps its configuration (and fingerprint)
+        config["active"] = active
+    return config
 
 
 # ----------------------------------------------------------------------------- one configuration
 def train_configuration(name: str, cfg_dict: dict, config: dict, model, out: Path, state: dict, args: Args,
-                        bar, save) -> dict:
-    """Train one (method, reward) configuration, checkpointing after every generation."""
+                        bar, save, physics=None) -> dict:
+    """Train one (method, reward) configuration, checkpointing after every generation. With ``physics``
+    (``config["active"]``): active measurement with that model as the truth, the configuration's own
+    refitted model in ``progress["trained_model"]`` (not checkpointed: rebuilt from ``progress["active"]``)."""
     cfg = QDSEGAConfig.from_dict(cfg_dict)
     runner = QDSEGA(cfg, model, experiments=config["experiments"], seed=config["seed"],
                     task_config=TaskConfig(**config["task"]), backend=args.qlearning_backend, device=args.device)
     progress = state["configs"].setdefault(name, {"history": [], "qdsega": None, "done": False})
     if progress["qdsega"] is not None:
         runner.load_state_dict(progress["qdsega"])
-    run_generations(runner, name=name, progress=progress, writer_dir=tb_dir(out, config, name), bar=bar, save=save)
-    return progress
+    active = None
+    if physics is not None:
+        active = ActiveMeasurement(ActiveConfig(**config["active"]), model, PairSource(physics), seed=config["seed"])
+        if progress.get("active") is not None:
+            active.load_state_dict(progress["active"])
+        runner.model = active.model
+    run_generations(runner, name=name, progress=progress, writer_dir=tb_dir(out, config, name), bar=bar, save=save,
+                    active=active)
+    return {**progress, "trained_model": runner.model}
 
 
 def tb_dir(out: Path, config: dict, name: str) -> Path:
@@ -210,6 +232,10 @@ def main(argv: list[str] | None = None) -> dict:
         ray_init(args.address)
     model = make_transition_model(args.model, workers=args.workers or os.cpu_count() or 1,
                                   cache_dir=args.cache_dir or None)  # --workers default: every core
+    physics = None  # active measurement's truth: the physics model on the same cache
+    if config.get("active"):
+        physics = make_transition_model("physics", workers=args.workers or os.cpu_count() or 1,
+                                        cache_dir=args.cache_dir or None)
     names = list(config["qdsega"])
     total = len(names) * (config["generations"] + config["experiments"])
     t_start = time.time()
@@ -227,8 +253,15 @@ def main(argv: list[str] | None = None) -> dict:
                 progress = (train_configuration_ray(name, config["qdsega"][name], config, out, state, args, bar, save)
                             if args.backend == "ray" else
                             train_configuration(name, config["qdsega"][name], config, model, out, state, args, bar,
-                                                save))
-                state["results"][name] = evaluate_configuration(name, progress, config, model, out, args, bar)
+                                                save, physics=physics))
+                state["results"][name] = evaluate_configuration(name, progress, config,
+                                                                progress.get("trained_model", model), out, args, bar)
+                if progress.get("active") is not None:  # what active measurement measured and refitted
+                    rounds = progress["active"]["rounds"]
+                    state["results"][name]["active"] = {
+                        "rounds": rounds, "physics_pairs": sum(r["physics_pairs"] for r in rounds),
+                        "run_pairs": rounds[-1]["run_pairs"] if rounds else 0,
+                        "model_digest": rounds[-1]["model_digest"] if rounds else None}
                 save()
             if "references" not in state:
                 state["references"] = moving_target.evaluate_reference_controllers(
@@ -237,6 +270,8 @@ def main(argv: list[str] | None = None) -> dict:
                 save()
         except Interrupted as exc:
             model.close()
+            if physics is not None:
+                physics.close()
             _ray_shutdown(args)
             print(f"\n{exc}: stopped; the last checkpoint is {ckpt_path}.\n"
                   f"Resume with: {resume_command(__file__, out)}", file=sys.stderr)
@@ -259,6 +294,9 @@ def main(argv: list[str] | None = None) -> dict:
     if args.backend == "ray":
         results["run"]["backend"] = "ray"
         results["run"]["ray"] = {n: state["configs"][n].get("ray", []) for n in names}
+    if physics is not None:
+        results["run"]["active_transitions"] = physics.stats()
+        physics.close()
     model.close()
     _ray_shutdown(args)
     table = models_note(config["model"]) + "\n\n" + format_tables(configs, state["references"])

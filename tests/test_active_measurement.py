@@ -247,3 +247,83 @@ def test_active_measurement_off_is_never_due_and_needs_a_learned_model(model, tr
 def test_the_active_config_is_checked(field, value, match):
     with pytest.raises(ValueError, match=match):
         ActiveConfig(**{field: value}).validate()
+
+
+# ----------------------------------------------------------------------------- the recipes' options
+def _recipe(name: str):
+    import importlib
+    import sys
+    from pathlib import Path
+
+    root = str(Path(__file__).resolve().parents[1])
+    sys.path.insert(0, root)
+    try:
+        return importlib.import_module(f"recipes.{name}")
+    finally:
+        sys.path.remove(root)
+
+
+@pytest.mark.parametrize("name", ["fixed_target", "moving_target"])
+def test_active_measurement_is_off_by_default_and_leaves_the_config_as_it_was(name):
+    recipe = _recipe(name)
+    config = recipe.effective_config(recipe.parse_args(["--preset", "smoke", "--model", "learned"]))
+    assert "active" not in config
+    on = recipe.effective_config(recipe.parse_args(["--preset", "smoke", "--model", "learned", "--active-every", "2"]))
+    assert on["active"] == {"every": 2, "budget": 64, "epochs": 3}
+    given = recipe.effective_config(recipe.parse_args(["--preset", "smoke", "--model", "learned", "--active-every",
+                                                       "1", "--active-budget", "0", "--active-epochs", "5"]))
+    assert given["active"] == {"every": 1, "budget": 0, "epochs": 5}
+
+
+@pytest.mark.parametrize("name", ["fixed_target", "moving_target"])
+@pytest.mark.parametrize("argv, match", [
+    (["--model", "learned", "--active-every", "-1"], r"--active-every must be an int >= 0 \(0: off\), got -1"),
+    (["--model", "learned", "--active-every", "1", "--active-budget", "-3"], r"--active-budget must be an int >= 0"),
+    (["--model", "learned", "--active-every", "1", "--active-epochs", "-1"], r"--active-epochs must be an int >= 0"),
+    (["--model", "learned", "--active-budget", "8"], r"--active-budget 8 need active measurement on: --active-every G"),
+    (["--model", "learned", "--active-epochs", "2"], r"--active-epochs 2 need active measurement on"),
+    (["--model", "quasi-static", "--active-every", "1"], r"needs --model learned, got --model quasi-static"),
+    (["--model", "physics", "--active-every", "1"], r"needs --model learned, got --model physics"),
+    (["--model", "learned", "--active-every", "1", "--backend", "ray"], r"--backend local only"),
+])
+def test_active_options_are_checked_with_errors_naming_them(name, argv, match):
+    recipe = _recipe(name)
+    with pytest.raises(ValueError, match=match):
+        recipe.effective_config(recipe.parse_args(["--preset", "smoke", *argv]))
+
+
+def test_the_cost_estimate_bounds_the_active_measurements_physics():
+    from qdsega_torch.runs.options import PAIRS_PER_CORE_S, run_cost
+
+    recipe = _recipe("fixed_target")
+    config = recipe.effective_config(recipe.parse_args(["--preset", "paper", "--model", "learned", "--active-every", "2",
+                                                        "--active-budget", "50"]))
+    cost = run_cost(config, configurations=2, target="fixed", reward="progress", episodes=1)
+    pairs = 2 * 100 * (200 // 2) * (100 + 50)
+    assert cost["active_measure_pairs_max"] == pairs
+    assert cost["active_measure_core_hours_max"] == pytest.approx(pairs / PAIRS_PER_CORE_S / 3600, abs=0.01)
+    assert cost["active_refits"] == 2 * 100 and "measure_core_hours" not in cost
+    off = run_cost(recipe.effective_config(recipe.parse_args(["--preset", "paper", "--model", "learned"])),
+                   configurations=2, target="fixed", reward="progress", episodes=1)
+    assert not any(k.startswith("active") for k in off)
+
+
+def test_the_fixed_target_recipe_runs_with_active_measurement_and_records_it(model, truth, tmp_path, monkeypatch):
+    """A small run (the learned model a tiny fit, a quasi-static stand-in for the measuring physics; the
+    final replay is real physics): each method refits its own model, the rounds are in the results."""
+    recipe = _recipe("fixed_target")
+    monkeypatch.setattr(recipe, "make_transition_model",
+                        lambda kind, **kw: model if kind == "learned" else truth)
+    out = tmp_path / "run"
+    results = recipe.main(["--preset", "smoke", "--model", "learned", "--experiments", "1", "--generations", "2",
+                           "--population", "6", "--trials", "20", "--correction-rounds", "0", "--active-every", "1",
+                           "--active-budget", "3", "--active-epochs", "1", "--out", str(out)])
+    for method, m in results["methods"].items():
+        active = m["active"]
+        assert [r["generation"] for r in active["rounds"]] == [1, 2]
+        assert all(r["uncertain"] == 3 for r in active["rounds"])
+        assert active["physics_pairs"] == active["run_pairs"] > 0
+    digests = {m["active"]["model_digest"] for m in results["methods"].values()}
+    assert model.digest not in digests
+    assert results["config"]["active"] == {"every": 1, "budget": 3, "epochs": 1}
+    assert "active_transitions" in results["run"]

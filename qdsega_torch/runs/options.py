@@ -82,6 +82,35 @@ def check_run_options(args) -> None:
         raise ValueError(f"--correction-rounds must be an int >= 0 (0: no correction), got {rounds!r}")
 
 
+def active_options(args) -> dict | None:
+    """The run's active measurement (``--active-every``, ``--active-budget``, ``--active-epochs``) as an
+    :class:`~qdsega_torch.active_measurement.ActiveConfig` dict, or ``None`` when it is off
+    (``--active-every 0``, the default: the effective configuration then has no ``"active"`` entry, so
+    runs and checkpoints made before the option read as they did). ``ValueError`` naming the option:
+    a negative or non-integer value, a budget or epochs given without ``--active-every``, active
+    measurement on a model other than ``learned`` or with ``--backend ray``."""
+    from ..active_measurement import DEFAULT_BUDGET, DEFAULT_EPOCHS, ActiveConfig
+
+    every = getattr(args, "active_every", 0)
+    budget, epochs = getattr(args, "active_budget", None), getattr(args, "active_epochs", None)
+    config = ActiveConfig(every=every, budget=DEFAULT_BUDGET if budget is None else budget,
+                          epochs=DEFAULT_EPOCHS if epochs is None else epochs).validate()
+    if not config.enabled:
+        given = [f"--active-{name} {value}" for name, value in (("budget", budget), ("epochs", epochs))
+                 if value is not None]
+        if given:
+            raise ValueError(f"{' and '.join(given)} need active measurement on: --active-every G with G >= 1 "
+                             "(0, the default, is off)")
+        return None
+    if args.model != "learned":
+        raise ValueError(f"--active-every {every} measures and refits the learned model: it needs --model learned, "
+                         f"got --model {args.model} (choose learned, or --active-every 0)")
+    if args.backend != "local":
+        raise ValueError(f"--active-every {every} runs with --backend local only (one model per configuration, "
+                         f"refitted between generations), got --backend {args.backend}")
+    return config.to_dict()
+
+
 def qdsega_config(args, values: dict, *, crossover: str, target: str, reward: str, state: str | None = None) -> dict:
     """One validated ``QDSEGAConfig`` (as a dict) from the recipe's options and preset ``values``
     (``state``: overrides ``args.state``, for the recipes' extra target-aware configuration)."""
@@ -101,7 +130,7 @@ def qdsega_config(args, values: dict, *, crossover: str, target: str, reward: st
 
 __all__ = ["BACKENDS", "QLEARNING_BACKENDS", "OPTION_NAMES", "CORRECTION_ROUNDS", "PRESET_CORRECTION_ROUNDS",
            "as_option_error", "preset_correction_rounds", "preset_values", "check_run_options",
-           "qdsega_config", "run_cost"]
+           "qdsega_config", "active_options", "run_cost"]
 
 
 PAIRS_PER_CORE_S = 81.0
@@ -128,7 +157,13 @@ def run_cost(config: dict, *, configurations: int, target: str, reward: str, epi
     transition cache serves the rest), every later generation once per configuration, each
     experiment-generation ``NEW_PAIRS_PER_GENERATION * n^2`` new pairs at ``PAIRS_PER_CORE_S``: for the
     paper's Fig. 2 (2 methods x 100 x 200, n = 50) 100 x (1 + 2 x 199) x 2,182 / 80.8 / 3600 = about
-    300 core-hours."""
+    300 core-hours.
+
+    With active measurement (``config["active"]``, ``--model learned``): an upper bound on the pairs it
+    measures, configurations x experiments x measuring generations x (greedy steps x trials per
+    generation (1 fixed, 2 moving) + budget), as if none were cached, at ``PAIRS_PER_CORE_S``; and the
+    refits' pair-epochs (a refit trains on at most twice the round's pairs, each with its mirror). The
+    refits' time is not estimated (not measured yet)."""
     from ..learning.qlearning import measure_rate
 
     n, g, e = config["population"], config["generations"], config["experiments"]
@@ -139,6 +174,17 @@ def run_cost(config: dict, *, configurations: int, target: str, reward: str, epi
     if config.get("model", "physics") == "physics":
         pairs = e * (1 + configurations * (g - 1)) * NEW_PAIRS_PER_GENERATION * n * n
         out["measure_core_hours"] = round(pairs / PAIRS_PER_CORE_S / 3600, 1)
+    active = config.get("active")
+    if active:  # at most: every visited step is new, plus the budget, per experiment and measuring generation
+        paths = 1 if target == "fixed" else 2  # the moving target's greedy trials: left and right
+        steps = next(iter(config["qdsega"].values()))["qlearning"].get("steps", 100) if config.get("qdsega") else 100
+        rounds = g // active["every"]
+        pairs = configurations * e * rounds * (paths * steps + active["budget"])
+        out["active_measure_pairs_max"] = int(pairs)
+        out["active_measure_core_hours_max"] = round(pairs / PAIRS_PER_CORE_S / 3600, 2)
+        if active["epochs"]:  # each refit: the round's pairs and as many earlier ones, with their mirrors
+            out["active_refits"] = configurations * rounds
+            out["active_refit_pair_epochs_max"] = int(2 * 2 * pairs * active["epochs"])
     out["physics_eval_core_hours"] = round(configurations * e * episodes * 100 * 0.02 / 3600, 2)
     rounds = config.get("correction", {}).get("rounds", 0)
     if rounds:  # per round and experiment: a selection episode per side, the report episodes, a generation

@@ -51,7 +51,8 @@ class QDSEGARunArgs:
     workers: int | None = None
     """Processes measuring transitions in PyBullet (default: the machine's cores; --model physics only)."""
     cache_dir: str | None = DEFAULT_CACHE_DIR
-    """Persistent transition cache shared by runs with the same robot settings ('' to disable; --model physics only)."""
+    """Persistent transition cache shared by runs with the same robot settings ('' to disable; --model physics, and
+    the pairs active measurement measures)."""
     resume: str | None = None
     """Continue the stopped run in this folder with its saved options (options given too must agree)."""
     overwrite: bool = False
@@ -79,6 +80,17 @@ class QDSEGARunArgs:
     the steps it took and relearns for one generation; the round whose controller gains most in physics
     is kept. 0: off (the controllers as trained). Default: the preset's, 1 for ``smoke`` (it checks that
     the correction runs), 3 for every other."""
+    active_every: int = 0
+    """[ours] Active measurement (``--model learned`` only; docs/algorithm.md, "Active measurement"): after
+    every ``G``-th generation, measure in physics the pairs the new greedy controllers visit and
+    ``--active-budget`` pairs per experiment where the ensemble disagrees most, add them to the
+    ``--cache-dir`` store and refit the model (warm start). 0: off (the default; results unchanged)."""
+    active_budget: int | None = None
+    """[ours] Most-uncertain unmeasured pairs per experiment and measuring generation, beside the visited
+    ones (0: the visited pairs only). Default 64; needs ``--active-every``."""
+    active_epochs: int | None = None
+    """[ours] Refit epochs after each measuring generation (0: measure, never refit). Default 3; needs
+    ``--active-every``."""
     backend: str = "local"
     """Where the work runs: ``local`` (this machine) or ``ray`` (experiments as Ray tasks; docs/ray.md)."""
     address: str | None = None
