@@ -10,7 +10,8 @@ flags, and the tables ``[n, n]`` of a population (the :class:`TransitionModel` p
 - ``quasi_static``: ``QuasiStaticModel``, the robot as a statically stable walker, tensor math.
 - ``learned``: ``LearnedTransitionModel``, an ensemble of small networks fitted to measured pairs
   (a labelled fast model), with ``learned_training`` (the split by posture, the fit, the held-out
-  error table) and the shipped weights in ``weights/``.
+  error table) and the shipped weights in ``weights/``; ``active``: which pairs active measurement
+  measures next (the visited and the most uncertain ones) and a ``PairSource`` that measures them.
 - ``models``: a model by name (``physics``, ``quasi-static``, ``learned``).
 - ``fidelity``: a model's error against full physics (rollouts of posture sequences);
   ``fidelity_report``: both models over the gaits and given walks; ``fidelity_trade_off``: speed vs
