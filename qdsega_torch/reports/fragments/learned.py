@@ -41,3 +41,56 @@ def held_out(training: dict) -> str:
 def gaits(walks: dict) -> str:
     """The named gaits walked on each model and in full physics."""
     return format_gait_walks(walks["gaits"], walks["steps"])
+
+
+FIG2_LEARNED = "docs/results/fixed_target-learned-8x40/results.json"
+FIG2_LEARNED_ACTIVE = "docs/results/fixed_target-learned-active-8x40/results.json"
+
+
+def _climb_words(summary: dict, method: str) -> str:
+    from ...stats.verdict import evidence, signed_ci, verdict
+    from .fixed_target import require
+
+    climb = require(summary, f"methods.{method}.climb")
+    paired = require(climb, "paired")
+    word = verdict(climb["mean"], climb["ci95"], paired["p_value"])
+    return (f"{method}: last minus first generation {signed_ci(climb['mean'], climb['ci95'])} "
+            f"({evidence(paired['p_value'], summary['methods'][method]['experiments'])}), {word}; rose in "
+            f"{climb['rose']} of {summary['methods'][method]['experiments']}")
+
+
+def _fig2_learned(results: dict) -> str:
+    from .fixed_target import METHODS, _crossover_finding, _fig2_rows, require
+
+    g = require(results, "config.generations")
+    summary = require(results, "fig2")
+    rows = _fig2_rows(results, generations=(1, g // 4, g // 2, g), model_words="learned model")
+    ratios = {m: [p / q for p, q in zip(require(results, f"methods.{m}.final_physics_gain"),
+                                        require(results, f"methods.{m}.final_model_gain"))] for m in METHODS}
+    replay = "; ".join(f"{m} {sum(r) / len(r):.2f} (lowest {min(r):.2f})" for m, r in ratios.items())
+    word, numbers = _crossover_finding(summary)
+    return "\n".join(rows + [
+        "",
+        f"Does it climb (paired, per experiment)? " + "; ".join(_climb_words(summary, m) for m in METHODS) + ".",
+        f"Proposed minus conventional {word}: {numbers}. The final controllers replayed in full physics keep, "
+        f"per experiment, a mean physics / model gain ratio of {replay}.",
+    ])
+
+
+@fragment("fig2-learned", FIG2_LEARNED)
+def fig2_learned(results: dict) -> str:
+    """Fig. 2 on the learned model (shipped weights, no active measurement), replayed in physics."""
+    return _fig2_learned(results)
+
+
+@fragment("fig2-learned-active", FIG2_LEARNED_ACTIVE)
+def fig2_learned_active(results: dict) -> str:
+    """The same with active measurement, and what it measured."""
+    from .fixed_target import require
+
+    active = require(results, "config.active")
+    measured = "; ".join(f"{m} {require(results, f'methods.{m}.active.physics_pairs'):,} pairs measured in physics "
+                         f"over {len(require(results, f'methods.{m}.active.rounds'))} rounds"
+                         for m in ("conventional", "proposed"))
+    return (_fig2_learned(results) + f"\n\nActive measurement (every {active['every']} generation(s), budget "
+            f"{active['budget']} uncertain pairs per experiment, {active['epochs']} refit epochs): {measured}.")
