@@ -16,6 +16,10 @@ from ..registry import fragment
 
 TRAINING = "docs/results/learned_model/training.json"
 GAITS = "docs/results/learned_model/gaits.json"
+HELD_OUT_AIM = 0.4
+"""Issue 25's aim: the learned model's held-out dx and dyaw MAE at most this share of the quasi-static model's."""
+GAIT_AIM_SHARE, GAIT_AIM_DEG = 0.05, 5.0
+"""Issue 25's aim for the named gaits: 100-step distance within 5 % of full physics, heading within 5 deg."""
 
 
 @fragment("learned-held-out", TRAINING)
@@ -31,16 +35,39 @@ def held_out(training: dict) -> str:
     tail = f"Training time on {training['threads']} thread(s): {seconds}."
     final = training.get("final")
     if final:
-        tail += (f" The shipped weights (`{final['weights'].split('envs/', 1)[-1]}`, model digest "
+        tail += (f" The shipped weights (`envs/{final['weights'].split('envs/', 1)[-1]}`, model digest "
                  f"`{final['digest']}`, {final['bytes'] / 1e6:.2f} MB) are trained on all "
                  f"{training['pairs']:,} pairs with the first row's settings.")
-    return "\n\n".join([head, format_error_table(training["held_out"]), tail])
+    rows = training["held_out"]["rows"]
+    ratio = {k: rows["learned"][f"{k}_mae_{u}"] / rows["quasi-static"][f"{k}_mae_{u}"] for k, u in (("dx", "mm"), ("dyaw", "deg"))}
+    met = all(r <= HELD_OUT_AIM for r in ratio.values())
+    aim = (f"Against the aim (issue 25: dx and dyaw MAE at most {HELD_OUT_AIM:g} of the quasi-static model's): "
+           f"{ratio['dx']:.2f} and {ratio['dyaw']:.2f}, **{'met' if met else 'not met'}**; the stuck flag is right on "
+           f"{100 * rows['learned']['stuck_accuracy']:.1f} % of the test pairs against the base rate's "
+           f"{100 * training['held_out']['stuck_base_rate']:.1f} %.")
+    return "\n\n".join([head, format_error_table(training["held_out"]), aim, tail])
 
 
 @fragment("learned-gaits", GAITS)
 def gaits(walks: dict) -> str:
     """The named gaits walked on each model and in full physics."""
-    return format_gait_walks(walks["gaits"], walks["steps"])
+    table = walks["gaits"]
+    worst = []
+    for gait, row in table.items():
+        truth, fit = row["full physics"], row["learned"]
+        if gait.startswith("spin"):
+            worst.append(f"{gait} {fit['heading_deg'] - truth['heading_deg']:+.1f} deg of {truth['heading_deg']:+.1f}")
+        else:
+            worst.append(f"{gait} {100 * (fit['forward_m'] / truth['forward_m'] - 1):+.0f} % "
+                         f"(heading {fit['heading_deg'] - truth['heading_deg']:+.1f} deg)")
+    within = all(abs(r["learned"]["heading_deg"] - r["full physics"]["heading_deg"]) <= GAIT_AIM_DEG
+                 and (g.startswith("spin") or abs(r["learned"]["forward_m"] / r["full physics"]["forward_m"] - 1)
+                      <= GAIT_AIM_SHARE) for g, r in table.items())
+    return (format_gait_walks(table, walks["steps"]) + "\n\n"
+            f"The learned model against full physics: {'; '.join(worst)}. The aim (issue 25: every gait within "
+            f"{100 * GAIT_AIM_SHARE:.0f} % in distance and {GAIT_AIM_DEG:g} deg in heading) is "
+            f"**{'met' if within else 'not met'}**. (\"physics\" is the physics-measured model, \"full physics\" "
+            f"PyBullet itself.)")
 
 
 FIG2_LEARNED = "docs/results/fixed_target-learned-8x40/results.json"
