@@ -96,12 +96,32 @@ def _fig2_learned(results: dict) -> str:
                                         require(results, f"methods.{m}.final_model_gain"))] for m in METHODS}
     replay = "; ".join(f"{m} {sum(r) / len(r):.2f} (lowest {min(r):.2f})" for m, r in ratios.items())
     word, numbers = _crossover_finding(summary)
-    return "\n".join(rows + [
+    lines = rows + [
         "",
-        f"Does it climb (paired, per experiment)? " + "; ".join(_climb_words(summary, m) for m in METHODS) + ".",
+        "Does it climb (paired, per experiment)? " + "; ".join(_climb_words(summary, m) for m in METHODS) + ".",
         f"Proposed minus conventional {word}: {numbers}. The final controllers replayed in full physics keep, "
         f"per experiment, a mean physics / model gain ratio of {replay}.",
-    ])
+    ]
+    corrected = [_correction_words(results, m) for m in METHODS if "correction" in results["methods"][m]]
+    if corrected:
+        lines += ["", "With the in-context correction (round chosen on the selection episodes, gains on the report "
+                      "episodes): " + "; ".join(corrected) + "."]
+    return "\n".join(lines)
+
+
+def _correction_words(results: dict, method: str) -> str:
+    from ...stats.verdict import evidence, signed_ci, verdict
+    from .fixed_target import require
+
+    s = require(results, f"methods.{method}.correction.summary")
+    change = s["physics_gain_change"]
+    p = change["test"]["p_value"]
+    ratio = s["corrected"]["ratio"]
+    return (f"{method} {s['uncorrected']['physics_gain']['mean']:.2f} -> {s['corrected']['physics_gain']['mean']:.2f} "
+            f"in physics ({s['rounds']} rounds), {signed_ci(change['mean'], change['ci95'])} "
+            f"({evidence(p, s['experiments'])}), {verdict(change['mean'], change['ci95'], p)}; kept ratio "
+            f"{ratio['mean']:.2f} [{ratio['ci95'][0]:.2f}, {ratio['ci95'][1]:.2f}], lowest "
+            f"{s['ratio_min']['corrected']:.2f}")
 
 
 @fragment("fig2-learned", FIG2_LEARNED)
@@ -121,3 +141,4 @@ def fig2_learned_active(results: dict) -> str:
                          for m in ("conventional", "proposed"))
     return (_fig2_learned(results) + f"\n\nActive measurement (every {active['every']} generation(s), budget "
             f"{active['budget']} uncertain pairs per experiment, {active['epochs']} refit epochs): {measured}.")
+
