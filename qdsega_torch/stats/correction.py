@@ -97,4 +97,9 @@ def correction_line(summary: dict) -> str:
             f"physics gain {change['mean']:+.2f}" + (f" [{ci[0]:+.2f}, {ci[1]:+.2f}]" if ci else "")
             + (f" (paired p = {p:.3g})" if p is not None else "")
             + f", on the selection episodes {chosen['mean']:+.2f} (>= 0 by construction); "
-            f"lowest ratio {summary['ratio_min']['corrected']}")
+            + _lowest(summary['ratio_min']['corrected']))
+
+
+def _lowest(ratio: float | None) -> str:
+    """The lowest per-experiment ratio, or why there is none (no experiment's model gain was positive)."""
+    return "lowest ratio n/a (no positive model gain)" if ratio is None else f"lowest ratio {ratio:.3g}"
