@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import enum
 import math
+import operator
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -317,6 +318,26 @@ def sample_target_side(shape: tuple[int, ...], generator: torch.Generator | None
     """+1 (left) or -1 (right), uniformly, int64."""
     draw = torch.randint(0, 2, shape, generator=generator, device=device)
     return draw * 2 - 1
+
+
+TARGET_SIDES = ("per-trial", "per-experiment")
+"""How the moving target's side is chosen (``QDSEGAConfig.target_side``, ``--target-side``) [ours]:
+``per-trial``: drawn at random for every training trial (:func:`sample_target_side`), the
+evaluation episodes alternating left / right; ``per-experiment``: experiment ``b`` has one side,
+:func:`experiment_side`, in every training trial and every evaluation and correction episode."""
+
+
+def experiment_side(experiment: int) -> int:
+    """The moving target's side of experiment ``experiment`` under ``target_side="per-experiment"``:
+    +1 (left) for an even experiment index, -1 (right) for an odd one, so half of the experiments
+    go each way, balanced in every batch ``0..B-1`` of even size."""
+    try:
+        index = operator.index(experiment)
+    except TypeError:
+        index = -1
+    if isinstance(experiment, bool) or index < 0:
+        raise ValueError(f"experiment must be an int >= 0, got {experiment!r}")
+    return 1 if index % 2 == 0 else -1
 
 
 def observe_target(

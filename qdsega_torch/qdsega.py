@@ -28,7 +28,9 @@ import torch
 
 from envs.posture import NUM_LEGS, NUM_POSTURES, validate_genes
 from envs.robot import RobotConfig
-from envs.task import REWARDS, SECTOR_COUNTS, TARGETS, Task, TaskConfig, TaskHolder, check_choice
+from envs.task import (
+    REWARDS, SECTOR_COUNTS, TARGET_SIDES, TARGETS, Task, TaskConfig, TaskHolder, check_choice, experiment_side,
+)
 from envs.transitions.protocol import TransitionModel
 
 from .ga.fitness import FitnessConfig, qdsega_fitness
@@ -76,11 +78,25 @@ class QDSEGAConfig:
     that best population and its learned Q-table before the GA step, so the GA always varies the
     best (population, Q-table) found so far and the reported gain never falls (the greedy gain of
     a table on the model is deterministic, so "best" is exact)."""
+    target_side: str = "per-trial"
+    """[ours] The moving target's side (:data:`envs.task.TARGET_SIDES`). ``"per-trial"`` (the default):
+    drawn at random for every training trial, and the greedy evaluation of a generation is the mean of
+    a left and a right trial. ``"per-experiment"``: experiment ``b`` has one side,
+    :func:`envs.task.experiment_side` (even ``b`` left, odd ``b`` right), in every training trial, the
+    greedy evaluation and the correction's episodes; only for ``state="posture"`` and the moving target
+    (the target-aware state sees the target and keeps the per-trial side). docs/algorithm.md, section 10."""
 
     @property
     def num_sectors(self) -> int:
         """``S``, the target sectors in the state: 1 for ``"posture"``, else :attr:`sectors`."""
         return 1 if self.state == "posture" else self.sectors
+
+    def experiment_sides(self, experiment_ids) -> list[int] | None:
+        """The target side of each experiment id under ``target_side="per-experiment"``
+        (:func:`envs.task.experiment_side`), or None (``"per-trial"``: drawn per trial)."""
+        if self.target_side != "per-experiment":
+            return None
+        return [experiment_side(int(b)) for b in experiment_ids]
 
     def validate(self) -> "QDSEGAConfig":
         self.ga.validate()
@@ -94,6 +110,13 @@ class QDSEGAConfig:
                 f"QDSEGAConfig.sectors must be one of {', '.join(map(str, TARGET_SECTORS))}, got {self.sectors!r}"
             )
         check_choice("survival", self.survival, SURVIVAL_MODES)
+        check_choice("QDSEGAConfig.target_side", self.target_side, TARGET_SIDES)
+        if self.target_side == "per-experiment" and (self.target != "moving" or self.state != "posture"):
+            raise ValueError(
+                "QDSEGAConfig.target_side 'per-experiment' is for the moving target with the paper's state "
+                f"(state 'posture'), got target {self.target!r} and state {self.state!r}; the target-aware "
+                "state keeps 'per-trial'"
+            )
         if isinstance(self.generations, bool) or not isinstance(self.generations, int) or self.generations < 1:
             raise ValueError(f"generations must be an integer >= 1, got {self.generations!r}")
         if self.ga.population_size > NUM_POSTURES:
@@ -108,6 +131,8 @@ class QDSEGAConfig:
         data = asdict(self)
         if self.state == "posture" and self.sectors == QDSEGAConfig.sectors:
             del data["state"], data["sectors"]
+        if self.target_side == QDSEGAConfig.target_side:  # likewise: configs without it are per-trial
+            del data["target_side"]
         return data
 
     @classmethod
@@ -122,7 +147,7 @@ class QDSEGAConfig:
             reward=data.get("reward", "progress"), generations=data.get("generations", 200),
             start_posture=tuple(data.get("start_posture", (0,) * NUM_LEGS)),
             state=data.get("state", "posture"), sectors=data.get("sectors", 3),
-            survival=data.get("survival", "generational"),
+            survival=data.get("survival", "generational"), target_side=data.get("target_side", "per-trial"),
         )
 
 
@@ -206,6 +231,9 @@ class QDSEGA(TaskHolder):
         if not self.experiment_ids:
             raise ValueError("experiments must be >= 1")
         self.generators = experiment_generators(seed, self.experiment_ids)
+        sides = self.config.experiment_sides(self.experiment_ids)
+        self.sides = None if sides is None else torch.tensor(sides, dtype=torch.int64)
+        """``[B]`` the target side of each experiment (``target_side="per-experiment"``), or None (per trial)."""
         n = config.ga.population_size
         self.population = torch.stack(
             [random_population((), n, generator=g) for g in self.generators]
@@ -233,7 +261,7 @@ class QDSEGA(TaskHolder):
         """The measured tables of the current population: TensorDict ``[B, n, n]``."""
         return self.model.table(self.population.cpu()).to(self.device)
 
-    def greedy(self, tables, side: int = 1) -> GreedyResult:
+    def greedy(self, tables, side: int | torch.Tensor = 1) -> GreedyResult:
         return greedy_trial(
             self.q_table, tables["delta"], tables["stuck"], tables["fallen"], self.start_index(),
             steps=self.config.qlearning.steps, task=self.task, side=side,
@@ -241,9 +269,13 @@ class QDSEGA(TaskHolder):
 
     def evaluate_greedy(self, tables) -> tuple[torch.Tensor, torch.Tensor]:
         """(gain [B], usage [B, n]) of the greedy controller; for the moving target the mean of a
-        left-moving and a right-moving trial."""
+        left-moving and a right-moving trial, or (``target_side="per-experiment"``) the one trial to
+        each experiment's side."""
         if self.config.target == "fixed":
             result = self.greedy(tables)
+            return result.gain, result.usage
+        if self.sides is not None:
+            result = self.greedy(tables, side=self.sides.to(self.device))
             return result.gain, result.usage
         left, right = self.greedy(tables, side=1), self.greedy(tables, side=-1)
         return (left.gain + right.gain) / 2, (left.usage + right.usage) / 2
@@ -257,6 +289,7 @@ class QDSEGA(TaskHolder):
         result = learn(
             self.q_table, tables["delta"], tables["stuck"], tables["fallen"], self.start_index(),
             config=self.config.qlearning, task=self.task, generators=self.generators, backend=self.backend,
+            sides=self.sides,
         )
         gain, usage = self.evaluate_greedy(tables)
         proposal_gain = gain

@@ -35,7 +35,7 @@ from typing import ClassVar
 
 
 from envs.robot import RobotConfig
-from envs.task import TaskConfig, default_task
+from envs.task import TaskConfig, default_task, experiment_side
 from envs.transitions.models import make_transition_model
 from qdsega_torch.evaluation import moving_target
 from qdsega_torch.evaluation.correction import correct_trained
@@ -104,11 +104,14 @@ def effective_config(args: Args) -> dict:
         args.model = PRESET_MODELS.get(args.preset, "physics")
     check_run_options(args)
     qdsega = table_configs(args, values, target_aware=args.target_aware)
+    # per-trial (the default) leaves the key out, so configs and checkpoint fingerprints read as before the option
+    side = {} if args.target_side == "per-trial" else {"target_side": args.target_side}
     return {
         "preset": args.preset,
         "model": args.model,
         **values,
         "seed": args.seed,
+        **side,
         "qdsega": qdsega,
         "robot": RobotConfig().to_dict(),
         "task": dataclasses.asdict(default_task("moving")),
@@ -116,6 +119,33 @@ def effective_config(args: Args) -> dict:
         "correction": {"rounds": args.correction_rounds},
         "evaluation": {"episodes": values["episodes"], "start_yaw_deg": EPISODE_YAW_DEG},
     }
+
+
+def experiment_sides(config: dict) -> list[int] | None:
+    """Each experiment's target side in the evaluation (``--target-side per-experiment``: even experiments
+    left, odd right, :func:`envs.task.experiment_side`, for every configuration, the target-aware one too, so
+    all meet the same episodes), or None (per-trial: every experiment's episodes alternate left / right)."""
+    if config.get("target_side", "per-trial") != "per-experiment":
+        return None
+    return [experiment_side(b) for b in range(config["experiments"])]
+
+
+def sides_record(config: dict) -> dict | None:
+    """What results.json says of the sides under ``--target-side per-experiment`` (None under per-trial)."""
+    sides = experiment_sides(config)
+    if sides is None:
+        return None
+    return {"mode": "per-experiment", "rule": "experiment b: left (+1) for even b, right (-1) for odd b",
+            "sides": sides, "left": [b for b, s in enumerate(sides) if s > 0],
+            "right": [b for b, s in enumerate(sides) if s < 0],
+            "target_aware_training": "per-trial"}
+
+
+def sides_line(record: dict) -> str:
+    """One line for results.md: which experiments went which way."""
+    return (f"Target side per experiment (--target-side per-experiment; the target-aware configuration trains on "
+            f"per-trial sides, evaluated on the same episodes): left {record['left']}, right {record['right']}; "
+            "Left / Ahead / Right pool both groups.")
 
 
 # ----------------------------------------------------------------------------- one configuration
@@ -169,7 +199,8 @@ def evaluate_configuration(name: str, progress: dict, config: dict, model, out: 
         correction = corrected.to_dict()
     evaluation = moving_target.evaluate_configuration(
         population, q_table, model=model, reward=cfg_dict["reward"], task_config=task, episodes=config["episodes"],
-        seed=config["seed"], device=args.device, video=args.video, bar=bar, name=name)
+        seed=config["seed"], device=args.device, video=args.video, bar=bar, name=name,
+        sides=experiment_sides(config))
     result = evaluation.result
     if correction is not None:
         result["correction"] = {**correction, "summary": correction_summary(correction, seed=config["seed"])}
@@ -253,6 +284,7 @@ def main(argv: list[str] | None = None) -> dict:
         "paper": PAPER_TABLES,
         "configs": configs,
         "references": state["references"],
+        **({"target_side": sides_record(config)} if sides_record(config) is not None else {}),
         "run": {"elapsed_s": round(time.time() - t_start, 1), "host": host_info(), "transitions": model.stats(),
                 "out": str(out), "argv": sys.argv[1:] if argv is None else argv},
     }
@@ -262,6 +294,8 @@ def main(argv: list[str] | None = None) -> dict:
     model.close()
     _ray_shutdown(args)
     table = models_note(config["model"]) + "\n\n" + format_tables(configs, state["references"])
+    if sides_record(config) is not None:
+        table += "\n" + sides_line(sides_record(config)) + "\n"
     corrected = {n: r["correction"]["summary"] for n, r in state["results"].items() if "correction" in r}
     if corrected:
         table += "\n\n" + "\n".join(f"- {n}: {correction_line(s)}" for n, s in corrected.items()) + "\n"

@@ -14,8 +14,8 @@ The correction closes that gap on the path the controller actually walks::
     reported: every round's gain on the *report* episodes, the kept round's among them
 
 Two sets of episodes, so that what is reported is not what was selected on [ours]: the *selection*
-episodes are the training task's own (the fixed target, or the moving target to each side, from the
-start posture, facing it); they correct the model and choose the round. The *report* episodes start
+episodes are the training task's own (the fixed target, or the moving target to each side, or with
+``target_side="per-experiment"`` to the experiment's own side only, from the start posture, facing it); they correct the model and choose the round. The *report* episodes start
 the robot turned by a yaw drawn from a stream of its own (:func:`report_episodes`: stream ``-(b + 1)``
 of the run's seed, never an evaluation episode's stream ``b``); they are measured only, never
 observed by the model and never used to choose. So "kept minus round 0" on the report episodes can
@@ -57,10 +57,11 @@ REPORT_EPISODES = 2
 """Report episodes per experiment and round (sides left, right; a start yaw each) [ours]."""
 
 
-def report_episodes(count: int, *, seed: int, experiment: int) -> list:
+def report_episodes(count: int, *, seed: int, experiment: int, side: int | None = None) -> list:
     """The report episodes of ``experiment``: :func:`~qdsega_torch.evaluation.measures.evaluation_episodes`
-    from stream ``-(experiment + 1)`` of ``seed``, which no evaluation (streams ``b >= 0``) draws from."""
-    return evaluation_episodes(count, seed=seed, stream=-(int(experiment) + 1), yaw_deg=EPISODE_YAW_DEG)
+    from stream ``-(experiment + 1)`` of ``seed``, which no evaluation (streams ``b >= 0``) draws from;
+    ``side``: all of them to the experiment's one side (``target_side="per-experiment"``)."""
+    return evaluation_episodes(count, seed=seed, stream=-(int(experiment) + 1), yaw_deg=EPISODE_YAW_DEG, side=side)
 
 
 @dataclass
@@ -158,12 +159,17 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0, report: int 
     base = runner.model.base if isinstance(runner.model, CorrectedModel) else runner.model
     model = CorrectedModel(base, experiments=B, weight=weight)
     runner.model = model
-    sides = (1,) if runner.config.target == "fixed" else (1, -1)
+    # the selection episodes' sides per experiment: the fixed target's one, the moving target to each side, or
+    # (target_side="per-experiment") to the experiment's own side only
+    fixed_sides = getattr(runner, "sides", None)
+    sides = [(1,) if runner.config.target == "fixed" else (1, -1) if fixed_sides is None else (int(fixed_sides[b]),)
+             for b in range(B)]
     env = None
     if episode is None:
         env = LeggedRobotEnv(task=runner.task, robot_config=base.config, max_steps=runner.config.qlearning.steps)
         episode = lambda pop, q, start, side, yaw: physics_episode(env, pop, q, start, side, yaw)  # noqa: E731
-    reports = [report_episodes(report, seed=seed, experiment=b) for b in range(B)]
+    reports = [report_episodes(report, seed=seed, experiment=b, side=None if fixed_sides is None else int(fixed_sides[b]))
+               for b in range(B)]
     population = runner.population.cpu()
     model_gain, selection_gain, report_gain, observed, kept_q, episodes = [], [], [], [], [], []
     steps_taken = report_steps = 0
@@ -178,7 +184,7 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0, report: int 
             for b in range(B):
                 args = (population[b], q[b], int(starts[b]))
                 g_b, eps_b = [], []
-                for side in sides:
+                for side in sides[b]:
                     g, steps = episode(*args, side, 0.0)
                     g_b.append(g)
                     eps_b.append(steps)

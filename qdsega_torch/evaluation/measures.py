@@ -150,19 +150,24 @@ class Episode:
     """The robot's yaw at the start (deg, + = left), about facing the target's start."""
 
 
-def evaluation_episodes(episodes: int, *, seed: int, stream: int = 0, yaw_deg: float = EPISODE_YAW_DEG) -> list[Episode]:
+def evaluation_episodes(episodes: int, *, seed: int, stream: int = 0, yaw_deg: float = EPISODE_YAW_DEG,
+                        side: int | None = None) -> list[Episode]:
     """``episodes`` evaluation episodes: sides left, right, left, ... (:func:`alternating_sides`,
     balanced) and start yaws uniform in ``[-yaw_deg, yaw_deg]`` from a generator seeded by
     ``(seed, stream)`` (``stream``: e.g. the experiment, so experiments get their own episodes while
     every controller of one experiment, and the references, meet the same ones). ``yaw_deg = 0``:
-    every episode of one side is the same episode."""
+    every episode of one side is the same episode. ``side`` (+1 / -1): every episode to that side
+    (an experiment's one side, ``target_side="per-experiment"``), with the same start yaws."""
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an int >= 1, got {episodes!r}")
     if not (math.isfinite(yaw_deg) and 0.0 <= yaw_deg < 90.0):
         raise ValueError(f"yaw_deg must be in [0, 90) degrees, got {yaw_deg}")
+    if side is not None and (isinstance(side, bool) or side not in (1, -1)):
+        raise ValueError(f"side must be None, +1 (left) or -1 (right), got {side!r}")
     g = torch.Generator().manual_seed((int(seed) * 1_000_003 + int(stream)) % (2**63))
     yaws = (torch.rand(episodes, generator=g, dtype=torch.float64) * 2.0 - 1.0) * yaw_deg
-    return [Episode(side, round(float(y), 6)) for side, y in zip(alternating_sides(episodes), yaws)]
+    sides = alternating_sides(episodes) if side is None else [int(side)] * episodes
+    return [Episode(s, round(float(y), 6)) for s, y in zip(sides, yaws)]
 
 
 def _first_done_cut(td):

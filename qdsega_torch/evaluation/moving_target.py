@@ -14,6 +14,7 @@ Logging the result (TensorBoard, figures, GIF) is run plumbing:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import torch
@@ -61,7 +62,8 @@ def _model_env_factory(model, *, reward: str, task_config: TaskConfig, device: s
 
 def evaluate_configuration(population: torch.Tensor, q_table: torch.Tensor, *, model, reward: str,
                            task_config: TaskConfig, episodes: int, seed: int = 0, yaw_deg: float = EPISODE_YAW_DEG,
-                           device: str = "cpu", video: bool = False, bar=None, name: str = "") -> ConfigurationEvaluation:
+                           device: str = "cpu", video: bool = False, bar=None, name: str = "",
+                           sides: Sequence[int] | None = None) -> ConfigurationEvaluation:
     """Evaluate every experiment's final greedy controller on the moving target, in physics and on ``model``.
 
     Args:
@@ -75,6 +77,9 @@ def evaluate_configuration(population: torch.Tensor, q_table: torch.Tensor, *, m
             stream=b, yaw_deg=yaw_deg)`` (alternating sides, a start yaw each), the same for every
             configuration (paired) and distinct between experiments.
         device: where the model env keeps its tensors.
+        sides: ``[B]`` each experiment's one target side (+1 / -1; ``target_side="per-experiment"``):
+            all of experiment ``b``'s episodes go to ``sides[b]`` (same start yaws); ``None``:
+            alternating sides. The result then records them under ``"sides"``.
         video: record experiment 0's first physics episode as RGB frames.
         bar: a tqdm-like progress bar (``set_description``, ``update(1)`` per experiment), or None.
         name: the configuration's name, for the bar.
@@ -82,6 +87,10 @@ def evaluate_configuration(population: torch.Tensor, q_table: torch.Tensor, *, m
     starts = start_individual(population, torch.zeros(NUM_LEGS, dtype=torch.int64))
     physics_env = LeggedRobotEnv(target="moving", reward=reward, task_config=task_config)
     experiments = population.shape[0]
+    if sides is not None:
+        sides = [int(s) for s in sides]
+        if len(sides) != experiments or any(s not in (1, -1) for s in sides):
+            raise ValueError(f"sides must hold +1 or -1 for each of the {experiments} experiments, got {sides}")
     phys_all, model_all, phys_logs_first, frames = [], [], None, [] if video else None
     try:
         for b in range(experiments):
@@ -91,7 +100,8 @@ def evaluate_configuration(population: torch.Tensor, q_table: torch.Tensor, *, m
             model_env = _model_env_factory(model_b, reward=reward, task_config=task_config, device=device)
             phys, mod, logs, _ = evaluate_controller(
                 population[b], q_table[b], int(starts[b]), physics_env=physics_env, model_env_factory=model_env,
-                episodes=evaluation_episodes(episodes, seed=seed, stream=b, yaw_deg=yaw_deg),
+                episodes=evaluation_episodes(episodes, seed=seed, stream=b, yaw_deg=yaw_deg,
+                                             side=None if sides is None else sides[b]),
                 hold_steps=task_config.hold_steps, video_frames=frames if b == 0 else None,
             )
             phys_all += phys
@@ -107,6 +117,8 @@ def evaluate_configuration(population: torch.Tensor, q_table: torch.Tensor, *, m
     result["per_episode"] = {"physics": episode_record(phys_all, experiments=experiments),
                              "model": episode_record(model_all, experiments=experiments)}
     result["model_minus_physics"] = model_minus_physics(result)
+    if sides is not None:
+        result["sides"] = sides
     return ConfigurationEvaluation(result=result, physics_logs=phys_logs_first or [], frames=frames)
 
 

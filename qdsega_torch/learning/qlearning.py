@@ -47,6 +47,9 @@ Randomness: experiment ``b`` draws only from ``generators[b]``, in fixed-size ch
 uniform per step, used by inverse CDF; drawn even for steps a trial does not reach), then, for the
 moving target, ``sample_target_side((trials_in_block,))``. So an experiment gives the same result
 alone or inside any batch, and both backends consume the same numbers and give the same bits.
+With ``sides`` (one side per experiment, ``QDSEGAConfig.target_side="per-experiment"``) every trial
+of experiment ``b`` takes ``sides[b]``; the per-trial sides are still drawn (and discarded), so the
+uniforms are the same numbers with and without ``sides``.
 
 How the fast kernel stays the reference (``_kernels/qlearning.c`` has the details):
 
@@ -320,6 +323,20 @@ def _check_tables(q_table, delta, stuck, fallen, start) -> tuple[int, int, int]:
     return B, n, sectors
 
 
+def _check_sides(sides, B: int) -> torch.Tensor | None:
+    """``sides`` of :func:`learn` as an int64 CPU ``[B]`` tensor of +1 / -1 (or None), or a ValueError."""
+    if sides is None:
+        return None
+    t = torch.as_tensor(sides)
+    if t.dtype.is_floating_point or t.dtype == torch.bool or tuple(t.shape) != (B,):
+        raise ValueError(f"sides must be None or {B} integer target sides (+1 left, -1 right), one per experiment, "
+                         f"got {sides!r}")
+    t = t.to(device="cpu", dtype=torch.int64)
+    if not bool(((t == 1) | (t == -1)).all()):
+        raise ValueError(f"sides must be +1 (left) or -1 (right), got {t.tolist()}")
+    return t
+
+
 def _check_task(task) -> None:
     if not isinstance(task, Task):
         raise ValueError(f"task must be an envs.task.Task (target, reward, config, head offset), "
@@ -429,6 +446,7 @@ def learn(
     generators: Sequence[torch.Generator],
     backend: str = "auto",
     num_threads: int | None = None,
+    sides: torch.Tensor | Sequence[int] | None = None,
 ) -> LearnResult:
     """Run ``config.trials`` Q-learning trials in each of ``B`` experiments (module docstring).
 
@@ -449,6 +467,9 @@ def learn(
             kernel compiles, else reference; a failed compile warns once).
         num_threads: fast backend threads (default ``torch.get_num_threads()``, at most ``B``);
             results do not depend on it.
+        sides: the moving target's side of each experiment in every trial (``[B]``, +1 left /
+            -1 right; ``QDSEGAConfig.target_side="per-experiment"``), or ``None`` (default): a
+            side drawn per trial from the experiment's generator (module docstring).
 
     Returns:
         :class:`LearnResult`; statistics are on ``q_table``'s device.
@@ -463,6 +484,7 @@ def learn(
         raise ValueError(f"generators must hold one torch.Generator per experiment ({B}), got {len(generators)}")
     if not all(isinstance(g, torch.Generator) for g in generators):
         raise ValueError("generators must be torch.Generator objects")
+    sides = _check_sides(sides, B)
 
     if backend == "auto":
         if q_table.device.type == "cpu":
@@ -493,9 +515,9 @@ def learn(
     with torch.no_grad():
         if backend == "fast":
             threads = _default_threads(B) if num_threads is None else max(1, int(num_threads))
-            learn_fast(q_table, delta, stuck, fallen, start, config, task, generators, out, threads)
+            learn_fast(q_table, delta, stuck, fallen, start, config, task, generators, out, threads, sides)
         else:
-            learn_reference(q_table, delta, stuck, fallen, start, config, task, generators, out)
+            learn_reference(q_table, delta, stuck, fallen, start, config, task, generators, out, sides)
     stats = dict(out.to(q_table.device).items())
     return LearnResult(q_table=q_table, **stats, backend=backend, elapsed_s=time.perf_counter() - t0)
 

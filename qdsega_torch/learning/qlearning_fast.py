@@ -94,7 +94,7 @@ def use_vector_path(enabled: bool = True) -> bool:
     return bool(lib.qdsega_qlearn_use_vector_path(int(bool(enabled))))
 
 
-def _run_blocks(q, delta, stuck, fallen, start, cfg, task: Task, generators, call):
+def _run_blocks(q, delta, stuck, fallen, start, cfg, task: Task, generators, call, sides=None):
     """The block loop around a kernel call: draw a block's inputs, then ``call(block args)``.
 
     The next block's uniforms are drawn (``torch.rand`` per experiment: ~15 ns per agent-step,
@@ -117,7 +117,7 @@ def _run_blocks(q, delta, stuck, fallen, start, cfg, task: Task, generators, cal
         u, side = buffers[i % 2]
         if kb != K:
             u, side = torch.empty(B, kb, steps, dtype=torch.float64), torch.empty(B, kb, dtype=torch.int64)
-        draw_block(generators, kb, steps, moving, u, side)
+        draw_block(generators, kb, steps, moving, u, side, sides)
         temps = torch.tensor([cfg.temperature(k0 + j) for j in range(kb)], dtype=torch.float64)
         return u, side, temps
 
@@ -141,9 +141,11 @@ def _run_blocks(q, delta, stuck, fallen, start, cfg, task: Task, generators, cal
 
 
 def learn_fast(q, delta, stuck, fallen, start, cfg, task: Task, generators, out: LearnOutputs,
-               num_threads: int) -> None:
+               num_threads: int, sides: torch.Tensor | None = None) -> None:
     """Run ``cfg.trials`` trials in the C kernel (arguments as in the reference backend;
-    ``q [B, S*n, n]`` with ``S`` target sectors, passed as ``num_sectors``)."""
+    ``q [B, S*n, n]`` with ``S`` target sectors, passed as ``num_sectors``). The sides of the
+    trials (``sides``: one per experiment, or None: drawn per trial) are drawn here in Python, as
+    the reference draws them, and reach the kernel as its ``side`` array."""
     fn = kernel()
     ret, length, gain, term = out.trial_return, out.trial_steps, out.trial_gain, out.trial_terminated
     B, n = q.shape[0], q.shape[2]
@@ -166,5 +168,5 @@ def learn_fast(q, delta, stuck, fallen, start, cfg, task: Task, generators, out:
         )
         return fn(ctypes.byref(args))
 
-    _run_blocks(q, delta, stuck, fallen, start, cfg, task, generators, call)
+    _run_blocks(q, delta, stuck, fallen, start, cfg, task, generators, call, sides)
 

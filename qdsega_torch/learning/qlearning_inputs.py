@@ -17,10 +17,15 @@ from envs.task import Task, sample_target_side
 
 def draw_block(
     generators: Sequence[torch.Generator], trials: int, steps: int, moving: bool,
-    u_out: torch.Tensor, side_out: torch.Tensor,
+    u_out: torch.Tensor, side_out: torch.Tensor, sides: torch.Tensor | None = None,
 ) -> None:
     """Fill ``u_out [B, >=trials, steps]`` and ``side_out [B, >=trials]`` from each experiment's
-    generator: ``rand(trials, steps, float64)``, then (moving) ``sample_target_side((trials,))``."""
+    generator: ``rand(trials, steps, float64)``, then (moving) ``sample_target_side((trials,))``.
+
+    ``sides`` (``[B]`` int64, +1 / -1, or None): each experiment's one side (``target_side =
+    "per-experiment"``), written to every trial of ``side_out``; the per-trial sides are drawn all
+    the same and discarded, so the generators advance as with ``sides=None`` and the uniforms are
+    the same numbers under both (common random numbers)."""
     for b, g in enumerate(generators):
         dst = u_out[b, :trials]  # contiguous
         if dst.device == g.device:  # straight into the buffer (the same numbers, no copy)
@@ -28,7 +33,11 @@ def draw_block(
         else:
             dst.copy_(torch.rand(trials, steps, generator=g, dtype=torch.float64, device=g.device))
         if moving:
-            side_out[b, :trials].copy_(sample_target_side((trials,), g, device=g.device))
+            drawn = sample_target_side((trials,), g, device=g.device)
+            if sides is None:
+                side_out[b, :trials].copy_(drawn)
+            else:
+                side_out[b, :trials].fill_(int(sides[b]))
         else:
             side_out[b, :trials].fill_(1)
 

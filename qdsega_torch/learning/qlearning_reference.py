@@ -31,10 +31,12 @@ def boltzmann_draw(q_rows: torch.Tensor, temperature: float, u: torch.Tensor) ->
     return torch.searchsorted(cdf, x, right=True).squeeze(-1).clamp_max(n - 1)
 
 
-def learn_reference(q, delta, stuck, fallen, start, cfg, task: Task, generators, out: LearnOutputs) -> None:
+def learn_reference(q, delta, stuck, fallen, start, cfg, task: Task, generators, out: LearnOutputs,
+                    sides: torch.Tensor | None = None) -> None:
     """Run ``cfg.trials`` trials, updating ``q [B, S*n, n]`` in place and filling ``out`` (on
     ``q``'s device). ``S`` target sectors (1: the paper's posture-only state): the state's row is
-    ``sector * n + posture``."""
+    ``sector * n + posture``. ``sides``: each experiment's one target side, or None (drawn per
+    trial; :func:`~qdsega_torch.learning.qlearning_inputs.draw_block`)."""
     B, n = q.shape[0], q.shape[2]
     sectors = q.shape[1] // n
     dev = q.device
@@ -51,7 +53,7 @@ def learn_reference(q, delta, stuck, fallen, start, cfg, task: Task, generators,
     targets_by_side = target_table(steps, task).to(dev)
     for k0 in range(0, cfg.trials, K):
         kb = min(K, cfg.trials - k0)
-        draw_block(generators, kb, steps, task.moving, u, side)
+        draw_block(generators, kb, steps, task.moving, u, side, sides)
         for j in range(kb):
             T = cfg.temperature(k0 + j)
             targets = targets_by_side[(side[:, j] > 0).to(torch.int64)]  # [B, steps+1, 2]

@@ -22,7 +22,7 @@ BACKENDS = ("local", "ray")
 OPTION_NAMES = {"GAConfig.k_sim": "--k-sim", "GAConfig.pc": "--pc", "GAConfig.pm": "--pm",
                 "GAConfig.population_size": "--population", "QLearningConfig.trials": "--trials",
                 "unknown survival": "unknown --survival", "QDSEGAConfig.state": "--state",
-                "QDSEGAConfig.sectors": "--sectors"}
+                "QDSEGAConfig.sectors": "--sectors", "QDSEGAConfig.target_side": "--target-side"}
 """Config fields the recipes set from an option: a config error is re-worded with the option."""
 
 
@@ -84,7 +84,8 @@ def check_run_options(args) -> None:
 
 def qdsega_config(args, values: dict, *, crossover: str, target: str, reward: str, state: str | None = None) -> dict:
     """One validated ``QDSEGAConfig`` (as a dict) from the recipe's options and preset ``values``
-    (``state``: overrides ``args.state``, for the recipes' extra target-aware configuration)."""
+    (``state``: overrides ``args.state``, for the recipes' extra target-aware configuration, which keeps
+    the per-trial target side whatever ``--target-side`` says: it sees the target)."""
     cfg = QDSEGAConfig(
         ga=GAConfig(population_size=values["population"], crossover=crossover, k_sim=args.k_sim, pc=args.pc,
                     pm=args.pm),
@@ -92,6 +93,7 @@ def qdsega_config(args, values: dict, *, crossover: str, target: str, reward: st
         target=target, reward=reward, generations=values["generations"],
         survival=getattr(args, "survival", "generational"),
         state=state or getattr(args, "state", "posture"), sectors=getattr(args, "sectors", 3),
+        target_side="per-trial" if state is not None else getattr(args, "target_side", "per-trial"),
     )
     try:
         return cfg.validate().to_dict()
@@ -144,7 +146,8 @@ def run_cost(config: dict, *, configurations: int, target: str, reward: str, epi
     if rounds:  # per round and experiment: a selection episode per side, the report episodes, a generation
         from ..evaluation.correction import REPORT_EPISODES
 
-        episodes_per_round = (1 if target == "fixed" else 2) + REPORT_EPISODES
+        one_side = target == "fixed" or config.get("target_side", "per-trial") == "per-experiment"
+        episodes_per_round = (1 if one_side else 2) + REPORT_EPISODES
         runs = 2 if config["correction"].get("control") else 1  # the choose-only control repeats it all
         out["correction_physics_core_hours"] = round(
             runs * configurations * e * (rounds + 1) * episodes_per_round * 100 * 0.02 / 3600, 2)
