@@ -111,12 +111,12 @@ class QDSEGAConfig:
             )
         check_choice("survival", self.survival, SURVIVAL_MODES)
         check_choice("QDSEGAConfig.target_side", self.target_side, TARGET_SIDES)
-        if self.target_side == "per-experiment" and (self.target != "moving" or self.state != "posture"):
-            raise ValueError(
-                "QDSEGAConfig.target_side 'per-experiment' is for the moving target with the paper's state "
-                f"(state 'posture'), got target {self.target!r} and state {self.state!r}; the target-aware "
-                "state keeps 'per-trial'"
-            )
+        if self.target_side == "per-experiment" and self.target != "moving":
+            raise ValueError(f"QDSEGAConfig.target_side 'per-experiment' is for the moving target, got target "
+                             f"{self.target!r} (the fixed target has no side)")
+        if self.target_side == "per-experiment" and self.state != "posture":
+            raise ValueError(f"QDSEGAConfig.target_side 'per-experiment' is for the paper's state (state 'posture'), "
+                             f"got state {self.state!r}; the target-aware state keeps 'per-trial'")
         if isinstance(self.generations, bool) or not isinstance(self.generations, int) or self.generations < 1:
             raise ValueError(f"generations must be an integer >= 1, got {self.generations!r}")
         if self.ga.population_size > NUM_POSTURES:

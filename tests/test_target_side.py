@@ -131,7 +131,7 @@ def test_the_config_checks_and_records_the_option():
     with pytest.raises(ValueError, match=r"unknown QDSEGAConfig.target_side 'random'; valid choices: per-trial, "
                                          r"per-experiment"):
         QDSEGAConfig(target="moving", target_side="random").validate()
-    with pytest.raises(ValueError, match="is for the moving target with the paper's state"):
+    with pytest.raises(ValueError, match="is for the moving target, got target 'fixed'"):
         QDSEGAConfig(target="fixed", target_side="per-experiment").validate()
     with pytest.raises(ValueError, match="the target-aware state keeps 'per-trial'"):
         QDSEGAConfig(target="moving", state="posture+target", target_side="per-experiment").validate()
@@ -237,8 +237,8 @@ def test_the_options_name_the_allowed_values():
         sys.path.remove(root)
     with pytest.raises(ValueError, match=r"unknown --target-side 'both'; valid choices: per-trial, per-experiment"):
         recipe.effective_config(recipe.parse_args(["--target-side", "both", "--model", "quasi-static"]))
-    with pytest.raises(ValueError, match=r"--target-side 'per-experiment' is for the moving target with the paper's "
-                                         r"state"):
+    with pytest.raises(ValueError, match=r"--target-side 'per-experiment' is for the paper's state \(state "
+                                         r"'posture'\), got state 'posture\+target'"):
         recipe.effective_config(recipe.parse_args(["--target-side", "per-experiment", "--state", "posture+target",
                                                    "--model", "quasi-static"]))
     config = recipe.effective_config(recipe.parse_args(["--target-side", "per-experiment", "--model", "quasi-static"]))
