@@ -141,11 +141,12 @@ def sides_record(config: dict) -> dict | None:
             "target_aware_training": "per-trial"}
 
 
-def sides_line(record: dict) -> str:
+def sides_line(record: dict, *, target_aware: bool) -> str:
     """One line for results.md: which experiments went which way."""
-    return (f"Target side per experiment (--target-side per-experiment; the target-aware configuration trains on "
-            f"per-trial sides, evaluated on the same episodes): left {record['left']}, right {record['right']}; "
-            "Left / Ahead / Right pool both groups.")
+    aware = ("; the target-aware configuration trains on per-trial sides, evaluated on the same episodes"
+             if target_aware else "")
+    return (f"Target side per experiment (--target-side per-experiment{aware}): left {record['left']}, "
+            f"right {record['right']}; Left / Ahead / Right pool both groups.")
 
 
 # ----------------------------------------------------------------------------- one configuration
@@ -276,6 +277,7 @@ def main(argv: list[str] | None = None) -> dict:
     for m in METHODS:
         for c in TABLE_REWARDS:
             configs[m][c]["gain_curve"] = [h["gain_mean"] for h in state["configs"][f"{m}/{c}"]["history"]]
+    sides = sides_record(config)  # which experiments went which way (per-experiment only)
     results = {
         "preset": args.preset,
         "model": config["model"],
@@ -284,7 +286,7 @@ def main(argv: list[str] | None = None) -> dict:
         "paper": PAPER_TABLES,
         "configs": configs,
         "references": state["references"],
-        **({"target_side": sides_record(config)} if sides_record(config) is not None else {}),
+        **({"target_side": sides} if sides is not None else {}),
         "run": {"elapsed_s": round(time.time() - t_start, 1), "host": host_info(), "transitions": model.stats(),
                 "out": str(out), "argv": sys.argv[1:] if argv is None else argv},
     }
@@ -294,8 +296,8 @@ def main(argv: list[str] | None = None) -> dict:
     model.close()
     _ray_shutdown(args)
     table = models_note(config["model"]) + "\n\n" + format_tables(configs, state["references"])
-    if sides_record(config) is not None:
-        table += "\n" + sides_line(sides_record(config)) + "\n"
+    if sides is not None:
+        table += "\n" + sides_line(sides, target_aware=EXTENSION in state["results"]) + "\n"
     corrected = {n: r["correction"]["summary"] for n, r in state["results"].items() if "correction" in r}
     if corrected:
         table += "\n\n" + "\n".join(f"- {n}: {correction_line(s)}" for n, s in corrected.items()) + "\n"
