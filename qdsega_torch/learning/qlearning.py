@@ -87,7 +87,7 @@ from typing import Callable, Sequence
 
 import torch
 
-from envs.fpmath import exp_scalar
+from envs.fpmath import exp as fpmath_exp, exp_scalar
 from envs.task import (
     BEARING_LABELS,
     SECTOR_COUNTS,
@@ -165,6 +165,13 @@ class QLearningConfig:
     def temperature(self, trial: int) -> float:
         """Boltzmann temperature of ``trial`` (0-based): ``T0 * exp(1 - decay * trial)``."""
         return self.temperature0 * exp_scalar(1.0 - self.temperature_decay * trial)  # envs.fpmath: same bits everywhere
+
+    def temperatures(self, first: int, count: int) -> torch.Tensor:
+        """``[count]`` float64: :meth:`temperature` of trials ``first .. first + count - 1``, the same
+        bits (the same IEEE operations, element by element, in one :func:`envs.fpmath.exp` call:
+        a per-trial ``exp_scalar`` cost ~0.1 ms, a tenth of a 64-experiment trial in the kernel)."""
+        x = torch.tensor([1.0 - self.temperature_decay * (first + j) for j in range(count)], dtype=torch.float64)
+        return float(self.temperature0) * fpmath_exp(x)
 
 
 # ------------------------------------------------------------------------------------ results

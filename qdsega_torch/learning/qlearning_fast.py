@@ -118,7 +118,7 @@ def _run_blocks(q, delta, stuck, fallen, start, cfg, task: Task, generators, cal
         if kb != K:
             u, side = torch.empty(B, kb, steps, dtype=torch.float64), torch.empty(B, kb, dtype=torch.int64)
         draw_block(generators, kb, steps, moving, u, side, sides)
-        temps = torch.tensor([cfg.temperature(k0 + j) for j in range(kb)], dtype=torch.float64)
+        temps = cfg.temperatures(k0, kb)  # cfg.temperature(k0 + j), the same bits, in one call
         return u, side, temps
 
     def check(rc):
