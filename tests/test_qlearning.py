@@ -69,6 +69,15 @@ def test_temperature_schedule():
     assert cfg.temperature(1) < cfg.temperature(0)
 
 
+@pytest.mark.parametrize("cfg", [QLearningConfig(), QLearningConfig(temperature_decay=0.002 * 3000 / 7),
+                                 QLearningConfig(temperature0=3, temperature_decay=0), QLearningConfig(temperature_decay=0.5)])
+def test_block_temperatures_are_the_per_trial_ones_bit_for_bit(cfg):
+    """The fast path takes a block's temperatures in one call (QLearningConfig.temperatures)."""
+    per_trial = torch.tensor([cfg.temperature(k) for k in range(3000)], dtype=torch.float64)
+    assert torch.equal(cfg.temperatures(0, 3000).view(torch.int64), per_trial.view(torch.int64))
+    assert torch.equal(cfg.temperatures(17, 5).view(torch.int64), per_trial[17:22].view(torch.int64))
+
+
 @pytest.mark.parametrize(
     "kwargs, pattern",
     [

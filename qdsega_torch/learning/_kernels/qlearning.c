@@ -11,7 +11,15 @@
  * kept per row, checked against a proven error bound, with the exact draw where the bound cannot
  * decide (ql_draw; the exact weights by ql_exp, envs.fpmath's exp), bearing bins without atan2
  * (ql_classify, exact fallback near the edges), per-experiment counters (no cache lines shared
- * between threads).
+ * between threads), a fill that takes the block sums in the AVX2 registers (ql_weights_sums_avx2),
+ * an SSE row max (ql_row_max: the scalar loop wherever the bits could differ: NaN, a zero max) and
+ * the reward's bin and sign chosen by bit masks (ql_select), all of them the same values.
+ * Speed (issue 25): what envs.fpmath cost the fast path was mostly outside this file: a per-trial
+ * envs.fpmath.exp_scalar for the temperatures (~0.1 ms a trial, now one call a block,
+ * QLearningConfig.temperatures). Measured here on a shared 2-core EPYC, one thread, best of 12:
+ * this kernel's changes gave ~3 % at the schedule's start and none over the paper's schedule;
+ * where the step's time goes (cpu-clock samples): the pose / cos-sin / distance / bin chain ~35 %,
+ * the row fills (0.5-0.7 a step: a new T every trial) ~20-25 %, the draw ~15 %.
  * Build with -ffp-contract=off (no implicit FMA contraction; the exp's explicit fma() calls
  * are exactly rounded) and without -ffast-math.
  * Every threshold and coefficient comes from envs.task.TaskConfig through ql_block (no task
@@ -120,6 +128,18 @@ static inline double ql_remainder(double a, double b) {
     }
     if (m != 0.0 && ((b < 0.0) != (m < 0.0))) m += b;
     return m;
+}
+
+/* cond ? a : b, the bits of a or b chosen by a mask (no branch for the compiler to make). */
+static inline double ql_select(int cond, double a, double b) {
+    const uint64_t m = (uint64_t)0 - (uint64_t)(cond != 0);
+    uint64_t ua, ub;
+    memcpy(&ua, &a, sizeof ua);
+    memcpy(&ub, &b, sizeof ub);
+    const uint64_t r = (ua & m) | (ub & ~m);
+    double out;
+    memcpy(&out, &r, sizeof out);
+    return out;
 }
 
 /* envs.frames.wrap_angle */
@@ -539,9 +559,21 @@ __attribute__((target("avx2,fma"))) static inline void ql_store8(__m256 v, doubl
     _mm256_storeu_pd(w + 4, _mm256_cvtps_pd(_mm256_extractf128_ps(v, 1)));
 }
 
-/* ql_weights_scalar's contract (weights within the same bounds), eight per vector. */
+/* ql_weights_scalar's contract (weights within the same bounds), eight per vector; with bsum
+ * non-null also the row's block sums (a vector is one block of QL_BLOCK = 8 weights: its sum is
+ * taken in the registers, ((w0 + w4) + (w2 + w6)) + ((w1 + w5) + (w3 + w7)), another order than
+ * ql_sum_block's tree, within the same bound: any order of summing non-negative terms is, see
+ * ql_draw) and P. This saves the fill's second pass over w (fills are 0.5-0.7 per step). */
+__attribute__((target("avx2,fma")))
+static void ql_weights_sums_avx2(const float *row, int64_t n, double md, double inv_t, double *w, double *bsum,
+                                 double *P);
 __attribute__((target("avx2,fma")))
 static void ql_weights_avx2(const float *row, int64_t n, double md, double inv_t, double *w) {
+    ql_weights_sums_avx2(row, n, md, inv_t, w, NULL, NULL);
+}
+__attribute__((target("avx2,fma")))
+static void ql_weights_sums_avx2(const float *row, int64_t n, double md, double inv_t, double *w, double *bsum,
+                                 double *P) {
     ql_approx_consts K;
     K.shift = _mm256_set1_ps(0x1.8p23f);
     K.lowest = _mm256_set1_ps((float)QL_APPROX_MIN);
@@ -557,14 +589,32 @@ static void ql_weights_avx2(const float *row, int64_t n, double md, double inv_t
     K.c5 = _mm256_set1_ps(1.0f / 120);
     K.c6 = _mm256_set1_ps(1.0f / 720);
     K.ebias = _mm256_set1_epi32(127);
-    int64_t a = 0;
-    for (; a + 8 <= n; a += 8) ql_store8(ql_approx8(_mm256_loadu_ps(row + a), &K), w + a);
+    int64_t a = 0, j = 0;
+    double c = 0.0; /* P[j - 1] */
+    for (; a + 8 <= n; a += 8, ++j) {
+        const __m256 v = ql_approx8(_mm256_loadu_ps(row + a), &K);
+        const __m256d lo = _mm256_cvtps_pd(_mm256_castps256_ps128(v)), hi = _mm256_cvtps_pd(_mm256_extractf128_ps(v, 1));
+        _mm256_storeu_pd(w + a, lo);
+        _mm256_storeu_pd(w + a + 4, hi);
+        if (bsum) {
+            const __m256d s4 = _mm256_add_pd(lo, hi);
+            const __m128d s2 = _mm_add_pd(_mm256_castpd256_pd128(s4), _mm256_extractf128_pd(s4, 1));
+            const double b = _mm_cvtsd_f64(_mm_add_sd(s2, _mm_unpackhi_pd(s2, s2)));
+            bsum[j] = b;
+            c += b;
+            P[j] = c;
+        }
+    }
     if (a < n) { /* the tail through a padded copy (no read past the row) */
         float q[8];
         double out[8];
         for (int i = 0; i < 8; ++i) q[i] = a + i < n ? row[a + i] : (float)md;
         ql_store8(ql_approx8(_mm256_loadu_ps(q), &K), out);
         for (int64_t i = 0; a + i < n; ++i) w[a + i] = out[i];
+        if (bsum) {
+            bsum[j] = ql_sum_block(w, a, n);
+            P[j] = c + bsum[j];
+        }
     }
 }
 #endif
@@ -581,6 +631,12 @@ static void ql_select_approx(void) {
 
 /* A row's approximate weights and their prefix sums. */
 static void ql_fill_row(const float *row, int64_t n, double md, double inv_t, double *w, double *bsum, double *P) {
+#ifdef QL_HAVE_AVX2_PATH
+    if (ql_weights == ql_weights_avx2) {
+        ql_weights_sums_avx2(row, n, md, inv_t, w, bsum, P);
+        return;
+    }
+#endif
     ql_weights(row, n, md, inv_t, w);
     ql_prefix_row(w, n, bsum, P);
 }
@@ -669,12 +725,52 @@ static inline int64_t ql_draw(const double *w, const double *P, int64_t n, doubl
     return ql_draw_exact(row, n, md, T, u, c);
 }
 
-static float ql_row_max(const float *row, int64_t n) {
+/* The row's max as the reference loop finds it (the first of the largest, NaN if row[0] is one). */
+static float ql_row_max_scalar(const float *row, int64_t n) {
     float m = row[0];
     for (int64_t a = 1; a < n; ++a)
         if (row[a] > m) m = row[a];
     return m;
 }
+
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
+/* ql_row_max_scalar with SSE (x86-64's baseline: every CPU this builds for), four lanes and two
+ * accumulators. A nonzero max of NaN-free floats has one bit pattern, so any order finds the same
+ * bits; a row with a NaN, or whose max is +-0 (where the first zero's sign is the scalar loop's
+ * answer), goes to the scalar loop. */
+static float ql_row_max(const float *row, int64_t n) {
+    if (n < 8) return ql_row_max_scalar(row, n);
+    __m128 m0 = _mm_loadu_ps(row), m1 = _mm_loadu_ps(row + 4);
+    __m128 nan = _mm_or_ps(_mm_cmpunord_ps(m0, m0), _mm_cmpunord_ps(m1, m1));
+    int64_t a = 8;
+    for (; a + 8 <= n; a += 8) {
+        const __m128 v0 = _mm_loadu_ps(row + a), v1 = _mm_loadu_ps(row + a + 4);
+        nan = _mm_or_ps(nan, _mm_or_ps(_mm_cmpunord_ps(v0, v0), _mm_cmpunord_ps(v1, v1)));
+        m0 = _mm_max_ps(m0, v0);
+        m1 = _mm_max_ps(m1, v1);
+    }
+    if (a + 4 <= n) {
+        const __m128 v0 = _mm_loadu_ps(row + a);
+        nan = _mm_or_ps(nan, _mm_cmpunord_ps(v0, v0));
+        m0 = _mm_max_ps(m0, v0);
+        a += 4;
+    }
+    if (a < n) { /* the last n - a < 4 through the row's last four entries (n >= 8: inside the row) */
+        const __m128 v0 = _mm_loadu_ps(row + n - 4);
+        nan = _mm_or_ps(nan, _mm_cmpunord_ps(v0, v0));
+        m1 = _mm_max_ps(m1, v0);
+    }
+    __m128 m = _mm_max_ps(m0, m1);
+    m = _mm_max_ps(m, _mm_movehl_ps(m, m));
+    m = _mm_max_ss(m, _mm_shuffle_ps(m, m, 1));
+    const float v = _mm_cvtss_f32(m);
+    if (_mm_movemask_ps(nan) != 0 || v == 0.0f) return ql_row_max_scalar(row, n);
+    return v;
+}
+#else
+#define ql_row_max ql_row_max_scalar
+#endif
 
 static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
     const int64_t n = A->n, K = A->K, steps = A->steps, nsec = A->num_sectors, rows = nsec * n;
@@ -760,18 +856,13 @@ static void ql_experiment(const ql_block *A, int64_t b, ql_scratch *S) {
 
             /* envs.task rewards */
             const double gain = d_prev - d;
-            double r;
-            if (Sb[sa]) {
-                r = penalty;
-            } else if (!adjusted) {
-                r = progress_coef * gain;
-            } else if (cls.bin == QL_AHEAD) {
-                r = ahead_coef * gain;
-            } else if (cls.bin == QL_SIDE) {
-                r = gain >= 0.0 ? approach_coef * gain : recede_coef * gain;
-            } else {
-                r = penalty;
-            }
+            /* the same products, chosen by bit masks, not branches: the bin and the sign of the gain
+             * are as random as the step, and a mispredicted branch here, at the end of the step's
+             * longest chain (pose, cos/sin, distance, bin), held back the next step */
+            const double r_side = ql_select(gain >= 0.0, approach_coef * gain, recede_coef * gain);
+            const double r_adj = ql_select(cls.bin == QL_AHEAD, ahead_coef * gain,
+                                           ql_select(cls.bin == QL_SIDE, r_side, penalty));
+            const double r = ql_select(Sb[sa] != 0, penalty, adjusted ? r_adj : progress_coef * gain);
             /* envs.task.is_terminated */
             const int term = (d <= reach) || (Fb[sa] != 0);
 
@@ -887,16 +978,21 @@ int qdsega_qlearn_test_fill(const float *row, int64_t n, double md, double T, in
     if (vector) {
 #ifdef QL_HAVE_AVX2_PATH
         if (ql_weights != ql_weights_avx2) return -1;
-        ql_weights_avx2(row, n, md, 1.0 / T, w);
 #else
         return -1;
 #endif
-    } else {
-        ql_weights_scalar(row, n, md, 1.0 / T, w);
     }
     double *bsum = (double *)malloc(sizeof(double) * (size_t)((n + QL_BLOCK - 1) / QL_BLOCK));
     if (!bsum) return -2;
-    ql_prefix_row(w, n, bsum, P);
+#ifdef QL_HAVE_AVX2_PATH
+    if (vector) /* the fused fill ql_experiment runs: weights, block sums and P in one pass */
+        ql_weights_sums_avx2(row, n, md, 1.0 / T, w, bsum, P);
+    else
+#endif
+    {
+        ql_weights_scalar(row, n, md, 1.0 / T, w);
+        ql_prefix_row(w, n, bsum, P);
+    }
     free(bsum);
     return 0;
 }
