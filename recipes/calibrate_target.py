@@ -22,6 +22,15 @@ or ``arc``), on the posture-transition model and, with ``--physics``, in PyBulle
     python recipes/calibrate_target.py --calibration canonical-80
     python recipes/calibrate_target.py --references --episodes 4 --physics --cache-dir .cache/transitions
     python recipes/calibrate_target.py --paths      # the moving target's candidate paths (docs/algorithm.md)
+    python recipes/calibrate_target.py --posture-optimum --json /tmp/optimum.json
+
+With ``--posture-optimum``, searches the posture-only optimum [ours] of each side in full physics on the
+current default moving target (``qdsega_torch.evaluation.references.posture_only_optimum``: spin ``k``
+steps toward the target's side for ``k`` in ``--ks``, then the fastest gait; with ``--walks`` and
+``--k2s`` also spin k, walk j, spin k2, walk), scores the stationary, straight and oracle controllers on
+the same episodes (``--episodes`` per side, default 1, start yaws within ``--yaw-deg``, default 0), and
+prints the path criteria's verdicts (``target_paths.path_criteria``, docs/algorithm.md section 0) with
+every candidate's scores as JSON (also to ``--json PATH``). About 2 (len(ks) + 3) physics episodes.
 """
 
 from __future__ import annotations
@@ -32,7 +41,21 @@ import sys
 
 from envs.target_calibration import CALIBRATION_GAITS, calibrate
 from envs.task import MOVING_PATHS
-from qdsega_torch.evaluation.target_paths import reference_scores, score_candidate_paths
+from qdsega_torch.evaluation.references import POSTURE_OPTIMUM_KS
+from qdsega_torch.evaluation.target_paths import posture_optimum_report, reference_scores, score_candidate_paths
+
+
+def step_list(name: str, minimum: int):
+    """An argparse type: comma-separated ints >= ``minimum`` (``""``: none)."""
+    def parse(text: str) -> tuple[int, ...]:
+        try:
+            values = tuple(int(v) for v in text.split(",") if v.strip())
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be comma-separated ints >= {minimum}, got {text!r}") from None
+        if any(v < minimum for v in values):
+            raise argparse.ArgumentTypeError(f"{name} must be comma-separated ints >= {minimum}, got {text!r}")
+        return values
+    return parse
 
 
 def main() -> None:
@@ -44,12 +67,46 @@ def main() -> None:
                         help="score the moving target's candidate paths (qdsega_torch.evaluation.target_paths: "
                              "stationary, straight and oracle in full physics, ~6 min) and print the chosen one")
     parser.add_argument("--path", default="sweep", choices=MOVING_PATHS, help="the moving target's path")
-    parser.add_argument("--episodes", type=int, default=4, help="episodes per controller (sides alternate)")
+    parser.add_argument("--posture-optimum", action="store_true",
+                        help="search the posture-only optimum of each side in full physics on the default moving "
+                             "target and print the path criteria's verdicts (~2 (len(ks) + 3) physics episodes)")
+    parser.add_argument("--ks", type=step_list("--ks", 0), default=POSTURE_OPTIMUM_KS,
+                        help="--posture-optimum: the spin lengths k (steps), comma-separated (default "
+                             f"{','.join(map(str, POSTURE_OPTIMUM_KS))})")
+    parser.add_argument("--walks", type=step_list("--walks", 1), default=(),
+                        help="--posture-optimum: walk lengths j between two spins (with --k2s; default none)")
+    parser.add_argument("--k2s", type=step_list("--k2s", 1), default=(),
+                        help="--posture-optimum: second spin lengths k2 (with --walks; default none)")
+    parser.add_argument("--yaw-deg", type=float, default=0.0,
+                        help="--posture-optimum: start yaws uniform within +/- this (deg; default 0)")
+    parser.add_argument("--seed", type=int, default=0, help="--posture-optimum: the episodes' seed")
+    parser.add_argument("--json", default=None, metavar="PATH", help="--posture-optimum: also write the JSON here")
+    parser.add_argument("--episodes", type=int, default=None,
+                        help="episodes per controller (sides alternate; default 4), or per side with "
+                             "--posture-optimum (default 1)")
     parser.add_argument("--physics", action="store_true", help="also in PyBullet (~2 s per episode)")
     parser.add_argument("--cache-dir", default=None, help="persistent transition cache")
     args = parser.parse_args()
+    if args.episodes is None:
+        args.episodes = 1 if args.posture_optimum else 4
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    if sum((args.paths, args.references, args.posture_optimum)) > 1:
+        parser.error("choose one of --paths, --references, --posture-optimum")
+    if args.posture_optimum:
+        if not args.ks:
+            parser.error("--ks must give at least one spin length")
+        if bool(args.walks) != bool(args.k2s):
+            parser.error("--walks and --k2s go together: give both or neither")
+        report = posture_optimum_report(ks=args.ks, walks=args.walks, k2s=args.k2s, episodes=args.episodes,
+                                        seed=args.seed, yaw_deg=args.yaw_deg,
+                                        log=lambda msg: print(msg, file=sys.stderr, flush=True))
+        text = json.dumps(report, indent=2)
+        if args.json:
+            with open(args.json, "w") as f:
+                f.write(text + "\n")
+        print(text)
+        return
     if args.paths:
         print(json.dumps(score_candidate_paths(log=lambda msg: print(msg, file=sys.stderr, flush=True)), indent=2))
         return

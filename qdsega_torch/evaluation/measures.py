@@ -75,12 +75,17 @@ class EpisodeLog:
 
 
 def episode_measures(log: EpisodeLog, hold_steps: int) -> dict:
-    """Left / ahead / right counts over the steps after the target starts moving, and the max gain."""
+    """Left / ahead / right counts over the steps after the target starts moving, and the max gain.
+
+    ``"beyond"``: how many of those steps have the target beyond the side bins, ``|L_z| >
+    TaskConfig.side_bin_deg`` (45 deg), where eq. (6)'s -100 applies (:func:`beyond_side_bin_share`
+    pools it; :func:`summarize` leaves it out)."""
     after = log.bearings[hold_steps + 1 :] if log.bearings.shape[0] > hold_steps + 1 else log.bearings[-1:]
     counts = position_counts(after)
     start = min(hold_steps, log.distances.shape[0] - 1)
     return {
         "counts": counts,
+        "beyond": int((after.abs() > TaskConfig().side_bin_deg).sum()),
         "max_gain": float(max_gain_after(log.distances, start)),
         "final_distance": float(log.distances[-1]),
         "steps": int(log.rewards.shape[0]),
@@ -115,6 +120,15 @@ def summarize(measures: list[dict]) -> dict:
         else len(measures),
     )
     return out
+
+
+def beyond_side_bin_share(measures: Sequence[dict]) -> float:
+    """Percent of the pooled measured steps of ``measures`` (:func:`episode_measures`) with the target
+    beyond the side bins (``|L_z| > 45`` deg: eq. (6)'s penalty applies), rounded to 2 decimals."""
+    if not measures:
+        raise ValueError("no episodes to pool")
+    steps = sum(int(m["counts"].sum()) for m in measures)
+    return round(100.0 * sum(m["beyond"] for m in measures) / steps, 2) if steps else 0.0
 
 
 def episode_record(measures: Sequence[dict], *, experiments: int) -> dict:
@@ -214,7 +228,7 @@ def evaluate_policy(
     ``episodes``: a list of :class:`Episode` (:func:`evaluation_episodes`), or a count for that many
     with the sides of :func:`alternating_sides` and no start yaw; each from ``start_genes``:
     one at a time in ``physics_env`` (skipped when it is None), and all at once on the model env
-    ``model_env_factory(episodes, start_genes)``, run by ``model_policy`` (default ``policy``; a
+    ``model_env_factory(episodes, start_genes)`` (skipped when it is None), run by ``model_policy`` (default ``policy``; a
     policy that draws random numbers can be given a fresh copy so both start from its seed).
     With ``video_frames``, the first physics episode's RGB frames are appended to it.
 
@@ -232,15 +246,17 @@ def evaluate_policy(
             frames = video_frames if (video_frames is not None and i == 0) else None
             td = rollout_physics(physics_env, policy, start_genes, ep.side, frames=frames, start_yaw_deg=ep.start_yaw_deg)
             phys_logs.append(EpisodeLog.from_rollout(td))
-    env = model_env_factory(count, start_genes)
-    reset = env.reset(TensorDict({
-        "target_side": torch.tensor([ep.side for ep in episodes]).reshape(-1, 1),
-        "start_yaw": torch.tensor([math.radians(ep.start_yaw_deg) for ep in episodes], dtype=torch.float64).reshape(-1, 1),
-    }, [count]))
-    td = env.rollout(env.options.max_steps, model_policy if model_policy is not None else policy, auto_reset=False,
-                     tensordict=reset.exclude("start_yaw"), break_when_any_done=False, break_when_all_done=True)
-    for i in range(count):
-        model_logs.append(EpisodeLog.from_rollout(_first_done_cut(td[i])))
+    if model_env_factory is not None:
+        env = model_env_factory(count, start_genes)
+        reset = env.reset(TensorDict({
+            "target_side": torch.tensor([ep.side for ep in episodes]).reshape(-1, 1),
+            "start_yaw": torch.tensor([math.radians(ep.start_yaw_deg) for ep in episodes],
+                                      dtype=torch.float64).reshape(-1, 1),
+        }, [count]))
+        td = env.rollout(env.options.max_steps, model_policy if model_policy is not None else policy, auto_reset=False,
+                         tensordict=reset.exclude("start_yaw"), break_when_any_done=False, break_when_all_done=True)
+        for i in range(count):
+            model_logs.append(EpisodeLog.from_rollout(_first_done_cut(td[i])))
     phys = [episode_measures(log, hold_steps) for log in phys_logs]
     model = [episode_measures(log, hold_steps) for log in model_logs]
     return phys, model, phys_logs, model_logs

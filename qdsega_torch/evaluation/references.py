@@ -38,10 +38,10 @@ import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
 
-from envs.gaits import GAITS
+from envs.gaits import GAITS, gait_sequence
 from envs.posture import NUM_GENE_VALUES, NUM_LEGS
 
-from .measures import evaluate_policy, summarize
+from .measures import Episode, beyond_side_bin_share, evaluate_policy, summarize
 
 REFERENCES = ("stationary", "straight", "random", "oracle")
 STRAIGHT_GAIT = "fastest"
@@ -164,7 +164,7 @@ def reference_policy(name: str, *, seed: int = 0, turn_deg: float = ORACLE_TURN_
 
 def evaluate_references(
     *, physics_env, model_env_factory, episodes: int, hold_steps: int, names=REFERENCES, seed: int = 0,
-    turn_deg: float = ORACLE_TURN_DEG,
+    turn_deg: float = ORACLE_TURN_DEG, side_bin_share: bool = False,
 ) -> dict[str, dict]:
     """Evaluate the reference controllers ``names`` on the moving target, like a learned controller.
 
@@ -175,8 +175,11 @@ def evaluate_references(
     Returns ``{name: summary}``, each summary the structure a learned configuration's result has:
     :func:`~qdsega_torch.evaluation.measures.summarize` of the physics episodes (``left``, ``ahead``,
     ``right`` in percent, ``max_gain`` mean / std / min / max, ``episodes``) with the model's
-    summary under ``"model"``; without physics only ``{"model": ...}``. The ``random``
-    controller's generator is seeded with ``seed`` for physics and again for the model.
+    summary under ``"model"``; without physics only ``{"model": ...}``; ``model_env_factory=None``
+    skips the model (no ``"model"``). The ``random`` controller's generator is seeded with ``seed``
+    for physics and again for the model. ``side_bin_share``: each summary also holds
+    ``"beyond_side_bin"``, the percent of measured steps with the target beyond +/-45 deg
+    (:func:`~qdsega_torch.evaluation.measures.beyond_side_bin_share`: eq. (6)'s -100 applies).
     """
     start = torch.zeros(NUM_LEGS, dtype=torch.int64)
     out = {}
@@ -188,6 +191,269 @@ def evaluate_references(
             hold_steps=hold_steps, model_policy=model_policy,
         )
         summary = summarize(phys) if phys else {}
-        summary["model"] = summarize(model)
+        if side_bin_share and phys:
+            summary["beyond_side_bin"] = beyond_side_bin_share(phys)
+        if model_env_factory is not None:
+            summary["model"] = summarize(model)
+            if side_bin_share:
+                summary["model"]["beyond_side_bin"] = beyond_side_bin_share(model)
         out[name] = summary
+    return out
+
+
+# ------------------------------------------------------------------ the posture-only optimum [ours]
+POSTURE_OPTIMUM_KS = tuple(range(0, 49, 4))
+"""Default spin lengths ``k`` (steps) of :func:`posture_only_optimum`: 0 (the straight walker) to 48 in
+whole 4-step cycles of the spins (about 2.1 deg a step in physics: 48 steps turn about 100 deg)."""
+POSTURE_OPTIMUM_WALKS: tuple[int, ...] = ()
+"""Default walk lengths ``j`` between two spins (none: only ``spin k, walk``)."""
+POSTURE_OPTIMUM_K2S: tuple[int, ...] = ()
+"""Default second spin lengths ``k2`` (none: only ``spin k, walk``)."""
+
+Segment = tuple[str, "int | None"]
+"""One part of a gait composition: ``(gait, steps)``, a name of ``envs.gaits.GAITS`` played from its phase 0
+for ``steps`` steps; the last part's ``steps`` is ``None`` (to the episode's end)."""
+
+
+def _check_side(side) -> int:
+    if isinstance(side, bool) or side not in (1, -1):
+        raise ValueError(f"side must be +1 (left) or -1 (right), got {side!r}")
+    return int(side)
+
+
+def _check_segments(segments) -> tuple[Segment, ...]:
+    segs = tuple((g, n) for g, n in segments)
+    if not segs:
+        raise ValueError("segments must hold at least one (gait, steps) pair")
+    for i, (gait, steps) in enumerate(segs):
+        if gait not in GAITS:
+            raise ValueError(f"unknown gait {gait!r}; choose one of {sorted(GAITS)}")
+        if i == len(segs) - 1:
+            if steps is not None:
+                raise ValueError(f"the last segment plays to the episode's end: its steps must be None, got {steps!r}")
+        elif isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
+            raise ValueError(f"segment {i}'s steps must be an int >= 0 (only the last one is None), got {steps!r}")
+    return segs
+
+
+def _composition_table(segments: tuple[Segment, ...]) -> tuple[torch.Tensor, int, int]:
+    """(the finite parts' postures then one cycle of the last gait ``[F + C, 12]``, F, C)."""
+    parts = [gait_sequence(g, n) for g, n in segments[:-1]]
+    last = GAITS[segments[-1][0]]()
+    finite = sum(n for _, n in segments[:-1])
+    return torch.cat(parts + [last]), finite, last.shape[0]
+
+
+def _composition_index(t: torch.Tensor, finite, cycle) -> torch.Tensor:
+    return torch.where(t < finite, t, finite + (t - finite) % cycle)
+
+
+def gait_composition(segments, steps: int) -> torch.Tensor:
+    """``[steps, 12]`` int64: the postures of a composition of named gaits, step by step.
+
+    ``segments``: ``[(gait, n), ..., (gait, None)]``: each part plays ``n`` steps of the named gait
+    (``envs.gaits.GAITS``) from its phase 0; the last one plays from its phase 0 to the end, cycled::
+
+        gait_composition([("spin_left", 8), ("fastest", None)], 100)   # spin 8 steps, then walk
+    """
+    table, finite, cycle = _composition_table(_check_segments(segments))
+    return table[_composition_index(torch.arange(int(steps)), finite, cycle)]
+
+
+class PostureOptimumActor(nn.Module):
+    """``(target_side [..., 1], step_index [..., 1]) -> action [..., 12]``: a fixed open-loop posture
+    sequence for each target side, ``sequences = {+1: segments, -1: segments}`` (compositions of named
+    gaits, :func:`gait_composition`; one side is enough), e.g. the posture-only optimum's
+    (:func:`posture_only_optimum`).
+
+    It reads the target's side only to pick which side's sequence it replays; on a path that goes one
+    way per experiment (``target_side="per-experiment"``) that is one sequence per experiment, whatever
+    the target does: what a controller of the paper's posture-only state can do. A side it has no
+    sequence for is a ``ValueError``.
+    """
+
+    def __init__(self, sequences):
+        super().__init__()
+        sequences = dict(sequences)
+        if not sequences:
+            raise ValueError("sequences must give the segments of at least one side (+1 left, -1 right)")
+        tables, finite, cycle, present = [], [], [], []
+        for side in (1, -1):
+            if side in sequences:
+                table, f, c = _composition_table(_check_segments(sequences[side]))
+            else:
+                table, f, c = torch.zeros(1, NUM_LEGS, dtype=torch.int64), 0, 1
+            tables.append(table)
+            finite.append(f)
+            cycle.append(c)
+            present.append(side in sequences)
+        for side in sequences:
+            _check_side(side)
+        self.sequences = {int(s): tuple(sequences[s]) for s in sequences}
+        length = max(t.shape[0] for t in tables)
+        padded = torch.stack([torch.cat((t, t[-1:].expand(length - t.shape[0], NUM_LEGS))) for t in tables])
+        self.register_buffer("tables", padded)                       # [2, L, 12]: row 0 left, 1 right
+        self.register_buffer("finite", torch.tensor(finite))
+        self.register_buffer("cycle", torch.tensor(cycle))
+        self.register_buffer("present", torch.tensor(present))
+
+    def forward(self, target_side: torch.Tensor, step_index: torch.Tensor) -> torch.Tensor:
+        side = target_side.reshape(step_index.shape).squeeze(-1).to(torch.int64).cpu()
+        if bool(((side != 1) & (side != -1)).any()):
+            raise ValueError(f"target_side must be +1 or -1, got {side.unique().tolist()}")
+        row = (side == -1).to(torch.int64)
+        if not bool(self.present[row].all()):
+            missing = sorted({int(s) for s, r in zip(side.reshape(-1), row.reshape(-1)) if not self.present[r]})
+            raise ValueError(f"no posture sequence for side(s) {missing}; it has {sorted(self.sequences)}")
+        t = step_index.squeeze(-1).to(torch.int64).cpu()
+        index = _composition_index(t, self.finite[row], self.cycle[row])
+        return self.tables[row, index].to(step_index.device)
+
+
+def posture_optimum_policy(sequences) -> TensorDictModule:
+    """:class:`PostureOptimumActor` of ``sequences`` (``{side: segments}``) as a ``TensorDictModule``
+    reading ``"target_side"`` and ``"step_index"`` and writing ``"action"``."""
+    return TensorDictModule(PostureOptimumActor(sequences), in_keys=["target_side", "step_index"],
+                            out_keys=["action"])
+
+
+def _check_steps(name: str, values, minimum: int) -> tuple[int, ...]:
+    values = tuple(values)
+    if any(isinstance(v, bool) or not isinstance(v, int) or v < minimum for v in values):
+        raise ValueError(f"{name} must be ints >= {minimum}, got {list(values)}")
+    if len(set(values)) != len(values):
+        raise ValueError(f"{name} must not repeat a value, got {list(values)}")
+    return values
+
+
+def posture_optimum_candidates(side: int, *, ks=POSTURE_OPTIMUM_KS, walks=POSTURE_OPTIMUM_WALKS,
+                               k2s=POSTURE_OPTIMUM_K2S, gaits: tuple[str, str, str] = ORACLE_GAITS) -> list[dict]:
+    """The search space of :func:`posture_only_optimum` for ``side``, in its order.
+
+    ``gaits``: (turn left, walk, turn right), names of ``envs.gaits.GAITS`` (default
+    :data:`ORACLE_GAITS`: the spins and the fastest gait); the turn toward ``side`` is the spin.
+    For every ``k`` in ``ks``: ``spin k, walk`` (``k = 0``: the walk alone); with ``walks`` and
+    ``k2s`` (both or neither) also, for every ``(k, j, k2)``: ``spin k, walk j, spin k2, walk``.
+    Each candidate: ``{"name", "k", "walk", "k2", "segments"}`` (``walk``, ``k2``: ``None`` for the
+    one-spin ones; ``segments``: ``[[gait, steps], ..., [gait, None]]``, :func:`gait_composition`).
+    """
+    side = _check_side(side)
+    unknown = [g for g in gaits if g not in GAITS]
+    if len(gaits) != 3 or unknown:
+        raise ValueError(f"gaits must be 3 names of envs.gaits.GAITS (turn left, walk, turn right), got {gaits!r}; "
+                         f"choose from {sorted(GAITS)}")
+    ks = _check_steps("ks", ks, 0)
+    if not ks:
+        raise ValueError("ks must hold at least one spin length (steps >= 0)")
+    walks, k2s = _check_steps("walks", walks, 1), _check_steps("k2s", k2s, 1)
+    if bool(walks) != bool(k2s):
+        raise ValueError(f"walks and k2s go together (spin k, walk j, spin k2, walk): give both or neither, "
+                         f"got walks={list(walks)}, k2s={list(k2s)}")
+    spin, walk = (gaits[0] if side == 1 else gaits[2]), gaits[1]
+    out = [{"name": f"{spin} {k} + {walk}", "k": k, "walk": None, "k2": None, "segments": [[spin, k], [walk, None]]}
+           for k in ks]
+    out += [{"name": f"{spin} {k} + {walk} {j} + {spin} {k2} + {walk}", "k": k, "walk": j, "k2": k2,
+             "segments": [[spin, k], [walk, j], [spin, k2], [walk, None]]}
+            for k in ks for j in walks for k2 in k2s]
+    return out
+
+
+def best_candidate(candidates) -> int:
+    """Index of the candidate with the largest ``"ahead"`` (the Tables' Ahead share), ties: the largest
+    ``"max_gain"``, then the first."""
+    if not candidates:
+        raise ValueError("no candidates to choose from")
+    best = 0
+    for i, c in enumerate(candidates):
+        b = candidates[best]
+        if (c["ahead"], c["max_gain"]) > (b["ahead"], b["max_gain"]):
+            best = i
+    return best
+
+
+def _scores(measures: list[dict]) -> dict:
+    counts = torch.stack([m["counts"] for m in measures]).sum(0)
+    return {**summarize(measures), "counts": [int(c) for c in counts], "beyond_side_bin": beyond_side_bin_share(measures)}
+
+
+def posture_only_optimum(side: int, env_factory, *, ks=POSTURE_OPTIMUM_KS, walks=POSTURE_OPTIMUM_WALKS,
+                         k2s=POSTURE_OPTIMUM_K2S, gaits: tuple[str, str, str] = ORACLE_GAITS, episodes=None,
+                         log=None) -> dict:
+    """The posture-only optimum for one target side [ours]: the best fixed posture sequence of a small
+    search space of compositions of named gaits (:func:`posture_optimum_candidates`: ``spin k, walk``
+    for ``k`` in ``ks``; optionally ``spin k, walk j, spin k2, walk``), each candidate played from the
+    all-0 start posture on ``episodes`` and scored by the Tables 1-2 measures; the best has the largest
+    Ahead share (ties: the largest max gain, then the first in the search order; :func:`best_candidate`).
+
+    It is the upper bound, within this search space, of what a controller of the paper's posture-only
+    state can reach on that path: such a controller replays one open-loop posture sequence whatever the
+    target does, so on a path that goes one way per experiment nothing it learns can beat the best fixed
+    sequence, and the search gives a lower estimate of that best [ours].
+
+    Args:
+        side: +1 (the target goes left) or -1 (right).
+        env_factory: ``(batch, start_genes) -> env``, called once per candidate (and the env closed
+            after it): a one-robot env (``batch_size == ()``, a ``LeggedRobotEnv``: full physics)
+            plays the episodes one after another, a batched one (``PostureModelEnv``) all at once.
+            The env's task holds the path (its ``hold_steps`` starts the measures).
+        ks, walks, k2s, gaits: the search space (keyword-only; :func:`posture_optimum_candidates`).
+        episodes: :class:`~qdsega_torch.evaluation.measures.Episode` s, all to ``side`` (e.g.
+            ``evaluation_episodes(n, seed=s, side=side)``); default one episode with no start yaw
+            (physics is deterministic), the protocol of the path table (``target_paths.score_paths``).
+        log: called with a line per candidate, or ``None``.
+
+    Returns ``{"side", "gaits", "search": {"ks", "walks", "k2s"}, "episodes": [[side, start_yaw_deg]],
+    "hold_steps", "k", "best", "candidates"}``: ``candidates`` every candidate of the search order with
+    its scores (:func:`~qdsega_torch.evaluation.measures.summarize`'s ``left`` / ``ahead`` / ``right``
+    and max gain, ``counts`` [left, ahead, right], ``beyond_side_bin`` %); ``best`` the chosen one
+    (its ``segments`` rebuild it: :func:`posture_optimum_policy` ``({side: best["segments"]})``);
+    ``k`` its first spin's length. Deterministic: the same inputs give the same result.
+    """
+    side = _check_side(side)
+    candidates = posture_optimum_candidates(side, ks=ks, walks=walks, k2s=k2s, gaits=gaits)
+    episodes = [Episode(side, 0.0)] if episodes is None else list(episodes)
+    if not episodes or any(not isinstance(ep, Episode) or ep.side != side for ep in episodes):
+        raise ValueError(f"episodes must be a non-empty list of Episode, all to side {side:+d}, got {episodes!r}")
+    start = torch.zeros(NUM_LEGS, dtype=torch.int64)
+    records, hold = [], None
+    for i, candidate in enumerate(candidates):
+        policy = posture_optimum_policy({side: candidate["segments"]})
+        env = env_factory(len(episodes), start)
+        try:
+            hold = env.task_config.hold_steps
+            if env.batch_size == torch.Size([]):
+                measures = evaluate_policy(policy, start, physics_env=env, model_env_factory=None,
+                                           episodes=episodes, hold_steps=hold)[0]
+            else:
+                measures = evaluate_policy(policy, start, physics_env=None, model_env_factory=lambda _b, _s: env,
+                                           episodes=episodes, hold_steps=hold)[1]
+        finally:
+            env.close()
+        records.append({**candidate, **_scores(measures)})
+        if log is not None:
+            r = records[-1]
+            log(f"[{i + 1}/{len(candidates)}] side {side:+d} {r['name']}: Ahead {r['ahead']:.1f} %, "
+                f"max gain {r['max_gain']:.2f}")
+    best = best_candidate(records)
+    return {"side": side, "gaits": list(gaits), "search": {"ks": list(ks), "walks": list(walks), "k2s": list(k2s)},
+            "episodes": [[ep.side, ep.start_yaw_deg] for ep in episodes], "hold_steps": hold,
+            "k": records[best]["k"], "best": records[best], "candidates": records}
+
+
+def posture_optimum_summary(results) -> dict:
+    """The posture-only optimum over both sides, as the Tables pool the left- and right-going episodes:
+    from each side's :func:`posture_only_optimum` result, its best's counts pooled (``left``,
+    ``ahead``, ``right`` %), its max gain averaged over all the episodes, and each side's ``k``."""
+    results = list(results)
+    if not results:
+        raise ValueError("no posture-only optimum results to pool")
+    counts = torch.tensor([r["best"]["counts"] for r in results], dtype=torch.float64).sum(0)
+    pct = 100.0 * counts / counts.sum().clamp_min(1.0)
+    episodes = sum(r["best"]["episodes"] for r in results)
+    gain = sum(r["best"]["max_gain"] * r["best"]["episodes"] for r in results) / episodes
+    beyond = sum(r["best"]["beyond_side_bin"] * sum(r["best"]["counts"]) for r in results) / counts.sum().clamp_min(1.0)
+    out = {label: round(float(p), 2) for label, p in zip(("left", "ahead", "right"), pct)}
+    out.update(max_gain=round(float(gain), 3), beyond_side_bin=round(float(beyond), 2), episodes=episodes,
+               k={("left" if r["side"] == 1 else "right"): r["k"] for r in results},
+               best={("left" if r["side"] == 1 else "right"): r["best"]["name"] for r in results})
     return out

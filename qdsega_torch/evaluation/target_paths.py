@@ -13,6 +13,18 @@ and their max gain has the largest range a candidate path allows.
 
 :func:`score_candidate_paths` runs that choice (``recipes/calibrate_target.py --paths``);
 :func:`reference_scores`, what the references score on one named path (``--references``).
+
+Issue 26's criteria for a path on which standing still costs and following is possible, with the
+posture-only optimum (:func:`~qdsega_torch.evaluation.references.posture_only_optimum`) as a
+reference: :func:`path_criteria` (each criterion's value, threshold and verdict)::
+
+    stationary: |L_z| > 45 deg (eq. 6 applies) >= MIN_IDLE_BEYOND % of the steps, Ahead <= MAX_IDLE_AHEAD %
+    straight:   Ahead <= MAX_IDLE_AHEAD %                                  (ours: the criterion of feasible)
+    posture-only optimum: Ahead >= MIN_POSTURE_OPTIMUM_AHEAD %
+    oracle:     Ahead >= MIN_ORACLE_AHEAD %
+
+:func:`posture_optimum_report` runs the search for both sides in full physics on a path and gives the
+verdicts (``recipes/calibrate_target.py --posture-optimum``).
 """
 
 from __future__ import annotations
@@ -25,17 +37,36 @@ from envs import LeggedRobotEnv, PostureModelEnv, PostureTransitionModel
 from envs.task import TaskConfig
 from envs.transitions.quasi_static import QuasiStaticModel
 
-from .measures import Episode
-from .references import evaluate_references
+from .measures import Episode, evaluation_episodes
+from .references import (
+    POSTURE_OPTIMUM_K2S, POSTURE_OPTIMUM_KS, POSTURE_OPTIMUM_WALKS, evaluate_references, posture_only_optimum,
+    posture_optimum_summary,
+)
 
-__all__ = ["MAX_IDLE_AHEAD", "MIN_ORACLE_AHEAD", "SPEEDS", "SWEEPS", "HOLDS", "path_grid", "score_paths",
-           "choose_path",
-           "score_candidate_paths", "reference_scores"]
+__all__ = ["MAX_IDLE_AHEAD", "MIN_ORACLE_AHEAD", "MIN_IDLE_BEYOND", "MIN_POSTURE_OPTIMUM_AHEAD", "SPEEDS", "SWEEPS",
+           "HOLDS", "path_grid", "score_paths", "feasible", "choose_path", "path_criteria", "score_candidate_paths",
+           "reference_scores", "posture_optimum_report"]
 
 MAX_IDLE_AHEAD = 35.0
-"""Standing still and walking straight score at most this Ahead % on the chosen path."""
+"""Standing still and walking straight score at most this Ahead % on the chosen path (issue 26: standing still)."""
 MIN_ORACLE_AHEAD = 80.0
-"""The bearing-following oracle scores at least this Ahead % on the chosen path."""
+"""The bearing-following oracle scores at least this Ahead % on the chosen path (issue 26 too)."""
+MIN_IDLE_BEYOND = 25.0
+"""Issue 26: a robot that stands still has the target beyond +/-45 deg (``|L_z| > side_bin_deg``, where
+eq. (6)'s -100 applies) at least this % of the measured steps: standing still is not free."""
+MIN_POSTURE_OPTIMUM_AHEAD = 60.0
+"""Issue 26: the posture-only optimum (the best fixed posture sequence per side,
+:func:`~qdsega_torch.evaluation.references.posture_only_optimum`) scores at least this Ahead %: a
+posture-only controller can follow."""
+CRITERIA = (
+    # (name, controller, measure, "<=" / ">=", threshold, source)
+    ("stationary_beyond_side_bin", "stationary", "beyond_side_bin", ">=", MIN_IDLE_BEYOND, "issue 26"),
+    ("stationary_ahead", "stationary", "ahead", "<=", MAX_IDLE_AHEAD, "issue 26"),
+    ("straight_ahead", "straight", "ahead", "<=", MAX_IDLE_AHEAD, "ours"),
+    ("posture_optimum_ahead", "posture_optimum", "ahead", ">=", MIN_POSTURE_OPTIMUM_AHEAD, "issue 26"),
+    ("oracle_ahead", "oracle", "ahead", ">=", MIN_ORACLE_AHEAD, "issue 26"),
+)
+"""The criteria of :func:`path_criteria`, in its order."""
 SPEEDS = (0.3, 0.35, 0.4, 0.5)
 """Candidate target speeds (units per step; the fastest gait walks 0.40)."""
 SWEEPS = (30.0, 45.0, 60.0)
@@ -66,13 +97,16 @@ def score_paths(tasks: Sequence[TaskConfig], *, physics_env_factory: Callable, m
         env = physics_env_factory(task)
         try:
             refs = evaluate_references(physics_env=env, model_env_factory=model_env_factory(task),
-                                       episodes=list(episodes), hold_steps=task.hold_steps, names=NAMES)
+                                       episodes=list(episodes), hold_steps=task.hold_steps, names=NAMES,
+                                       side_bin_share=True)
         finally:
             env.close()
+        keys = ("ahead", "max_gain", "beyond_side_bin")
         row = {"hold_steps": task.hold_steps, "target_speed": task.target_speed, "sweep_deg": task.sweep_deg,
-               "physics": {n: {"ahead": r["ahead"], "max_gain": r["max_gain"]} for n, r in refs.items()},
-               "model": {n: {"ahead": r["model"]["ahead"], "max_gain": r["model"]["max_gain"]} for n, r in refs.items()}}
+               "physics": {n: {k: r[k] for k in keys} for n, r in refs.items()},
+               "model": {n: {k: r["model"][k] for k in keys} for n, r in refs.items()}}
         row["feasible"] = feasible(row)
+        row["criteria"] = path_criteria(row)
         rows.append(row)
         p = row["physics"]
         log(f"[{i + 1}/{len(tasks)}] speed {task.target_speed}, sweep {task.sweep_deg:g}, hold {task.hold_steps}: "
@@ -86,6 +120,26 @@ def feasible(row: dict) -> bool:
     p = row["physics"]
     return (p["stationary"]["ahead"] <= MAX_IDLE_AHEAD and p["straight"]["ahead"] <= MAX_IDLE_AHEAD
             and p["oracle"]["ahead"] >= MIN_ORACLE_AHEAD)
+
+
+def path_criteria(row: dict, *, where: str = "physics") -> dict:
+    """Issue 26's path criteria on a scored path ``row`` (``row[where][controller][measure]``, as
+    :func:`score_paths`, :func:`reference_scores` and :func:`posture_optimum_report` write them):
+    ``{name: {"controller", "measure", "value", "op", "threshold", "pass", "source"}}`` for each of
+    :data:`CRITERIA`, and ``"all"``: True when every criterion passes, False when one fails, None when
+    none fails but one is not measured (its controller or measure missing from the row: ``value`` and
+    ``pass`` None; e.g. :func:`score_paths` does not search the posture-only optimum). A value passes at
+    its threshold (``>=`` / ``<=``)."""
+    scores = row.get(where) or {}
+    out: dict = {}
+    for name, controller, measure, op, threshold, source in CRITERIA:
+        value = (scores.get(controller) or {}).get(measure)
+        ok = None if value is None else (value >= threshold if op == ">=" else value <= threshold)
+        out[name] = {"controller": controller, "measure": measure, "value": value, "op": op,
+                     "threshold": threshold, "pass": ok, "source": source}
+    verdicts = [c["pass"] for c in out.values()]
+    out["all"] = False if False in verdicts else (None if None in verdicts else True)
+    return out
 
 
 def choose_path(rows: Sequence[dict]) -> dict | None:
@@ -126,12 +180,12 @@ def reference_scores(path: str, *, episodes: int, physics: bool, cache_dir: str 
     env = LeggedRobotEnv(target="moving", reward="adjusted", task_config=task) if physics else None
     try:
         summaries = evaluate_references(physics_env=env, model_env_factory=model_env, episodes=episodes,
-                                        hold_steps=task.hold_steps)
+                                        hold_steps=task.hold_steps, side_bin_share=True)
     finally:
         if env is not None:
             env.close()
         model.close()
-    keys = ("left", "ahead", "right", "max_gain", "max_gain_min", "max_gain_max")
+    keys = ("left", "ahead", "right", "max_gain", "max_gain_min", "max_gain_max", "beyond_side_bin")
     out = {}
     for name, s in summaries.items():
         out[name] = {"model": {k: s["model"][k] for k in keys}}
@@ -139,3 +193,51 @@ def reference_scores(path: str, *, episodes: int, physics: bool, cache_dir: str 
             out[name]["physics"] = {k: s[k] for k in keys}
     return {"path": path, "task": {k: getattr(task, k) for k in ("hold_steps", "target_speed", "sweep_deg")},
             "episodes": episodes, "references": out}
+
+
+def posture_optimum_report(*, task: TaskConfig | None = None, ks: Sequence[int] = POSTURE_OPTIMUM_KS,
+                           walks: Sequence[int] = POSTURE_OPTIMUM_WALKS, k2s: Sequence[int] = POSTURE_OPTIMUM_K2S,
+                           episodes: int = 1, seed: int = 0, yaw_deg: float = 0.0,
+                           log: Callable[[str], None] | None = None) -> dict:
+    """The posture-only optimum of both sides and the references in full physics on the moving target
+    ``task`` (default ``TaskConfig()``: the current default path), and :func:`path_criteria`'s verdicts.
+
+    Each side's search (:func:`~qdsega_torch.evaluation.references.posture_only_optimum`, the space
+    ``ks``, ``walks``, ``k2s``) and the stationary, straight and oracle controllers play the same
+    ``episodes`` episodes per side, :func:`~qdsega_torch.evaluation.measures.evaluation_episodes`
+    ``(episodes, seed=seed, side=side, yaw_deg=yaw_deg)`` (default one per side, no start yaw: the
+    protocol of :func:`score_paths`). About ``2 (len(candidates) + 3) episodes`` physics episodes.
+
+    Returns ``{"task", "episodes", "posture_optimum": {"left", "right"}, "row", "criteria"}``: ``row``
+    as :func:`score_paths` writes one (``"physics"``: each controller's ``ahead``, ``max_gain``,
+    ``beyond_side_bin``, with ``"posture_optimum"`` the two sides' best pooled,
+    :func:`~qdsega_torch.evaluation.references.posture_optimum_summary`)."""
+    task = task or TaskConfig()
+    log = log or (lambda _msg: None)
+    sides = {1: evaluation_episodes(episodes, seed=seed, side=1, yaw_deg=yaw_deg),
+             -1: evaluation_episodes(episodes, seed=seed, side=-1, yaw_deg=yaw_deg)}
+
+    def physics(_batch, _start):
+        return LeggedRobotEnv(target="moving", reward="adjusted", task_config=task)
+
+    optimum = {side: posture_only_optimum(side, physics, ks=ks, walks=walks, k2s=k2s, episodes=eps, log=log)
+               for side, eps in sides.items()}
+    env = physics(1, None)
+    try:
+        refs = evaluate_references(physics_env=env, model_env_factory=None, episodes=sides[1] + sides[-1],
+                                   hold_steps=task.hold_steps, names=NAMES, side_bin_share=True)
+    finally:
+        env.close()
+    keys = ("left", "ahead", "right", "max_gain", "beyond_side_bin")
+    scores = {n: {k: r[k] for k in keys} for n, r in refs.items()}
+    scores["posture_optimum"] = posture_optimum_summary(optimum.values())
+    row = {"hold_steps": task.hold_steps, "target_speed": task.target_speed, "sweep_deg": task.sweep_deg,
+           "physics": scores}
+    for name in NAMES:
+        log(f"{name}: Ahead {scores[name]['ahead']:.1f} %, max gain {scores[name]['max_gain']:.2f}, "
+            f"beyond 45 deg {scores[name]['beyond_side_bin']:.1f} %")
+    return {"task": {"calibration": task.calibration, "moving_path": task.moving_path,
+                     "hold_steps": task.hold_steps, "target_speed": task.target_speed, "sweep_deg": task.sweep_deg},
+            "episodes": {"per_side": episodes, "seed": seed, "yaw_deg": yaw_deg},
+            "posture_optimum": {"left": optimum[1], "right": optimum[-1]},
+            "row": row, "criteria": path_criteria(row)}
