@@ -26,11 +26,12 @@ or ``arc``), on the posture-transition model and, with ``--physics``, in PyBulle
 
 With ``--posture-optimum``, searches the posture-only optimum [ours] of each side in full physics on the
 current default moving target (``qdsega_torch.evaluation.references.posture_only_optimum``: spin ``k``
-steps toward the target's side for ``k`` in ``--ks``, then the fastest gait; with ``--walks`` and
-``--k2s`` also spin k, walk j, spin k2, walk), scores the stationary, straight and oracle controllers on
+steps toward the target's side for ``k`` in ``--ks``, then the fastest gait, and spin k, walk j, spin
+k2, walk for ``j`` in ``--walks``, ``k2`` in ``--k2s``; ``--walks '' --k2s ''``: one spin only), scores the stationary, straight and oracle controllers on
 the same episodes (``--episodes`` per side, default 1, start yaws within ``--yaw-deg``, default 0), and
 prints the path criteria's verdicts (``target_paths.path_criteria``, docs/algorithm.md section 0) with
-every candidate's scores as JSON (also to ``--json PATH``). About 2 (len(ks) + 3) physics episodes.
+every candidate's scores as JSON (also to ``--json PATH``). About 2 (candidates + 3) physics episodes
+(the default space: 90 candidates a side, ~190 episodes, ~3.5 min on 2 cores).
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ import sys
 
 from envs.target_calibration import CALIBRATION_GAITS, calibrate
 from envs.task import MOVING_PATHS
-from qdsega_torch.evaluation.references import POSTURE_OPTIMUM_KS
+from qdsega_torch.evaluation.references import POSTURE_OPTIMUM_K2S, POSTURE_OPTIMUM_KS, POSTURE_OPTIMUM_WALKS
 from qdsega_torch.evaluation.target_paths import posture_optimum_report, reference_scores, score_candidate_paths
 
 
@@ -69,14 +70,16 @@ def main() -> None:
     parser.add_argument("--path", default="sweep", choices=MOVING_PATHS, help="the moving target's path")
     parser.add_argument("--posture-optimum", action="store_true",
                         help="search the posture-only optimum of each side in full physics on the default moving "
-                             "target and print the path criteria's verdicts (~2 (len(ks) + 3) physics episodes)")
+                             "target and print the path criteria's verdicts (~2 (candidates + 3) physics episodes)")
     parser.add_argument("--ks", type=step_list("--ks", 0), default=POSTURE_OPTIMUM_KS,
                         help="--posture-optimum: the spin lengths k (steps), comma-separated (default "
                              f"{','.join(map(str, POSTURE_OPTIMUM_KS))})")
-    parser.add_argument("--walks", type=step_list("--walks", 1), default=(),
-                        help="--posture-optimum: walk lengths j between two spins (with --k2s; default none)")
-    parser.add_argument("--k2s", type=step_list("--k2s", 1), default=(),
-                        help="--posture-optimum: second spin lengths k2 (with --walks; default none)")
+    parser.add_argument("--walks", type=step_list("--walks", 1), default=POSTURE_OPTIMUM_WALKS,
+                        help="--posture-optimum: walk lengths j between two spins (with --k2s; '' for none; default "
+                             f"{','.join(map(str, POSTURE_OPTIMUM_WALKS))})")
+    parser.add_argument("--k2s", type=step_list("--k2s", 1), default=POSTURE_OPTIMUM_K2S,
+                        help="--posture-optimum: second spin lengths k2 (with --walks; '' for none; default "
+                             f"{','.join(map(str, POSTURE_OPTIMUM_K2S))})")
     parser.add_argument("--yaw-deg", type=float, default=0.0,
                         help="--posture-optimum: start yaws uniform within +/- this (deg; default 0)")
     parser.add_argument("--seed", type=int, default=0, help="--posture-optimum: the episodes' seed")

@@ -16,7 +16,7 @@ from qdsega_torch.evaluation.measures import (
     Episode, EpisodeLog, beyond_side_bin_share, episode_measures, evaluate_policy, evaluation_episodes, summarize,
 )
 from qdsega_torch.evaluation.references import (
-    ORACLE_GAITS, POSTURE_OPTIMUM_KS, PostureOptimumActor, best_candidate, evaluate_references, gait_composition,
+    ORACLE_GAITS, POSTURE_OPTIMUM_K2S, POSTURE_OPTIMUM_KS, POSTURE_OPTIMUM_WALKS, PostureOptimumActor, best_candidate, evaluate_references, gait_composition,
     posture_only_optimum, posture_optimum_candidates, posture_optimum_policy, posture_optimum_summary,
 )
 from qdsega_torch.evaluation.target_paths import (
@@ -80,9 +80,13 @@ def test_the_actor_replays_its_sequence_on_the_model_env(quasi):
 # ---------------------------------------------------------------- the search space
 def test_the_candidates_are_the_documented_search_space_in_its_order():
     one = posture_optimum_candidates(1)
-    assert [c["k"] for c in one] == list(POSTURE_OPTIMUM_KS) == list(range(0, 49, 4))
+    assert (POSTURE_OPTIMUM_KS, POSTURE_OPTIMUM_WALKS, POSTURE_OPTIMUM_K2S) == (tuple(range(0, 33, 4)), (8, 16, 24),
+                                                                               (16, 24, 32))
+    assert len(one) == 9 + 9 * 3 * 3 and [c["k"] for c in one[:9]] == list(POSTURE_OPTIMUM_KS)
     assert one[2] == {"name": "spin_left 8 + fastest", "k": 8, "walk": None, "k2": None,
                       "segments": [["spin_left", 8], ["fastest", None]]}
+    assert one[9]["segments"] == [["spin_left", 0], ["fastest", 8], ["spin_left", 16], ["fastest", None]]
+    assert [c["name"] for c in posture_optimum_candidates(1, walks=(), k2s=())] == [c["name"] for c in one[:9]]
     two = posture_optimum_candidates(-1, ks=(0, 4), walks=(8,), k2s=(2, 6))
     assert [c["name"] for c in two] == [
         "spin_right 0 + fastest", "spin_right 4 + fastest",
@@ -98,7 +102,7 @@ def test_the_candidates_are_the_documented_search_space_in_its_order():
     ({"ks": (4, -4)}, r"ks must be ints >= 0, got \[4, -4\]"),
     ({"ks": (4, 4)}, "must not repeat"),
     ({"walks": (0,), "k2s": (4,)}, r"walks must be ints >= 1"),
-    ({"walks": (4,)}, "walks and k2s go together"),
+    ({"walks": (4,), "k2s": ()}, "walks and k2s go together"),
     ({"gaits": ("spin_left", "walk", "spin_right")}, r"gaits must be 3 names.*choose from \[.*'fastest'"),
 ])
 def test_search_option_errors_name_the_allowed_values(kwargs, message):
@@ -148,7 +152,7 @@ def test_the_search_returns_the_argmax_over_every_recorded_candidate(quasi):
 
 def test_the_search_refuses_episodes_of_the_other_side(quasi):
     with pytest.raises(ValueError, match=r"all to side \+1"):
-        posture_only_optimum(1, factory(quasi), ks=(0,), episodes=[Episode(-1, 0.0)])
+        posture_only_optimum(1, factory(quasi), ks=(0,), walks=(), k2s=(), episodes=[Episode(-1, 0.0)])
 
 
 # ---------------------------------------------------------------- beyond the side bins (eq. 6)
@@ -214,3 +218,20 @@ def test_an_unmeasured_criterion_is_none_and_a_failure_still_fails():
     assert path_criteria(r)["all"] is False
     assert path_criteria({"model": row()["physics"]}, where="model")["all"] is True
     assert set(GAITS) >= set(CANONICAL)
+
+
+def test_the_recipes_step_lists_name_what_they_allow():
+    import argparse
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "recipes" / "calibrate_target.py"
+    spec = importlib.util.spec_from_file_location("calibrate_target_recipe", path)
+    recipe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(recipe)
+    assert recipe.step_list("--ks", 0)("0,4, 8") == (0, 4, 8) and recipe.step_list("--walks", 1)("") == ()
+    for text in ("1,-2", "a"):
+        with pytest.raises(argparse.ArgumentTypeError, match="--ks must be comma-separated ints >= 0"):
+            recipe.step_list("--ks", 0)(text)
+    with pytest.raises(argparse.ArgumentTypeError, match="--k2s must be comma-separated ints >= 1"):
+        recipe.step_list("--k2s", 1)("0")

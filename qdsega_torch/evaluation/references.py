@@ -202,13 +202,17 @@ def evaluate_references(
 
 
 # ------------------------------------------------------------------ the posture-only optimum [ours]
-POSTURE_OPTIMUM_KS = tuple(range(0, 49, 4))
-"""Default spin lengths ``k`` (steps) of :func:`posture_only_optimum`: 0 (the straight walker) to 48 in
-whole 4-step cycles of the spins (about 2.1 deg a step in physics: 48 steps turn about 100 deg)."""
-POSTURE_OPTIMUM_WALKS: tuple[int, ...] = ()
-"""Default walk lengths ``j`` between two spins (none: only ``spin k, walk``)."""
-POSTURE_OPTIMUM_K2S: tuple[int, ...] = ()
-"""Default second spin lengths ``k2`` (none: only ``spin k, walk``)."""
+POSTURE_OPTIMUM_KS = tuple(range(0, 33, 4))
+"""Default (first) spin lengths ``k`` (steps) of :func:`posture_only_optimum`: 0 (no first spin) to 32 in
+whole 4-step cycles of the spins (about 2.1 deg a step in physics). On the default path one spin then
+the walk was best at k = 28 in physics (30 % Ahead over both sides); longer single spins (32 to 48)
+had the target Ahead 5-7 % of the steps."""
+POSTURE_OPTIMUM_WALKS = (8, 16, 24)
+"""Default walk lengths ``j`` (steps) between two spins: ``spin k, walk j, spin k2, walk``."""
+POSTURE_OPTIMUM_K2S = (16, 24, 32)
+"""Default second spin lengths ``k2`` (steps). With them the search has ``9 + 9 x 3 x 3 = 90`` candidates
+a side; in physics two spins reached twice one spin's Ahead share on the default path
+(docs/algorithm.md section 10)."""
 
 Segment = tuple[str, "int | None"]
 """One part of a gait composition: ``(gait, steps)``, a name of ``envs.gaits.GAITS`` played from its phase 0
