@@ -19,6 +19,11 @@ robot that never moves can score "Ahead" on a slow target. These four controller
                  for the cycle (:class:`OracleActor`).
 ===============  ============================================================================
 
+Beside them, not yet in the Tables [ours]: the **posture-only optimum** (:func:`posture_only_optimum`,
+:class:`PostureOptimumActor`), the best fixed posture sequence per target side over compositions of the
+named gaits (spin k steps then walk; spin, walk, spin, walk), searched on the episodes given: the upper
+bound of what the paper's posture-only state can reach on a path that goes one way per experiment.
+
 ``turn_deg`` defaults to 7.5 deg, half the paper's 15 deg "Ahead" bin [ours]: at 15 deg the
 oracle would only start turning once the target has already left "Ahead"; at half the bin it
 corrects while the target is still counted ahead.
