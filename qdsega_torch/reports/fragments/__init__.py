@@ -1,3 +1,3 @@
 """The fragments, one module per study; importing this package registers them all."""
 
-from . import correction, findings, fixed_target, ga_studies, moving_target, robot, speed  # noqa: F401
+from . import correction, findings, fixed_target, ga_studies, moving_target, posture_optimum, robot, speed  # noqa: F401
