@@ -59,6 +59,7 @@ from tensordict import TensorDict
 from ..posture import NUM_GENE_VALUES, NUM_LEGS, validate_genes
 from ..robot import RobotConfig
 from ..task import is_stuck
+from .protocol import ComputedModel
 
 __all__ = [
     "FEATURE_VERSION", "FEATURES", "FILE_FORMAT", "MIRROR_LEGS", "PairEnsemble", "LearnedTransitionModel",
@@ -176,7 +177,7 @@ class PairEnsemble(torch.nn.Module):
 
 
 # =============================================================================== the model
-class LearnedTransitionModel:
+class LearnedTransitionModel(ComputedModel):
     """Posture transitions ``(src, dst) -> (delta, stuck, fallen, belly_contact)`` predicted by a
     trained :class:`PairEnsemble` (see the module's docstring); a labelled fast model, not physics.
 
@@ -325,29 +326,6 @@ class LearnedTransitionModel:
         """Nothing to measure: checks the inputs and returns 0 (the pairs measured)."""
         self._pairs(src, dst)
         return 0
-
-    def flush(self) -> int:
-        """Nothing is cached on disk: returns 0."""
-        return 0
-
-    def reload(self) -> int:
-        """Nothing is cached on disk: returns 0."""
-        return 0
-
-    def start(self) -> None:
-        """Nothing to start."""
-        self._check_open()
-
-    @property
-    def hit_rate(self) -> float:
-        """``hits / (hits + misses)``: 1.0 once anything was predicted (nothing is measured)."""
-        total = self.hits + self.misses
-        return self.hits / total if total else 0.0
-
-    @property
-    def measure_seconds(self) -> float:
-        """Wall time spent measuring in physics: always 0.0 (see ``compute_seconds``)."""
-        return 0.0
 
     def stats(self) -> dict:
         meta = self.metadata

@@ -1,8 +1,9 @@
 """What every posture-transition model provides: :class:`TransitionModel`.
 
-Both :class:`~envs.transitions.measured_model.PostureTransitionModel` (measured in PyBullet, cached)
-and :class:`~envs.transitions.quasi_static.QuasiStaticModel` (computed from the robot's geometry)
-satisfy it, so :class:`envs.PostureModelEnv`, QDSEGA and the fidelity tools take either
+:class:`~envs.transitions.measured_model.PostureTransitionModel` (measured in PyBullet, cached),
+:class:`~envs.transitions.quasi_static.QuasiStaticModel` (computed from the robot's geometry) and
+:class:`~envs.transitions.learned.LearnedTransitionModel` (fitted to measured pairs) satisfy it; the
+two computed ones share :class:`ComputedModel`'s answers for the measuring half, so :class:`envs.PostureModelEnv`, QDSEGA and the fidelity tools take either
 (``tests/test_transition_protocol.py`` checks both).
 """
 
@@ -84,4 +85,40 @@ class TransitionModel(Protocol):
         ...
 
 
-__all__ = ["TransitionModel"]
+class ComputedModel:
+    """What a model that computes its transitions (and never measures) answers for the measuring half
+    of :class:`TransitionModel`: nothing to prefetch to disk, flush, reload or start, no measuring
+    time, and every query a hit. The quasi-static and the learned models share it; a subclass keeps
+    ``hits`` / ``misses`` and defines ``_check_open``."""
+
+    hits: int
+    misses: int
+
+    def flush(self) -> int:
+        """Nothing is cached on disk: returns 0 (the pairs written)."""
+        return 0
+
+    def reload(self) -> int:
+        """Nothing is cached on disk: returns 0 (the pairs read)."""
+        return 0
+
+    def start(self) -> None:
+        """Nothing to start (no robot, no worker pool)."""
+        self._check_open()
+
+    @property
+    def hit_rate(self) -> float:
+        """``hits / (hits + misses)``: 1.0 once anything was computed (nothing is ever measured)."""
+        total = self.hits + self.misses
+        return self.hits / total if total else 0.0
+
+    @property
+    def measure_seconds(self) -> float:
+        """Wall time spent measuring in physics: always 0.0 (see ``compute_seconds``)."""
+        return 0.0
+
+    def _check_open(self) -> None:  # pragma: no cover - every subclass defines it
+        raise NotImplementedError
+
+
+__all__ = ["TransitionModel", "ComputedModel"]

@@ -100,6 +100,7 @@ from ..fpmath import atan2, cos_sin, sqrt
 from ..posture import NUM_GENE_VALUES, NUM_LEGS, lift_bits, validate_genes
 from ..robot import RobotConfig, joint_targets
 from ..task import is_stuck
+from .protocol import ComputedModel
 
 __all__ = ["QuasiStaticConfig", "QuasiStaticModel", "foot_positions", "rigid_fit_2d", "support_distance",
            "stance_motion", "pairwise_stance_motion"]
@@ -287,7 +288,7 @@ def pairwise_stance_motion(feet: torch.Tensor, down: torch.Tensor, *, displaceme
 
 
 # =============================================================================== the model
-class QuasiStaticModel:
+class QuasiStaticModel(ComputedModel):
     """Posture transitions of a statically stable walker, ``(src, dst) -> (delta, stuck, fallen,
     belly_contact)``, computed from the robot's geometry (see the module's "Model semantics").
 
@@ -383,29 +384,6 @@ class QuasiStaticModel:
                 f"src and dst must have the same shape [N, {NUM_LEGS}], got {tuple(src.shape)} and {tuple(dst.shape)}"
             )
         return 0
-
-    def flush(self) -> int:
-        """Nothing is cached on disk: returns 0 (the pairs written)."""
-        return 0
-
-    def reload(self) -> int:
-        """Nothing is cached on disk: returns 0 (the pairs read)."""
-        return 0
-
-    def start(self) -> None:
-        """Nothing to start (no robot, no worker pool)."""
-        self._check_open()
-
-    @property
-    def hit_rate(self) -> float:
-        """``hits / (hits + misses)``: 1.0 once anything was computed (nothing is ever measured)."""
-        total = self.hits + self.misses
-        return self.hits / total if total else 0.0
-
-    @property
-    def measure_seconds(self) -> float:
-        """Wall time spent measuring in physics: always 0.0 (see ``compute_seconds``)."""
-        return 0.0
 
     def stats(self) -> dict:
         return {
