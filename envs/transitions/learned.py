@@ -4,8 +4,8 @@
 questions (for a step ``src -> dst``: the body-frame motion and the belly, fallen and stuck flags)
 with a torch ensemble trained on the pairs physics measured (the
 :class:`~envs.transitions.measured_model.PostureTransitionModel`'s store of one robot digest). It
-measures nothing (it computes a table about 25x slower than the quasi-static model: 17,000 against
-460,000 pairs per second on 2 shared cores, 8 x 50 x 50 pairs), but it is a *fit*, not physics:
+measures nothing (its tables cost far more compute than the quasi-static model's, an ensemble of 5
+MLPs per pair; ``recipes/benchmark.py`` does not time it yet), but it is a *fit*, not physics:
 a result made on it says ``kind = "learned"`` and names the exact weights (``digest``, and in
 ``stats()`` the robot digest and pair count it was trained on).
 
