@@ -351,6 +351,25 @@ def test_measure_rate_runs_the_kernel_and_checks_its_options():
         measure_rate(schedule="late")
 
 
+def test_measure_rate_does_not_time_the_kernels_first_load():
+    """On a fresh machine the first call compiles the kernel (seconds): the rate must come from
+    calls after it, or a recipe's dry run prints a cost a thousand times too high."""
+    from types import SimpleNamespace
+
+    from qdsega_torch.learning.qlearning import measure_rate
+
+    calls = []
+
+    def fake_learn(q, *tables, config, **kwargs):
+        calls.append(config.trials)
+        if len(calls) == 1:  # the load: slow, and its rate is not the kernel's
+            return SimpleNamespace(steps_per_s=1.0, elapsed_s=10.0)
+        return SimpleNamespace(steps_per_s=5e6, elapsed_s=1.0)
+
+    assert measure_rate(n=4, experiments=1, seconds=0.1, steps=5, learn_fn=fake_learn) == 5e6
+    assert len(calls) == 2 and calls[0] == 1
+
+
 def test_learn_result_is_built_from_the_named_outputs_the_backends_fill():
     import dataclasses
 

@@ -411,7 +411,8 @@ def measure_rate(
     1) into the measured trials, so low- and high-temperature trials (which cost differently)
     weigh as in a paper run; ``"start"`` uses the schedule's first trials (T ~ 408, the
     setting of the committed benchmark figures). Short runs (from one trial up) size the measured one, which
-    takes between ``seconds / 2`` and about ``seconds`` (or all 3,000 trials).
+    takes between ``seconds / 2`` and about ``seconds`` (or all 3,000 trials); an untimed
+    one-trial call before them loads (on a fresh machine: compiles) the kernel.
     """
     check_choice("kernel", kernel, KERNELS)
     check_choice("schedule", schedule, ("paper", "start"))
@@ -432,6 +433,9 @@ def measure_rate(
                                   generators=gens, backend=backend, num_threads=num_threads)
         return res.steps_per_s, res.elapsed_s
 
+    # untimed first call: it compiles and loads the kernel on a fresh machine (seconds), which
+    # the timed calls would otherwise count as Q-learning and print a cost 1,000x too high
+    run(1)
     trials, most = 1, QLearningConfig().trials
     while True:
         rate, elapsed = run(trials)
