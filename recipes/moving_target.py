@@ -84,6 +84,9 @@ class Args(QDSEGARunArgs):
 
     RUN_ONLY: ClassVar[tuple[str, ...]] = (*QDSEGARunArgs.RUN_ONLY, "video")
     """Where and how the run is done, not what it computes: these may change on ``--resume``."""
+    SAVED_DEFAULTS: ClassVar[dict] = {"target_side": "per-trial"}
+    """What an option missing from a resumed run's ``options.json`` was: a run saved before
+    ``--target-side`` existed trained on per-trial sides, whatever today's default."""
 
     preset: str = "default"
     """``smoke`` (tests, < 3 min), ``default`` (n = 50, 3,000 trials: the paper's per-generation size, < 15 min
@@ -99,6 +102,14 @@ class Args(QDSEGARunArgs):
     target_aware: bool = True
     """Also run the configuration beyond the paper, proposed + adjusted reward with ``--state posture+target``,
     beside the paper's four (``--no-target-aware`` to skip it)."""
+    target_side: str | None = None
+    """[ours] The moving target's side: ``per-experiment`` (experiment b's target goes left for even b, right
+    for odd b, in every training trial and every evaluation and correction episode, so the paper's
+    posture-only state can learn the one path it meets) or ``per-trial`` (drawn at random for every training
+    trial; the evaluation episodes alternate left / right; what runs did before this option). Default:
+    ``per-experiment`` with the paper's state (``--state posture``), ``per-trial`` with ``--state
+    posture+target``. The target-aware configuration trains on ``per-trial`` either way (it sees the target).
+    docs/algorithm.md, section 10."""
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
@@ -113,6 +124,8 @@ def effective_config(args: Args) -> dict:
         args.model = PRESET_MODELS.get(args.preset, "physics")
     check_run_options(args)
     active = active_options(args)
+    if args.target_side is None:  # one path per experiment where the state cannot see the target
+        args.target_side = "per-experiment" if args.state == "posture" else "per-trial"
     qdsega = table_configs(args, values, target_aware=args.target_aware)
     # per-trial (the default) leaves the key out, so configs and checkpoint fingerprints read as before the option
     side = {} if args.target_side == "per-trial" else {"target_side": args.target_side}

@@ -247,8 +247,37 @@ def test_the_options_name_the_allowed_values():
         "conventional/without_adjustment": "per-experiment", "conventional/with_adjustment": "per-experiment",
         "proposed/without_adjustment": "per-experiment", "proposed/with_adjustment": "per-experiment",
         "proposed/with_adjustment/target-aware": "per-trial"}
+    # the default: one path per experiment for the paper's state, the target-aware state per trial
     default = recipe.effective_config(recipe.parse_args(["--model", "quasi-static"]))
-    assert "target_side" not in default and all("target_side" not in c for c in default["qdsega"].values())
+    assert default["target_side"] == "per-experiment"
+    assert {n: c.get("target_side", "per-trial") for n, c in default["qdsega"].items()} == {
+        n: c.get("target_side", "per-trial") for n, c in config["qdsega"].items()}
+    aware = recipe.effective_config(recipe.parse_args(["--model", "quasi-static", "--state", "posture+target"]))
+    assert "target_side" not in aware and all("target_side" not in c for c in aware["qdsega"].values())
+    # per-trial, as every run before the option: the key is left out, so configs read as before
+    trial = recipe.effective_config(recipe.parse_args(["--target-side", "per-trial", "--model", "quasi-static"]))
+    assert "target_side" not in trial and all("target_side" not in c for c in trial["qdsega"].values())
+
+
+def test_a_run_saved_before_the_option_resumes_per_trial(tmp_path):
+    """Its options.json has no target_side: it trained per trial, and resumes so, whatever today's default."""
+    import importlib
+    import sys
+    from pathlib import Path
+
+    from qdsega_torch.runs.recipe_run import OPTIONS_FILE
+
+    root = str(Path(__file__).resolve().parents[1])
+    sys.path.insert(0, root)
+    try:
+        recipe = importlib.import_module("recipes.moving_target")
+    finally:
+        sys.path.remove(root)
+    (tmp_path / OPTIONS_FILE).write_text(json.dumps({"preset": "smoke", "model": "quasi-static"}))
+    assert recipe.parse_args(["--resume", str(tmp_path)]).target_side == "per-trial"
+    (tmp_path / OPTIONS_FILE).write_text(json.dumps({"preset": "smoke", "model": "quasi-static",
+                                                     "target_side": "per-experiment"}))
+    assert recipe.parse_args(["--resume", str(tmp_path)]).target_side == "per-experiment"
 
 
 def test_a_quasi_static_run_with_one_side_per_experiment_records_the_sides(tmp_path):

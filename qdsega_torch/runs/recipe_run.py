@@ -81,7 +81,9 @@ def parse_dataclass_args(cls, argv=None, *, description: str = "", presets: dict
     it must agree with the saved ones, else ``ValueError`` names each that does not (``--trials
     50 disagrees with the resumed run's 100``). Exceptions: the options in ``cls.RUN_ONLY`` (a
     ``ClassVar``: where and how the run is done, not what it computes, e.g. ``--workers``,
-    ``--cache-dir``) may be given anew, the saved value being their default; ``out`` (if a field)
+    ``--cache-dir``) may be given anew, the saved value being their default; an option missing from
+    ``options.json`` (a run saved before it existed) takes ``cls.SAVED_DEFAULTS[name]`` where given (what
+    runs did before the option), else the field's default; ``out`` (if a field)
     becomes ``DIR``; ``--overwrite`` is refused. A folder without ``options.json`` (a run that
     saved no options) resumes with the options given here, and its checkpoint's config
     fingerprint decides.
@@ -118,7 +120,8 @@ def _resumed(cls, argv, description: str, args, saved: dict):
     if getattr(args, "overwrite", False):
         raise ValueError(f"--overwrite cannot be given with --resume {resume}: a resumed run continues its folder")
     names = [f.name for f in dataclasses.fields(cls)]
-    base = dataclasses.replace(cls(), **saved, resume=resume)
+    # an option the run did not save (it predates the option) takes what it was then, not today's default
+    base = dataclasses.replace(cls(), **{**getattr(cls, "SAVED_DEFAULTS", {}), **saved}, resume=resume)
     if "out" in names:
         base = dataclasses.replace(base, out=str(resume))
     given = _tyro(cls, argv, description, base)

@@ -72,12 +72,6 @@ class QDSEGARunArgs:
     state: str = "posture"
     """The Q-table's state: ``posture`` (the paper) or ``posture+target`` ([ours, beyond the paper]: (target
     sector, posture), sectors from the reward's +/-15 deg bins; docs/algorithm.md)."""
-    target_side: str = "per-trial"
-    """[ours] The moving target's side: ``per-trial`` (drawn at random for every training trial; the evaluation
-    episodes alternate left / right) or ``per-experiment`` (experiment b's target goes left for even b, right for
-    odd b, in every training trial and every evaluation and correction episode; the paper's state only: the
-    target-aware configuration keeps ``per-trial``). The issue's intended default is ``per-experiment``;
-    docs/algorithm.md, section 10."""
     qlearning_backend: str = "auto"
     """Q-learning kernel: ``auto`` (compiled C on CPU when available), ``fast`` or ``reference``."""
     correction_rounds: int | None = None
@@ -113,8 +107,8 @@ def table_configs(args, values: dict, *, target_aware: bool) -> dict[str, dict]:
     for every method of ``paper.METHODS`` and column of ``paper.TABLE_REWARDS`` (Tables 1-2), then,
     with ``target_aware``, :data:`EXTENSION` (its state ``posture+target``, whatever ``args.state``).
 
-    ``args``: the options (``k_sim``, ``pc``, ``pm``, ``survival``, ``state``, ``target_side``: the paper's
-    four take it, the target-aware one keeps ``per-trial``); ``values``: the preset's sizes
+    ``args``: the options (``k_sim``, ``pc``, ``pm``, ``survival``, ``state``, and ``target_side`` where the
+    recipe has it: the paper's four take it, the target-aware one keeps ``per-trial``); ``values``: the preset's sizes
     (:func:`qdsega_torch.runs.options.preset_values`)."""
     qdsega = {f"{method}/{column}": qdsega_config(args, values, crossover=crossover, target="moving", reward=reward)
               for method, crossover in METHODS.items() for column, reward in TABLE_REWARDS.items()}
