@@ -11,6 +11,8 @@ Sections (JSON keys):
                parallel2_fastest_kwargs (the fastest supported configuration, benchmarks/env.py)
   transitions  naive_pairs_per_s, reuse_pairs_per_s, workers2_pairs_per_s   (PostureTransitionModel)
   model_env    "1", "64", "1024": PostureModelEnv robot-steps/s at B robots (cached transitions)
+  models       quasi_static_pairs_per_s, learned_pairs_per_s, learned_over_quasi_static: the computed models'
+               table speed, model.table() on 16 random populations of n = 50 (nothing cached)
   qlearning    agent-steps/s, the library's kernel beside the plain baseline kernel (ratio), B = 1, 64, 1024
                (n = 50) and n = 20, 100 (B = 64), both targets and rewards; the reference; compile_s
 
@@ -32,7 +34,7 @@ if (ROOT / "benchmarks" / "__init__.py").is_file() and str(ROOT) not in sys.path
     sys.path.insert(0, str(ROOT))  # benchmarks/ lives in the checkout only (pyproject's packages leave it out)
 
 SECTIONS = {"env": "benchmarks.env", "transitions": "benchmarks.transitions", "model_env": "benchmarks.model_env",
-            "qlearning": "benchmarks.qlearning"}
+            "models": "benchmarks.models", "qlearning": "benchmarks.qlearning"}
 
 
 def main(argv=None) -> dict:

@@ -38,3 +38,15 @@ def test_the_baseline_runs_every_step_and_refuses_what_it_cannot_run():
         learn_baseline(torch.zeros(2, 6, 6), *tables, task=task(TaskConfig(ahead_bin_deg=20.0)), **kw)
     with pytest.raises(ValueError, match=r"posture-only \[B, n, n\]"):
         learn_baseline(torch.zeros(2, 18, 6), *tables, task=task(TaskConfig()), **kw)
+
+
+def test_the_models_section_times_both_computed_models_and_refuses_an_empty_workload():
+    from benchmarks.models import run
+
+    out = run(experiments=1, n=4, repeats=1)
+    assert out["pairs_per_call"] == 16
+    assert out["quasi_static_pairs_per_s"] > 0 and out["learned_pairs_per_s"] > 0
+    assert out["learned_over_quasi_static"] == pytest.approx(
+        out["learned_pairs_per_s"] / out["quasi_static_pairs_per_s"], rel=1e-3, abs=1e-4)
+    with pytest.raises(ValueError, match="experiments >= 1"):
+        run(experiments=0)

@@ -2,7 +2,8 @@
 
 Sources: ``docs/bench-2core.json`` (``python recipes/benchmark.py --json``: physics, ``ParallelEnv``,
 transition measurement, ``PostureModelEnv``) and ``docs/bench-qlearning-2core.json`` (``--only
-qlearning``: the library's Q-learning kernel against the plain baseline kernel, same run).
+qlearning,models``: the library's Q-learning kernel against the plain baseline kernel, same run, and
+the computed transition models' table speed where the file has it).
 """
 
 from __future__ import annotations
@@ -63,6 +64,13 @@ def speed_sections(bench: dict, qlearning: dict) -> str:
         (f"Q-learning (agent-steps/s, {threads} threads, machine otherwise idle; `--only qlearning`)",
          "see the table below"),
     ]
+    models = qlearning.get("models")  # the computed models' tables, measured in the same quiet run
+    if models is not None:
+        rows.append((f"computed models' tables (pairs/s, `model.table()` on {field(models, 'experiments', source=BENCH_QLEARNING)} "
+                     f"populations of n = {field(models, 'n', source=BENCH_QLEARNING)}; `--only models`)",
+                     f"quasi-static {_sig(field(models, 'quasi_static_pairs_per_s', source=BENCH_QLEARNING))}; learned "
+                     f"{_sig(field(models, 'learned_pairs_per_s', source=BENCH_QLEARNING))} "
+                     f"({field(models, 'learned_over_quasi_static', source=BENCH_QLEARNING):.3f}x the quasi-static model's)"))
     return "\n".join(["| section | figure |", "|---|---|"] + [f"| {a} | {b} |" for a, b in rows])
 
 
