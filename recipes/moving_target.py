@@ -127,7 +127,8 @@ def effective_config(args: Args) -> dict:
     if args.target_side is None:  # one path per experiment where the state cannot see the target
         args.target_side = "per-experiment" if args.state == "posture" else "per-trial"
     qdsega = table_configs(args, values, target_aware=args.target_aware)
-    # per-trial (the default) leaves the key out, so configs and checkpoint fingerprints read as before the option
+    # per-trial (the only behaviour before the option) leaves the key out, so configs and checkpoint
+    # fingerprints of runs saved before it read as they did
     side = {} if args.target_side == "per-trial" else {"target_side": args.target_side}
     config = {
         "preset": args.preset,

@@ -68,7 +68,23 @@ def configurations_table(results: dict) -> str:
         ref = results["references"][name]
         lines.append(f"| reference: {label} | {ref['left']:.1f} | {ref['ahead']:.1f} | {ref['right']:.1f} | "
                      f"{ref['max_gain']:.2f} | {ref['model']['ahead']:.1f}, {ref['model']['max_gain']:.2f} | |")
-    return "\n".join(lines)
+    return "\n".join(lines) + "\n\n" + _sides_words(results)
+
+
+def _sides_words(results: dict) -> str:
+    """How the run drew the target's side (a run made before ``target_side`` recorded none: per trial)."""
+    side = results.get("target_side")
+    if side is None or side["mode"] == "per-trial":
+        return ("Target side: drawn per training trial; the evaluation episodes alternate left and right "
+                "(`--target-side per-trial`).")
+    aware = side.get("target_aware_training")
+    return (f"Target side: one per experiment (`--target-side {side['mode']}`: experiment"
+            f"{'s' if len(side['left']) > 1 else ''} {', '.join(map(str, side['left']))} left, "
+            f"{', '.join(map(str, side['right']))} right) in every training trial and evaluation episode; Left / "
+            f"Ahead / Right pool both groups"
+            + (f"; the target-aware configuration trains {aware.replace('-', ' ')} and is evaluated on the same "
+               f"episodes" if aware else "")
+            + "; the references walk experiment 0's alternating episodes.")
 
 
 def _difference_words(d: dict, *, n: int, unit: str, alpha: float) -> tuple[str, str]:
@@ -99,21 +115,30 @@ def findings(results: dict) -> str:
         _, gain = _difference_words(d["max_gain"], n=d["experiments"], unit="units", alpha=alpha)
         paper = results["paper"][method]
         adjusted = phys["configs"][method]["with_adjustment"]
-        follows = (word == HOLDS and against_reference(adjusted["ahead"]["estimate"], adjusted["ahead"]["ci"],
-                                                       still["ahead"]) == "above"
-                   and against_reference(adjusted["max_gain"]["estimate"], adjusted["max_gain"]["ci"],
-                                         still["max_gain"]) == "above")
+        beats_still = all(against_reference(adjusted[k]["estimate"], adjusted[k]["ci"], still[k]) == "above"
+                          for k in ("ahead", "max_gain"))
         lines.append(
             f"- **{method}**: the paper's direction (Ahead rises with the adjustment) **{word}**: Ahead {ahead}, "
             f"max gain {gain} (paper: Ahead {paper['without_adjustment']['ahead']:g} -> "
             f"{paper['with_adjustment']['ahead']:g}). With the adjustment, {_against_still(adjusted, still)}: "
-            + ("the adjusted controllers follow better than standing still." if follows else
-               "no following is shown (a rise that stays at or below standing still's Ahead and max gain comes "
-               "from stopping, not from following)."))
+            + _following_words(rise_holds=word == HOLDS, beats_still=beats_still))
     line = target_aware(results)
     if line:
         lines.append(line)
     return "\n".join(lines)
+
+
+def _following_words(*, rise_holds: bool, beats_still: bool) -> str:
+    """What the adjusted controllers show, from the paired rise and their place against standing still: a rise
+    counts as following only where the adjusted controllers beat standing still in Ahead *and* max gain."""
+    if beats_still:
+        return ("the adjusted controllers follow better than standing still" +
+                (", and the adjustment's rise is a rise in following." if rise_holds else
+                 ", whether or not the adjustment raised it."))
+    if rise_holds:
+        return ("no following is shown: the rise stays at or below standing still's Ahead or max gain, so it comes "
+                "from stopping, not from following.")
+    return "no following is shown: the adjusted controllers do no better than standing still."
 
 
 def target_aware(results: dict) -> str:
@@ -192,4 +217,5 @@ def _register(run: str, *, target_aware_alone: bool = False) -> None:
 
 
 _register("moving_target-default", target_aware_alone=True)
+_register("moving_target-per-trial")  # the default job before --target-side, kept beside it
 _register("moving_target-reproduce-16x100")

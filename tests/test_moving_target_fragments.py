@@ -1,0 +1,59 @@
+"""The moving target's generated findings: a rise counts as following only beside standing still, and the
+table says how the target's side was drawn."""
+
+import copy
+import json
+from pathlib import Path
+
+import pytest
+
+from qdsega_torch.reports.fragments.moving_target import _following_words, configurations_table, findings
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("rise_holds, beats_still, expected", [
+    (True, True, "a rise in following"),
+    (False, True, "whether or not the adjustment raised it"),
+    (True, False, "comes from stopping"),
+    (False, False, "do no better than standing still"),
+])
+def test_following_needs_both_the_rise_and_standing_still_beaten(rise_holds, beats_still, expected):
+    words = _following_words(rise_holds=rise_holds, beats_still=beats_still)
+    assert expected in words
+    assert ("no following is shown" in words) == (not beats_still)
+
+
+def _results(run: str) -> dict:
+    return json.loads((ROOT / "docs/results" / run / "results.json").read_text())
+
+
+def test_adjusted_controllers_that_walk_beside_standing_still_are_not_called_stopping():
+    results = _results("moving_target-default")
+    text = findings(results)
+    for method in ("conventional", "proposed"):
+        line = next(l for l in text.splitlines() if l.startswith(f"- **{method}**"))
+        adjusted = results["statistics"]["physics"]["configs"][method]["with_adjustment"]
+        still = results["references"]["stationary"]
+        beats = all(adjusted[k]["ci"][0] > still[k] for k in ("ahead", "max_gain"))
+        assert ("follow better than standing still" in line) == beats
+        assert ("no following is shown" in line) == (not beats)
+
+
+def test_a_standing_still_run_is_called_so():
+    results = copy.deepcopy(_results("moving_target-default"))
+    still = results["references"]["stationary"]
+    for method in ("conventional", "proposed"):
+        row = results["statistics"]["physics"]["configs"][method]["with_adjustment"]
+        row["max_gain"] = {"estimate": still["max_gain"], "ci": [0.0, still["max_gain"] + 1.0]}
+    assert findings(results).count("do no better than standing still") == 2
+
+
+def test_the_table_says_how_the_side_was_drawn():
+    per_experiment = configurations_table(_results("moving_target-default"))
+    assert "one per experiment (`--target-side per-experiment`: experiment 0 left, 1 right)" in per_experiment
+    per_trial = configurations_table(_results("moving_target-per-trial"))  # made before the option: no record
+    assert "drawn per training trial" in per_trial
+    recorded = copy.deepcopy(_results("moving_target-default"))
+    recorded["target_side"] = {"mode": "per-trial"}
+    assert "drawn per training trial" in configurations_table(recorded)
