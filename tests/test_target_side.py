@@ -224,7 +224,8 @@ def test_the_correction_meets_each_experiment_on_its_side_only():
 
 
 # --------------------------------------------------------------------------- the recipe
-def test_the_options_name_the_allowed_values():
+def _moving_target_recipe():
+    """``recipes/moving_target.py`` as a module (the recipes are files of the checkout, not a package)."""
     import importlib
     import sys
     from pathlib import Path
@@ -232,9 +233,13 @@ def test_the_options_name_the_allowed_values():
     root = str(Path(__file__).resolve().parents[1])
     sys.path.insert(0, root)
     try:
-        recipe = importlib.import_module("recipes.moving_target")
+        return importlib.import_module("recipes.moving_target")
     finally:
         sys.path.remove(root)
+
+
+def test_the_options_name_the_allowed_values():
+    recipe = _moving_target_recipe()
     with pytest.raises(ValueError, match=r"unknown --target-side 'both'; valid choices: per-trial, per-experiment"):
         recipe.effective_config(recipe.parse_args(["--target-side", "both", "--model", "quasi-static"]))
     with pytest.raises(ValueError, match=r"--target-side 'per-experiment' is for the paper's state \(state "
@@ -261,18 +266,9 @@ def test_the_options_name_the_allowed_values():
 
 def test_a_run_saved_before_the_option_resumes_per_trial(tmp_path):
     """Its options.json has no target_side: it trained per trial, and resumes so, whatever today's default."""
-    import importlib
-    import sys
-    from pathlib import Path
-
     from qdsega_torch.runs.recipe_run import OPTIONS_FILE
 
-    root = str(Path(__file__).resolve().parents[1])
-    sys.path.insert(0, root)
-    try:
-        recipe = importlib.import_module("recipes.moving_target")
-    finally:
-        sys.path.remove(root)
+    recipe = _moving_target_recipe()
     (tmp_path / OPTIONS_FILE).write_text(json.dumps({"preset": "smoke", "model": "quasi-static"}))
     assert recipe.parse_args(["--resume", str(tmp_path)]).target_side == "per-trial"
     (tmp_path / OPTIONS_FILE).write_text(json.dumps({"preset": "smoke", "model": "quasi-static",
