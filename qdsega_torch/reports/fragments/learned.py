@@ -142,3 +142,103 @@ def fig2_learned_active(results: dict) -> str:
     return (_fig2_learned(results) + f"\n\nActive measurement (every {active['every']} generation(s), budget "
             f"{active['budget']} uncertain pairs per experiment, {active['epochs']} refit epochs): {measured}.")
 
+
+
+FIG2_LEARNED_PAPER = "docs/results/fixed_target-learned-paper-100x200/results.json"
+MODEL_CEILING_SHARE = 0.95
+"""The second threshold of the pre-registered analysis (``docs/algorithm.md`` section 12): this share of the
+learned model's own fastest-gait gain, since the learned model's ceiling (about 35.4 units) is below 38."""
+REPLAY_AIM_MEAN, REPLAY_AIM_LOWEST = 0.9, 0.75
+"""Issue 25's aim for the final controllers replayed in full physics: physics / model gain ratio per experiment,
+mean at least 0.9 and none below 0.75."""
+
+
+def model_ceiling_threshold(results: dict, walks: dict) -> tuple[float, float]:
+    """``(ceiling, threshold)`` in units: the fastest gait's gain on the learned model, 40 x (its 100-step distance
+    on the learned model) / (the unit's distance, ``config.task.target_distance_m``), and 95 % of it."""
+    from .fixed_target import require
+
+    unit_m = require(results, "config.task.target_distance_m")
+    learned_m = require(walks, "gaits.fastest.learned.forward_m")
+    ceiling = 40.0 * learned_m / unit_m
+    return ceiling, MODEL_CEILING_SHARE * ceiling
+
+
+def _threshold_words(summary: dict, threshold: float, words: str) -> str:
+    """Per method the mean curve's first generation above ``threshold`` and the per-experiment mean (censored,
+    bootstrap interval), then conventional minus proposed, paired, with its t interval and verdict."""
+    from ...stats.resampling import mean_ci
+    from ...stats.verdict import evidence, signed_ci, verdict
+    from .fixed_target import METHODS, require
+
+    parts = []
+    censored = {}
+    for m in METHODS:
+        s = require(summary, f"methods.{m}")
+        censored[m] = [f if f is not None else s["censored_at"] for f in s["first_above"]]
+        first = s["mean_curve_first_above"]
+        fa = s["first_above_mean"]
+        bound = "at least " if fa["lower_bound"] else ""
+        parts.append(f"{m}: the mean curve {'first exceeds it at generation ' + str(first) if first else 'never exceeds it'}"
+                     f"; {s['reached']} of {s['experiments']} experiments ever do; per experiment (never = "
+                     f"{s['censored_at']}) {bound}{fa['estimate']:.1f} [{fa['ci'][0]:.1f}, {fa['ci'][1]:.1f}]")
+    diff = mean_ci([a - b for a, b in zip(censored["conventional"], censored["proposed"])])
+    p = require(summary, "comparison.paired.p_value")
+    word = verdict(diff["mean"], diff["ci95"], p)
+    n = len(censored["conventional"])
+    return (f"Threshold {threshold:.2f} ({words}): " + "; ".join(parts) + f". Conventional minus proposed (how "
+            f"much earlier the proposed method gets there), paired: {signed_ci(diff['mean'], diff['ci95'], '+.1f')} "
+            f"generations ({evidence(p, n)}): proposed earlier {word}.")
+
+
+def _physics_crossover_words(results: dict) -> str:
+    """Proposed minus conventional on the final controllers replayed in full physics, paired by experiment (the
+    model's ranking need not survive the replay)."""
+    from ...stats.resampling import mean_ci, paired_permutation_test
+    from ...stats.verdict import evidence, signed_ci, verdict
+    from .fixed_target import require
+
+    conv = require(results, "methods.conventional.final_physics_gain")
+    prop = require(results, "methods.proposed.final_physics_gain")
+    diff = mean_ci([p - c for p, c in zip(prop, conv)])
+    p = paired_permutation_test(prop, conv)["p_value"]
+    return (f"In full physics (the final controllers replayed), proposed minus conventional: "
+            f"{signed_ci(diff['mean'], diff['ci95'])} units ({evidence(p, len(conv))}), "
+            f"{verdict(diff['mean'], diff['ci95'], p)}; proposed ahead in {sum(a > b for a, b in zip(prop, conv))} "
+            f"of {len(conv)}.")
+
+
+@fragment("fig2-learned-paper", FIG2_LEARNED_PAPER, GAITS)
+def fig2_learned_paper(results: dict, walks: dict) -> str:
+    """Fig. 2 at the paper's protocol on the learned model, reported as pre-registered in ``docs/algorithm.md``
+    section 12: both thresholds (38, and 95 % of the model's fastest-gait gain), the paired crossover tests,
+    the climb, and the physics replay against its aim."""
+    import torch
+
+    from ...stats.fig2 import fig2_summary
+    from .fixed_target import METHODS, require
+
+    ceiling, second = model_ceiling_threshold(results, walks)
+    curves = {m: torch.tensor(require(results, f"methods.{m}.gain_curves"), dtype=torch.float64) for m in METHODS}
+    at_second = fig2_summary(curves, threshold=second)
+    ratios = [p / q for m in METHODS for p, q in zip(require(results, f"methods.{m}.final_physics_gain"),
+                                                     require(results, f"methods.{m}.final_model_gain"))]
+    per_method = {m: [p / q for p, q in zip(require(results, f"methods.{m}.final_physics_gain"),
+                                            require(results, f"methods.{m}.final_model_gain"))] for m in METHODS}
+    met = all(sum(r) / len(r) >= REPLAY_AIM_MEAN and min(r) >= REPLAY_AIM_LOWEST for r in per_method.values())
+    below = sum(r < REPLAY_AIM_LOWEST for r in ratios)
+    lines = _fig2_learned(results).split("\n")
+    return "\n".join(lines + [
+        "",
+        _physics_crossover_words(results),
+        "",
+        _threshold_words(require(results, "fig2"), require(results, "fig2.threshold"), "the paper's")
+        + f" The learned model's own ceiling (the fastest gait on it) is {ceiling:.2f} units.",
+        "",
+        _threshold_words(at_second, second, f"{100 * MODEL_CEILING_SHARE:.0f} % of that ceiling, fixed before the "
+                                            "run"),
+        "",
+        f"The physics replay against its aim (issue 25: per-experiment ratio mean at least {REPLAY_AIM_MEAN:g}, none "
+        f"below {REPLAY_AIM_LOWEST:g}, for each method): **{'met' if met else 'not met'}**; {below} of "
+        f"{len(ratios)} final controllers below {REPLAY_AIM_LOWEST:g}.",
+    ])

@@ -1,0 +1,55 @@
+"""The learned model's Fig. 2 at the paper's protocol, reported as pre-registered (docs/algorithm.md section 12):
+the second threshold computed from the committed files, the paired crossover words following the data."""
+
+import copy
+import json
+from pathlib import Path
+
+import pytest
+
+from qdsega_torch.reports.fragments.learned import (FIG2_LEARNED_PAPER, GAITS, fig2_learned_paper,
+                                                    model_ceiling_threshold)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def committed():
+    return json.loads((ROOT / FIG2_LEARNED_PAPER).read_text()), json.loads((ROOT / GAITS).read_text())
+
+
+def test_the_second_threshold_is_95_percent_of_the_models_fastest_gait_gain(committed):
+    results, walks = committed
+    ceiling, threshold = model_ceiling_threshold(results, walks)
+    assert ceiling == pytest.approx(40 * 1.3155698 / 1.4851, abs=1e-3)  # the pre-registered 35.43
+    assert threshold == pytest.approx(33.66, abs=5e-3)
+    shorter = copy.deepcopy(walks)
+    shorter["gaits"]["fastest"]["learned"]["forward_m"] /= 2
+    assert model_ceiling_threshold(results, shorter)[1] == pytest.approx(threshold / 2)
+
+
+def test_the_crossover_words_follow_which_method_gets_there_first(committed):
+    results, walks = committed
+    text = fig2_learned_paper(results, walks)
+    assert "Threshold 38.00 (the paper's)" in text and "Threshold 33.66 (95 % of that ceiling" in text
+    swapped = copy.deepcopy(results)
+    swapped["methods"]["conventional"], swapped["methods"]["proposed"] = (results["methods"]["proposed"],
+                                                                          results["methods"]["conventional"])
+    f2 = swapped["fig2"]
+    f2["methods"]["conventional"], f2["methods"]["proposed"] = (results["fig2"]["methods"]["proposed"],
+                                                                results["fig2"]["methods"]["conventional"])
+    words = {t: fig2_learned_paper(r, walks) for t, r in (("as run", results), ("swapped", swapped))}
+    # as run the proposed method is earlier at 38 and at 33.66; swapped, the same tests must say the reverse
+    assert words["as run"].count("proposed earlier holds") == 2
+    assert "proposed earlier holds" not in words["swapped"]
+    assert words["swapped"].count("proposed earlier is reversed") >= 1
+
+
+def test_the_replay_aim_is_judged_per_method(committed):
+    results, walks = committed
+    assert "**not met**" in fig2_learned_paper(results, walks).split("The physics replay against its aim")[1]
+    perfect = copy.deepcopy(results)
+    for m in ("conventional", "proposed"):
+        perfect["methods"][m]["final_physics_gain"] = list(perfect["methods"][m]["final_model_gain"])
+    tail = fig2_learned_paper(perfect, walks).split("The physics replay against its aim")[1]
+    assert "**met**" in tail and "0 of 200 final controllers below" in tail
