@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.mark.parametrize("rise_holds, beats_still, expected", [
     (True, True, "a rise in following"),
-    (False, True, "whether or not the adjustment raised it"),
+    (False, True, "a rise from the adjustment is not shown"),
     (True, False, "comes from stopping"),
     (False, False, "do no better than standing still"),
 ])

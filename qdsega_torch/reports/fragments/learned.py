@@ -143,7 +143,6 @@ def fig2_learned_active(results: dict) -> str:
             f"{active['budget']} uncertain pairs per experiment, {active['epochs']} refit epochs): {measured}.")
 
 
-
 FIG2_LEARNED_PAPER = "docs/results/fixed_target-learned-paper-100x200/results.json"
 MODEL_CEILING_SHARE = 0.95
 """The second threshold of the pre-registered analysis (``docs/algorithm.md`` section 12): this share of the
@@ -221,10 +220,9 @@ def fig2_learned_paper(results: dict, walks: dict) -> str:
     ceiling, second = model_ceiling_threshold(results, walks)
     curves = {m: torch.tensor(require(results, f"methods.{m}.gain_curves"), dtype=torch.float64) for m in METHODS}
     at_second = fig2_summary(curves, threshold=second)
-    ratios = [p / q for m in METHODS for p, q in zip(require(results, f"methods.{m}.final_physics_gain"),
-                                                     require(results, f"methods.{m}.final_model_gain"))]
     per_method = {m: [p / q for p, q in zip(require(results, f"methods.{m}.final_physics_gain"),
                                             require(results, f"methods.{m}.final_model_gain"))] for m in METHODS}
+    ratios = [r for m in METHODS for r in per_method[m]]
     met = all(sum(r) / len(r) >= REPLAY_AIM_MEAN and min(r) >= REPLAY_AIM_LOWEST for r in per_method.values())
     below = sum(r < REPLAY_AIM_LOWEST for r in ratios)
     lines = _fig2_learned(results).split("\n")

@@ -134,7 +134,7 @@ def _following_words(*, rise_holds: bool, beats_still: bool) -> str:
     if beats_still:
         return ("the adjusted controllers follow better than standing still" +
                 (", and the adjustment's rise is a rise in following." if rise_holds else
-                 ", whether or not the adjustment raised it."))
+                 ", but a rise from the adjustment is not shown."))
     if rise_holds:
         return ("no following is shown: the rise stays at or below standing still's Ahead or max gain, so it comes "
                 "from stopping, not from following.")
