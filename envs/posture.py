@@ -85,3 +85,12 @@ def validate_genes(genes: torch.Tensor, *, what: str = "posture") -> torch.Tenso
             "(0 down-front, 1 down-back, 2 up-front, 3 up-back)"
         )
     return genes.to(torch.int64)
+
+
+def start_individual(population: torch.Tensor, start_posture: torch.Tensor) -> torch.Tensor:
+    """``[...]`` index of the individual sharing the most genes with ``start_posture``.
+
+    Ties go to the lowest index (the GA puts elites first, so the fittest of the tied ones).
+    """
+    same = (population == start_posture.to(population.device)).sum(-1)  # [..., n]
+    return same.argmax(-1)  # argmax returns the first maximum

@@ -26,7 +26,7 @@ from typing import Callable
 
 import torch
 
-from envs.posture import NUM_LEGS, NUM_POSTURES, validate_genes
+from envs.posture import NUM_LEGS, NUM_POSTURES, start_individual, validate_genes
 from envs.robot import RobotConfig
 from envs.task import (
     REWARDS, SECTOR_COUNTS, TARGET_SIDES, TARGETS, Task, TaskConfig, TaskHolder, check_choice, experiment_side,
@@ -149,15 +149,6 @@ class QDSEGAConfig:
             state=data.get("state", "posture"), sectors=data.get("sectors", 3),
             survival=data.get("survival", "generational"), target_side=data.get("target_side", "per-trial"),
         )
-
-
-def start_individual(population: torch.Tensor, start_posture: torch.Tensor) -> torch.Tensor:
-    """``[...]`` index of the individual sharing the most genes with ``start_posture``.
-
-    Ties go to the lowest index (the GA puts elites first, so the fittest of the tied ones).
-    """
-    same = (population == start_posture.to(population.device)).sum(-1)  # [..., n]
-    return same.argmax(-1)  # argmax returns the first maximum
 
 
 def experiment_generators(seed: int, experiments: int | list[int]) -> list[torch.Generator]:

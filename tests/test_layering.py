@@ -4,6 +4,10 @@ recipes -> benchmarks -> qdsega_torch -> envs (the library never imports the ben
 the generation loop) never reaches into the run plumbing (run folders, options, checkpoints,
 the training loop, TensorBoard, Ray, plots). Every import counts, the lazy ones inside functions
 too, because a lazy import still ties the lower layer to the upper one.
+
+On the reporting floor the statistics (``qdsega_torch.stats``) are a leaf: the evaluation and its
+studies import them, never the other way; and ``evaluation.measures``, what every study scores with,
+imports no study, no statistics and not the generation loop (posture helpers live in ``envs.posture``).
 """
 
 from __future__ import annotations
@@ -20,6 +24,10 @@ ALGORITHM = ("qdsega_torch.ga", "qdsega_torch.learning", "qdsega_torch.qdsega")
 """The algorithm: the GA, Q-learning, and the generation loop that joins them."""
 RUN_PLUMBING = ("qdsega_torch.runs",)
 """Run folders, options, checkpoints, the training loop, TensorBoard, Ray."""
+STUDIES = tuple(f"qdsega_torch.evaluation.{name}" for name in (
+    "correction", "far_target", "fidelity", "ga_diagnostics", "moving_target", "on_policy_report", "references",
+    "target_paths"))
+"""The evaluation's studies (each a measurement with its summary); ``measures`` and ``policy`` are their tools."""
 REPORTING = ("qdsega_torch.evaluation", "qdsega_torch.stats", "qdsega_torch.baselines", "qdsega_torch.reports")
 """What judges or competes with a learned controller: it builds on the algorithm, never under it."""
 
@@ -32,6 +40,11 @@ RULES: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...] = (
     (("qdsega_torch.ga",), ("qdsega_torch.learning", "qdsega_torch.qdsega")),
     (("qdsega_torch.learning",), ("qdsega_torch.ga", "qdsega_torch.qdsega")),
     (REPORTING, RUN_PLUMBING),
+    # the statistics are a leaf of the reporting floor: the evaluation and its studies import them, never back
+    (("qdsega_torch.stats",), ("qdsega_torch.evaluation", "qdsega_torch.baselines", "qdsega_torch.reports")),
+    # the measures are what every study scores with: they import no study, no statistics, no GA loop
+    (("qdsega_torch.evaluation.measures",), STUDIES + ("qdsega_torch.stats", "qdsega_torch.baselines",
+                                                       "qdsega_torch.reports", "qdsega_torch.qdsega")),
 )
 
 
@@ -114,6 +127,11 @@ def test_relative_imports_are_resolved_against_the_package():
     ("qdsega_torch.evaluation.measures", "import recipes\n"),
     ("qdsega_torch.stats.tables", "from ..runs.recipe_run import atomic_write_json\n"),
     ("qdsega_torch.learning.qlearning_fast", "from benchmarks.qlearning_baseline import kernel\n"),
+    ("qdsega_torch.stats.tables", "from ..evaluation.measures import LABELS\n"),
+    ("qdsega_torch.stats.resampling", "def f():\n    from ..reports import registry\n"),
+    ("qdsega_torch.evaluation.measures", "def f():\n    from ..qdsega import start_individual\n"),
+    ("qdsega_torch.evaluation.measures", "from .references import reference_controllers\n"),
+    ("qdsega_torch.evaluation.measures", "from ..stats.resampling import mean_ci\n"),
 ])
 def test_an_upward_import_is_caught(module, source):
     assert violations(module, imported_modules(source, module, is_package=False))
@@ -123,7 +141,9 @@ def test_an_upward_import_is_caught(module, source):
     ("qdsega_torch.qdsega", "from envs.task import TaskConfig\n"),
     ("qdsega_torch.runs.training_loop", "from ..qdsega import QDSEGA\n"),
     ("qdsega_torch.qdsega", "from .learning.qlearning import learn\n"),
-    ("qdsega_torch.stats.tables", "from ..evaluation.measures import LABELS\n"),
+    ("qdsega_torch.stats.tables", "from envs.task import BEARING_LABELS\n"),
+    ("qdsega_torch.evaluation.ga_diagnostics", "from ..stats.resampling import mean_ci\n"),
+    ("qdsega_torch.evaluation.measures", "from envs.posture import start_individual\n"),
     ("qdsega_torch.ga.operators", "from envs.posture import NUM_LEGS\n"),
 ])
 def test_a_downward_import_is_allowed(module, source):

@@ -7,11 +7,12 @@ import pytest
 import torch
 
 from qdsega_torch.evaluation.measures import summarize
+from qdsega_torch.evaluation.measures import episode_record
 from qdsega_torch.stats.fig2 import fig2_lines, fig2_summary, gain_band
 from qdsega_torch.stats.resampling import (
     bootstrap_ci, cluster_bootstrap_ci, generations_to_reach, paired_permutation_test, permutation_test,
 )
-from qdsega_torch.stats.tables import direction_words, episode_record, format_statistics, tables_summary
+from qdsega_torch.stats.tables import direction_words, format_statistics, tables_summary
 
 PAPER = {m: {"without_adjustment": {"left": 21.0, "ahead": 50.6, "right": 28.2},
              "with_adjustment": {"left": 21.9, "ahead": 63.3, "right": 14.8}} for m in ("conventional", "proposed")}

@@ -19,7 +19,9 @@ from envs.posture import posture_index
 from ..ga.generation import GAConfig
 from ..ga.operators import deduplicate
 from ..learning.qlearning import QLearningConfig, greedy_trial
-from ..qdsega import QDSEGA, QDSEGAConfig, relearn_gain, start_individual
+from envs.posture import start_individual
+
+from ..qdsega import QDSEGA, QDSEGAConfig, relearn_gain
 from ..stats.resampling import mean_ci
 
 __all__ = ["config", "trajectories", "luck", "with_gait", "ga_steps"]

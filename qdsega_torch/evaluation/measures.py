@@ -286,7 +286,7 @@ def physics_gains(population: torch.Tensor, q_table: torch.Tensor) -> list[float
     ``d(0) - d(end)`` per experiment, rounded to 4 decimals (Fig. 2's physics replay)."""
     from envs import LeggedRobotEnv
 
-    from ..qdsega import start_individual
+    from envs.posture import start_individual
     from .policy import qtable_policy
 
     env = LeggedRobotEnv(target="fixed", reward="progress")

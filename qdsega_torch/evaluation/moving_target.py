@@ -25,7 +25,7 @@ from envs.task import TaskConfig
 
 from envs.transitions.corrected import CorrectedModel
 
-from ..qdsega import start_individual
+from envs.posture import start_individual
 from .measures import EPISODE_YAW_DEG, LABELS, episode_record, evaluate_controller, evaluation_episodes, summarize
 from .references import REFERENCES, evaluate_references
 

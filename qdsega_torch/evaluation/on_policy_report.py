@@ -36,7 +36,9 @@ from envs.transitions.on_policy import CONTEXTS, error_table, step_errors, steps
 
 from ..ga.generation import GAConfig
 from ..learning.qlearning import QLearningConfig
-from ..qdsega import QDSEGA, QDSEGAConfig, start_individual
+from envs.posture import start_individual
+
+from ..qdsega import QDSEGA, QDSEGAConfig
 from .measures import Episode, EpisodeLog, episode_measures, evaluate_policy, evaluation_episodes, rollout_physics
 from .policy import qtable_policy
 from .references import reference_policy

@@ -8,6 +8,7 @@
 - ``ga_ablation``: the GA ablation's per-variant summaries and table.
 - ``task_sensitivity``: the task-sensitivity grid (D0 x unit), its per-cell summaries and table.
 
-May import: ``qdsega_torch.evaluation`` (the bearing labels), ``qdsega_torch.paper``, ``envs.task`` (the grid's tasks), numpy, scipy, matplotlib. Never the
-GA, Q-learning or the run plumbing (``tests/test_layering.py``).
+May import: ``qdsega_torch.paper``, ``envs.task`` (the bearing labels, the grid's tasks), numpy, scipy,
+matplotlib. Never the GA, Q-learning, the run plumbing, nor the evaluation and its studies, which import
+the statistics (``tests/test_layering.py``).
 """

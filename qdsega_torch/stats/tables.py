@@ -24,7 +24,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ..evaluation.measures import LABELS, episode_record  # noqa: F401  (the record's home is evaluation)
+from envs.task import BEARING_LABELS as LABELS
+
 from .resampling import cluster_bootstrap_ci, paired_label_permutation_test, rounded
 
 BASELINE = "without_adjustment"
