@@ -4,7 +4,7 @@ A posture step's motion is stored as a *body-frame* delta (dx forward, dy left,
 dyaw counter-clockwise) measured from the robot's pose before the step, so the
 same measured motion applies wherever the robot stands and however it faces.
 
-Cosines and sines come from :func:`envs.fpmath.cos_sin` (the same bits on every CPU, and in
+Cosines and sines come from :func:`envs.util.fpmath.cos_sin` (the same bits on every CPU, and in
 the C Q-learning kernel), not ``torch.cos``/``torch.sin`` (whose last bit depends on the CPU).
 """
 
@@ -14,7 +14,7 @@ import math
 
 import torch
 
-from .fpmath import cos_sin
+from .util.fpmath import cos_sin
 
 
 def wrap_angle(angle: torch.Tensor) -> torch.Tensor:

@@ -11,7 +11,7 @@ right side steps forwards: the robot turns left (counter-clockwise). Inverting i
 right legs turns it right. These gaits are also the physics and fidelity test fixtures.
 
 Wave gaits (:func:`wave_cycle`) are the family the fastest gait was searched in
-(:mod:`envs.gait_search`, ``recipes/gait_search.py``): ``k`` postures, each leg running the same
+(:mod:`envs.searches.gait_search`, ``recipes/gait_search.py``): ``k`` postures, each leg running the same
 ``k``-step cycle of genes with its own phase. :func:`fastest_cycle` is the fastest one found.
 """
 
@@ -131,7 +131,7 @@ def wave3_cycle() -> torch.Tensor:
     return wave_cycle(phases=3, phase_map=(1, 0, 0), leg_cycle=(0, 1, 2))
 
 
-# The turning gaits found by ``envs.turning_search`` (``python recipes/gait_search.py --turning``): each the
+# The turning gaits found by ``envs.searches.turning_search`` (``python recipes/gait_search.py --turning``): each the
 # best of its kind and direction in 100 steps of full physics from all-down-front (docs/robot.md).
 _SPIN_LEFT = (
     (0, 3, 3, 2, 2, 1, 3, 2, 0, 3, 3, 2),

@@ -29,7 +29,7 @@ except ImportError as error:  # the optional extra is missing: say which one
 import numpy as np
 import torch
 
-from .checks import check_choice
+from .util.checks import check_choice
 from .posture import NUM_GENE_VALUES, NUM_LEGS
 
 ENV_ID = "qdsega/LeggedRobot-v0"

@@ -28,8 +28,8 @@ from typing import NamedTuple
 
 import torch
 
-from .checks import check_choice
-from .fpmath import atan2, cos_sin, sqrt
+from .util.checks import check_choice
+from .util.fpmath import atan2, cos_sin, sqrt
 from .frames import compose, point_ahead
 
 

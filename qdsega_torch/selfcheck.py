@@ -5,14 +5,14 @@ It prints, and exits 1 if a check that must hold everywhere fails:
 1. The machine: CPU, its vector extensions, torch's build (MKL or not, CPU capability), the
    C kernel and the path its draw takes.
 2. How often this machine's ``torch.exp``/``cos``/``sin``/``sqrt``/``atan2`` differ in the last
-   bit from the C library's: the reason :mod:`envs.fpmath` exists (information, no check).
-3. Must hold: :mod:`envs.fpmath` and the C kernel's copy agree bit for bit, ``fpmath.sqrt`` is
+   bit from the C library's: the reason :mod:`envs.util.fpmath` exists (information, no check).
+3. Must hold: :mod:`envs.util.fpmath` and the C kernel's copy agree bit for bit, ``fpmath.sqrt`` is
    the correctly rounded one, and the kernel's draw is the reference's on CDF boundaries.
 4. Must hold: a Q-learning run is the same bits through the kernel's vector path, its scalar path
    and the torch reference.
 5. Compared with the machine named in :data:`REFERENCE`: the same run's digest and the
    quasi-static model's table digest (both expected equal on every CPU: they use only correctly
-   rounded operations and :mod:`envs.fpmath`), and with ``--physics`` a PyBullet table's (25
+   rounded operations and :mod:`envs.util.fpmath`), and with ``--physics`` a PyBullet table's (25
    pairs, ~10 s; PyBullet's compiled C++ may round differently on another CPU or build).
 """
 
@@ -30,7 +30,7 @@ from pathlib import Path
 
 import torch
 
-from envs import fpmath
+from envs.util import fpmath
 from envs.task import Task, TaskConfig
 
 REFERENCE = {
@@ -242,7 +242,7 @@ def main(argv=None) -> int:
           f"C kernel {m['kernel']}" + (f", draw path {m['kernel_draw_path']}" if "kernel_draw_path" in m else ""))
     print("this machine's torch differs from the C library in the last bit for "
           + ", ".join(f"{k} {100 * v:.2f} %" for k, v in report["platform_functions_differ_from_libm"].items())
-          + " of values (why envs.fpmath exists; nothing to fix)")
+          + " of values (why envs.util.fpmath exists; nothing to fix)")
     for name, ok in report["must_hold"].items():
         print(f"  [{'ok' if ok else 'FAILED'}] {name.replace('_', ' ')}")
     print(f"compared with {REFERENCE['machine']}:")

@@ -40,7 +40,7 @@ import argparse
 import json
 import sys
 
-from envs.target_calibration import CALIBRATION_GAITS, calibrate
+from envs.searches.target_calibration import CALIBRATION_GAITS, calibrate
 from envs.task import MOVING_PATHS
 from qdsega_torch.evaluation.references import POSTURE_OPTIMUM_K2S, POSTURE_OPTIMUM_KS, POSTURE_OPTIMUM_WALKS
 from qdsega_torch.evaluation.target_paths import posture_optimum_report, reference_scores, score_candidate_paths

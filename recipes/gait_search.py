@@ -1,6 +1,6 @@
 """The fastest straight gait: a wave-gait search in full physics, and what QDSEGA finds with the target out of reach.
 
-1. *The search* (:func:`envs.gait_search.search_gaits`): every wave gait with ``k`` in ``--phases``
+1. *The search* (:func:`envs.searches.gait_search.search_gaits`): every wave gait with ``k`` in ``--phases``
    (``k`` postures; leg ``l`` in row ``r``, side ``s`` runs a ``k``-step cycle of genes shifted by
    ``(a r + b s) mod k``; 1,164 distinct gaits for k = 2, 3, 4), walked 100 steps on ``--screen``
    (default the physics-measured transition model; ``quasi-static`` is instant but calls the
@@ -13,7 +13,7 @@
    "stop at the target" is gone.
    Each final greedy controller's posture sequence is replayed in full physics (from its start
    individual, as ``recipes/fixed_target.py`` replays), and the cycle its path ends in
-   (:func:`envs.gait_search.periodic_part`) is walked like a searched gait.
+   (:func:`envs.searches.gait_search.periodic_part`) is walked like a searched gait.
 3. The canonical gait, the 3-phase wave, ``envs.gaits.fastest_cycle()`` and the learned cycles on
    both transition models beside physics.
 
@@ -36,13 +36,13 @@ from pathlib import Path
 
 import torch
 
-from envs.gait_search import DEFAULT_PHASES, both_models, compact, gait_table, search_gaits
+from envs.searches.gait_search import DEFAULT_PHASES, both_models, compact, gait_table, search_gaits
 from envs.gaits import fastest_cycle, forward_cycle, wave_cycle
 from envs.robot import LeggedRobot
 from envs.task import CALIBRATIONS
 from envs.transitions.measured_model import PostureTransitionModel
 from envs.transitions.quasi_static import QuasiStaticModel
-from envs.turning_search import search_turning_gaits
+from envs.searches.turning_search import search_turning_gaits
 from qdsega_torch.evaluation.far_target import qdsega_far_target
 from qdsega_torch.runs.recipe_run import atomic_write_json, cli, host_info, parse_dataclass_args, prepare_out_dir, save_options
 
@@ -96,7 +96,7 @@ class Args:
     top: int = 15
     """Rows of the printed table."""
     turning: bool = False
-    """Search the turning gaits instead (``envs.turning_search``: turns in place and forward arcs, each
+    """Search the turning gaits instead (``envs.searches.turning_search``: turns in place and forward arcs, each
     way, built from the straight search's best ``--turning-base`` gaits and a quasi-static screen of the
     family with one side inverted; ~5 min in full physics): writes ``turning.json`` in ``--out``."""
     turning_base: int = 4

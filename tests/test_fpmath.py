@@ -1,4 +1,4 @@
-"""``envs.fpmath``: one function on every CPU, the same bits in torch and in the C kernel, and
+"""``envs.util.fpmath``: one function on every CPU, the same bits in torch and in the C kernel, and
 within the stated ulp of the C library's (correctly rounded in practice) functions."""
 
 import ctypes
@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from envs import fpmath
+from envs.util import fpmath
 from qdsega_torch.learning.qlearning import fast_backend_available
 
 D = ctypes.POINTER(ctypes.c_double)

@@ -1,4 +1,4 @@
-"""envs.gait_search and recipes/gait_search.py: the wave-gait family, the measures, fastest_cycle()
+"""envs.searches.gait_search and recipes/gait_search.py: the wave-gait family, the measures, fastest_cycle()
 against the canonical gait (quasi-static model, full physics, physics-measured transitions), the
 recipe end to end (slow)."""
 
@@ -9,7 +9,7 @@ from recipe_helpers import run_recipe
 import torch
 
 from envs.transitions.fidelity import model_rollout
-from envs.gait_search import (
+from envs.searches.gait_search import (
     canonical_cycle, compact, cycle_sequence, measure_cycle, model_cycle, model_cycles, periodic_part, rank_key,
     trajectory_metrics, wave_family,
 )

@@ -8,6 +8,10 @@ too, because a lazy import still ties the lower layer to the upper one.
 On the reporting floor the statistics (``qdsega_torch.stats``) are a leaf: the evaluation and its
 studies import them, never the other way; and ``evaluation.measures``, what every study scores with,
 imports no study, no statistics and not the generation loop (posture helpers live in ``envs.posture``).
+
+In ``envs`` the generic helpers (``envs.util``: fpmath, atomic writes, option checks) are a leaf, and
+the searches that chose the task's constants (``envs.searches``) are run by recipes and studies, never
+by the robot, the task, the envs or the transition models.
 """
 
 from __future__ import annotations
@@ -31,9 +35,18 @@ STUDIES = tuple(f"qdsega_torch.evaluation.{name}" for name in (
 REPORTING = ("qdsega_torch.evaluation", "qdsega_torch.stats", "qdsega_torch.baselines", "qdsega_torch.reports")
 """What judges or competes with a learned controller: it builds on the algorithm, never under it."""
 
+ENVS_MODULES = tuple(sorted(
+    f"envs.{p.stem}" for p in (ROOT / "envs").iterdir()
+    if (p.suffix == ".py" and p.stem != "__init__") or (p.is_dir() and (p / "__init__.py").is_file())))
+"""The top level of ``envs``: its modules and sub-packages."""
+ENVS_CORE = tuple(m for m in ENVS_MODULES if m not in ("envs.util", "envs.searches"))
+"""The robot, the task, the envs and the transition models."""
+
 RULES: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...] = (
     # (modules the rule applies to, module prefixes they must not import)
     (("envs",), ("qdsega_torch", "benchmarks", "recipes")),
+    (("envs.util",), ENVS_CORE + ("envs.searches",)),  # the helpers know no robot and no task
+    (ENVS_CORE, ("envs.searches",)),  # nothing the envs run depends on a search
     (("qdsega_torch",), ("benchmarks", "recipes")),
     (("benchmarks",), ("recipes",)),
     (ALGORITHM, RUN_PLUMBING + REPORTING),
@@ -132,6 +145,10 @@ def test_relative_imports_are_resolved_against_the_package():
     ("qdsega_torch.evaluation.measures", "def f():\n    from ..qdsega import start_individual\n"),
     ("qdsega_torch.evaluation.measures", "from .references import reference_controllers\n"),
     ("qdsega_torch.evaluation.measures", "from ..stats.resampling import mean_ci\n"),
+    ("envs.util.checks", "from ..task import TaskConfig\n"),
+    ("envs.util.fpmath", "def f():\n    from envs.robot import RobotConfig\n"),
+    ("envs.gaits", "from .searches.gait_search import wave_family\n"),
+    ("envs.transitions.fidelity", "def f():\n    from ..searches import turning_search\n"),
 ])
 def test_an_upward_import_is_caught(module, source):
     assert violations(module, imported_modules(source, module, is_package=False))
@@ -145,6 +162,9 @@ def test_an_upward_import_is_caught(module, source):
     ("qdsega_torch.evaluation.ga_diagnostics", "from ..stats.resampling import mean_ci\n"),
     ("qdsega_torch.evaluation.measures", "from envs.posture import start_individual\n"),
     ("qdsega_torch.ga.operators", "from envs.posture import NUM_LEGS\n"),
+    ("envs.task", "from .util.fpmath import atan2\n"),
+    ("envs.searches.gait_search", "from ..transitions.fidelity import physics_rollout\n"),
+    ("envs.searches.turning_search", "from .gait_search import measure_cycle\n"),
 ])
 def test_a_downward_import_is_allowed(module, source):
     assert violations(module, imported_modules(source, module, is_package=False)) == []

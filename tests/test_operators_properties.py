@@ -11,7 +11,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from envs.checks import check_choice
+from envs.util.checks import check_choice
 from envs.posture import NUM_POSTURES, genes_to_bits, posture_from_index, posture_index
 from qdsega_torch.ga import operators
 from qdsega_torch.ga.operators import (

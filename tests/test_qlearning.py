@@ -133,7 +133,7 @@ def test_fast_matches_reference(target, reward):
     assert torch.equal(fast.trial_steps, ref.trial_steps)
     assert torch.equal(fast.trial_terminated, ref.trial_terminated)
     assert torch.equal(fast.bearing_counts, ref.bearing_counts)
-    # same operations in the same order, and exp/cos/sin from envs.fpmath on both sides: the same bits
+    # same operations in the same order, and exp/cos/sin from envs.util.fpmath on both sides: the same bits
     assert torch.equal(fast.q_table, ref.q_table)
     assert torch.equal(fast.trial_return, ref.trial_return)
     assert torch.equal(fast.trial_gain, ref.trial_gain)

@@ -1,5 +1,5 @@
 """The kernel's Boltzmann draw: approximate weights find the action, and the action is always the
-reference's (:func:`qdsega_torch.learning.qlearning_reference.boltzmann_draw`: ``envs.fpmath``'s exp,
+reference's (:func:`qdsega_torch.learning.qlearning_reference.boltzmann_draw`: ``envs.util.fpmath``'s exp,
 ``cumsum``, ``searchsorted``), also where the sampled point sits on a CDF boundary and the kernel
 must fall back to the exact weights. The exact weights are the same bits on every CPU, so these
 hold everywhere, with or without AVX2 (both paths run where the CPU has AVX2)."""
@@ -9,7 +9,7 @@ import ctypes
 import pytest
 import torch
 
-from envs.fpmath import exp as fp_exp
+from envs.util.fpmath import exp as fp_exp
 from qdsega_torch.learning import _kernels
 from qdsega_torch.learning.qlearning import fast_backend_available
 from qdsega_torch.learning.qlearning_reference import boltzmann_draw

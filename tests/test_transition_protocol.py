@@ -51,3 +51,40 @@ def test_every_model_satisfies_the_protocol(make):
         assert 0.0 <= model.hit_rate <= 1.0 and model.measure_seconds >= 0.0
         assert model.flush() == 0 and model.reload() == 0  # no cache_dir
         assert isinstance(model.stats(), dict)
+
+
+def test_the_registry_builds_each_name_and_its_corrected_kind():
+    from envs.transitions.corrected import CorrectedModel
+    from envs.transitions.models import make_transition_model
+
+    for kind in ("quasi-static", "learned"):  # physics: the protocol test above builds it
+        with make_transition_model(kind) as model:
+            assert model.kind == kind
+        corrected = make_transition_model(f"{kind}+corrected", experiments=3, weight=0.5)
+        assert isinstance(corrected, CorrectedModel) and corrected.kind == f"{kind}+corrected"
+        assert len(corrected.observations) == 3 and corrected.weight == 0.5
+        again = make_transition_model(corrected.kind, experiments=3)  # a model's kind names what built it
+        assert type(again.base) is type(corrected.base)
+    with pytest.raises(ValueError, match="pass experiments="):
+        make_transition_model("learned+corrected")
+    with pytest.raises(ValueError, match="--model 'exact' is unknown; choose one of physics, quasi-static, learned"):
+        make_transition_model("exact+corrected", experiments=1)
+
+
+def test_a_registered_model_is_built_by_name_and_names_cannot_clash(monkeypatch):
+    from envs.transitions import models
+
+    monkeypatch.setattr(models, "TRANSITION_MODELS", dict(models.TRANSITION_MODELS))
+    built = []
+
+    def build(config, *, cache_dir, workers):
+        built.append((config, cache_dir, workers))
+        return QuasiStaticModel(config)
+
+    models.register_transition_model("mine", build, summary="a test's")
+    models.make_transition_model("mine", cache_dir="c", workers=2)
+    assert built == [(None, "c", 2)] and models.check_model_kind("mine") == "mine"
+    with pytest.raises(ValueError, match="registered already"):
+        models.register_transition_model("physics", build, summary="again")
+    with pytest.raises(ValueError, match="not ending in '\\+corrected'"):
+        models.register_transition_model("x+corrected", build, summary="no")

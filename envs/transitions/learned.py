@@ -275,7 +275,7 @@ class LearnedTransitionModel(ComputedModel):
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the weights (float32) and the metadata to ``path`` as one file; returns the path."""
-        from ..atomic_write import atomic_write_bytes
+        from ..util.atomic_write import atomic_write_bytes
         import io
 
         path = Path(path)

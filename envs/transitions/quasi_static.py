@@ -96,7 +96,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from ..fpmath import atan2, cos_sin, sqrt
+from ..util.fpmath import atan2, cos_sin, sqrt
 from ..posture import NUM_GENE_VALUES, NUM_LEGS, lift_bits, validate_genes
 from ..robot import RobotConfig, joint_targets
 from ..task import is_stuck

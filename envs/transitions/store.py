@@ -51,7 +51,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic_write import atomic_write_bytes
+from ..util.atomic_write import atomic_write_bytes
 from ..posture import NUM_POSTURES
 from ..robot import RobotConfig
 

@@ -3,7 +3,7 @@ gone, what gait does it learn?
 
 :func:`qdsega_far_target` runs the paper's QDSEGA on a transition model with the fixed target beyond
 any 100-step walk, replays each final greedy controller's posture sequence in full physics (from its
-start individual) and walks the cycle its path ends in (:func:`envs.gait_search.periodic_part`) like
+start individual) and walks the cycle its path ends in (:func:`envs.searches.gait_search.periodic_part`) like
 a searched gait, in physics and on both transition models.
 """
 
@@ -15,7 +15,7 @@ from collections.abc import Callable
 
 import torch
 
-from envs.gait_search import both_models, measure_cycle, measure_sequence, periodic_part
+from envs.searches.gait_search import both_models, measure_cycle, measure_sequence, periodic_part
 from envs.robot import LeggedRobot
 from envs.task import TaskConfig
 

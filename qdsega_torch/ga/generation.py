@@ -29,7 +29,7 @@ from typing import NamedTuple
 
 import torch
 
-from envs.checks import check_choice
+from envs.util.checks import check_choice
 from envs.posture import NUM_LEGS, NUM_POSTURES, posture_index
 
 from .fitness import FitnessConfig, FitnessFn, qdsega_fitness

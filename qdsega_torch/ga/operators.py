@@ -16,7 +16,7 @@ from typing import Literal, NamedTuple, Sequence
 
 import torch
 
-from envs.checks import check_choice
+from envs.util.checks import check_choice
 from envs.posture import (
     NUM_GENE_VALUES,
     NUM_LEGS,

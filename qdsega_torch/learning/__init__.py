@@ -6,6 +6,6 @@
   trial in the C kernel (``_kernels/``, compiled at first use), bit for bit.
 - ``qlearning_inputs``: the random numbers and target tables both backends read.
 
-May import: ``envs`` (the task step, ``envs.fpmath``) and torch. Never the GA, evaluation,
+May import: ``envs`` (the task step, ``envs.util.fpmath``) and torch. Never the GA, evaluation,
 statistics or the run plumbing (``tests/test_layering.py``).
 """

@@ -54,7 +54,7 @@ uniforms are the same numbers with and without ``sides``.
 How the fast kernel stays the reference (``_kernels/qlearning.c`` has the details):
 
 * The arithmetic: both use only IEEE 754's correctly rounded operations, in the same order, with
-  ``exp``, ``cos``, ``sin``, ``atan2`` and ``sqrt`` from :mod:`envs.fpmath` (one function on every CPU; the C
+  ``exp``, ``cos``, ``sin``, ``atan2`` and ``sqrt`` from :mod:`envs.util.fpmath` (one function on every CPU; the C
   kernel holds the same operations, ``tests/test_fpmath.py`` compares the bits). So the backends
   agree bit for bit, on any CPU (README, Reproducibility).
 * The draw: the kernel finds the action from *approximate* weights, kept per row within a trial
@@ -70,7 +70,7 @@ How the fast kernel stays the reference (``_kernels/qlearning.c`` has the detail
   puts uniforms on CDF boundaries).
 * Bearing bins: classified by cross products in the body frame; within 1e-9 rad of a bin edge
   (or of the seam behind the robot) the kernel falls back to the reference's formula, with
-  :func:`envs.fpmath.atan2`, so the classes are the reference's everywhere.
+  :func:`envs.util.fpmath.atan2`, so the classes are the reference's everywhere.
 
 Action sampling by inverse CDF: ``w_a = exp((Q[s, a] - max_a Q[s, a]) / T)``, ``c = cumsum(w)``,
 ``a = #{a : c_a <= u * c_{n-1}}`` clamped to ``n - 1`` (``torch.searchsorted(c, u c_{n-1},
@@ -87,7 +87,7 @@ from typing import Callable, Sequence
 
 import torch
 
-from envs.fpmath import exp as fpmath_exp, exp_scalar
+from envs.util.fpmath import exp as fpmath_exp, exp_scalar
 from envs.task import (
     BEARING_LABELS,
     SECTOR_COUNTS,
@@ -164,11 +164,11 @@ class QLearningConfig:
 
     def temperature(self, trial: int) -> float:
         """Boltzmann temperature of ``trial`` (0-based): ``T0 * exp(1 - decay * trial)``."""
-        return self.temperature0 * exp_scalar(1.0 - self.temperature_decay * trial)  # envs.fpmath: same bits everywhere
+        return self.temperature0 * exp_scalar(1.0 - self.temperature_decay * trial)  # envs.util.fpmath: same bits everywhere
 
     def temperatures(self, first: int, count: int) -> torch.Tensor:
         """``[count]`` float64: :meth:`temperature` of trials ``first .. first + count - 1``, the same
-        bits (the same IEEE operations, element by element, in one :func:`envs.fpmath.exp` call:
+        bits (the same IEEE operations, element by element, in one :func:`envs.util.fpmath.exp` call:
         a per-trial ``exp_scalar`` cost ~0.1 ms, a tenth of a 64-experiment trial in the kernel)."""
         x = torch.tensor([1.0 - self.temperature_decay * (first + j) for j in range(count)], dtype=torch.float64)
         return float(self.temperature0) * fpmath_exp(x)

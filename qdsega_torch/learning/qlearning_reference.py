@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import torch
 
-from envs.fpmath import exp as fp_exp
+from envs.util.fpmath import exp as fp_exp
 from envs.task import Task, bearing_classes, target_sector, task_step
 
 from .qlearning_inputs import LearnOutputs, draw_block, target_table
@@ -19,7 +19,7 @@ def boltzmann_draw(q_rows: torch.Tensor, temperature: float, u: torch.Tensor) ->
     """The Boltzmann action of each row by inverse CDF: ``q_rows [..., n]`` (float32), ``u [...]``
     uniforms in [0, 1) (float64) -> int64 ``[...]``::
 
-        w[a] = exp((q[a] - max q) / T)      envs.fpmath.exp: the same bits on every CPU
+        w[a] = exp((q[a] - max q) / T)      envs.util.fpmath.exp: the same bits on every CPU
         c    = cumsum(w)                    left to right
         a    = #{a : c[a] <= u c[n-1]}      searchsorted(right=True), clamped to n - 1
 

@@ -19,7 +19,7 @@ from typing import Any
 
 import torch
 
-from envs.atomic_write import atomic_write_bytes
+from envs.util.atomic_write import atomic_write_bytes
 
 FORMAT = "qdsega-torch-checkpoint"
 VERSION = 1

@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from envs.atomic_write import atomic_write_bytes
+from envs.util.atomic_write import atomic_write_bytes
 
 RUN_MARKERS = ("checkpoint.pt", "results.json", "config.json", "options.json")
 OPTIONS_FILE = "options.json"

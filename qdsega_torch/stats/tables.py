@@ -20,7 +20,7 @@ test swaps the two configurations' labels within experiments (``stats.paired_lab
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from typing import Mapping
 
 import numpy as np
 

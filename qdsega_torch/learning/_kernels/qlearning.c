@@ -9,13 +9,13 @@
  * rounded once), and consumes the same pre-drawn uniforms. Where it does the work differently
  * for speed, it says so and why the result is the reference's: the draw from approximate weights
  * kept per row, checked against a proven error bound, with the exact draw where the bound cannot
- * decide (ql_draw; the exact weights by ql_exp, envs.fpmath's exp), bearing bins without atan2
+ * decide (ql_draw; the exact weights by ql_exp, envs.util.fpmath's exp), bearing bins without atan2
  * (ql_classify, exact fallback near the edges), per-experiment counters (no cache lines shared
  * between threads), a fill that takes the block sums in the AVX2 registers (ql_weights_sums_avx2),
  * an SSE row max (ql_row_max: the scalar loop wherever the bits could differ: NaN, a zero max) and
  * the reward's bin and sign chosen by bit masks (ql_select), all of them the same values.
- * Speed (issue 25): what envs.fpmath cost the fast path was mostly outside this file: a per-trial
- * envs.fpmath.exp_scalar for the temperatures (~0.1 ms a trial, now one call a block,
+ * Speed (issue 25): what envs.util.fpmath cost the fast path was mostly outside this file: a per-trial
+ * envs.util.fpmath.exp_scalar for the temperatures (~0.1 ms a trial, now one call a block,
  * QLearningConfig.temperatures). Measured here on a shared 2-core EPYC, one thread, best of 12:
  * this kernel's changes gave ~3 % at the schedule's start and none over the paper's schedule;
  * where the step's time goes (cpu-clock samples): the pose / cos-sin / distance / bin chain ~35 %,
@@ -147,7 +147,7 @@ static inline double ql_wrap(double angle) {
     return ql_remainder(angle + QL_PI, QL_TWO_PI) - QL_PI;
 }
 
-static inline double ql_atan2(double y, double x); /* envs.fpmath.atan2, below */
+static inline double ql_atan2(double y, double x); /* envs.util.fpmath.atan2, below */
 
 /* envs.task.observe_target's bearing (degrees) of the head-to-target vector (tx, ty) seen
  * from yaw: the reference formula, operation by operation. */
@@ -216,20 +216,20 @@ static inline int64_t ql_sector(ql_class k, int64_t num_sectors) {
 }
 
 /*
- * envs.fpmath, operation for operation (tests/test_fpmath.py checks the bits): exp for the
+ * envs.util.fpmath, operation for operation (tests/test_fpmath.py checks the bits): exp for the
  * Boltzmann weights and (cos, sin) for the poses, from +, -, * and exact power-of-two scaling
  * only, so that they are one function on every CPU (libm's and torch's differ in the last bit
  * between machines and between each other). -ffp-contract=off keeps every product rounded.
  *
  * ql_exp: k = round(128 x / ln2), x = k ln2 / 128 + r, exp(x) = 2^floor(k/128) 2^((k mod 128)/128) e^r,
- * 2^(j/128) as hi + lo (the table below, envs.fpmath.exp2_table()), e^r - 1 by its degree-5 Taylor
+ * 2^(j/128) as hi + lo (the table below, envs.util.fpmath.exp2_table()), e^r - 1 by its degree-5 Taylor
  * polynomial.
  * Within 1 ulp on [-708, 0]; 0 below QL_EXP_MIN.
  */
 #define QL_EXP_MIN (-708.0)
 #define QL_EXP_N 128
 #define QL_SHIFT 0x1.8p52 /* + then - rounds a double of magnitude < 2^51 to an integer */
-static const double ql_exp2[QL_EXP_N][2] = { /* envs.fpmath.exp2_table() */
+static const double ql_exp2[QL_EXP_N][2] = { /* envs.util.fpmath.exp2_table() */
     {0x1.0000000000000p+0, 0x0.0p+0},
     {0x1.0163da9fb3335p+0, 0x1.b61299ab8cdb7p-54},
     {0x1.02c9a3e778061p+0, -0x1.19083535b085dp-56},
@@ -396,7 +396,7 @@ static inline void ql_cos_sin(double x, double *c, double *s) {
     }
 }
 
-/* ql_atan2: fdlibm's atan2 as envs.fpmath.atan2 writes it (finite arguments; within 1 ulp):
+/* ql_atan2: fdlibm's atan2 as envs.util.fpmath.atan2 writes it (finite arguments; within 1 ulp):
  * atan(r) for r = |y / x| after moving r next to 0, 0.5, 1, 1.5 or inf (atan known there as hi +
  * lo), then the quadrant from the signs. */
 static const double ql_atan_hi[5] = {0.0, 4.63647609000806093515e-01, 7.85398163397448278999e-01,
@@ -1040,7 +1040,7 @@ int qdsega_qlearn_use_vector_path(int vector) {
 #endif
 }
 
-/* The kernel's envs.fpmath functions on n values (tests/test_fpmath.py, the self-check). */
+/* The kernel's envs.util.fpmath functions on n values (tests/test_fpmath.py, the self-check). */
 void qdsega_qlearn_test_exp(const double *x, int64_t n, double *out) {
     for (int64_t i = 0; i < n; ++i) out[i] = ql_exp(x[i]);
 }

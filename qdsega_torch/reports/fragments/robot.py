@@ -21,7 +21,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import torch
 
-from envs.gait_search import compact
+from envs.searches.gait_search import compact
 
 from ..registry import fragment
 

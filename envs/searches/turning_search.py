@@ -14,14 +14,14 @@ Candidates come from two sources, because no one screen sees all gaits: the quas
 moves the body by its stance legs only, so it calls gaits that push with *landing* legs (the fastest
 straight gait does) still.
 
-    1. the wave family (:func:`envs.gait_search.wave_family`) with one side inverted, screened on the
+    1. the wave family (:func:`envs.searches.gait_search.wave_family`) with one side inverted, screened on the
        quasi-static model (instant), the ``screen`` best by yaw per direction;
     2. the ``base`` fastest straight gaits *in physics* (the committed straight search,
        ``docs/results/gait_search``), each with one side inverted (in place) and with the
        :data:`ARC_ROWS` of one side inverted (arcs).
 
 Every candidate is walked for ``steps`` steps in full physics from all-down-front
-(:func:`envs.gait_search.measure_cycle`) and ranked by :func:`turn_rank_key` [ours]:
+(:func:`envs.searches.gait_search.measure_cycle`) and ranked by :func:`turn_rank_key` [ours]:
 
 - ``in_place``: the largest yaw in the named direction among gaits whose body centre ends within
   ``IN_PLACE_M`` of its start (and never stuck);
@@ -37,9 +37,9 @@ from collections.abc import Callable, Sequence
 import torch
 
 from .gait_search import cycle_key, measure_cycle, model_cycles, wave_family
-from .gaits import wave_cycle
-from .posture import NUM_LEGS, leg_row, leg_side
-from .robot import LeggedRobot, RobotConfig
+from ..gaits import wave_cycle
+from ..posture import NUM_LEGS, leg_row, leg_side
+from ..robot import LeggedRobot, RobotConfig
 
 __all__ = ["DIRECTIONS", "KINDS", "ARC_ROWS", "ARC_MIXES", "IN_PLACE_M", "ARC_MIN_DEG", "ARC_MIN_M", "invert_legs", "side_legs",
            "turn_rank_key", "turning_candidates", "search_turning_gaits"]
@@ -76,7 +76,7 @@ def invert_legs(cycle: torch.Tensor, legs: torch.Tensor) -> torch.Tensor:
 
 
 def turn_rank_key(metrics: dict, *, kind: str, direction: str) -> tuple:
-    """Sort key, best first, of a physics measure (:func:`envs.gait_search.trajectory_metrics`) as a
+    """Sort key, best first, of a physics measure (:func:`envs.searches.gait_search.trajectory_metrics`) as a
     ``kind`` turn to ``direction`` (see the module docstring); gaits outside the kind sort last."""
     sign = 1.0 if direction == "left" else -1.0
     yaw = sign * metrics["yaw_deg"]

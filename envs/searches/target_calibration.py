@@ -12,9 +12,9 @@ import math
 
 import numpy as np
 
-from .gaits import gait_sequence
-from .robot import LeggedRobot, RobotConfig
-from .task import TaskConfig
+from ..gaits import gait_sequence
+from ..robot import LeggedRobot, RobotConfig
+from ..task import TaskConfig
 
 __all__ = ["CALIBRATION_GAITS", "DIGITS", "head_progress", "calibrate"]
 

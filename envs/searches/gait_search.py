@@ -30,12 +30,12 @@ from collections.abc import Callable, Iterable, Sequence
 import numpy as np
 import torch
 
-from .transitions.fidelity import check_sequence, model_rollout, physics_rollout
-from .transitions.protocol import TransitionModel
-from .frames import compose, relative, wrap_angle
-from .gaits import wave_cycle
-from .posture import NUM_GENE_VALUES, NUM_LEGS, posture_index
-from .robot import LeggedRobot, RobotConfig
+from ..transitions.fidelity import check_sequence, model_rollout, physics_rollout
+from ..transitions.protocol import TransitionModel
+from ..frames import compose, relative, wrap_angle
+from ..gaits import wave_cycle
+from ..posture import NUM_GENE_VALUES, NUM_LEGS, posture_index
+from ..robot import LeggedRobot, RobotConfig
 
 __all__ = [
     "DEFAULT_PHASES", "canonical_cycle", "cycle_key", "wave_family", "cycle_sequence", "trajectory_metrics", "measure_sequence",

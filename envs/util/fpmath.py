@@ -242,9 +242,9 @@ def sqrt(x: torch.Tensor) -> torch.Tensor:
 def c_table() -> str:
     """The exp2 table as C initialisers (what ``qlearning.c``'s ``ql_exp2`` holds)."""
     rows = [f"    {{{h.hex()}, {l.hex()}}}," for h, l in zip(_EXP2_HI, _EXP2_LO)]
-    return "static const double ql_exp2[QL_EXP_N][2] = { /* envs.fpmath.exp2_table() */\n" + "\n".join(rows) + "\n};"
+    return "static const double ql_exp2[QL_EXP_N][2] = { /* envs.util.fpmath.exp2_table() */\n" + "\n".join(rows) + "\n};"
 
 
-if __name__ == "__main__":  # python -m envs.fpmath: print the C table
+if __name__ == "__main__":  # python -m envs.util.fpmath: print the C table
     print(c_table())
     assert math.isclose(_EXP2_HI[64], math.sqrt(2.0))
