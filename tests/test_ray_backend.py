@@ -94,6 +94,60 @@ def test_fixed_target_ray_backend_gives_the_local_results(tmp_path):
     assert len(local["methods"]["proposed"]["gain_curve"]) == 2
 
 
+def _shard_processes() -> list[int]:
+    """The pids of this machine's Ray shard actors (``ray::ShardRunner`` in their command line)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                cmdline = (entry / "cmdline").read_bytes()
+            except OSError:
+                continue
+            if cmdline.startswith(b"ray::ShardRunner"):
+                pids.append(int(entry.name))
+    return pids
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="finds the Ray workers through /proc (Linux)")
+def test_a_shard_killed_mid_run_costs_one_generation_and_the_results_are_the_local_ones(tmp_path):
+    """SIGKILL to one shard's process after the first checkpointed generation: the driver rebuilds the
+    shards from that checkpoint and reruns the lost generation only; results.json equals the local run's."""
+    import signal
+    import time
+
+    pytest.importorskip("ray", reason=RAY_REASON)
+    # measured in physics with no cache, so each generation takes seconds: the kill lands mid-run
+    sizes = ["--experiments", "2", "--generations", "4", "--population", "6", "--trials", "60",
+             "--model", "physics", "--correction-rounds", "0"]
+    local = _run(tmp_path / "local", recipe="fixed_target.py", sizes=sizes)
+    out = tmp_path / "ray"
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    cmd = [sys.executable, str(ROOT / "recipes" / "fixed_target.py"), "--preset", "smoke", *sizes, "--out", str(out),
+           "--cache-dir", "", "--workers", "1", "--backend", "ray"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    killed, deadline = None, time.monotonic() + 600
+    try:
+        while killed is None and proc.poll() is None and time.monotonic() < deadline:
+            shards = _shard_processes()
+            if shards and (out / "checkpoint.pt").exists():  # generation 1 is saved
+                killed = shards[0]
+                os.kill(killed, signal.SIGKILL)
+            time.sleep(0.05)
+        stdout, stderr = proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert killed is not None, "the run ended before a shard could be killed"
+    assert proc.returncode == 0, f"{stdout[-3000:]}\n{stderr[-3000:]}"
+    remote = json.loads((out / "results.json").read_text())
+    restarts = [r for calls in remote["run"]["ray"].values() for call in calls for r in call["restarts"]]
+    assert len(restarts) == 1 and restarts[0]["generation"] >= 2  # one generation lost, not the configuration
+    assert killed not in _shard_processes()
+    local.pop("run"), remote.pop("run")
+    assert remote == local
+
+
 @pytest.mark.slow
 def test_map_shards_keeps_order():
     ray = pytest.importorskip("ray", reason=RAY_REASON)

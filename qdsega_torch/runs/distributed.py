@@ -184,47 +184,138 @@ def train_shard_task(shard: tuple[list[int], dict | None], **kwargs) -> dict:
     return train_shard(ids, state=state, **kwargs)
 
 
+class ShardRunner:
+    """One shard of a configuration's experiments, kept alive across generations (a Ray actor in
+    :func:`run_generations_ray`): its QDSEGA runner and transition model are built once, and
+    :meth:`step` runs one generation and hands back its record and state, so the driver can
+    checkpoint every generation. Built from a checkpointed state slice, it continues exactly."""
+
+    def __init__(self, experiment_ids: list[int], *, config: dict, seed: int, state: dict | None = None,
+                 cache_dir: str | None = None, model: str = "physics", qlearning_backend: str = "auto",
+                 device: str = "cpu", task: dict | None = None):
+        from envs.task import TaskConfig
+        from envs.transitions.models import make_transition_model
+
+        from ..qdsega import QDSEGA, QDSEGAConfig
+
+        torch.set_num_threads(1)
+        self.config = QDSEGAConfig.from_dict(config)
+        self.flush = cache_dir is not None and model == "physics"
+        self.transitions = make_transition_model(model, workers=1, cache_dir=cache_dir)
+        self.runner = QDSEGA(self.config, self.transitions, experiments=list(experiment_ids), seed=seed,
+                             task_config=None if task is None else TaskConfig(**task), backend=qlearning_backend,
+                             device=device)
+        if state is not None:
+            self.runner.load_state_dict(state)
+
+    def pid(self) -> int:
+        """The process this shard runs in (what a test kills)."""
+        return os.getpid()
+
+    def step(self) -> dict:
+        """One generation: ``{"record", "hits", "misses" (the model's cumulative counts), "state"}``;
+        the new pairs are on disk (physics with a cache) before it returns."""
+        runner = self.runner
+        record = runner.step(evolve=runner.generation + 1 < self.config.generations)
+        if self.flush:
+            self.transitions.flush()
+        return {"record": record, "hits": self.transitions.hits, "misses": self.transitions.misses,
+                "state": runner.state_dict()}
+
+    def close(self) -> None:
+        self.transitions.close()
+
+
+MAX_SHARD_RESTARTS = 3
+"""How many times in a row one generation is retried after a shard's process died (Ray's
+``RayActorError``) before the run gives up: each retry rebuilds every shard from the last
+checkpointed generation."""
+
+
 def run_generations_ray(config: dict, *, experiments: int, seed: int, name: str, progress: dict, writer_dir: Path,
                         bar, save: Callable[[], None], **shard_options) -> None:
     """The Ray counterpart of :func:`qdsega_torch.runs.training_loop.run_generations`: train the
     ``experiments`` of one configuration (``config``: a ``QDSEGAConfig.to_dict()``) to its last
-    generation, split into contiguous shards (one per Ray CPU, at most one per experiment) that
-    each train in their own Ray task (:func:`train_shard`, given ``shard_options``: ``cache_dir``,
-    ``model``, ``qlearning_backend``, ``device``). The driver merges the shards' records in
-    experiment order and logs them through the same TensorBoard / history code as the local loop,
-    so the results are the same; ``progress["qdsega"]`` (the checkpointed state) is continued
-    from and replaced by the merged final state, then ``save`` is called once (with Ray the
-    checkpoint granularity is one configuration). ``progress["ray"]`` gets each call's shard
-    sizes and wall time."""
+    generation, split into contiguous shards (one per Ray CPU, at most one per experiment), each a
+    :class:`ShardRunner` actor built with ``shard_options`` (``cache_dir``, ``model``,
+    ``qlearning_backend``, ``device``, ``task``: a ``TaskConfig`` as a dict, default the default task).
+
+    Every generation, each shard runs one generation; the driver merges the shards' records in
+    experiment order, logs them through the same TensorBoard / history code as the local loop (so
+    the results are the same), stores the merged state in ``progress["qdsega"]`` and calls ``save``:
+    the checkpoint granularity is one generation, as with the local backend. A shard whose process
+    dies (a lost node, an OOM kill) costs that generation only: every shard is rebuilt from the
+    last saved state and the generation is run again (at most :data:`MAX_SHARD_RESTARTS` times in a
+    row); ``progress["ray"]`` gets each call's shard sizes, wall time and restarts
+    (``{"generation", "error"}``)."""
+    from ray.exceptions import RayActorError
+
     from . import tensorboard as tb
     from .training_loop import history_entry
 
+    ray = _import_ray()
+    if not ray.is_initialized():
+        ray_init(None)
     progress["writer_dir"] = str(writer_dir)
     done = progress["qdsega"]["generation"] if progress["qdsega"] is not None else 0
-    if done >= config["generations"]:
+    generations = config["generations"]
+    if done >= generations:
         return
     shards = shard_experiments(experiments, available_cpus())
-    positions = iter(range(experiments))
-    starts = [None if progress["qdsega"] is None else slice_state(progress["qdsega"], [next(positions) for _ in ids])
-              for ids in shards]
-    bar.set_description(f"train {name} gens {done + 1}-{config['generations']} on Ray ({len(shards)} shards)")
+    remote = ray.remote(num_cpus=1, max_restarts=0)(ShardRunner)
+    call = {"shards": [len(ids) for ids in shards], "restarts": []}
+    progress.setdefault("ray", []).append(call)
+
+    def build() -> list:
+        state = progress["qdsega"]
+        positions = iter(range(experiments))
+        starts = [None if state is None else slice_state(state, [next(positions) for _ in ids]) for ids in shards]
+        return [remote.remote(ids, config=config, seed=seed, state=start, **shard_options)
+                for ids, start in zip(shards, starts)]
+
+    def stop(actors: list) -> None:
+        for actor in actors:
+            ray.kill(actor)
+
     t0 = time.perf_counter()
-    outs = map_shards(train_shard_task, list(zip(shards, starts)), config=config, seed=seed, **shard_options)
-    progress.setdefault("ray", []).append({"shards": [len(ids) for ids in shards],
-                                           "elapsed_s": round(time.perf_counter() - t0, 2)})
+    actors = build()
     writer = tb.open_writer(writer_dir, resume_step=done + 1)
+    failures = 0
     try:
-        for i in range(len(outs[0]["records"])):
-            record = merge_records([o["records"][i] for o in outs])
-            hits, misses = sum(o["hits"][i] for o in outs), sum(o["misses"][i] for o in outs)
+        while progress["qdsega"] is None or progress["qdsega"]["generation"] < generations:
+            generation = 1 if progress["qdsega"] is None else progress["qdsega"]["generation"] + 1
+            bar.set_description(f"train {name} gen {generation}/{generations} on Ray ({len(shards)} shards)")
+            try:
+                outs = ray.get([actor.step.remote() for actor in actors])
+            except RayActorError as error:
+                failures += 1
+                call["restarts"].append({"generation": generation, "error": type(error).__name__})
+                if failures > MAX_SHARD_RESTARTS:
+                    raise RuntimeError(f"{name}: generation {generation} lost a shard {failures} times in a row "
+                                       f"({type(error).__name__}); the last checkpoint holds generation "
+                                       f"{generation - 1}") from error
+                stop(actors)
+                actors = build()  # from the last saved generation: the lost one is run again
+                continue
+            failures = 0
+            record = merge_records([o["record"] for o in outs])
+            hits, misses = sum(o["hits"] for o in outs), sum(o["misses"] for o in outs)
             tb.log_generation(writer, record, cache_hit_rate=hits / (hits + misses) if hits + misses else 0.0)
+            writer.flush()
             progress["history"].append(history_entry(record))
+            progress["qdsega"] = merge_states([o["state"] for o in outs])
+            call["elapsed_s"] = round(time.perf_counter() - t0, 2)
+            save()
             bar.update(1)
+        try:
+            ray.get([actor.close.remote() for actor in actors])
+        except RayActorError:  # a shard lost after its last generation was saved: nothing to redo
+            pass
     finally:
         writer.close()
-    progress["qdsega"] = merge_states([o["state"] for o in outs])
-    save()
+        stop(actors)
 
 
 __all__ = ["ray_init", "ray_shutdown", "available_cpus", "shard_experiments", "map_shards", "slice_state",
-           "merge_states", "merge_records", "train_shard", "train_shard_task", "run_generations_ray", "RAY_MISSING"]
+           "merge_states", "merge_records", "train_shard", "train_shard_task", "ShardRunner", "MAX_SHARD_RESTARTS",
+           "run_generations_ray", "RAY_MISSING"]
