@@ -25,8 +25,8 @@ are checkpointed. The dry run prints its physics cost (an upper bound: ``active_
     python recipes/fixed_target.py --model learned --active-every 1 --active-budget 64 --active-epochs 3
 
 Outputs in ``--out``: ``results.json``, ``fig2.png``, ``config.json``, ``options.json``,
-TensorBoard runs under ``tb/<model>/<method>/`` and ``checkpoint.pt`` (after every generation;
-with Ray after each method). ``--resume DIR`` continues a stopped run with the options saved in
+TensorBoard runs under ``tb/<model>/<method>/`` and ``checkpoint.pt`` (after every generation,
+on either backend). ``--resume DIR`` continues a stopped run with the options saved in
 ``DIR/options.json``; options given beside it must agree (``--workers``, ``--cache-dir``,
 ``--backend`` and ``--address`` may change).
 """
@@ -35,8 +35,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,22 +44,16 @@ import torch
 
 from envs.robot import RobotConfig
 from envs.task import TaskConfig
-from envs.transitions.active import PairSource
-from envs.transitions.models import make_transition_model
 from qdsega_torch.evaluation.correction import correct_trained
 from qdsega_torch.evaluation.measures import physics_gains
-from qdsega_torch.active_measurement import ActiveConfig, ActiveMeasurement
 from qdsega_torch.paper import METHODS, PAPER_GENERATIONS, THRESHOLD
-from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
+from qdsega_torch.qdsega import QDSEGAConfig
 from qdsega_torch.runs import tensorboard as tb
 from qdsega_torch.runs.checkpoint import save_checkpoint
 from qdsega_torch.runs.options import active_options, check_run_options, preset_values, qdsega_config, run_cost
-from qdsega_torch.runs.recipe_run import (
-    Interrupted, atomic_write_json, handle_signals, host_info, open_checkpointed_run, parse_dataclass_args, progress_bar,
-    resume_command,
-)
+from qdsega_torch.runs.configuration import RunContext, open_models, train_configuration
+from qdsega_torch.runs.recipe_run import atomic_write_json, host_info, open_checkpointed_run, parse_dataclass_args
 from qdsega_torch.runs.run_args import QDSEGARunArgs
-from qdsega_torch.runs.training_loop import run_generations
 from qdsega_torch.stats.correction import correction_line, correction_summary
 from qdsega_torch.stats.fig2 import fig2_lines, fig2_summary
 from qdsega_torch.stats.plots import plot_fig2
@@ -116,6 +108,28 @@ def effective_config(args: Args) -> dict:
     return config
 
 
+def replay_in_physics(method: str, config: dict, final: dict, trained, args: Args, bar) -> dict:
+    """The final controllers of ``method`` replayed in full physics: ``{"physics_gain": [B]}``, with
+    ``--correction-rounds`` the in-context correction's record (its round 0 is the plain replay) and
+    with ``--correction-control`` the choose-only control's."""
+    bar.set_description(f"physics replay {method}")
+    if not args.correction_rounds:
+        return {"physics_gain": physics_gains(final["population"].cpu(), final["q_table"].cpu())}
+    _, correction = correct_trained(
+        config["qdsega"][method], final, trained, experiments=config["experiments"], seed=config["seed"],
+        rounds=args.correction_rounds, backend=args.qlearning_backend, device=args.device,
+        log=lambda msg: bar.set_description(f"{method}: {msg}"))
+    record = correction.to_dict()
+    result = {"physics_gain": record["selection_gain"][0], "correction": record}
+    if args.correction_control:  # the same rounds and choice, the model never corrected
+        _, control = correct_trained(
+            config["qdsega"][method], final, trained, experiments=config["experiments"], seed=config["seed"],
+            rounds=args.correction_rounds, backend=args.qlearning_backend, device=args.device, observe=False,
+            log=lambda msg: bar.set_description(f"{method} (control): {msg}"))
+        result["correction_control"] = control.to_dict()
+    return result
+
+
 def main(argv=None) -> dict:
     args = parse_args(argv)
     if args.replot:
@@ -140,84 +154,28 @@ def main(argv=None) -> dict:
             return {"config": config, "cost": cost}
     out, ckpt, fp, state = open_checkpointed_run(args, config, default_prefix="runs/fixed_target",
                                                  fresh_state={"configs": {}, "results": {}})
-    if args.backend == "ray":
-        from qdsega_torch.runs.distributed import ray_init
-
-        ray_init(args.address)
-    model = make_transition_model(args.model, workers=args.workers or os.cpu_count() or 1,
-                                  cache_dir=args.cache_dir or None)  # --workers default: every core
-    physics = None  # active measurement's truth: the physics model on the same cache
-    if config.get("active"):
-        physics = make_transition_model("physics", workers=args.workers or os.cpu_count() or 1,
-                                        cache_dir=args.cache_dir or None)
-    trained_models = {}  # per method: the model its controllers were trained on (refitted by active measurement)
+    done = sum(len(c["history"]) for c in state["configs"].values()) + len(state["results"])
     t0 = time.time()
-    with handle_signals() as stop, progress_bar(len(METHODS) * (config["generations"] + 1)) as bar:
-        def save():
-            save_checkpoint(ckpt, state, config_fingerprint=fp)
-            stop.check()
-
-        bar.update(sum(len(c["history"]) for c in state["configs"].values()) + len(state["results"]))
-        try:
-            for method in METHODS:
-                if method in state["results"]:
-                    continue
-                progress = state["configs"].setdefault(method, {"history": [], "qdsega": None})
-                writer_dir = out / "tb" / config["model"] / method
-                if args.backend == "ray":
-                    from qdsega_torch.runs.distributed import run_generations_ray
-
-                    run_generations_ray(
-                        config["qdsega"][method], experiments=config["experiments"], seed=config["seed"],
-                        name=method, progress=progress, writer_dir=writer_dir, bar=bar, save=save,
-                        cache_dir=str(Path(args.cache_dir).resolve()) if args.cache_dir else None,
-                        model=config["model"], qlearning_backend=args.qlearning_backend, device=args.device)
-                else:
-                    runner = QDSEGA(QDSEGAConfig.from_dict(config["qdsega"][method]), model,
-                                    experiments=config["experiments"], seed=config["seed"],
-                                    backend=args.qlearning_backend, device=args.device)
-                    if progress["qdsega"] is not None:
-                        runner.load_state_dict(progress["qdsega"])
-                    active = None
-                    if physics is not None:  # each method its own refitted model, from the same start
-                        active = ActiveMeasurement(ActiveConfig(**config["active"]), model, PairSource(physics),
-                                                   seed=config["seed"])
-                        if progress.get("active") is not None:
-                            active.load_state_dict(progress["active"])
-                        runner.model = active.model
-                    run_generations(runner, name=method, progress=progress, writer_dir=writer_dir, bar=bar,
-                                    save=save, active=active)
-                    trained_models[method] = runner.model
-                bar.set_description(f"physics replay {method}")
-                final = progress["qdsega"]
-                trained = trained_models.get(method, model)
-                if args.correction_rounds:  # round 0 of the correction is the plain physics replay
-                    _, correction = correct_trained(
-                        config["qdsega"][method], final, trained, experiments=config["experiments"],
-                        seed=config["seed"], rounds=args.correction_rounds, backend=args.qlearning_backend,
-                        device=args.device, log=lambda msg, m=method: bar.set_description(f"{m}: {msg}"))
-                    record = correction.to_dict()
-                    state["results"][method] = {"physics_gain": record["selection_gain"][0], "correction": record}
-                    if args.correction_control:  # the same rounds and choice, the model never corrected
-                        _, control = correct_trained(
-                            config["qdsega"][method], final, trained, experiments=config["experiments"],
-                            seed=config["seed"], rounds=args.correction_rounds, backend=args.qlearning_backend,
-                            device=args.device, observe=False,
-                            log=lambda msg, m=method: bar.set_description(f"{m} (control): {msg}"))
-                        state["results"][method]["correction_control"] = control.to_dict()
-                else:
-                    state["results"][method] = {"physics_gain": physics_gains(final["population"].cpu(),
-                                                                              final["q_table"].cpu())}
-                save()
-                bar.update(1)
-        except Interrupted as exc:
-            model.close()
-            if physics is not None:
-                physics.close()
-            _ray_shutdown(args)
-            print(f"\n{exc}: stopped; the last checkpoint is {ckpt}.\n"
-                  f"Resume with: {resume_command(__file__, out)}", file=sys.stderr)
-            raise SystemExit(130)
+    with RunContext(script=__file__, out=out, checkpoint=ckpt, backend=args.backend, address=args.address,
+                    total=len(METHODS) * (config["generations"] + 1), done=done,
+                    save=lambda: save_checkpoint(ckpt, state, config_fingerprint=fp)) as run:
+        # --workers default: every core; with --active-* the physics truth each configuration refits against
+        model, active = open_models(run, args.model, workers=args.workers, cache_dir=args.cache_dir,
+                                    active=config.get("active"))
+        for method in METHODS:
+            if method in state["results"]:
+                continue
+            progress = state["configs"].setdefault(method, {"history": [], "qdsega": None})
+            trained = train_configuration(
+                QDSEGAConfig.from_dict(config["qdsega"][method]), model, name=method,
+                experiments=config["experiments"], seed=config["seed"], progress=progress,
+                writer_dir=out / "tb" / config["model"] / method, run=run, active=active,
+                qlearning_backend=args.qlearning_backend, device=args.device, cache_dir=args.cache_dir or None)
+            state["results"][method] = replay_in_physics(method, config, progress["qdsega"], trained, args, run.bar)
+            run.save()
+            run.bar.update(1)
+        transitions = model.stats()
+        active_transitions = active.truth.stats() if active is not None else None
 
     gains = {m: torch.tensor([h["gain"] for h in state["configs"][m]["history"]], dtype=torch.float64).T
              for m in METHODS}  # [B, G] per method
@@ -250,15 +208,12 @@ def main(argv=None) -> dict:
             methods[method]["correction_control"] = {**ctrl, "summary": correction_summary(ctrl, seed=config["seed"])}
     results = {"preset": args.preset, "model": config["model"], "evaluation_model": "physics", "config": config,
                "methods": methods, "comparison": summary["comparison"], "fig2": summary,
-               "run": {"elapsed_s": round(time.time() - t0, 1), "host": host_info(), "transitions": model.stats(),
+               "run": {"elapsed_s": round(time.time() - t0, 1), "host": host_info(), "transitions": transitions,
                        "backend": args.backend}}
     if args.backend == "ray":
         results["run"]["ray"] = {m: state["configs"][m].get("ray", []) for m in METHODS}
-    if physics is not None:
-        results["run"]["active_transitions"] = physics.stats()
-        physics.close()
-    model.close()
-    _ray_shutdown(args)
+    if active_transitions is not None:
+        results["run"]["active_transitions"] = active_transitions
     for method, m in methods.items():  # hparams with the final metrics, one run per method
         with tb.open_writer(out / "tb" / config["model"] / method) as writer:
             writer.add_hparams(
@@ -282,13 +237,6 @@ def main(argv=None) -> dict:
     print("\n".join(fig2_lines(summary)))
     print(f"results: {out / 'results.json'}; figure: {out / 'fig2.png'}")
     return results
-
-
-def _ray_shutdown(args: Args) -> None:
-    if args.backend == "ray":
-        from qdsega_torch.runs.distributed import ray_shutdown
-
-        ray_shutdown()
 
 
 if __name__ == "__main__":

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import sys
 import time
 from dataclasses import dataclass
@@ -43,23 +42,19 @@ from typing import ClassVar
 
 from envs.robot import RobotConfig
 from envs.task import TaskConfig, default_task, experiment_side
-from envs.transitions.active import PairSource
-from envs.transitions.models import make_transition_model
-from qdsega_torch.active_measurement import ActiveConfig, ActiveMeasurement
 from qdsega_torch.evaluation import moving_target
 from qdsega_torch.evaluation.correction import correct_trained
 from qdsega_torch.evaluation.measures import EPISODE_YAW_DEG
 from qdsega_torch.paper import METHODS, PAPER_TABLES, TABLE_REWARDS
-from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
+from qdsega_torch.qdsega import QDSEGAConfig
 from qdsega_torch.runs import tensorboard as tb
 from qdsega_torch.runs.checkpoint import save_checkpoint
 from qdsega_torch.runs.options import active_options, check_run_options, preset_values, run_cost
 from qdsega_torch.runs.recipe_run import (
-    Interrupted, atomic_write_json, atomic_write_text, handle_signals, host_info, open_checkpointed_run,
-    parse_dataclass_args, progress_bar, resume_command,
+    atomic_write_json, atomic_write_text, host_info, open_checkpointed_run, parse_dataclass_args,
 )
 from qdsega_torch.runs.run_args import EXTENSION, QDSEGARunArgs, table_configs
-from qdsega_torch.runs.training_loop import run_generations
+from qdsega_torch.runs.configuration import RunContext, open_models, train_configuration
 from qdsega_torch.stats.correction import correction_line, correction_summary
 from qdsega_torch.stats.moving_target_tables import (
     format_extension, format_extension_statistics, format_tables, models_note,
@@ -177,46 +172,9 @@ def sides_line(record: dict, *, target_aware: bool) -> str:
 
 
 # ----------------------------------------------------------------------------- one configuration
-def train_configuration(name: str, cfg_dict: dict, config: dict, model, out: Path, state: dict, args: Args,
-                        bar, save, physics=None) -> dict:
-    """Train one (method, reward) configuration, checkpointing after every generation. With ``physics``
-    (``config["active"]``): active measurement with that model as the truth, the configuration's own
-    refitted model in ``progress["trained_model"]`` (not checkpointed: rebuilt from ``progress["active"]``)."""
-    cfg = QDSEGAConfig.from_dict(cfg_dict)
-    runner = QDSEGA(cfg, model, experiments=config["experiments"], seed=config["seed"],
-                    task_config=TaskConfig(**config["task"]), backend=args.qlearning_backend, device=args.device)
-    progress = state["configs"].setdefault(name, {"history": [], "qdsega": None, "done": False})
-    if progress["qdsega"] is not None:
-        runner.load_state_dict(progress["qdsega"])
-    active = None
-    if physics is not None:
-        active = ActiveMeasurement(ActiveConfig(**config["active"]), model, PairSource(physics), seed=config["seed"])
-        if progress.get("active") is not None:
-            active.load_state_dict(progress["active"])
-        runner.model = active.model
-    run_generations(runner, name=name, progress=progress, writer_dir=tb_dir(out, config, name), bar=bar, save=save,
-                    active=active)
-    return {**progress, "trained_model": runner.model}
-
-
 def tb_dir(out: Path, config: dict, name: str) -> Path:
     """The TensorBoard run of a configuration: ``tb/<model>/<method>-<reward>`` (the run name says the model)."""
     return out / "tb" / config["model"] / name.replace("/", "-")
-
-
-def train_configuration_ray(name: str, cfg_dict: dict, config: dict, out: Path, state: dict, args: Args,
-                            bar, save) -> dict:
-    """Train one configuration with ``--backend ray`` (:func:`qdsega_torch.runs.distributed.run_generations_ray`:
-    shards of experiments in Ray tasks, merged in experiment order, so the results are the local
-    backend's; the checkpoint is written once the whole configuration is trained)."""
-    from qdsega_torch.runs.distributed import run_generations_ray
-
-    progress = state["configs"].setdefault(name, {"history": [], "qdsega": None, "done": False})
-    run_generations_ray(cfg_dict, experiments=config["experiments"], seed=config["seed"], name=name, progress=progress,
-                        writer_dir=tb_dir(out, config, name), bar=bar, save=save,
-                        cache_dir=str(Path(args.cache_dir).resolve()) if args.cache_dir else None,
-                        model=config["model"], qlearning_backend=args.qlearning_backend, device=args.device)
-    return progress
 
 
 def evaluate_configuration(name: str, progress: dict, config: dict, model, out: Path, args: Args, bar) -> dict:
@@ -271,57 +229,41 @@ def main(argv: list[str] | None = None) -> dict:
             return {"config": config, "cost": cost}
     out, ckpt_path, fp, state = open_checkpointed_run(args, config, default_prefix="runs/moving_target",
                                                       fresh_state={"configs": {}, "results": {}, "started": time.time()})
-
-    if args.backend == "ray":
-        from qdsega_torch.runs.distributed import ray_init
-
-        ray_init(args.address)
-    model = make_transition_model(args.model, workers=args.workers or os.cpu_count() or 1,
-                                  cache_dir=args.cache_dir or None)  # --workers default: every core
-    physics = None  # active measurement's truth: the physics model on the same cache
-    if config.get("active"):
-        physics = make_transition_model("physics", workers=args.workers or os.cpu_count() or 1,
-                                        cache_dir=args.cache_dir or None)
     names = list(config["qdsega"])
-    total = len(names) * (config["generations"] + config["experiments"])
+    done = (sum(len(state["configs"].get(n, {}).get("history", [])) for n in names)
+            + config["experiments"] * len(state["results"]))
+    task = TaskConfig(**config["task"])
     t_start = time.time()
-    with handle_signals() as stop, progress_bar(total) as bar:
-        def save():
-            save_checkpoint(ckpt_path, state, config_fingerprint=fp)
-            stop.check()
-
-        bar.update(sum(len(state["configs"].get(n, {}).get("history", [])) for n in names)
-                   + config["experiments"] * len(state["results"]))
-        try:
-            for name in names:
-                if name in state["results"]:
-                    continue
-                progress = (train_configuration_ray(name, config["qdsega"][name], config, out, state, args, bar, save)
-                            if args.backend == "ray" else
-                            train_configuration(name, config["qdsega"][name], config, model, out, state, args, bar,
-                                                save, physics=physics))
-                state["results"][name] = evaluate_configuration(name, progress, config,
-                                                                progress.get("trained_model", model), out, args, bar)
-                if progress.get("active") is not None:  # what active measurement measured and refitted
-                    rounds = progress["active"]["rounds"]
-                    state["results"][name]["active"] = {
-                        "rounds": rounds, "physics_pairs": sum(r["physics_pairs"] for r in rounds),
-                        "run_pairs": rounds[-1]["run_pairs"] if rounds else 0,
-                        "model_digest": rounds[-1]["model_digest"] if rounds else None}
-                save()
-            if "references" not in state:
-                state["references"] = moving_target.evaluate_reference_controllers(
-                    model=model, task_config=TaskConfig(**config["task"]), episodes=config["episodes"],
-                    seed=config["seed"], device=args.device, bar=bar)
-                save()
-        except Interrupted as exc:
-            model.close()
-            if physics is not None:
-                physics.close()
-            _ray_shutdown(args)
-            print(f"\n{exc}: stopped; the last checkpoint is {ckpt_path}.\n"
-                  f"Resume with: {resume_command(__file__, out)}", file=sys.stderr)
-            raise SystemExit(130)
+    with RunContext(script=__file__, out=out, checkpoint=ckpt_path, backend=args.backend, address=args.address,
+                    total=len(names) * (config["generations"] + config["experiments"]), done=done,
+                    save=lambda: save_checkpoint(ckpt_path, state, config_fingerprint=fp)) as run:
+        # --workers default: every core; with --active-* the physics truth each configuration refits against
+        model, active = open_models(run, args.model, workers=args.workers, cache_dir=args.cache_dir,
+                                    active=config.get("active"))
+        for name in names:
+            if name in state["results"]:
+                continue
+            progress = state["configs"].setdefault(name, {"history": [], "qdsega": None, "done": False})
+            trained = train_configuration(
+                QDSEGAConfig.from_dict(config["qdsega"][name]), model, name=name, experiments=config["experiments"],
+                seed=config["seed"], progress=progress, writer_dir=tb_dir(out, config, name), run=run,
+                task_config=task, active=active, qlearning_backend=args.qlearning_backend, device=args.device,
+                cache_dir=args.cache_dir or None)
+            state["results"][name] = evaluate_configuration(name, progress, config, trained, out, args, run.bar)
+            if progress.get("active") is not None:  # what active measurement measured and refitted
+                rounds = progress["active"]["rounds"]
+                state["results"][name]["active"] = {
+                    "rounds": rounds, "physics_pairs": sum(r["physics_pairs"] for r in rounds),
+                    "run_pairs": rounds[-1]["run_pairs"] if rounds else 0,
+                    "model_digest": rounds[-1]["model_digest"] if rounds else None}
+            run.save()
+        if "references" not in state:
+            state["references"] = moving_target.evaluate_reference_controllers(
+                model=model, task_config=task, episodes=config["episodes"], seed=config["seed"], device=args.device,
+                bar=run.bar)
+            run.save()
+        transitions = model.stats()
+        active_transitions = active.truth.stats() if active is not None else None
     configs = {m: {c: state["results"][f"{m}/{c}"] for c in TABLE_REWARDS} for m in METHODS}
     for m in METHODS:
         for c in TABLE_REWARDS:
@@ -336,17 +278,14 @@ def main(argv: list[str] | None = None) -> dict:
         "configs": configs,
         "references": state["references"],
         **({"target_side": sides} if sides is not None else {}),
-        "run": {"elapsed_s": round(time.time() - t_start, 1), "host": host_info(), "transitions": model.stats(),
+        "run": {"elapsed_s": round(time.time() - t_start, 1), "host": host_info(), "transitions": transitions,
                 "out": str(out), "argv": sys.argv[1:] if argv is None else argv},
     }
     if args.backend == "ray":
         results["run"]["backend"] = "ray"
         results["run"]["ray"] = {n: state["configs"][n].get("ray", []) for n in names}
-    if physics is not None:
-        results["run"]["active_transitions"] = physics.stats()
-        physics.close()
-    model.close()
-    _ray_shutdown(args)
+    if active_transitions is not None:
+        results["run"]["active_transitions"] = active_transitions
     table = models_note(config["model"]) + "\n\n" + format_tables(configs, state["references"])
     if sides is not None:
         table += "\n" + sides_line(sides, target_aware=EXTENSION in state["results"]) + "\n"
@@ -383,13 +322,6 @@ def main(argv: list[str] | None = None) -> dict:
     print(table)
     print(f"results: {out / 'results.json'}   TensorBoard: tensorboard --logdir {out / 'tb'}")
     return results
-
-
-def _ray_shutdown(args: Args) -> None:
-    if args.backend == "ray":
-        from qdsega_torch.runs.distributed import ray_shutdown
-
-        ray_shutdown()
 
 
 if __name__ == "__main__":
