@@ -312,7 +312,9 @@ def test_the_fixed_target_recipe_runs_with_active_measurement_and_records_it(mod
     """A small run (the learned model a tiny fit, a quasi-static stand-in for the measuring physics; the
     final replay is real physics): each method refits its own model, the rounds are in the results."""
     recipe = _recipe("fixed_target")
-    monkeypatch.setattr(recipe, "make_transition_model",
+    from qdsega_torch.runs import configuration
+
+    monkeypatch.setattr(configuration, "make_transition_model",
                         lambda kind, **kw: model if kind == "learned" else truth)
     out = tmp_path / "run"
     results = recipe.main(["--preset", "smoke", "--model", "learned", "--experiments", "1", "--generations", "2",

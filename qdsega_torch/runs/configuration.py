@@ -18,12 +18,14 @@ after every generation, and either resumes the other's checkpoint.
 from __future__ import annotations
 
 import dataclasses
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
 from envs.task import TaskConfig
+from envs.transitions.models import make_transition_model
 
 from ..qdsega import QDSEGA, QDSEGAConfig
 from .recipe_run import Interrupted, handle_signals, progress_bar, resume_command
@@ -116,10 +118,6 @@ def open_models(run: RunContext, kind: str, *, workers: int | None, cache_dir: s
     """The run's training model (``--model kind``; ``workers`` measuring processes, default every core)
     and, with ``active`` (an ``ActiveConfig`` as a dict, ``--active-*``), what active measurement needs:
     the physics model on the same cache as the truth. Both are owned by ``run`` (closed when it ends)."""
-    import os
-
-    from envs.transitions.models import make_transition_model
-
     workers = workers or os.cpu_count() or 1
     model = run.own(make_transition_model(kind, workers=workers, cache_dir=cache_dir or None))
     if not active:
