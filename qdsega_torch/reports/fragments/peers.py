@@ -1,0 +1,201 @@
+"""Generated block: QDSEGA beside its peers (SB3 PPO, an EvoTorch GA, our TorchRL PPO, the named gaits)
+on the fixed and the moving target, every score in full physics, every method's physics cost counted.
+
+Sources (committed, each beside its ``options.json``; the commands in the README's "Peers at an
+equal physics budget"):
+
+- ``docs/results/peers-fixed-20k`` and ``peers-moving-20k``: ``recipes/peers.py``, 4 seeds, 20,000
+  full-physics steps a (task, method, seed);
+- ``docs/results/torchrl_ppo-moving-20k``: ``recipes/torchrl_ppo.py --env physics``, 4 seeds, 20,000
+  frames (it has the moving target only);
+- QDSEGA's runs: the paper protocol on the learned model and the physics-measured 4 x 10 run (fixed
+  target); the 16 x 100 reproduce run on the quasi-static model and the default main job (moving).
+
+A measured transition pair counts as one physics step (its settle, like a reset's, is not a step);
+a run's pairs are shared by all its experiments, so QDSEGA's cost is given for the whole run, and
+per experiment as its evaluation steps plus an equal share of the pairs.
+"""
+
+from __future__ import annotations
+
+from ...stats.resampling import mean_ci, permutation_test
+from ..registry import fragment
+
+PEERS_FIXED = "docs/results/peers-fixed-20k/results.json"
+PEERS_MOVING = "docs/results/peers-moving-20k/results.json"
+TORCHRL_MOVING = "docs/results/torchrl_ppo-moving-20k/results.json"
+QDSEGA_LEARNED = "docs/results/fixed_target-learned-paper-100x200/results.json"
+QDSEGA_MEASURED = "docs/results/fixed_target-physics-4x10/results.json"
+QDSEGA_MOVING = "docs/results/moving_target-default/results.json"
+QDSEGA_MOVING_16 = "docs/results/moving_target-reproduce-16x100/results.json"
+PEER_NAMES = {"sb3-ppo": "Stable-Baselines3 PPO", "evotorch-ga": "EvoTorch GA, open-loop cycles k = 2..6"}
+EVALUATION_STEPS = 100
+"""One fixed-target replay episode: at most 100 steps (what each QDSEGA experiment's replay costs)."""
+
+
+def _interval(values: list[float], digits: int = 2) -> str:
+    s = mean_ci(values)
+    if s["ci95"] is None:
+        return f"{s['mean']:.{digits}f}"
+    lo, hi = s["ci95"]
+    return f"{s['mean']:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def _bootstrap(entry: dict, digits: int = 2) -> str:
+    lo, hi = entry["ci"]
+    return f"{entry['estimate']:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def _units(peers: dict, task: str) -> dict[str, list[dict]]:
+    """The peers' results of ``task`` by method, in seed order (a result without ``"task"`` is from a
+    run of the fixed target only, written before the recipe had the moving one)."""
+    by_method: dict[str, list[dict]] = {}
+    for r in peers["results"]:
+        if r.get("task", "fixed") == task:
+            by_method.setdefault(r["method"], []).append(r)
+    return by_method
+
+
+def _unit_wall(peers: dict, r: dict) -> float:
+    """A unit's wall time: under ``run`` (the recipe today) or in the result (older runs)."""
+    if "wall_s" in r:
+        return r["wall_s"]
+    return next(u["wall_s"] for u in peers["run"]["unit_wall_s"]
+                if (u["task"], u["method"], u["seed"]) == (r["task"], r["method"], r["seed"]))
+
+
+def _steps_range(results: list[dict]) -> str:
+    steps = sorted(r["physics_steps"] for r in results)
+    return f"{steps[0]:,}" if steps[0] == steps[-1] else f"{steps[0]:,}-{steps[-1]:,}"
+
+
+def _qdsega_fixed_rows(run: dict, label: str) -> tuple[list[str], dict[str, list[float]]]:
+    pairs = run["run"]["transitions"].get("pairs") or run["run"]["transitions"]["misses"]
+    experiments = sum(run["methods"][m]["experiments"] for m in run["methods"])
+    minutes = run["run"]["elapsed_s"] / 60
+    rows, gains = [], {}
+    for method, m in run["methods"].items():
+        gains[method] = m["final_physics_gain"]
+        share = pairs / experiments + EVALUATION_STEPS
+        rows.append(f"| QDSEGA {method}, {label} | {m['experiments']} experiments | {pairs:,} pairs for the run "
+                    f"({experiments} experiments) + {EVALUATION_STEPS} each; {share:,.0f} an experiment | "
+                    f"{minutes:.0f} min for the run | {_interval(m['final_physics_gain'])} |")
+    return rows, gains
+
+
+@fragment("peers-fixed", PEERS_FIXED, QDSEGA_LEARNED, QDSEGA_MEASURED)
+def peers_fixed(peers: dict, learned: dict, measured: dict) -> str:
+    budget = peers["budget_physics_steps"]
+    lines = ["| method (fixed target, progress reward) | seeds | physics steps | wall time | gain in full physics, "
+             "mean [95% CI] |", "|---|---|---|---|---|"]
+    best_peer, peer_gains = None, {}
+    for method, results in _units(peers, "fixed").items():
+        gains = [r["gain_units"] for r in results]
+        peer_gains[method] = gains
+        wall = sum(_unit_wall(peers, r) for r in results) / len(results) / 60
+        lines.append(f"| {PEER_NAMES[method]} | {len(results)} | {_steps_range(results)} a seed (budget {budget:,}) | "
+                     f"{wall:.1f} min a seed | {_interval(gains)} |")
+        if best_peer is None or mean_ci(gains)["mean"] > mean_ci(peer_gains[best_peer])["mean"]:
+            best_peer = method
+    rows, learned_gains = _qdsega_fixed_rows(learned, "learned model, 100 x 200 (the paper's protocol)")
+    lines += rows
+    rows, _ = _qdsega_fixed_rows(measured, "physics-measured model, 4 x 10")
+    lines += rows
+    for name, ref in peers["references"].items():
+        lines.append(f"| gait `{name}` (open loop, found by `recipes/gait_search.py`) | - | {ref['physics_steps']} | - | "
+                     f"{ref['gain_units']:.2f} |")
+    best = max(learned_gains, key=lambda m: mean_ci(learned_gains[m])["mean"])
+    test = permutation_test(learned_gains[best], peer_gains[best_peer])
+    diff = mean_ci(learned_gains[best])["mean"] - mean_ci(peer_gains[best_peer])["mean"]
+    pairs = learned["run"]["transitions"]["pairs"]
+    experiments = sum(m["experiments"] for m in learned["methods"].values())
+    share = pairs / experiments + EVALUATION_STEPS
+    lines += ["", f"At {budget:,} physics steps a seed the best peer is the {PEER_NAMES[best_peer]} "
+              f"({mean_ci(peer_gains[best_peer])['mean']:.2f} units); QDSEGA {best} on the learned model replays "
+              f"{mean_ci(learned_gains[best])['mean']:.2f} in full physics, {diff:+.2f} units (two-sample "
+              f"permutation test over {len(learned_gains[best])} experiments and {len(peer_gains[best_peer])} "
+              f"seeds, p = {test['p_value']:.4f}). The learned model's {pairs:,} pairs were measured once for all "
+              f"{experiments} of its experiments: {share:,.0f} physics steps an experiment with its replay, "
+              f"{share / budget:.2f}x a peer's budget; one experiment alone would cost {pairs + EVALUATION_STEPS:,}, "
+              f"{(pairs + EVALUATION_STEPS) / budget:.1f}x."]
+    return "\n".join(lines)
+
+
+def _per_experiment(entry: dict) -> tuple[list[float], list[float]]:
+    """One QDSEGA configuration's Ahead % and max gain per experiment, from its physics episodes'
+    bearing counts (``[experiment][episode][Left, Ahead, Right]``) and max gains."""
+    physics = entry["per_episode"]["physics"]
+    ahead = [100.0 * sum(c[1] for c in episodes) / sum(sum(c) for c in episodes) for episodes in physics["counts"]]
+    gains = [sum(g) / len(g) for g in physics["max_gain"]]
+    return ahead, gains
+
+
+def _qdsega_moving(run: dict, label: str) -> tuple[list[str], dict[str, tuple[list[float], list[float]]]]:
+    """The rows of one QDSEGA moving-target run (bootstrap intervals over experiments, as in Tables
+    1-2) and each learner's per-experiment (Ahead %, max gain)."""
+    stats = run["statistics"]["physics"]["configs"]
+    rows, learners = [], {}
+    entries = [(f"QDSEGA {method}, {adjustment.replace('_', ' ')}", "posture", "one per experiment",
+                run["configs"][method][adjustment], s)
+               for method, configs in stats.items() for adjustment, s in configs.items()]
+    aware = run["statistics"]["extension"]["physics"]["configs"]["proposed"].get("target_aware")
+    if aware is not None:
+        entries.append(("QDSEGA proposed, with adjustment, target-aware state [ours]", "posture, target bin", "both",
+                        run["extension"]["proposed/with_adjustment/target-aware"], aware))
+    for name, observation, side, entry, s in entries:
+        name = f"{name}; {label}"
+        rows.append(f"| {name} | {observation} | {side} | {s['experiments']} | (the run's) | "
+                    f"{_bootstrap(s['ahead'], 1)} | {_bootstrap(s['max_gain'])} |")
+        learners[name] = _per_experiment(entry)
+    return rows, learners
+
+
+def _moving_cost(run: dict) -> str:
+    transitions = run["run"]["transitions"]
+    training = (f"{transitions['misses']:,} measured pairs" if run["model"] == "physics"
+                else f"no physics in training ({run['model']} model)")
+    return (f"| (this QDSEGA run: {run['config']['experiments']} experiments x {run['config']['generations']} "
+            f"generations a configuration) | | | | {training}; its evaluation and correction episodes in physics; "
+            f"{run['run']['elapsed_s'] / 60:.0f} min | | |")
+
+
+@fragment("peers-moving", PEERS_MOVING, TORCHRL_MOVING, QDSEGA_MOVING, QDSEGA_MOVING_16)
+def peers_moving(peers: dict, torchrl: dict, main: dict, reproduce: dict) -> str:
+    budget = peers["budget_physics_steps"]
+    lines = ["| method (moving target, adjusted reward) | observation | target side | seeds | physics steps | "
+             "Ahead % in full physics [95% CI] | max gain [95% CI] |", "|---|---|---|---|---|---|---|"]
+    learners: dict[str, tuple[list[float], list[float]]] = {}
+    for method, results in _units(peers, "moving").items():
+        aware = method == "sb3-ppo"
+        wall = sum(_unit_wall(peers, r) for r in results) / len(results) / 60
+        ahead, gains = [r["ahead_pct"] for r in results], [r["max_gain"] for r in results]
+        learners[PEER_NAMES[method]] = ahead, gains
+        lines.append(f"| {PEER_NAMES[method]} | {'posture, pose, target' if aware else 'none (open loop)'} | "
+                     f"{'both' if aware else 'one per seed'} | {len(results)} | {_steps_range(results)} a seed, "
+                     f"{wall:.1f} min | {_interval(ahead, 1)} | {_interval(gains)} |")
+    seeds = torchrl["seeds"]
+    steps = [s["env_steps"] + s["physics"]["episodes"] * EVALUATION_STEPS for s in seeds.values()]
+    ahead, gains = [s["physics"]["ahead"] for s in seeds.values()], [s["physics"]["max_gain"] for s in seeds.values()]
+    learners["TorchRL PPO"] = ahead, gains
+    lines.append(f"| TorchRL PPO (`recipes/torchrl_ppo.py --env physics`) | posture, target distance and bearing | both | "
+                 f"{len(seeds)} | {max(steps):,} a seed at most | {_interval(ahead, 1)} | {_interval(gains)} |")
+    for run, label in ((reproduce, "quasi-static model, 16 x 100"), (main, "the default main job")):
+        rows, found = _qdsega_moving(run, label)
+        lines += rows + [_moving_cost(run)]
+        learners.update(found)
+    for name, ref in reproduce["references"].items():
+        lines.append(f"| reference: {name} | | both | - | - | {ref['ahead']:.1f} | {ref['max_gain']:.2f} |")
+    ranked = sorted(learners, key=lambda n: -mean_ci(learners[n][0])["mean"])
+    best, second = ranked[:2]
+    test = permutation_test(learners[best][0], learners[second][0])
+    oracle = reproduce["references"]["oracle"]["ahead"]
+    lines += ["", f"Peers: {budget:,} full-physics steps a seed, their {peers['options']['episodes']} evaluation "
+              "episodes included; TorchRL PPO: its frames plus its evaluation episodes. QDSEGA: bootstrap intervals "
+              "over its experiments, as in Tables 1-2; the references as the 16 x 100 run measured them, on its "
+              "episodes.", "",
+              f"Most Ahead: {best} ({mean_ci(learners[best][0])['mean']:.1f} %), then {second} "
+              f"({mean_ci(learners[second][0])['mean']:.1f} %): {test['difference']:+.1f} points, two-sample "
+              f"permutation test p = {test['p_value']:.4f} ({len(learners[best][0])} against "
+              f"{len(learners[second][0])} seeds or experiments); the oracle, which knows the target's path, keeps it "
+              f"Ahead {oracle:.1f} %."]
+    return "\n".join(lines)
