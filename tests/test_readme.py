@@ -93,8 +93,9 @@ EXPECTED_STDOUT = {
     "StepCounter()).rollout(3)": "torch.Size([8, 3, 1])\ntorch.Size([2, 3, 1])\n",
     # the Gymnasium block: the action space, the step index after 3 steps and the info; PPO's steps
     'gym.make("qdsega/LeggedRobot-v0"': "[4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4] [3] {'model': 'physics'}\n64\n",
-    # the public API block: a greedy gain per experiment and their Q-tables, then a 5-step rollout of 4 robots
-    "qtable_policy(qdsega.population[0]": "torch.Size([2]) torch.Size([2, 10, 10])\ntorch.Size([4, 5, 1])\n",
+    # the public API block: the operators' shapes, a gain per experiment and their Q-tables, a 5-step physics rollout
+    "qtable_policy(qdsega.population[0]": ("torch.Size([3, 6, 6]) torch.Size([3, 6, 12])\ntorch.Size([2]) "
+                                           "torch.Size([2, 10, 10])\ntorch.Size([5, 1])\n"),
 }
 """What a README block prints (its distinct lines), by a line of its code: running is not enough."""
 
