@@ -6,7 +6,7 @@ from envs import TRANSITION_MODELS, make_transition_model
 
 
 def test_model_names():
-    assert TRANSITION_MODELS == ("physics", "quasi-static", "learned")
+    assert tuple(TRANSITION_MODELS) == ("physics", "quasi-static", "learned")  # the registry, in --help order
 
 
 @pytest.mark.parametrize("kind", ["mujoco", "Physics", ""])
