@@ -22,7 +22,7 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 from envs.task import TaskConfig
 from envs.transitions.models import make_transition_model
@@ -30,6 +30,11 @@ from envs.transitions.models import make_transition_model
 from ..qdsega import QDSEGA, QDSEGAConfig
 from .recipe_run import Interrupted, handle_signals, progress_bar, resume_command
 from .training_loop import run_generations
+
+if TYPE_CHECKING:
+    from envs.transitions.protocol import TransitionModel
+
+    from ..active_measurement import ActiveConfig
 
 BACKENDS = ("local", "ray")
 """Where a configuration's experiments train: this process, or shards on a Ray cluster."""
@@ -109,8 +114,8 @@ class ActiveTraining:
     """Active measurement while a configuration trains (``--active``): its options and the truth
     (a physics model) the refitted model is measured against."""
 
-    config: "object"  # qdsega_torch.active_measurement.ActiveConfig
-    truth: object  # a physics TransitionModel
+    config: ActiveConfig
+    truth: TransitionModel  # physics
 
 
 def open_models(run: RunContext, kind: str, *, workers: int | None, cache_dir: str | None,
