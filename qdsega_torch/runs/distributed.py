@@ -141,49 +141,6 @@ def merge_records(records: Sequence[GenerationRecord]) -> GenerationRecord:
     )
 
 
-def train_shard(experiment_ids: list[int], *, config: dict, seed: int, state: dict | None = None,
-                cache_dir: str | None = None, model: str = "physics", qlearning_backend: str = "auto",
-                device: str = "cpu") -> dict:
-    """Train the experiments ``experiment_ids`` of one QDSEGA configuration (``config``: a
-    ``QDSEGAConfig.to_dict()``) to its last generation, in this process (a Ray task), on the
-    transition model named ``model`` (:func:`envs.make_transition_model`; physics with
-    ``workers=1`` and ``cache_dir``).
-
-    ``state``: this shard's slice of a checkpointed state to continue from. Returns
-    ``{"records": [GenerationRecord per generation run], "hits": [...], "misses": [...]
-    (the model's cumulative counts after each generation), "state": the final state_dict,
-    "transitions": the model's stats()}``. No TensorBoard, no checkpoint: the driver does both."""
-    from envs.transitions.models import make_transition_model
-
-    from ..qdsega import QDSEGA, QDSEGAConfig
-
-    torch.set_num_threads(1)
-    cfg = QDSEGAConfig.from_dict(config)
-    transitions = make_transition_model(model, workers=1, cache_dir=cache_dir)
-    try:
-        runner = QDSEGA(cfg, transitions, experiments=list(experiment_ids), seed=seed,
-                        backend=qlearning_backend, device=device)
-        if state is not None:
-            runner.load_state_dict(state)
-        records, hits, misses = [], [], []
-        while runner.generation < cfg.generations:
-            records.append(runner.step(evolve=runner.generation + 1 < cfg.generations))
-            hits.append(transitions.hits)
-            misses.append(transitions.misses)
-        if cache_dir is not None and model == "physics":
-            transitions.flush()
-        return {"records": records, "hits": hits, "misses": misses, "state": runner.state_dict(),
-                "transitions": transitions.stats()}
-    finally:
-        transitions.close()
-
-
-def train_shard_task(shard: tuple[list[int], dict | None], **kwargs) -> dict:
-    """:func:`train_shard` for :func:`map_shards`: ``shard`` is ``(experiment_ids, state or None)``."""
-    ids, state = shard
-    return train_shard(ids, state=state, **kwargs)
-
-
 class ShardRunner:
     """One shard of a configuration's experiments, kept alive across generations (a Ray actor in
     :func:`run_generations_ray`): its QDSEGA runner and transition model are built once, and
@@ -230,6 +187,22 @@ MAX_SHARD_RESTARTS = 3
 """How many times in a row one generation is retried after a shard's process died (Ray's
 ``RayActorError``) before the run gives up: each retry rebuilds every shard from the last
 checkpointed generation."""
+
+
+def train_shard(experiment_ids: list[int], *, config: dict, seed: int, state: dict | None = None,
+                **shard_options) -> dict:
+    """A :class:`ShardRunner` run to its last generation in this process: ``{"records": [GenerationRecord
+    per generation run], "hits": [...], "misses": [...] (the model's cumulative counts after each),
+    "state": the final state_dict, "transitions": the model's stats()}`` (what a shard's actor hands
+    the driver, gathered; no TensorBoard, no checkpoint)."""
+    shard = ShardRunner(experiment_ids, config=config, seed=seed, state=state, **shard_options)
+    try:
+        outs = [shard.step() for _ in range(shard.runner.generation, shard.config.generations)]
+        return {"records": [o["record"] for o in outs], "hits": [o["hits"] for o in outs],
+                "misses": [o["misses"] for o in outs], "state": outs[-1]["state"] if outs else shard.runner.state_dict(),
+                "transitions": shard.transitions.stats()}
+    finally:
+        shard.close()
 
 
 def run_generations_ray(config: dict, *, experiments: int, seed: int, name: str, progress: dict, writer_dir: Path,
@@ -317,5 +290,5 @@ def run_generations_ray(config: dict, *, experiments: int, seed: int, name: str,
 
 
 __all__ = ["ray_init", "ray_shutdown", "available_cpus", "shard_experiments", "map_shards", "slice_state",
-           "merge_states", "merge_records", "train_shard", "train_shard_task", "ShardRunner", "MAX_SHARD_RESTARTS",
+           "merge_states", "merge_records", "train_shard", "ShardRunner", "MAX_SHARD_RESTARTS",
            "run_generations_ray", "RAY_MISSING"]
