@@ -1,4 +1,5 @@
-"""PPO on the moving-target task with TorchRL's own PPO: the baseline's entry point.
+"""PPO on the moving-target task (or, with ``--target fixed``, Fig. 2's fixed target) with TorchRL's own
+PPO: the baseline's entry point.
 
 The policy picks the next posture: 12 independent 4-way categoricals (one per leg), so an action is
 12 int64 genes, exactly the envs' ``MultiCategorical`` action. It sees a flat float vector built by
@@ -15,9 +16,11 @@ checkpointed seed from :mod:`qdsega_torch.runs.ppo_run`. Training uses ``ClipPPO
   math; ``learned``: the shipped network fitted to measured pairs), or
 - ``--env physics``: a ``ParallelEnv`` of full-physics ``LeggedRobotEnv``.
 
-After training, the greedy (mode) policy is evaluated for ``--episodes`` episodes in full physics
-and on the model with :mod:`qdsega_torch.evaluation.measures` (Left / Ahead / Right % after the target
-starts moving, and the max gain), as in the QDSEGA recipe.
+After training, the greedy (mode) policy is evaluated in full physics and on the model: on the moving
+target for ``--episodes`` episodes with :mod:`qdsega_torch.evaluation.measures` (Left / Ahead / Right %
+after the target starts moving, and the max gain), as in the QDSEGA recipe; on the fixed target by
+the gain of one episode from the start posture (paper units; 40 = the fastest gait), as Fig. 2's
+physics replay of QDSEGA's controllers.
 
 Outputs in ``--out`` (default ``runs/torchrl_ppo-<timestamp>``): TensorBoard events
 (``train/*``, ``eval/physics/*``, ``eval/model/*``), ``config.json``, ``options.json``, ``checkpoint.pt`` and
@@ -47,6 +50,7 @@ Run::
     .venv/bin/python recipes/torchrl_ppo.py --preset smoke            # < 1 min
     .venv/bin/python recipes/torchrl_ppo.py --reward adjusted          # default preset (minutes, see --preset)
     .venv/bin/python recipes/torchrl_ppo.py --env physics --num-envs 2 --total-frames 4000
+    .venv/bin/python recipes/torchrl_ppo.py --target fixed --env physics --num-envs 2 --total-frames 20000 --seeds 4
     .venv/bin/python recipes/torchrl_ppo.py --resume runs/torchrl_ppo-...       # continue a stopped run
     .venv/bin/python recipes/torchrl_ppo.py --preset smoke --seeds 4 --backend ray
     .venv/bin/tensorboard --logdir runs
@@ -144,16 +148,19 @@ def main(argv=None) -> dict:
     atomic_write_json(out / "results.json", results)
 
     rows = [(str(s), done[s]["result"]) for s in seeds] + ([("mean", results["mean"])] if args.seeds > 1 else [])
-    print(f"\nPPO ({args.preset}, env={args.env}, model={args.model}, reward={args.reward}, seeds={seeds}): "
-          f"{sum(done[s]['result']['env_steps'] for s in seeds)} env steps, {time.perf_counter() - t_start:.1f} s")
-    print(f"{'greedy policy':<20}{'seed':>6}{'left %':>8}{'ahead %':>9}{'right %':>9}{'max gain':>10}{'± std':>8}"
-          f"{'episodes':>10}")
+    print(f"\nPPO ({args.preset}, {args.target} target, env={args.env}, model={args.model}, reward={args.reward}, "
+          f"seeds={seeds}): {sum(done[s]['result']['env_steps'] for s in seeds)} env steps, "
+          f"{time.perf_counter() - t_start:.1f} s")
+    fixed = args.target == "fixed"
+    print(f"{'greedy policy':<20}{'seed':>6}" + (f"{'gain':>10}{'steps':>8}" if fixed else
+          f"{'left %':>8}{'ahead %':>9}{'right %':>9}{'max gain':>10}{'± std':>8}{'episodes':>10}"))
     for label, r in rows:
         for name in ("physics", "model"):
             s = r[name]
             shown = "physics" if name == "physics" else f"{args.model} model"
-            print(f"{shown:<20}{label:>6}{s['left']:>8.1f}{s['ahead']:>9.1f}{s['right']:>9.1f}{s['max_gain']:>10.2f}"
-                  f"{s['max_gain_std']:>8.2f}{s['episodes']:>10.0f}")
+            print(f"{shown:<20}{label:>6}" + (f"{s['gain_units']:>10.2f}{s['steps']:>8.0f}" if fixed else
+                  f"{s['left']:>8.1f}{s['ahead']:>9.1f}{s['right']:>9.1f}{s['max_gain']:>10.2f}"
+                  f"{s['max_gain_std']:>8.2f}{s['episodes']:>10.0f}"))
     print(f"results: {out / 'results.json'}")
     return results
 

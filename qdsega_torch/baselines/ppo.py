@@ -264,6 +264,18 @@ def greedy_episodes(env: EnvBase, actor, *, episodes: int, max_steps: int, hold_
     return summarize(measures)
 
 
+def greedy_gain(env: EnvBase, actor, *, max_steps: int) -> dict:
+    """One greedy (mode) episode of ``actor`` on ``env`` (unbatched, or a batch of one) from its
+    reset, on the fixed target: ``{"gain_units"}``, the distance closed toward the target
+    ``d(0) - d(end)`` (paper units, 4 decimals; as Fig. 2's physics replay measures QDSEGA's
+    controllers), and ``{"steps"}``, the episode's env steps (it may end early by a fall)."""
+    with torch.no_grad(), set_exploration_type(ExplorationType.MODE):
+        rollout = env.rollout(max_steps, actor, break_when_any_done=True).reshape(-1)
+    start = float(rollout[0]["target_distance"].reshape(()))
+    end = float(rollout[-1]["next", "target_distance"].reshape(()))
+    return {"gain_units": round(start - end, 4), "steps": int(rollout.shape[0])}
+
+
 def greedy_batch_episodes(env: EnvBase, actor, *, max_steps: int, hold_steps: int) -> dict:
     """One greedy (mode) episode per robot of a batched ``env`` ``[B]``, rolled together; each
     robot's row is cut at its first episode end. Summarised like :func:`greedy_episodes`."""
@@ -291,6 +303,6 @@ def mean_of(results: list):
 
 __all__ = [
     "DISTANCE_SCALE", "LOGGED_LOSSES", "PerLegCategorical", "TaskFeatures", "capture_rollout",
-    "greedy_batch_episodes", "greedy_episodes", "make_actor_critic", "mean_of", "ppo_epochs", "restore_rollout",
-    "seed_torch", "with_task_features",
+    "greedy_batch_episodes", "greedy_episodes", "greedy_gain", "make_actor_critic", "mean_of", "ppo_epochs",
+    "restore_rollout", "seed_torch", "with_task_features",
 ]

@@ -1,4 +1,5 @@
-"""TorchRL PPO on the moving-target task: the envs, one seed's training loop and the greedy evaluation.
+"""TorchRL PPO on either task (``args.target``: the moving target of Tables 1-2, or the fixed target of
+Fig. 2): the envs, one seed's training loop and the greedy evaluation.
 
 The run plumbing (option checks, output folders, checkpoint files, signals, Ray) lives in
 :mod:`qdsega_torch.runs.ppo_run`; here are the computations it drives, on an options object with the
@@ -8,7 +9,10 @@ fields of :class:`qdsega_torch.runs.ppo_run.PPOArgs` (``reward``, ``max_steps``,
   ``PostureModelEnv``, or ``LeggedRobotEnv`` alone or in a ``ParallelEnv``), with the task features.
 - :func:`train_and_evaluate`: one seed trained (collector batches, GAE, clipped PPO updates,
   TensorBoard scalars), continued from a saved state when given one, then its greedy policy
-  evaluated by :func:`evaluate_physics` and :func:`evaluate_model`.
+  evaluated by :func:`evaluate_physics` and :func:`evaluate_model`: on the moving target Left /
+  Ahead / Right % and the max gain over ``args.episodes`` episodes; on the fixed target the gain
+  ``d(0) - d(end)`` of one episode from the start posture (the envs are deterministic there, so
+  more episodes would replay it), as Fig. 2's physics replay and the peers measure it.
 - :func:`iteration_seed`: the physics envs' seed at the start of an iteration.
 """
 
@@ -31,8 +35,8 @@ from envs import LeggedRobotEnv, PostureModelEnv, TaskConfig
 from envs.transitions.models import make_transition_model
 
 from .ppo import (
-    capture_rollout, greedy_batch_episodes, greedy_episodes, make_actor_critic, ppo_epochs, restore_rollout, seed_torch,
-    with_task_features,
+    capture_rollout, greedy_batch_episodes, greedy_episodes, greedy_gain, make_actor_critic, ppo_epochs,
+    restore_rollout, seed_torch, with_task_features,
 )
 
 __all__ = ["make_model_env", "make_physics_env", "evaluate_physics", "evaluate_model", "iteration_seed",
@@ -41,42 +45,52 @@ __all__ = ["make_model_env", "make_physics_env", "evaluate_physics", "evaluate_m
 
 # ============================================================================ envs
 def make_model_env(batch: int, model, args, seed: int) -> TransformedEnv:
-    env = PostureModelEnv(batch, model=model, target="moving", reward=args.reward, max_steps=args.max_steps, seed=seed)
+    env = PostureModelEnv(batch, model=model, target=args.target, reward=args.reward, max_steps=args.max_steps,
+                          seed=seed)
     return with_task_features(env, max_steps=args.max_steps)
 
 
-def _physics_env(reward: str, max_steps: int) -> LeggedRobotEnv:
-    return LeggedRobotEnv(target="moving", reward=reward, max_steps=max_steps)
+def _physics_env(target: str, reward: str, max_steps: int) -> LeggedRobotEnv:
+    return LeggedRobotEnv(target=target, reward=reward, max_steps=max_steps)
 
 
 def make_physics_env(args, seed: int, *, parallel: int = 0) -> TransformedEnv:
     if parallel:
         # use_buffers=False: with shared buffers TorchRL's main process spin-polls its workers and
         # takes a core from them (benchmarks/env.py measures both)
-        creator = EnvCreator(lambda: _physics_env(args.reward, args.max_steps))
+        creator = EnvCreator(lambda: _physics_env(args.target, args.reward, args.max_steps))
         env = ParallelEnv(parallel, creator, use_buffers=False, mp_start_method="spawn" if os.name == "nt" else "fork")
     else:
-        env = _physics_env(args.reward, args.max_steps)
+        env = _physics_env(args.target, args.reward, args.max_steps)
     env.set_seed(seed)
     return with_task_features(env, max_steps=args.max_steps)
 
 
 # ============================================================================ evaluation
 def evaluate_physics(actor, args, seed: int) -> dict:
-    """``args.episodes`` greedy episodes of one full-physics robot, one after the other."""
+    """The greedy policy in one full-physics robot: ``args.episodes`` episodes one after the other on
+    the moving target (:func:`~qdsega_torch.baselines.ppo.greedy_episodes`), one on the fixed target
+    (:func:`~qdsega_torch.baselines.ppo.greedy_gain`)."""
     env = make_physics_env(args, seed)
-    summary = greedy_episodes(env, actor, episodes=args.episodes, max_steps=args.max_steps,
-                              hold_steps=TaskConfig().hold_steps)
-    env.close()
-    return summary
+    try:
+        if args.target == "fixed":
+            return greedy_gain(env, actor, max_steps=args.max_steps)
+        return greedy_episodes(env, actor, episodes=args.episodes, max_steps=args.max_steps,
+                               hold_steps=TaskConfig().hold_steps)
+    finally:
+        env.close()
 
 
 def evaluate_model(actor, model, args, seed: int) -> dict:
-    """``args.episodes`` greedy episodes on the model: that many robots in one batched env."""
-    env = make_model_env(args.episodes, model, args, seed)
-    summary = greedy_batch_episodes(env, actor, max_steps=args.max_steps, hold_steps=TaskConfig().hold_steps)
-    env.close()
-    return summary
+    """The greedy policy on the model: ``args.episodes`` robots in one batched env on the moving
+    target, one robot on the fixed target (the same measures as :func:`evaluate_physics`)."""
+    env = make_model_env(1 if args.target == "fixed" else args.episodes, model, args, seed)
+    try:
+        if args.target == "fixed":
+            return greedy_gain(env, actor, max_steps=args.max_steps)
+        return greedy_batch_episodes(env, actor, max_steps=args.max_steps, hold_steps=TaskConfig().hold_steps)
+    finally:
+        env.close()
 
 
 # ============================================================================ one seed
@@ -204,7 +218,7 @@ def train_and_evaluate(args, seed: int, out: Path, *, state: dict | None, save_s
     on_model = evaluate_model(actor, model, args, seed=seed + 2)
     t_model = time.perf_counter() - t3
     for name, summary in (("physics", on_physics), ("model", on_model)):
-        for key in ("left", "ahead", "right", "max_gain"):
+        for key in ("gain_units",) if args.target == "fixed" else ("left", "ahead", "right", "max_gain"):
             writer.add_scalar(f"eval/{name}/{key}", summary[key], frames)
     writer.flush()
     writer.close()

@@ -50,6 +50,10 @@ class PPOArgs:
     model: str = "physics"
     """Transition model of --env model and the model evaluation: ``physics`` (PyBullet), ``quasi-static``
     or ``learned``."""
+    target: str = "moving"
+    """Task: ``moving`` (Tables 1-2's moving target; scored by Left / Ahead / Right % and the max gain over
+    ``--episodes`` episodes) or ``fixed`` (Fig. 2's fixed target; scored by the gain of one episode from the
+    start posture, as QDSEGA's physics replay)."""
     reward: str = "progress"
     """Reward: ``progress`` (the paper's "without adjustment") or ``adjusted`` (its eqs. 1-6)."""
     total_frames: int = 3072
@@ -61,7 +65,8 @@ class PPOArgs:
     max_steps: int = 100
     """Episode length, in training and in evaluation."""
     episodes: int = 10
-    """Evaluation episodes of the greedy policy, in physics and on the model (each)."""
+    """Evaluation episodes of the greedy policy on the moving target, in physics and on the model (each);
+    the fixed target takes one."""
     seed: int = 0
     """Seeds torch, the envs' target sides and the minibatch order."""
     lr: float = 1e-3
@@ -113,8 +118,8 @@ PRESETS = {
         ppo_epochs=2, minibatch_size=32, hidden=64, workers=1,
     ),
 }
-CHOICES = {"preset": tuple(PRESETS), "env": ("model", "physics"), "model": TRANSITION_MODELS, "reward": tuple(REWARDS),
-           "backend": ("local", "ray")}
+CHOICES = {"preset": tuple(PRESETS), "env": ("model", "physics"), "model": TRANSITION_MODELS,
+           "target": ("moving", "fixed"), "reward": tuple(REWARDS), "backend": ("local", "ray")}
 RUN_ONLY = PPOArgs.RUN_ONLY
 POSITIVE_INTS = ("total_frames", "frames_per_batch", "num_envs", "max_steps", "episodes", "ppo_epochs",
                  "minibatch_size", "hidden", "workers", "seeds")
@@ -175,8 +180,13 @@ def parse_args(argv=None, *, description: str = "", cls: type = PPOArgs) -> PPOA
 
 
 def effective_config(args: PPOArgs) -> dict:
-    """What the run computes (saved with the results; its fingerprint guards the checkpoints)."""
-    return {k: v for k, v in dataclasses.asdict(args).items() if k not in RUN_ONLY}
+    """What the run computes (saved with the results; its fingerprint guards the checkpoints). The
+    moving target (the only task before ``--target``) leaves ``target`` out, so runs saved before the
+    option resume and compare as they did."""
+    config = {k: v for k, v in dataclasses.asdict(args).items() if k not in RUN_ONLY}
+    if config["target"] == "moving":
+        del config["target"]
+    return config
 
 
 class _NoStop:
