@@ -113,6 +113,52 @@ def test_per_leg_policy_matches_action_spec():
     assert torch.equal(a, b) and torch.equal(a, out["logits"].argmax(-1))
 
 
+# ============================================================================ the fixed target
+def test_greedy_gain_scores_the_fixed_target_as_the_peers_do():
+    """The fixed target's score is Fig. 2's gain: the fastest gait, replayed through the TorchRL physics
+    env and ``greedy_gain``, gains what the peers' Gymnasium measurement committed for it."""
+    from envs.gaits import GAITS
+    from qdsega_torch.baselines.ppo import greedy_gain
+    from qdsega_torch.baselines.ppo_training import make_physics_env
+    from qdsega_torch.runs.ppo_run import PPOArgs
+
+    cycle = GAITS["fastest"]()
+
+    def gait(td):
+        td["action"] = cycle[int(td["step_index"]) % len(cycle)]
+        return td
+
+    env = make_physics_env(PPOArgs(target="fixed", env="physics"), seed=0)
+    try:
+        score = greedy_gain(env, gait, max_steps=100)
+    finally:
+        env.close()
+    committed = json.loads((REPO / "docs/results/peers-fixed-20k/results.json").read_text())
+    reference = committed["references"]["fastest"]  # it reaches the target's reach before step 100
+    assert score == {"gain_units": pytest.approx(reference["gain_units"], abs=1e-3), "steps": reference["physics_steps"]}
+
+
+def test_fixed_target_smoke_reports_gains(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, str(RECIPE), "--preset", "smoke", "--target", "fixed", "--model", "learned",
+                           "--out", str(out)], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    results = json.loads((out / "results.json").read_text())
+    assert results["config"]["target"] == "fixed"
+    for where in ("physics", "model"):  # one episode from the start posture, its steps counted
+        assert set(results[where]) == {"gain_units", "steps"}
+        assert 1 <= results[where]["steps"] <= results["config"]["max_steps"]
+    assert "fixed target" in proc.stdout and "gain" in proc.stdout
+
+
+def test_the_moving_target_leaves_target_out_of_the_config():
+    """Runs saved before ``--target`` (moving only) keep their config and checkpoint fingerprints."""
+    from qdsega_torch.runs.ppo_run import PPOArgs, effective_config
+
+    assert "target" not in effective_config(PPOArgs())
+    assert effective_config(PPOArgs(target="fixed"))["target"] == "fixed"
+
+
 # ============================================================================ config validation, refusals
 def _ppo_run():
     from qdsega_torch.runs import ppo_run
@@ -122,6 +168,7 @@ def _ppo_run():
 
 @pytest.mark.parametrize("argv, words", [
     (["--reward", "nope"], ["--reward", "nope", "progress"]),
+    (["--target", "arc"], ["--target", "arc", "moving, fixed"]),
     (["--env", "mujoco"], ["--env", "mujoco", "physics"]),
     (["--preset", "huge"], ["--preset", "huge", "smoke"]),
     (["--total-frames", "0"], ["--total-frames", "0", ">= 1"]),
