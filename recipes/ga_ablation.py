@@ -24,7 +24,6 @@ import dataclasses
 import sys
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import ClassVar
 
 import torch
@@ -37,6 +36,7 @@ from qdsega_torch.ga.generation import GAConfig
 from qdsega_torch.paper import THRESHOLD
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain
 from qdsega_torch.runs.options import preset_values
+from qdsega_torch.runs.run_args import DEFAULT_CACHE_DIR, StudyArgs
 from qdsega_torch.learning.qlearning import QLearningConfig
 from qdsega_torch.runs.recipe_run import (
     Interrupted, atomic_write_json, handle_signals, host_info, open_checkpointed_run, parse_dataclass_args, progress_bar,
@@ -44,7 +44,6 @@ from qdsega_torch.runs.recipe_run import (
 )
 from qdsega_torch.stats.ga_ablation import format_table, summarize
 
-ROOT = Path(__file__).resolve().parents[1]
 
 VARIANTS: dict[str, dict] = {
     "paper-ga": {},                                        # today's defaults: 2 elites, tournaments of 2
@@ -73,38 +72,25 @@ worth apart from one Q-learning run's luck (``qdsega.relearn_gain``)."""
 
 
 @dataclass
-class Args:
-    """Options of the GA ablation (``None`` = the preset's value)."""
+class Args(StudyArgs):
+    """Options of the GA ablation (``None`` = the preset's value): the sizes, seed and output folder
+    every study has (:class:`~qdsega_torch.runs.run_args.StudyArgs`), and these."""
 
     RUN_ONLY: ClassVar[tuple[str, ...]] = ("cache_dir",)
     """Where and how the run is done, not what it computes: these may change on ``--resume``."""
 
     preset: str = "default"
     """``smoke`` (tests), ``default`` (8 experiments x 100 generations) or ``paper`` (100 x 200)."""
+    seed: int = 3
+    """Base seed (experiment b of every variant shares it)."""
     variants: list[str] = field(default_factory=lambda: list(VARIANTS))
     """Variants to run (names of ``VARIANTS``)."""
     crossover: str = "uniform"
     """``uniform`` (conventional) or ``neighboring`` (proposed)."""
     model: str = "quasi-static"
     """Transition model for learning: ``quasi-static``, ``physics`` or ``learned``."""
-    experiments: int | None = None
-    """Experiments per variant."""
-    generations: int | None = None
-    """GA generations."""
-    population: int | None = None
-    """Individuals n (the paper: 50)."""
-    trials: int | None = None
-    """Q-learning trials per generation (the paper: 3000)."""
-    seed: int = 3
-    """Base seed (experiment b of every variant shares it)."""
-    out: str | None = None
-    """Output folder (default ``runs/ga_ablation-<timestamp>``)."""
-    cache_dir: str | None = str(ROOT / ".cache" / "transitions")
+    cache_dir: str | None = DEFAULT_CACHE_DIR
     """Persistent transition cache for ``--model physics`` ('' to disable)."""
-    resume: str | None = None
-    """Continue the stopped run in this folder with its saved options (options given too must agree)."""
-    overwrite: bool = False
-    """Replace a run in ``--out``."""
 
 
 def effective_config(args: Args) -> dict:

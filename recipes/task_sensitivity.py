@@ -33,7 +33,6 @@ import dataclasses
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import ClassVar
 
 import torch
 
@@ -43,6 +42,7 @@ from qdsega_torch.runs.checkpoint import save_checkpoint
 from qdsega_torch.runs.training_loop import run_generations
 from qdsega_torch.ga.generation import GAConfig
 from qdsega_torch.runs.options import preset_values
+from qdsega_torch.runs.run_args import StudyArgs
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain
 from qdsega_torch.learning.qlearning import QLearningConfig
 from qdsega_torch.runs.recipe_run import (
@@ -60,31 +60,16 @@ RELEARN_REPEATS = 4
 
 
 @dataclass
-class Args:
-    """Options of the task-sensitivity study (``None`` = the preset's value)."""
-
-    RUN_ONLY: ClassVar[tuple[str, ...]] = ()
+class Args(StudyArgs):
+    """Options of the task-sensitivity study (``None`` = the preset's value): the sizes, seed and output
+    folder every study has (:class:`~qdsega_torch.runs.run_args.StudyArgs`), and the cells."""
 
     preset: str = "default"
     """``smoke`` (tests) or ``default`` (16 experiments x 100 generations per cell and crossover)."""
-    cells: list[str] = field(default_factory=lambda: list(CELLS))
-    """Cells to run (names of ``CELLS``)."""
-    experiments: int | None = None
-    """Experiments per cell and crossover."""
-    generations: int | None = None
-    """GA generations."""
-    population: int | None = None
-    """Individuals n (the paper: 50)."""
-    trials: int | None = None
-    """Q-learning trials per generation (the paper: 3000)."""
     seed: int = 17
     """Base seed (experiment b of every run shares it)."""
-    out: str | None = None
-    """Output folder (default ``runs/task_sensitivity-<timestamp>``)."""
-    resume: str | None = None
-    """Continue the stopped run in this folder with its saved options (options given too must agree)."""
-    overwrite: bool = False
-    """Replace a run in ``--out``."""
+    cells: list[str] = field(default_factory=lambda: list(CELLS))
+    """Cells to run (names of ``CELLS``)."""
 
 
 def effective_config(args: Args) -> dict:

@@ -1,8 +1,14 @@
 """The command-line options the QDSEGA recipes share, and the moving-target job's configurations.
 
-:class:`QDSEGARunArgs` holds the fields ``recipes/fixed_target.py`` and ``recipes/moving_target.py``
-both parse (tyro reads a dataclass's inherited fields: each recipe's ``Args`` subclasses it and
-adds its own); the checks are :mod:`qdsega_torch.runs.options`. :func:`table_configs` builds the
+Two layers (tyro reads a dataclass's inherited fields: each recipe's ``Args`` subclasses one and
+adds its own)::
+
+    StudyArgs        preset, sizes (experiments, generations, population, trials), seed, out, resume, overwrite
+      |                 recipes/ga_ablation.py, recipes/task_sensitivity.py
+      +- QDSEGARunArgs  + the model, the GA's and Q-learning's options, workers, the correction, active
+                          measurement, the backend: recipes/fixed_target.py, recipes/moving_target.py
+
+The checks are :mod:`qdsega_torch.runs.options`. :func:`table_configs` builds the
 moving target's configurations from them: the paper's four (method x reward) and, when asked,
 the target-aware one beyond the paper (:data:`EXTENSION`).
 """
@@ -16,24 +22,21 @@ from typing import ClassVar
 from ..paper import METHODS, TABLE_REWARDS
 from .options import qdsega_config
 
-__all__ = ["DEFAULT_CACHE_DIR", "QDSEGARunArgs", "EXTENSION", "table_configs"]
+__all__ = ["DEFAULT_CACHE_DIR", "StudyArgs", "QDSEGARunArgs", "EXTENSION", "table_configs"]
 
 DEFAULT_CACHE_DIR = str(Path(__file__).resolve().parents[2] / ".cache" / "transitions")
 """The repository's persistent transition cache (``.cache/transitions`` in the checkout)."""
 
 
 @dataclass
-class QDSEGARunArgs:
-    """Options of a QDSEGA experiment (``None`` = the preset's value)."""
+class StudyArgs:
+    """Options every QDSEGA study has: its sizes (``None`` = the preset's value), seed and output folder."""
 
-    RUN_ONLY: ClassVar[tuple[str, ...]] = ("workers", "cache_dir", "backend", "address")
+    RUN_ONLY: ClassVar[tuple[str, ...]] = ()
     """Where and how the run is done, not what it computes: these may change on ``--resume``."""
 
     preset: str = "default"
     """The run's sizes by name (each recipe lists its presets)."""
-    model: str | None = "physics"
-    """Training model: ``physics`` (PyBullet, measured once), ``quasi-static`` or ``learned`` (the shipped fit to
-    measured pairs; a labelled fast model); the evaluation stays physics."""
     experiments: int | None = None
     """Independent experiments per configuration (the paper: 100)."""
     generations: int | None = None
@@ -46,6 +49,22 @@ class QDSEGARunArgs:
     """Base seed; experiment b of every configuration shares its seed (common random numbers)."""
     out: str | None = None
     """Output folder (default ``runs/<recipe>-<timestamp>``)."""
+    resume: str | None = None
+    """Continue the stopped run in this folder with its saved options (options given too must agree)."""
+    overwrite: bool = False
+    """Replace a finished or stopped run in ``--out``."""
+
+
+@dataclass
+class QDSEGARunArgs(StudyArgs):
+    """Options of a QDSEGA experiment (``None`` = the preset's value)."""
+
+    RUN_ONLY: ClassVar[tuple[str, ...]] = ("workers", "cache_dir", "backend", "address")
+    """Where and how the run is done, not what it computes: these may change on ``--resume``."""
+
+    model: str | None = "physics"
+    """Training model: ``physics`` (PyBullet, measured once), ``quasi-static`` or ``learned`` (the shipped fit to
+    measured pairs; a labelled fast model); the evaluation stays physics."""
     device: str = "cpu"
     """Where populations and Q-tables live (``cpu`` or ``cuda``); transitions are measured on CPUs."""
     workers: int | None = None
@@ -53,10 +72,6 @@ class QDSEGARunArgs:
     cache_dir: str | None = DEFAULT_CACHE_DIR
     """Persistent transition cache shared by runs with the same robot settings ('' to disable; --model physics, and
     the pairs active measurement measures)."""
-    resume: str | None = None
-    """Continue the stopped run in this folder with its saved options (options given too must agree)."""
-    overwrite: bool = False
-    """Replace a finished or stopped run in ``--out``."""
     dry_run: bool = False
     """Only print the run's estimated cost (any preset; options as given) and stop: no folder, no training."""
     k_sim: int = 4
