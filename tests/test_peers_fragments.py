@@ -38,6 +38,49 @@ def _torchrl(ahead: list[float]) -> dict:
                       for i, a in enumerate(ahead)}}
 
 
+def _torchrl_fixed(gains: list[float]) -> dict:
+    return {"seeds": {str(i): {"env_steps": 19_712, "physics": {"gain_units": g, "steps": 100}}
+                      for i, g in enumerate(gains)},
+            "run": {"seeds": {str(i): {"seconds": {"total": 240.0}} for i in range(len(gains))}}}
+
+
+def _moving_run(counts: list, correction_steps: int, model: str = "physics", misses: int = 500) -> dict:
+    """A QDSEGA moving-target results.json, only the parts its cost reads: one configuration per
+    ``counts`` entry (``[experiment][episode][L, A, R]``), each corrected in ``correction_steps``."""
+    entries = [{"per_episode": {"physics": {"counts": c}}, "correction": {"physics_steps": correction_steps}}
+               for c in counts]
+    return {"model": model, "config": {"task": {"hold_steps": 5}},
+            "run": {"transitions": {"misses": misses}},
+            "configs": {"conventional": {"without_adjustment": entries[0]}},
+            "extension": {"proposed/with_adjustment/target-aware": entries[1]}}
+
+
+def test_the_moving_cost_counts_every_physics_step_of_the_run():
+    full, cut = [60, 30, 5], [10, 5, 0]  # 95 counted steps after the 5-step hold; an episode ended at 20
+    run = _moving_run([[[full, cut]], [[full], [full]]], correction_steps=300)
+    assert peers.moving_physics_steps(run) == {
+        "pairs": 500, "evaluation": (100 + 20) + 100 + 100, "correction": 2 * 300,
+        "total": 500 + 320 + 600, "learners": 3}
+    quasi = peers.moving_physics_steps(_moving_run([[[full]], [[full]]], 0, model="quasi-static"))
+    assert quasi["pairs"] == 0 and quasi["total"] == 200  # a model measures nothing: the evaluation only
+
+
+def test_the_moving_cost_of_the_main_job_is_its_pairs_evaluation_and_correction():
+    run = _committed(peers.QDSEGA_MOVING)
+    steps = peers.moving_physics_steps(run)
+    configurations = 5
+    assert steps["learners"] == configurations * run["config"]["experiments"]
+    assert steps["evaluation"] == steps["learners"] * run["config"]["evaluation"]["episodes"] * 100
+    assert steps["pairs"] == run["run"]["transitions"]["misses"] > 0
+    assert f"= {steps['total']:,} for the run" in peers._moving_cost(run)
+
+
+def test_torchrl_ppo_can_be_the_best_fixed_peer():
+    text = peers.peers_fixed(_peers("fixed", {"sb3-ppo": [3.0, 4.0, 5.0, 4.0]}), _torchrl_fixed([30.0, 31.0, 29.0, 30.0]),
+                             _committed(peers.QDSEGA_LEARNED), _committed(peers.QDSEGA_MEASURED))
+    assert "the best peer is the TorchRL PPO (30.00 units)" in text
+
+
 def test_qdsega_per_experiment_values_pool_to_its_table_entry():
     run = _committed(peers.QDSEGA_MOVING_16)
     entry = run["configs"]["proposed"]["with_adjustment"]
@@ -71,8 +114,9 @@ def test_a_qdsega_configuration_that_keeps_the_target_ahead_most_is_named():
 def test_the_fixed_winner_and_qdsega_cost_follow_the_counts():
     learned = _committed(peers.QDSEGA_LEARNED)
     text = peers.peers_fixed(_peers("fixed", {"sb3-ppo": [3.0, 4.0, 5.0, 4.0], "evotorch-ga": [15.0, 16.0, 17.0, 16.0]}),
-                             learned, _committed(peers.QDSEGA_MEASURED))
+                             _torchrl_fixed([1.0, 2.0, 3.0, 2.0]), learned, _committed(peers.QDSEGA_MEASURED))
     assert "the best peer is the EvoTorch GA, open-loop cycles k = 2..6 (16.00 units)" in text
+    assert "| TorchRL PPO (`recipes/torchrl_ppo.py --target fixed --env physics`) | 4 | 19,812 a seed | 4.0 min" in text
     pairs = learned["run"]["transitions"]["pairs"]
     experiments = sum(m["experiments"] for m in learned["methods"].values())
     assert f"{pairs / experiments + peers.EVALUATION_STEPS:,.0f} physics steps an experiment" in text

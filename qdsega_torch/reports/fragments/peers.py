@@ -6,14 +6,16 @@ equal physics budget"):
 
 - ``docs/results/peers-fixed-20k`` and ``peers-moving-20k``: ``recipes/peers.py``, 4 seeds, 20,000
   full-physics steps a (task, method, seed);
-- ``docs/results/torchrl_ppo-moving-20k``: ``recipes/torchrl_ppo.py --env physics``, 4 seeds, 20,000
-  frames (it has the moving target only);
+- ``docs/results/torchrl_ppo-fixed-20k`` and ``torchrl_ppo-moving-20k``: ``recipes/torchrl_ppo.py
+  --env physics`` (``--target fixed`` for the first), 4 seeds, 19,712 and 20,000 frames;
 - QDSEGA's runs: the paper protocol on the learned model and the physics-measured 4 x 10 run (fixed
   target); the 16 x 100 reproduce run on the quasi-static model and the default main job (moving).
 
 A measured transition pair counts as one physics step (its settle, like a reset's, is not a step);
 a run's pairs are shared by all its experiments, so QDSEGA's cost is given for the whole run, and
-per experiment as its evaluation steps plus an equal share of the pairs.
+per experiment as its evaluation steps plus an equal share of the pairs. On the moving target every
+physics step of the run is counted from its ``results.json`` (:func:`moving_physics_steps`): the
+measured pairs, every evaluation episode's steps and the in-context correction's episodes.
 """
 
 from __future__ import annotations
@@ -23,12 +25,14 @@ from ..registry import fragment
 
 PEERS_FIXED = "docs/results/peers-fixed-20k/results.json"
 PEERS_MOVING = "docs/results/peers-moving-20k/results.json"
+TORCHRL_FIXED = "docs/results/torchrl_ppo-fixed-20k/results.json"
 TORCHRL_MOVING = "docs/results/torchrl_ppo-moving-20k/results.json"
 QDSEGA_LEARNED = "docs/results/fixed_target-learned-paper-100x200/results.json"
 QDSEGA_MEASURED = "docs/results/fixed_target-physics-4x10/results.json"
 QDSEGA_MOVING = "docs/results/moving_target-default/results.json"
 QDSEGA_MOVING_16 = "docs/results/moving_target-reproduce-16x100/results.json"
-PEER_NAMES = {"sb3-ppo": "Stable-Baselines3 PPO", "evotorch-ga": "EvoTorch GA, open-loop cycles k = 2..6"}
+PEER_NAMES = {"sb3-ppo": "Stable-Baselines3 PPO", "evotorch-ga": "EvoTorch GA, open-loop cycles k = 2..6",
+              "torchrl-ppo": "TorchRL PPO"}
 EVALUATION_STEPS = 100
 """One fixed-target replay episode: at most 100 steps (what each QDSEGA experiment's replay costs)."""
 
@@ -83,8 +87,20 @@ def _qdsega_fixed_rows(run: dict, label: str) -> tuple[list[str], dict[str, list
     return rows, gains
 
 
-@fragment("peers-fixed", PEERS_FIXED, QDSEGA_LEARNED, QDSEGA_MEASURED)
-def peers_fixed(peers: dict, learned: dict, measured: dict) -> str:
+def _torchrl_fixed(torchrl: dict) -> tuple[str, list[float]]:
+    """Our TorchRL PPO's row on the fixed target and its gains a seed: the frames it trained on plus
+    its one evaluation episode's steps."""
+    seeds = torchrl["seeds"].values()
+    gains = [s["physics"]["gain_units"] for s in seeds]
+    steps = [s["env_steps"] + s["physics"]["steps"] for s in seeds]
+    wall = sum(r["seconds"]["total"] for r in torchrl["run"]["seeds"].values()) / len(gains) / 60
+    span = f"{min(steps):,}" if min(steps) == max(steps) else f"{min(steps):,}-{max(steps):,}"
+    return (f"| TorchRL PPO (`recipes/torchrl_ppo.py --target fixed --env physics`) | {len(gains)} | {span} a seed | "
+            f"{wall:.1f} min a seed | {_interval(gains)} |"), gains
+
+
+@fragment("peers-fixed", PEERS_FIXED, TORCHRL_FIXED, QDSEGA_LEARNED, QDSEGA_MEASURED)
+def peers_fixed(peers: dict, torchrl: dict, learned: dict, measured: dict) -> str:
     budget = peers["budget_physics_steps"]
     lines = ["| method (fixed target, progress reward) | seeds | physics steps | wall time | gain in full physics, "
              "mean [95% CI] |", "|---|---|---|---|---|"]
@@ -95,8 +111,9 @@ def peers_fixed(peers: dict, learned: dict, measured: dict) -> str:
         wall = sum(_unit_wall(peers, r) for r in results) / len(results) / 60
         lines.append(f"| {PEER_NAMES[method]} | {len(results)} | {_steps_range(results)} a seed (budget {budget:,}) | "
                      f"{wall:.1f} min a seed | {_interval(gains)} |")
-        if best_peer is None or mean_ci(gains)["mean"] > mean_ci(peer_gains[best_peer])["mean"]:
-            best_peer = method
+    row, peer_gains["torchrl-ppo"] = _torchrl_fixed(torchrl)
+    lines.append(row)
+    best_peer = max(peer_gains, key=lambda m: mean_ci(peer_gains[m])["mean"])  # the first of equals
     rows, learned_gains = _qdsega_fixed_rows(learned, "learned model, 100 x 200 (the paper's protocol)")
     lines += rows
     rows, _ = _qdsega_fixed_rows(measured, "physics-measured model, 4 x 10")
@@ -150,12 +167,38 @@ def _qdsega_moving(run: dict, label: str) -> tuple[list[str], dict[str, tuple[li
     return rows, learners
 
 
+def _learners(run: dict) -> list[dict]:
+    """Every configuration's entry of a QDSEGA moving-target run: the paper's four, then the extension's."""
+    return [entry for configs in run["configs"].values() for entry in configs.values()] + list(
+        run.get("extension", {}).values())
+
+
+def moving_physics_steps(run: dict) -> dict:
+    """Every physics step of a QDSEGA moving-target run, from its ``results.json``: ``"pairs"`` (the
+    transitions it measured: its training model's, 0 on a model that measures none), ``"evaluation"``
+    (each physics evaluation episode: its ``hold_steps`` before the target moves plus the steps whose
+    bearing it counted after), ``"correction"`` (the in-context correction's selection and report
+    episodes), ``"total"``, and ``"learners"``: experiments x configurations, which share the pairs.
+    The reference controllers' episodes are not QDSEGA's cost and are left out."""
+    hold = run["config"]["task"]["hold_steps"]
+    learners = _learners(run)
+    evaluation = sum(hold + sum(counts) for entry in learners  # counts: [experiment][episode][L, A, R]
+                     for experiment in entry["per_episode"]["physics"]["counts"] for counts in experiment)
+    correction = sum(entry.get("correction", {}).get("physics_steps", 0) for entry in learners)
+    pairs = run["run"]["transitions"]["misses"] if run["model"] == "physics" else 0
+    count = sum(len(entry["per_episode"]["physics"]["counts"]) for entry in learners)
+    return {"pairs": pairs, "evaluation": evaluation, "correction": correction,
+            "total": pairs + evaluation + correction, "learners": count}
+
+
 def _moving_cost(run: dict) -> str:
-    transitions = run["run"]["transitions"]
-    training = (f"{transitions['misses']:,} measured pairs" if run["model"] == "physics"
+    steps = moving_physics_steps(run)
+    training = (f"{steps['pairs']:,} measured pairs" if run["model"] == "physics"
                 else f"no physics in training ({run['model']} model)")
     return (f"| (this QDSEGA run: {run['config']['experiments']} experiments x {run['config']['generations']} "
-            f"generations a configuration) | | | | {training}; its evaluation and correction episodes in physics; "
+            f"generations a configuration) | | | | {training} + {steps['evaluation']:,} evaluation + "
+            f"{steps['correction']:,} correction steps = {steps['total']:,} for the run, "
+            f"{steps['total'] / steps['learners']:,.0f} a learner ({steps['learners']} experiment-configurations); "
             f"{run['run']['elapsed_s'] / 60:.0f} min | | |")
 
 
