@@ -3,7 +3,8 @@
 Each run's ``results.json`` gives three blocks, the same for every run, so the default run's and the
 reproduce run's text cannot drift apart::
 
-    <run>-table        the configurations and the references, in physics and on the model, beside the paper
+    <run>-table        the configurations and the references, in physics and on the model, beside the paper,
+                       and the posture-only optimum [ours] searched on the run's path (posture_optimum.json)
     <run>-findings     per method, the paper's direction (Ahead with minus without the adjustment, paired),
                        each adjusted configuration against standing still, and the target-aware state
     <run>-correction   the in-context correction, per configuration, on its report episodes
@@ -20,12 +21,34 @@ from ...stats.correction import correction_summary
 from ...stats.verdict import HOLDS, evidence, signed_ci, verdict, against_reference
 from ..registry import fragment
 
-__all__ = ["configurations_table", "findings", "target_aware", "correction_block"]
+__all__ = ["configurations_table", "posture_optimum_row", "same_path", "findings", "target_aware", "correction_block"]
 
 EXTENSION = "proposed/with_adjustment/target-aware"
 REFERENCE_ROWS = {"stationary": "stationary", "straight": "straight (fastest gait)", "random": "random postures",
                   "oracle": "oracle (fastest gaits and spins by bearing)"}
 REWARD_WORDS = {"without_adjustment": "without adjustment", "with_adjustment": "with adjustment"}
+POSTURE_OPTIMUM = "docs/results/posture_optimum.json"
+"""The posture-only optimum's search (``recipes/calibrate_target.py --posture-optimum``): the upper bound of
+what the paper's posture-only state can reach on the path it was searched on."""
+PATH_KEYS = ("calibration", "moving_path", "hold_steps", "target_speed", "sweep_deg")
+"""What makes two moving targets the same path (``TaskConfig`` fields)."""
+
+
+def same_path(task: dict, other: dict) -> bool:
+    """Whether two ``TaskConfig`` dicts move the target along the same path (:data:`PATH_KEYS`)."""
+    return all(task.get(k) == other.get(k) for k in PATH_KEYS)
+
+
+def posture_optimum_row(results: dict, optimum: dict) -> str:
+    """The posture-only optimum's reference row for a run's table: its physics scores where it was
+    searched on the run's path (on the search's own episodes, one a side), else a row that says so."""
+    label = "reference: posture-only optimum [ours], best fixed posture sequence a side"
+    run_task = {**results["config"]["task"], "calibration": results["config"].get("calibration")}
+    if not same_path(run_task, optimum["task"]):
+        return f"| {label} | not searched on this run's path | | | | | |"
+    best = optimum["row"]["physics"]["posture_optimum"]
+    return (f"| {label} (searched in physics, its own {best['episodes']} episodes) | {best['left']:.1f} | "
+            f"{best['ahead']:.1f} | {best['right']:.1f} | {best['max_gain']:.2f} | - | |")
 
 
 def _est(x: dict, fmt: str = ".1f") -> str:
@@ -53,9 +76,10 @@ def _rows(results: dict) -> list[tuple[str, dict, dict, str]]:
     return rows
 
 
-def configurations_table(results: dict) -> str:
+def configurations_table(results: dict, optimum: dict) -> str:
     """The Tables 1-3 rows of a run: physics shares and max gain with their intervals over experiments, the
-    training model's Ahead and max gain, the paper's Ahead; then the reference controllers."""
+    training model's Ahead and max gain, the paper's Ahead; then the reference controllers, the posture-only
+    optimum (``optimum``: ``posture_optimum.json``, :func:`posture_optimum_row`) last."""
     n = results["config"]["experiments"]
     lines = [f"| configuration (physics, {n} experiments) | Left % | Ahead % [95%] | Right % | max gain [95%] | "
              f"on the {results['model']} model: Ahead %, max gain | paper Ahead % |",
@@ -68,6 +92,7 @@ def configurations_table(results: dict) -> str:
         ref = results["references"][name]
         lines.append(f"| reference: {label} | {ref['left']:.1f} | {ref['ahead']:.1f} | {ref['right']:.1f} | "
                      f"{ref['max_gain']:.2f} | {ref['model']['ahead']:.1f}, {ref['model']['max_gain']:.2f} | |")
+    lines.append(posture_optimum_row(results, optimum))
     return "\n".join(lines) + "\n\n" + _sides_words(results)
 
 
@@ -209,7 +234,7 @@ def correction_block(results: dict) -> str:
 
 def _register(run: str, *, target_aware_alone: bool = False) -> None:
     source = f"docs/results/{run}/results.json"
-    fragment(f"{run}-table", source)(configurations_table)
+    fragment(f"{run}-table", source, POSTURE_OPTIMUM)(configurations_table)
     fragment(f"{run}-findings", source)(findings)
     fragment(f"{run}-correction", source)(correction_block)
     if target_aware_alone:  # docs/algorithm.md section 10 quotes the default run's
