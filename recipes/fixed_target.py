@@ -33,7 +33,6 @@ on either backend). ``--resume DIR`` continues a stopped run with the options sa
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import time
 from dataclasses import dataclass
@@ -42,18 +41,16 @@ from typing import ClassVar
 
 import torch
 
-from envs.robot import RobotConfig
-from envs.task import TaskConfig
 from qdsega_torch.evaluation.correction import correct_trained
 from qdsega_torch.evaluation.measures import physics_gains
 from qdsega_torch.paper import METHODS, PAPER_GENERATIONS, THRESHOLD
-from qdsega_torch.qdsega import QDSEGAConfig
 from qdsega_torch.runs import tensorboard as tb
 from qdsega_torch.runs.checkpoint import save_checkpoint
 from qdsega_torch.runs.options import active_options, check_run_options, preset_values, qdsega_config, run_cost
 from qdsega_torch.runs.configuration import RunContext, open_models, train_configuration
 from qdsega_torch.runs.recipe_run import atomic_write_json, host_info, open_checkpointed_run, parse_dataclass_args
 from qdsega_torch.runs.run_args import QDSEGARunArgs
+from qdsega_torch.runs.run_config import RunConfig
 from qdsega_torch.stats.correction import correction_line, correction_summary
 from qdsega_torch.stats.fig2 import fig2_lines, fig2_summary
 from qdsega_torch.stats.plots import plot_fig2
@@ -89,26 +86,22 @@ def parse_args(argv=None) -> Args:
     return parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0])
 
 
-def effective_config(args: Args) -> dict:
-    """The whole effective configuration (validated), saved with the results."""
+def effective_config(args: Args) -> RunConfig:
+    """What the run computes (validated; typed until the run writes it, :class:`RunConfig`)."""
     values = preset_values(args, PRESETS)
     check_run_options(args)
     if args.correction_control and not args.correction_rounds:
         raise ValueError("--correction-control needs --correction-rounds >= 1 (the control repeats the correction's "
                          "rounds without correcting)")
-    active = active_options(args)
-    qdsega = {method: qdsega_config(args, values, crossover=crossover, target="fixed", reward="progress")
-              for method, crossover in METHODS.items()}
-    config = {"preset": args.preset, "model": args.model, **values, "seed": args.seed, "threshold": THRESHOLD,
-              "qdsega": qdsega, "robot": RobotConfig().to_dict(), "task": dataclasses.asdict(TaskConfig()),
-              "calibration": TaskConfig().calibration,
-              "correction": {"rounds": args.correction_rounds, "control": args.correction_control}}
-    if active is not None:  # only when on: a run without it keeps its configuration (and fingerprint)
-        config["active"] = active
-    return config
+    return RunConfig(
+        target="fixed", preset=args.preset, model=args.model, **values, seed=args.seed, threshold=THRESHOLD,
+        qdsega={method: qdsega_config(args, values, crossover=crossover, target="fixed", reward="progress")
+                for method, crossover in METHODS.items()},
+        correction_rounds=args.correction_rounds, correction_control=args.correction_control,
+        active=active_options(args))
 
 
-def replay_in_physics(method: str, config: dict, final: dict, trained, args: Args, bar) -> dict:
+def replay_in_physics(method: str, config: RunConfig, final: dict, trained, args: Args, bar) -> dict:
     """The final controllers of ``method`` replayed in full physics: ``{"physics_gain": [B]}``, with
     ``--correction-rounds`` the in-context correction's record (its round 0 is the plain replay) and
     with ``--correction-control`` the choose-only control's."""
@@ -116,14 +109,14 @@ def replay_in_physics(method: str, config: dict, final: dict, trained, args: Arg
     if not args.correction_rounds:
         return {"physics_gain": physics_gains(final["population"].cpu(), final["q_table"].cpu())}
     _, correction = correct_trained(
-        config["qdsega"][method], final, trained, experiments=config["experiments"], seed=config["seed"],
+        config.qdsega[method], final, trained, experiments=config.experiments, seed=config.seed,
         rounds=args.correction_rounds, backend=args.qlearning_backend, device=args.device,
         log=lambda msg: bar.set_description(f"{method}: {msg}"))
     record = correction.to_dict()
     result = {"physics_gain": record["selection_gain"][0], "correction": record}
     if args.correction_control:  # the same rounds and choice, the model never corrected
         _, control = correct_trained(
-            config["qdsega"][method], final, trained, experiments=config["experiments"], seed=config["seed"],
+            config.qdsega[method], final, trained, experiments=config.experiments, seed=config.seed,
             rounds=args.correction_rounds, backend=args.qlearning_backend, device=args.device, observe=False,
             log=lambda msg: bar.set_description(f"{method} (control): {msg}"))
         result["correction_control"] = control.to_dict()
@@ -147,29 +140,29 @@ def main(argv=None) -> dict:
     config = effective_config(args)
     if args.preset == "paper" or args.dry_run:
         cost = run_cost(config, configurations=len(METHODS), target="fixed", reward="progress", episodes=1)
-        print(f"{args.preset} preset on the {config['model']} model: estimated cost {json.dumps(cost)}", flush=True)
+        print(f"{args.preset} preset on the {config.model} model: estimated cost {json.dumps(cost)}", flush=True)
         if args.dry_run:
-            print(f"dry run: {len(METHODS)} methods x {config['experiments']} experiments x {config['generations']} "
-                  f"generations (n = {config['population']}, {config['trials']} trials); nothing was run")
-            return {"config": config, "cost": cost}
-    out, ckpt, fp, state = open_checkpointed_run(args, config, default_prefix="runs/fixed_target",
+            print(f"dry run: {len(METHODS)} methods x {config.experiments} experiments x {config.generations} "
+                  f"generations (n = {config.population}, {config.trials} trials); nothing was run")
+            return {"config": config.to_dict(), "cost": cost}
+    out, ckpt, fp, state = open_checkpointed_run(args, config.to_dict(), default_prefix="runs/fixed_target",
                                                  fresh_state={"configs": {}, "results": {}})
     done = sum(len(c["history"]) for c in state["configs"].values()) + len(state["results"])
     t0 = time.time()
     with RunContext(script=__file__, out=out, checkpoint=ckpt, backend=args.backend, address=args.address,
-                    total=len(METHODS) * (config["generations"] + 1), done=done,
+                    total=len(METHODS) * (config.generations + 1), done=done,
                     save=lambda: save_checkpoint(ckpt, state, config_fingerprint=fp)) as run:
         # --workers default: every core; with --active-* the physics truth each configuration refits against
         model, active = open_models(run, args.model, workers=args.workers, cache_dir=args.cache_dir,
-                                    active=config.get("active"))
+                                    active=config.active)
         for method in METHODS:
             if method in state["results"]:
                 continue
             progress = state["configs"].setdefault(method, {"history": [], "qdsega": None})
             trained = train_configuration(
-                QDSEGAConfig.from_dict(config["qdsega"][method]), model, name=method,
-                experiments=config["experiments"], seed=config["seed"], progress=progress,
-                writer_dir=out / "tb" / config["model"] / method, run=run, active=active,
+                config.qdsega[method], model, name=method,
+                experiments=config.experiments, seed=config.seed, progress=progress,
+                writer_dir=out / "tb" / config.model / method, run=run, active=active,
                 qlearning_backend=args.qlearning_backend, device=args.device, cache_dir=args.cache_dir or None)
             state["results"][method] = replay_in_physics(method, config, progress["qdsega"], trained, args, run.bar)
             run.save()
@@ -179,7 +172,7 @@ def main(argv=None) -> dict:
 
     gains = {m: torch.tensor([h["gain"] for h in state["configs"][m]["history"]], dtype=torch.float64).T
              for m in METHODS}  # [B, G] per method
-    summary = fig2_summary(gains, threshold=THRESHOLD, paper=PAPER_GENERATIONS, seed=config["seed"])
+    summary = fig2_summary(gains, threshold=THRESHOLD, paper=PAPER_GENERATIONS, seed=config.seed)
     methods = {}
     for method in METHODS:
         ms = summary["methods"][method]
@@ -196,7 +189,7 @@ def main(argv=None) -> dict:
         }
         if "correction" in state["results"][method]:
             corr = state["results"][method]["correction"]
-            methods[method]["correction"] = {**corr, "summary": correction_summary(corr, seed=config["seed"])}
+            methods[method]["correction"] = {**corr, "summary": correction_summary(corr, seed=config.seed)}
         if state["configs"][method].get("active") is not None:  # what active measurement measured and refitted
             rounds = state["configs"][method]["active"]["rounds"]
             methods[method]["active"] = {
@@ -205,8 +198,8 @@ def main(argv=None) -> dict:
                 "model_digest": rounds[-1]["model_digest"] if rounds else None}
         if "correction_control" in state["results"][method]:
             ctrl = state["results"][method]["correction_control"]
-            methods[method]["correction_control"] = {**ctrl, "summary": correction_summary(ctrl, seed=config["seed"])}
-    results = {"preset": args.preset, "model": config["model"], "evaluation_model": "physics", "config": config,
+            methods[method]["correction_control"] = {**ctrl, "summary": correction_summary(ctrl, seed=config.seed)}
+    results = {"preset": args.preset, "model": config.model, "evaluation_model": "physics", "config": config.to_dict(),
                "methods": methods, "comparison": summary["comparison"], "fig2": summary,
                "run": {"elapsed_s": round(time.time() - t0, 1), "host": host_info(), "transitions": transitions,
                        "backend": args.backend}}
@@ -215,20 +208,20 @@ def main(argv=None) -> dict:
     if active_transitions is not None:
         results["run"]["active_transitions"] = active_transitions
     for method, m in methods.items():  # hparams with the final metrics, one run per method
-        with tb.open_writer(out / "tb" / config["model"] / method) as writer:
+        with tb.open_writer(out / "tb" / config.model / method) as writer:
             writer.add_hparams(
-                {"model": config["model"], "method": method, "population": config["population"],
-                 "generations": config["generations"], "trials": config["trials"],
-                 "k_sim": config["qdsega"][method]["ga"]["k_sim"]},
+                {"model": config.model, "method": method, "population": config.population,
+                 "generations": config.generations, "trials": config.trials,
+                 "k_sim": config.qdsega[method].ga.k_sim},
                 {"hparam/final_gain": m["gain_curve"][-1], "hparam/reached": m["reached"],
                  "hparam/physics_gain": sum(m["final_physics_gain"]) / len(m["final_physics_gain"])},
                 run_name=".",
             )
     atomic_write_json(out / "results.json", results)
-    plot_fig2(summary, out / "fig2.png", model=config["model"])
-    print(f"gains on the {config['model']} model (training); physics replay: the final controllers in PyBullet")
+    plot_fig2(summary, out / "fig2.png", model=config.model)
+    print(f"gains on the {config.model} model (training); physics replay: the final controllers in PyBullet")
     for method, m in methods.items():
-        print(f"{method:13s} final mean gain ({config['model']}) {m['gain_curve'][-1]:6.2f} (physics replay "
+        print(f"{method:13s} final mean gain ({config.model}) {m['gain_curve'][-1]:6.2f} (physics replay "
               f"{sum(m['final_physics_gain']) / len(m['final_physics_gain']):6.2f})")
         if "correction" in m:
             print("  " + correction_line(m["correction"]["summary"]))

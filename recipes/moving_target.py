@@ -31,7 +31,6 @@ generation). ``--resume DIR`` continues a stopped run with the options saved in
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import sys
 import time
@@ -40,13 +39,11 @@ from pathlib import Path
 from typing import ClassVar
 
 
-from envs.robot import RobotConfig
-from envs.task import TaskConfig, default_task, experiment_side
+from envs.task import default_task, experiment_side
 from qdsega_torch.evaluation import moving_target
 from qdsega_torch.evaluation.correction import correct_trained
 from qdsega_torch.evaluation.measures import EPISODE_YAW_DEG
 from qdsega_torch.paper import METHODS, PAPER_TABLES, TABLE_REWARDS
-from qdsega_torch.qdsega import QDSEGAConfig
 from qdsega_torch.runs import tensorboard as tb
 from qdsega_torch.runs.checkpoint import save_checkpoint
 from qdsega_torch.runs.options import active_options, check_run_options, preset_values, run_cost
@@ -54,6 +51,7 @@ from qdsega_torch.runs.recipe_run import (
     atomic_write_json, atomic_write_text, host_info, open_checkpointed_run, parse_dataclass_args,
 )
 from qdsega_torch.runs.run_args import EXTENSION, QDSEGARunArgs, table_configs
+from qdsega_torch.runs.run_config import RunConfig
 from qdsega_torch.runs.configuration import RunContext, open_models, train_configuration
 from qdsega_torch.stats.correction import correction_line, correction_summary
 from qdsega_torch.stats.moving_target_tables import (
@@ -112,8 +110,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
 
 
 # ----------------------------------------------------------------------------- configuration
-def effective_config(args: Args) -> dict:
-    """The whole effective configuration (validated), saved with the results."""
+def effective_config(args: Args) -> RunConfig:
+    """What the run computes (validated; typed until the run writes it, :class:`RunConfig`)."""
     values = preset_values(args, PRESETS)
     if args.model is None:
         args.model = PRESET_MODELS.get(args.preset, "physics")
@@ -121,38 +119,23 @@ def effective_config(args: Args) -> dict:
     active = active_options(args)
     if args.target_side is None:  # one path per experiment where the state cannot see the target
         args.target_side = "per-experiment" if args.state == "posture" else "per-trial"
-    qdsega = table_configs(args, values, target_aware=args.target_aware)
-    # per-trial (the only behaviour before the option) leaves the key out, so configs and checkpoint
-    # fingerprints of runs saved before it read as they did
-    side = {} if args.target_side == "per-trial" else {"target_side": args.target_side}
-    config = {
-        "preset": args.preset,
-        "model": args.model,
-        **values,
-        "seed": args.seed,
-        **side,
-        "qdsega": qdsega,
-        "robot": RobotConfig().to_dict(),
-        "task": dataclasses.asdict(default_task("moving")),
-        "calibration": default_task("moving").calibration,
-        "correction": {"rounds": args.correction_rounds},
-        "evaluation": {"episodes": values["episodes"], "start_yaw_deg": EPISODE_YAW_DEG},
-    }
-    if active is not None:  # only when on: a run without it keeps its configuration (and fingerprint)
-        config["active"] = active
-    return config
+    return RunConfig(
+        target="moving", preset=args.preset, model=args.model, **values, seed=args.seed,
+        target_side=args.target_side, qdsega=table_configs(args, values, target_aware=args.target_aware),
+        task=default_task("moving"), correction_rounds=args.correction_rounds, start_yaw_deg=EPISODE_YAW_DEG,
+        active=active)
 
 
-def experiment_sides(config: dict) -> list[int] | None:
+def experiment_sides(config: RunConfig) -> list[int] | None:
     """Each experiment's target side in the evaluation (``--target-side per-experiment``: even experiments
     left, odd right, :func:`envs.task.experiment_side`, for every configuration, the target-aware one too, so
     all meet the same episodes), or None (per-trial: every experiment's episodes alternate left / right)."""
-    if config.get("target_side", "per-trial") != "per-experiment":
+    if config.target_side != "per-experiment":
         return None
-    return [experiment_side(b) for b in range(config["experiments"])]
+    return [experiment_side(b) for b in range(config.experiments)]
 
 
-def sides_record(config: dict) -> dict | None:
+def sides_record(config: RunConfig) -> dict | None:
     """What results.json says of the sides under ``--target-side per-experiment`` (None under per-trial)."""
     sides = experiment_sides(config)
     if sides is None:
@@ -172,42 +155,41 @@ def sides_line(record: dict, *, target_aware: bool) -> str:
 
 
 # ----------------------------------------------------------------------------- one configuration
-def tb_dir(out: Path, config: dict, name: str) -> Path:
+def tb_dir(out: Path, config: RunConfig, name: str) -> Path:
     """The TensorBoard run of a configuration: ``tb/<model>/<method>-<reward>`` (the run name says the model)."""
-    return out / "tb" / config["model"] / name.replace("/", "-")
+    return out / "tb" / config.model / name.replace("/", "-")
 
 
-def evaluate_configuration(name: str, progress: dict, config: dict, model, out: Path, args: Args, bar) -> dict:
+def evaluate_configuration(name: str, progress: dict, config: RunConfig, model, out: Path, args: Args, bar) -> dict:
     """Correct the configuration's final controllers in physics (``--correction-rounds``), evaluate every
     experiment's controller in physics and on its training model
     (:func:`qdsega_torch.evaluation.moving_target.evaluate_configuration`) and log it to the
     configuration's TensorBoard run, with its trajectory figure (and GIF with ``--video``)."""
-    cfg_dict = config["qdsega"][name]
-    task = TaskConfig(**config["task"])
+    cfg = config.qdsega[name]
     population, q_table, correction = progress["qdsega"]["population"], progress["qdsega"]["q_table"], None
     if args.correction_rounds:
         runner, corrected = correct_trained(
-            cfg_dict, progress["qdsega"], model, experiments=config["experiments"], seed=config["seed"],
-            rounds=args.correction_rounds, task_config=task, backend=args.qlearning_backend, device=args.device,
+            cfg, progress["qdsega"], model, experiments=config.experiments, seed=config.seed,
+            rounds=args.correction_rounds, task_config=config.task, backend=args.qlearning_backend, device=args.device,
             log=lambda msg: bar.set_description(f"{name}: {msg}"))
         population, q_table, model = runner.population.cpu(), runner.q_table.cpu(), runner.model
         correction = corrected.to_dict()
     evaluation = moving_target.evaluate_configuration(
-        population, q_table, model=model, reward=cfg_dict["reward"], task_config=task, episodes=config["episodes"],
-        seed=config["seed"], device=args.device, video=args.video, bar=bar, name=name,
+        population, q_table, model=model, reward=cfg.reward, task_config=config.task, episodes=config.episodes,
+        seed=config.seed, device=args.device, video=args.video, bar=bar, name=name,
         sides=experiment_sides(config))
     result = evaluation.result
     if correction is not None:
-        result["correction"] = {**correction, "summary": correction_summary(correction, seed=config["seed"])}
+        result["correction"] = {**correction, "summary": correction_summary(correction, seed=config.seed)}
     result["final_model_gain_mean"] = progress["history"][-1]["gain_mean"]
     stem = name.replace("/", "-")
     kind = tb.log_evaluation(
-        progress["writer_dir"], result, step=cfg_dict["generations"], title=f"{name}: physics evaluation, experiment 0",
+        progress["writer_dir"], result, step=cfg.generations, title=f"{name}: physics evaluation, experiment 0",
         physics_logs=evaluation.physics_logs, figure_path=out / f"trajectories-{stem}.png", frames=evaluation.frames,
         gif_path=out / f"episode-{stem}.gif",
-        hparams={"model": config["model"], "method": name.split("/")[0], "reward": cfg_dict["reward"],
-                 "population": config["population"], "generations": config["generations"],
-                 "trials": config["trials"], "k_sim": cfg_dict["ga"]["k_sim"]})
+        hparams={"model": config.model, "method": name.split("/")[0], "reward": cfg.reward,
+                 "population": config.population, "generations": config.generations,
+                 "trials": config.trials, "k_sim": cfg.ga.k_sim})
     if kind is not None:
         result["video"] = kind
     return result
@@ -218,36 +200,35 @@ def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
     config = effective_config(args)
     if args.preset in ("paper", "reproduce") or args.dry_run:
-        cost = run_cost(config, configurations=len(config["qdsega"]), target="moving", reward="adjusted",
-                        episodes=config["episodes"])
-        print(f"{args.preset} preset on the {config['model']} model: estimated cost {json.dumps(cost)}; "
+        cost = run_cost(config, configurations=len(config.qdsega), target="moving", reward="adjusted",
+                        episodes=config.episodes)
+        print(f"{args.preset} preset on the {config.model} model: estimated cost {json.dumps(cost)}; "
               "consider --backend ray on a cluster (docs/ray.md)", flush=True)
         if args.dry_run:
-            print(f"dry run: {len(config['qdsega'])} configurations x {config['experiments']} experiments x "
-                  f"{config['generations']} generations (n = {config['population']}, {config['trials']} trials, "
-                  f"{config['episodes']} evaluation episodes); nothing was run")
-            return {"config": config, "cost": cost}
-    out, ckpt_path, fp, state = open_checkpointed_run(args, config, default_prefix="runs/moving_target",
+            print(f"dry run: {len(config.qdsega)} configurations x {config.experiments} experiments x "
+                  f"{config.generations} generations (n = {config.population}, {config.trials} trials, "
+                  f"{config.episodes} evaluation episodes); nothing was run")
+            return {"config": config.to_dict(), "cost": cost}
+    out, ckpt_path, fp, state = open_checkpointed_run(args, config.to_dict(), default_prefix="runs/moving_target",
                                                       fresh_state={"configs": {}, "results": {}, "started": time.time()})
-    names = list(config["qdsega"])
+    names = list(config.qdsega)
     done = (sum(len(state["configs"].get(n, {}).get("history", [])) for n in names)
-            + config["experiments"] * len(state["results"]))
-    task = TaskConfig(**config["task"])
+            + config.experiments * len(state["results"]))
     t_start = time.time()
     with RunContext(script=__file__, out=out, checkpoint=ckpt_path, backend=args.backend, address=args.address,
-                    total=len(names) * (config["generations"] + config["experiments"]), done=done,
+                    total=len(names) * (config.generations + config.experiments), done=done,
                     save=lambda: save_checkpoint(ckpt_path, state, config_fingerprint=fp)) as run:
         # --workers default: every core; with --active-* the physics truth each configuration refits against
         model, active = open_models(run, args.model, workers=args.workers, cache_dir=args.cache_dir,
-                                    active=config.get("active"))
+                                    active=config.active)
         for name in names:
             if name in state["results"]:
                 continue
             progress = state["configs"].setdefault(name, {"history": [], "qdsega": None, "done": False})
             trained = train_configuration(
-                QDSEGAConfig.from_dict(config["qdsega"][name]), model, name=name, experiments=config["experiments"],
-                seed=config["seed"], progress=progress, writer_dir=tb_dir(out, config, name), run=run,
-                task_config=task, active=active, qlearning_backend=args.qlearning_backend, device=args.device,
+                config.qdsega[name], model, name=name, experiments=config.experiments,
+                seed=config.seed, progress=progress, writer_dir=tb_dir(out, config, name), run=run,
+                task_config=config.task, active=active, qlearning_backend=args.qlearning_backend, device=args.device,
                 cache_dir=args.cache_dir or None)
             state["results"][name] = evaluate_configuration(name, progress, config, trained, out, args, run.bar)
             if progress.get("active") is not None:  # what active measurement measured and refitted
@@ -259,7 +240,7 @@ def main(argv: list[str] | None = None) -> dict:
             run.save()
         if "references" not in state:
             state["references"] = moving_target.evaluate_reference_controllers(
-                model=model, task_config=task, episodes=config["episodes"], seed=config["seed"], device=args.device,
+                model=model, task_config=config.task, episodes=config.episodes, seed=config.seed, device=args.device,
                 bar=run.bar)
             run.save()
         transitions = model.stats()
@@ -271,9 +252,9 @@ def main(argv: list[str] | None = None) -> dict:
     sides = sides_record(config)  # which experiments went which way (per-experiment only)
     results = {
         "preset": args.preset,
-        "model": config["model"],
+        "model": config.model,
         "evaluation_model": "physics",
-        "config": config,
+        "config": config.to_dict(),
         "paper": PAPER_TABLES,
         "configs": configs,
         "references": state["references"],
@@ -286,7 +267,7 @@ def main(argv: list[str] | None = None) -> dict:
         results["run"]["ray"] = {n: state["configs"][n].get("ray", []) for n in names}
     if active_transitions is not None:
         results["run"]["active_transitions"] = active_transitions
-    table = models_note(config["model"]) + "\n\n" + format_tables(configs, state["references"])
+    table = models_note(config.model) + "\n\n" + format_tables(configs, state["references"])
     if sides is not None:
         table += "\n" + sides_line(sides, target_aware=EXTENSION in state["results"]) + "\n"
     corrected = {n: r["correction"]["summary"] for n, r in state["results"].items() if "correction" in r}
@@ -303,7 +284,7 @@ def main(argv: list[str] | None = None) -> dict:
         table += "\n" + format_extension(configs["proposed"]["with_adjustment"], extension, state["references"])
     if all("per_episode" in configs[m][c] for m in METHODS for c in TABLE_REWARDS):  # only when every configuration kept them
         results["statistics"] = {where: tables_summary({m: {c: configs[m][c]["per_episode"][where] for c in TABLE_REWARDS}
-                                                        for m in METHODS}, paper=PAPER_TABLES, seed=config["seed"],
+                                                        for m in METHODS}, paper=PAPER_TABLES, seed=config.seed,
                                                        references={n: r if where == "physics" else r["model"]
                                                                    for n, r in state["references"].items()})
                                  for where in ("physics", "model")}
@@ -312,12 +293,12 @@ def main(argv: list[str] | None = None) -> dict:
             results["statistics"]["extension"] = {
                 where: tables_summary({"proposed": {"with_adjustment": configs["proposed"]["with_adjustment"][
                     "per_episode"][where], "target_aware": results["extension"][EXTENSION]["per_episode"][where]}},
-                    baseline="with_adjustment", treatment="target_aware", seed=config["seed"])
+                    baseline="with_adjustment", treatment="target_aware", seed=config.seed)
                 for where in ("physics", "model")}
             table += "\n" + format_extension_statistics(results["statistics"]["extension"]["physics"])
     atomic_write_json(out / "results.json", results)
     atomic_write_text(out / "results.md", table + "\n")
-    with tb.open_writer(out / "tb" / config["model"] / "summary") as writer:
+    with tb.open_writer(out / "tb" / config.model / "summary") as writer:
         writer.add_text("results", table)
     print(table)
     print(f"results: {out / 'results.json'}   TensorBoard: tensorboard --logdir {out / 'tb'}")

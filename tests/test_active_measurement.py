@@ -267,12 +267,12 @@ def _recipe(name: str):
 def test_active_measurement_is_off_by_default_and_leaves_the_config_as_it_was(name):
     recipe = _recipe(name)
     config = recipe.effective_config(recipe.parse_args(["--preset", "smoke", "--model", "learned"]))
-    assert "active" not in config
+    assert config.active is None and "active" not in config.to_dict()
     on = recipe.effective_config(recipe.parse_args(["--preset", "smoke", "--model", "learned", "--active-every", "2"]))
-    assert on["active"] == {"every": 2, "budget": 64, "epochs": 3}
+    assert on.to_dict()["active"] == {"every": 2, "budget": 64, "epochs": 3}
     given = recipe.effective_config(recipe.parse_args(["--preset", "smoke", "--model", "learned", "--active-every",
                                                        "1", "--active-budget", "0", "--active-epochs", "5"]))
-    assert given["active"] == {"every": 1, "budget": 0, "epochs": 5}
+    assert given.to_dict()["active"] == {"every": 1, "budget": 0, "epochs": 5}
 
 
 @pytest.mark.parametrize("name", ["fixed_target", "moving_target"])

@@ -226,9 +226,11 @@ def test_the_corrected_models_motion_composes_to_the_observed_path(base_and_trut
 
 
 def test_the_correction_option_is_checked_and_costed():
+    import dataclasses
     from types import SimpleNamespace
 
     from qdsega_torch.runs.options import check_run_options, run_cost
+    from qdsega_torch.runs.run_config import RunConfig
 
     args = SimpleNamespace(model="quasi-static", backend="local", address=None, workers=None, qlearning_backend="auto",
                            device="cpu", correction_rounds=-1)
@@ -236,14 +238,15 @@ def test_the_correction_option_is_checked_and_costed():
         check_run_options(args)
     args.correction_rounds = 2
     check_run_options(args)
-    config = {"population": 8, "generations": 2, "experiments": 2, "trials": 10, "model": "quasi-static",
-              "correction": {"rounds": 2}}
+    config = RunConfig(target="moving", preset="smoke", model="quasi-static", experiments=2, generations=2,
+                       population=8, trials=10, seed=0, qdsega={}, episodes=2, start_yaw_deg=5.0, correction_rounds=2)
     cost = run_cost(config, configurations=5, target="moving", reward="adjusted", episodes=2)
     # 5 configurations x 2 experiments x 3 controllers x (2 sides + 2 report episodes) x 100 steps x 20 ms
     assert cost["correction_physics_core_hours"] == round(5 * 2 * 3 * 4 * 100 * 0.02 / 3600, 2)
     assert "correction_learn_hours" in cost
-    assert "correction_physics_core_hours" not in run_cost({**config, "correction": {"rounds": 0}}, configurations=5,
-                                                           target="moving", reward="adjusted", episodes=2)
+    assert "correction_physics_core_hours" not in run_cost(dataclasses.replace(config, correction_rounds=0),
+                                                           configurations=5, target="moving", reward="adjusted",
+                                                           episodes=2)
 
 
 def test_the_summary_reports_the_report_episodes_and_flags_the_old_selection():

@@ -30,11 +30,11 @@ def test_the_preset_sets_the_rounds_unless_given(name):
     for preset in recipe.PRESETS:
         args = recipe.parse_args(["--preset", preset, "--model", "quasi-static"])
         assert args.correction_rounds is None  # not given
-        config = recipe.effective_config(args)
+        config = recipe.effective_config(args).to_dict()
         assert config["correction"]["rounds"] == args.correction_rounds == (1 if preset == "smoke" else 3), preset
         assert "correction_rounds" not in config  # the preset's sizes alone are spread into the config
         given = recipe.parse_args(["--preset", preset, "--model", "quasi-static", "--correction-rounds", "2"])
-        assert recipe.effective_config(given)["correction"]["rounds"] == 2
+        assert recipe.effective_config(given).correction_rounds == 2
 
 
 def test_a_resumed_run_keeps_its_saved_rounds(tmp_path):
@@ -42,7 +42,7 @@ def test_a_resumed_run_keeps_its_saved_rounds(tmp_path):
     old = recipe.parse_args(["--preset", "smoke", "--model", "quasi-static", "--correction-rounds", "3"])
     save_options(tmp_path, old)  # e.g. a smoke run from before the preset set the rounds
     resumed = recipe.parse_args(["--resume", str(tmp_path)])
-    assert recipe.effective_config(resumed)["correction"]["rounds"] == 3
+    assert recipe.effective_config(resumed).correction_rounds == 3
     with pytest.raises(ValueError, match="--correction-rounds 1 disagrees"):
         recipe.parse_args(["--resume", str(tmp_path), "--correction-rounds", "1"])
 

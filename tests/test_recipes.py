@@ -215,8 +215,8 @@ def test_the_target_aware_configuration_alone_sees_the_target():
     configs = table_configs(args, values, target_aware=True)
     assert list(configs) == ["conventional/without_adjustment", "conventional/with_adjustment",
                              "proposed/without_adjustment", "proposed/with_adjustment", EXTENSION]
-    assert configs[EXTENSION]["state"] == "posture+target"
-    assert all(c.get("state", "posture") == "posture" for n, c in configs.items() if n != EXTENSION)
+    assert configs[EXTENSION].state == "posture+target"
+    assert all(c.state == "posture" for n, c in configs.items() if n != EXTENSION)
     assert EXTENSION not in table_configs(args, values, target_aware=False)
 
 

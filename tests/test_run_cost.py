@@ -31,7 +31,7 @@ def test_the_constants_are_the_4x10_runs_measurements():
     assert options.PAIRS_PER_CORE_S == pytest.approx(rate, abs=0.5)
 
 
-def _paper_physics_config() -> dict:
+def _paper_physics_config():
     """The config ``recipes/fixed_target.py --preset paper --model physics --dry-run`` passes to ``run_cost``
     (its ``effective_config``, built here from the same preset values, without running the recipe)."""
     import sys
@@ -47,7 +47,7 @@ def _paper_physics_config() -> dict:
 
 def test_run_cost_of_the_paper_preset_agrees_with_the_docs_derivation():
     config = _paper_physics_config()
-    assert (config["experiments"], config["generations"], config["population"]) == (100, 200, 50)
+    assert (config.experiments, config.generations, config.population) == (100, 200, 50)
     cost = run_cost(config, configurations=2, target="fixed", reward="progress", episodes=1)
     physics, paper = _load(fixed_target.PHYSICS_4x10), _load(fixed_target.QS_100x200)
     _, _, per = fixed_target._pairs_per_experiment_generation(physics)

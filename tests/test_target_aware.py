@@ -238,9 +238,10 @@ def test_recipe_options_reach_the_config_and_errors_name_the_option():
     values = {"population": 5, "trials": 10, "generations": 1}
     args = SimpleNamespace(k_sim=4, pc=0.5, pm=0.2, state="posture+target", sectors=5)
     cfg = qdsega_config(args, values, crossover="neighboring", target="moving", reward="adjusted")
-    assert (cfg["state"], cfg["sectors"]) == ("posture+target", 5)
+    assert (cfg.state, cfg.sectors) == ("posture+target", 5)
     legacy = SimpleNamespace(k_sim=4, pc=0.5, pm=0.2)  # a recipe without the options: the paper's state
-    assert "state" not in qdsega_config(legacy, values, crossover="uniform", target="moving", reward="adjusted")
+    legacy_cfg = qdsega_config(legacy, values, crossover="uniform", target="moving", reward="adjusted")
+    assert legacy_cfg.state == "posture" and "state" not in legacy_cfg.to_dict()  # recorded as before the option
     with pytest.raises(ValueError, match=r"^unknown --state 'target'; valid choices: posture, posture\+target$"):
         qdsega_config(SimpleNamespace(**{**vars(args), "state": "target"}), values, crossover="uniform",
                       target="moving", reward="adjusted")

@@ -247,20 +247,21 @@ def test_the_options_name_the_allowed_values():
         recipe.effective_config(recipe.parse_args(["--target-side", "per-experiment", "--state", "posture+target",
                                                    "--model", "quasi-static"]))
     config = recipe.effective_config(recipe.parse_args(["--target-side", "per-experiment", "--model", "quasi-static"]))
+    config = config.to_dict()  # what the run records
     assert config["target_side"] == "per-experiment"
     assert {n: c.get("target_side", "per-trial") for n, c in config["qdsega"].items()} == {
         "conventional/without_adjustment": "per-experiment", "conventional/with_adjustment": "per-experiment",
         "proposed/without_adjustment": "per-experiment", "proposed/with_adjustment": "per-experiment",
         "proposed/with_adjustment/target-aware": "per-trial"}
     # the default: one path per experiment for the paper's state, the target-aware state per trial
-    default = recipe.effective_config(recipe.parse_args(["--model", "quasi-static"]))
+    default = recipe.effective_config(recipe.parse_args(["--model", "quasi-static"])).to_dict()
     assert default["target_side"] == "per-experiment"
     assert {n: c.get("target_side", "per-trial") for n, c in default["qdsega"].items()} == {
         n: c.get("target_side", "per-trial") for n, c in config["qdsega"].items()}
-    aware = recipe.effective_config(recipe.parse_args(["--model", "quasi-static", "--state", "posture+target"]))
+    aware = recipe.effective_config(recipe.parse_args(["--model", "quasi-static", "--state", "posture+target"])).to_dict()
     assert "target_side" not in aware and all("target_side" not in c for c in aware["qdsega"].values())
     # per-trial, as every run before the option: the key is left out, so configs read as before
-    trial = recipe.effective_config(recipe.parse_args(["--target-side", "per-trial", "--model", "quasi-static"]))
+    trial = recipe.effective_config(recipe.parse_args(["--target-side", "per-trial", "--model", "quasi-static"])).to_dict()
     assert "target_side" not in trial and all("target_side" not in c for c in trial["qdsega"].values())
 
 

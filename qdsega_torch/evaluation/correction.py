@@ -224,16 +224,16 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0, report: int 
     )
 
 
-def correct_trained(config: dict, state: dict, model, *, experiments: int, seed: int, rounds: int,
+def correct_trained(config, state: dict, model, *, experiments: int, seed: int, rounds: int,
                     task_config=None, backend: str = "auto", device: str = "cpu", observe: bool = True,
                     log: Callable[[str], None] | None = None):
-    """:func:`correct_in_physics` on a trained configuration: ``config`` (a ``QDSEGAConfig`` as a dict) and
+    """:func:`correct_in_physics` on a trained configuration: ``config`` (its ``QDSEGAConfig``) and
     ``state`` (its runner's ``state_dict()`` after the last generation) on ``model``, the run's
     ``experiments`` and ``seed`` (``observe = False``: the choose-only control). Returns ``(runner,
     CorrectionResult)``; ``runner.q_table`` holds the kept controllers and ``runner.model`` the corrected model."""
-    from ..qdsega import QDSEGA, QDSEGAConfig
+    from ..qdsega import QDSEGA
 
-    runner = QDSEGA(QDSEGAConfig.from_dict(config), model, experiments=experiments, seed=seed,
+    runner = QDSEGA(config, model, experiments=experiments, seed=seed,
                     task_config=task_config, backend=backend, device=device)
     runner.load_state_dict(state)
     return runner, correct_in_physics(runner, rounds=rounds, seed=seed, observe=observe, log=log)

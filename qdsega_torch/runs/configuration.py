@@ -119,18 +119,16 @@ class ActiveTraining:
 
 
 def open_models(run: RunContext, kind: str, *, workers: int | None, cache_dir: str | None,
-                active: dict | None = None) -> tuple[object, ActiveTraining | None]:
+                active: ActiveConfig | None = None) -> tuple[object, ActiveTraining | None]:
     """The run's training model (``--model kind``; ``workers`` measuring processes, default every core)
-    and, with ``active`` (an ``ActiveConfig`` as a dict, ``--active-*``), what active measurement needs:
+    and, with ``active`` (``--active-*``), what active measurement needs:
     the physics model on the same cache as the truth. Both are owned by ``run`` (closed when it ends)."""
     workers = workers or os.cpu_count() or 1
     model = run.own(make_transition_model(kind, workers=workers, cache_dir=cache_dir or None))
-    if not active:
+    if active is None:
         return model, None
-    from ..active_measurement import ActiveConfig
-
     truth = run.own(make_transition_model("physics", workers=workers, cache_dir=cache_dir or None))
-    return model, ActiveTraining(ActiveConfig(**active), truth)
+    return model, ActiveTraining(active, truth)
 
 
 def train_configuration(config: QDSEGAConfig, model, *, name: str, experiments: int, seed: int, progress: dict,

@@ -7,6 +7,8 @@ line).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
 
 from envs.transitions.models import check_model_kind
@@ -15,6 +17,10 @@ from ..ga.generation import GAConfig
 from ..qdsega import QDSEGAConfig
 from ..learning.qlearning import BACKENDS as QLEARNING_BACKENDS
 from ..learning.qlearning import QLearningConfig
+
+if TYPE_CHECKING:
+    from ..active_measurement import ActiveConfig
+    from .run_config import RunConfig
 
 BACKENDS = ("local", "ray")
 """Where the experiments run (``--backend``); the Q-learning backends (``--qlearning-backend``) are
@@ -82,9 +88,9 @@ def check_run_options(args) -> None:
         raise ValueError(f"--correction-rounds must be an int >= 0 (0: no correction), got {rounds!r}")
 
 
-def active_options(args) -> dict | None:
+def active_options(args) -> "ActiveConfig | None":
     """The run's active measurement (``--active-every``, ``--active-budget``, ``--active-epochs``) as an
-    :class:`~qdsega_torch.active_measurement.ActiveConfig` dict, or ``None`` when it is off
+    :class:`~qdsega_torch.active_measurement.ActiveConfig`, or ``None`` when it is off
     (``--active-every 0``, the default: the effective configuration then has no ``"active"`` entry, so
     runs and checkpoints made before the option read as they did). ``ValueError`` naming the option:
     a negative or non-integer value, a budget or epochs given without ``--active-every``, active
@@ -108,11 +114,12 @@ def active_options(args) -> dict | None:
     if args.backend != "local":
         raise ValueError(f"--active-every {every} runs with --backend local only (one model per configuration, "
                          f"refitted between generations), got --backend {args.backend}")
-    return config.to_dict()
+    return config
 
 
-def qdsega_config(args, values: dict, *, crossover: str, target: str, reward: str, state: str | None = None) -> dict:
-    """One validated ``QDSEGAConfig`` (as a dict) from the recipe's options and preset ``values``
+def qdsega_config(args, values: dict, *, crossover: str, target: str, reward: str,
+                  state: str | None = None) -> QDSEGAConfig:
+    """One validated ``QDSEGAConfig`` from the recipe's options and preset ``values``
     (``state``: overrides ``args.state``, for the recipes' extra target-aware configuration, which keeps
     the per-trial target side whatever ``--target-side`` says: it sees the target)."""
     cfg = QDSEGAConfig(
@@ -125,7 +132,7 @@ def qdsega_config(args, values: dict, *, crossover: str, target: str, reward: st
         target_side="per-trial" if state is not None else getattr(args, "target_side", "per-trial"),
     )
     try:
-        return cfg.validate().to_dict()
+        return cfg.validate()
     except ValueError as exc:
         raise as_option_error(exc) from None
 
@@ -148,7 +155,7 @@ generations) = 76 experiment-generations = 2,182 pairs, / 50^2 = 0.873 (generati
 average, as the fragment derives it)."""
 
 
-def run_cost(config: dict, *, configurations: int, target: str, reward: str, episodes: int = 0) -> dict:
+def run_cost(config: "RunConfig", *, configurations: int, target: str, reward: str, episodes: int = 0) -> dict:
     """What a run will cost, printed before it starts: Q-learning hours from the rate *measured
     now* on this machine (``qlearning.measure_rate``, half a second, at this run's n and up to 64
     experiments), and, for ``--model physics``, the core-hours of PyBullet measurement (from the
@@ -161,42 +168,42 @@ def run_cost(config: dict, *, configurations: int, target: str, reward: str, epi
     paper's Fig. 2 (2 methods x 100 x 200, n = 50) 100 x (1 + 2 x 199) x 2,182 / 80.8 / 3600 = about
     300 core-hours.
 
-    With active measurement (``config["active"]``, ``--model learned``): an upper bound on the pairs it
+    With active measurement (``config.active``, ``--model learned``): an upper bound on the pairs it
     measures, configurations x experiments x measuring generations x (greedy steps x trials per
     generation (1 fixed, 2 moving) + budget), as if none were cached, at ``PAIRS_PER_CORE_S``; and the
     refits' pair-epochs (a refit trains on at most twice the round's pairs, each with its mirror). The
     refits' time is not estimated (not measured yet)."""
     from ..learning.qlearning import measure_rate
 
-    n, g, e = config["population"], config["generations"], config["experiments"]
+    n, g, e = config.population, config.generations, config.experiments
     rate = measure_rate(n=n, experiments=min(e, 64), seconds=0.5, target=target, reward=reward)
-    steps = configurations * e * g * config["trials"] * 100
+    steps = configurations * e * g * config.trials * 100
     out = {"agent_steps": steps, "measured_agent_steps_per_s": round(rate),
            "learn_hours": round(steps / rate / 3600, 2)}
-    if config.get("model", "physics") == "physics":
+    if config.model == "physics":
         pairs = e * (1 + configurations * (g - 1)) * NEW_PAIRS_PER_GENERATION * n * n
         out["measure_core_hours"] = round(pairs / PAIRS_PER_CORE_S / 3600, 1)
-    active = config.get("active")
+    active = config.active
     if active:  # at most: every visited step is new, plus the budget, per experiment and measuring generation
         paths = 1 if target == "fixed" else 2  # the moving target's greedy trials: left and right
-        steps = next(iter(config["qdsega"].values()))["qlearning"].get("steps", 100) if config.get("qdsega") else 100
-        rounds = g // active["every"]
-        pairs = configurations * e * rounds * (paths * steps + active["budget"])
+        steps = next(iter(config.qdsega.values())).qlearning.steps if config.qdsega else 100
+        rounds = g // active.every
+        pairs = configurations * e * rounds * (paths * steps + active.budget)
         out["active_measure_pairs_max"] = int(pairs)
         out["active_measure_core_hours_max"] = round(pairs / PAIRS_PER_CORE_S / 3600, 2)
-        if active["epochs"]:  # each refit: the round's pairs and as many earlier ones, with their mirrors
+        if active.epochs:  # each refit: the round's pairs and as many earlier ones, with their mirrors
             out["active_refits"] = configurations * rounds
-            out["active_refit_pair_epochs_max"] = int(2 * 2 * pairs * active["epochs"])
+            out["active_refit_pair_epochs_max"] = int(2 * 2 * pairs * active.epochs)
     out["physics_eval_core_hours"] = round(configurations * e * episodes * 100 * 0.02 / 3600, 2)
-    rounds = config.get("correction", {}).get("rounds", 0)
+    rounds = config.correction_rounds
     if rounds:  # per round and experiment: a selection episode per side, the report episodes, a generation
         from ..evaluation.correction import REPORT_EPISODES
 
-        one_side = target == "fixed" or config.get("target_side", "per-trial") == "per-experiment"
+        one_side = target == "fixed" or config.target_side == "per-experiment"
         episodes_per_round = (1 if one_side else 2) + REPORT_EPISODES
-        runs = 2 if config["correction"].get("control") else 1  # the choose-only control repeats it all
+        runs = 2 if config.correction_control else 1  # the choose-only control repeats it all
         out["correction_physics_core_hours"] = round(
             runs * configurations * e * (rounds + 1) * episodes_per_round * 100 * 0.02 / 3600, 2)
         out["correction_learn_hours"] = round(
-            runs * configurations * e * rounds * config["trials"] * 100 / rate / 3600, 2)
+            runs * configurations * e * rounds * config.trials * 100 / rate / 3600, 2)
     return out

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import ClassVar
 
 from ..paper import METHODS, TABLE_REWARDS
+from ..qdsega import QDSEGAConfig
 from .options import qdsega_config
 
 __all__ = ["DEFAULT_CACHE_DIR", "StudyArgs", "QDSEGARunArgs", "EXTENSION", "table_configs"]
@@ -117,8 +118,8 @@ EXTENSION = "proposed/with_adjustment/target-aware"
 adjusted reward, and the state (target sector, posture)."""
 
 
-def table_configs(args, values: dict, *, target_aware: bool) -> dict[str, dict]:
-    """The moving target's QDSEGA configurations (validated, as dicts) by name: ``<method>/<column>``
+def table_configs(args, values: dict, *, target_aware: bool) -> dict[str, QDSEGAConfig]:
+    """The moving target's QDSEGA configurations (validated) by name: ``<method>/<column>``
     for every method of ``paper.METHODS`` and column of ``paper.TABLE_REWARDS`` (Tables 1-2), then,
     with ``target_aware``, :data:`EXTENSION` (its state ``posture+target``, whatever ``args.state``).
 
