@@ -23,9 +23,11 @@ or ``arc``), on the posture-transition model and, with ``--physics``, in PyBulle
     python recipes/calibrate_target.py --references --episodes 4 --physics --cache-dir .cache/transitions
     python recipes/calibrate_target.py --paths      # the moving target's candidate paths (docs/algorithm.md)
     python recipes/calibrate_target.py --posture-optimum --json /tmp/optimum.json
+    python recipes/calibrate_target.py --posture-optimum --sweep-deg 60 --json /tmp/optimum-60.json
 
 With ``--posture-optimum``, searches the posture-only optimum [ours] of each side in full physics on the
-current default moving target (``qdsega_torch.evaluation.references.posture_only_optimum``: spin ``k``
+current default moving target, or on a candidate path (``--target-speed``, ``--sweep-deg``: the default
+path's other settings kept) (``qdsega_torch.evaluation.references.posture_only_optimum``: spin ``k``
 steps toward the target's side for ``k`` in ``--ks``, then the fastest gait, and spin k, walk j, spin
 k2, walk for ``j`` in ``--walks``, ``k2`` in ``--k2s``; ``--walks '' --k2s ''``: one spin only), scores the stationary, straight and oracle controllers on
 the same episodes (``--episodes`` per side, default 1, start yaws within ``--yaw-deg``, default 0), and
@@ -37,11 +39,13 @@ every candidate's scores as JSON (also to ``--json PATH``). About 2 (candidates 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import math
 import sys
 
 from envs.searches.target_calibration import CALIBRATION_GAITS, calibrate
-from envs.task import MOVING_PATHS
+from envs.task import MOVING_PATHS, TaskConfig
 from qdsega_torch.evaluation.references import POSTURE_OPTIMUM_K2S, POSTURE_OPTIMUM_KS, POSTURE_OPTIMUM_WALKS
 from qdsega_torch.evaluation.target_paths import posture_optimum_report, reference_scores, score_candidate_paths
 
@@ -83,6 +87,12 @@ def main() -> None:
     parser.add_argument("--yaw-deg", type=float, default=0.0,
                         help="--posture-optimum: start yaws uniform within +/- this (deg; default 0)")
     parser.add_argument("--seed", type=int, default=0, help="--posture-optimum: the episodes' seed")
+    parser.add_argument("--target-speed", type=float, default=None,
+                        help="--posture-optimum: the candidate path's target speed (units a step; default: the "
+                             f"default path's, {TaskConfig().target_speed:g})")
+    parser.add_argument("--sweep-deg", type=float, default=None,
+                        help="--posture-optimum: the candidate path's sweep about the head's start (deg; default: "
+                             f"the default path's, {TaskConfig().sweep_deg:g})")
     parser.add_argument("--json", default=None, metavar="PATH", help="--posture-optimum: also write the JSON here")
     parser.add_argument("--episodes", type=int, default=None,
                         help="episodes per controller (sides alternate; default 4), or per side with "
@@ -96,12 +106,19 @@ def main() -> None:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
     if sum((args.paths, args.references, args.posture_optimum)) > 1:
         parser.error("choose one of --paths, --references, --posture-optimum")
+    path = {k: v for k, v in (("target_speed", args.target_speed), ("sweep_deg", args.sweep_deg)) if v is not None}
+    if path and not args.posture_optimum:
+        parser.error("--target-speed and --sweep-deg choose the path of --posture-optimum")
+    for name, value in path.items():
+        if not math.isfinite(value) or value <= 0:
+            parser.error(f"--{name.replace('_', '-')} must be a number > 0, got {value:g}")
     if args.posture_optimum:
         if not args.ks:
             parser.error("--ks must give at least one spin length")
         if bool(args.walks) != bool(args.k2s):
             parser.error("--walks and --k2s go together: give both or neither")
-        report = posture_optimum_report(ks=args.ks, walks=args.walks, k2s=args.k2s, episodes=args.episodes,
+        report = posture_optimum_report(task=dataclasses.replace(TaskConfig(), **path), ks=args.ks, walks=args.walks,
+                                        k2s=args.k2s, episodes=args.episodes,
                                         seed=args.seed, yaw_deg=args.yaw_deg,
                                         log=lambda msg: print(msg, file=sys.stderr, flush=True))
         text = json.dumps(report, indent=2)
