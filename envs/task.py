@@ -78,10 +78,13 @@ class TaskConfig:
     """``sweep`` (default): along the circle of radius D0 about the head's start, ``sweep_deg`` to
     its side, then it stays there. ``arc``: along the circle of
     radius head offset + D0 about the robot's start, without end. See :func:`target_position`."""
-    sweep_deg: float = 45.0
+    sweep_deg: float = 60.0
     """``sweep`` path: the angle (deg, about the head's start) the target travels before it stops. Chosen
     with ``target_speed`` and ``hold_steps`` from a grid by the reference controllers' scores in full
-    physics (``qdsega_torch.evaluation.target_paths``, docs/algorithm.md section 0)."""
+    physics (``qdsega_torch.evaluation.target_paths``, docs/algorithm.md section 0): 60 deg is the one
+    candidate where a robot that stands still sees the target beyond +/-45 deg (eq. 6's -100) for at
+    least a quarter of the steps; the earlier 45 deg parked it on the bin's edge, where standing still
+    cost nothing."""
     hold_steps: int = 5
     """Moving target: steps it stays at its start before it moves (the ``arc`` path: 20)."""
     target_speed: float = 0.5

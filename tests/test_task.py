@@ -84,7 +84,7 @@ def _paths(cfg, steps=120, head=0.25):
 
 def test_sweep_target_holds_then_circles_the_heads_start_and_stops():
     cfg = TaskConfig()
-    assert (cfg.moving_path, cfg.hold_steps, cfg.target_speed, cfg.sweep_deg) == ("sweep", 5, 0.5, 45.0)
+    assert (cfg.moving_path, cfg.hold_steps, cfg.target_speed, cfg.sweep_deg) == ("sweep", 5, 0.5, 60.0)
     head = 0.25
     left, right = _paths(cfg, head=head)
     start = torch.tensor([head + cfg.target_distance_m, 0.0], dtype=torch.float64)
@@ -192,7 +192,7 @@ def test_both_targets_use_the_fastest_gait_calibration():
     assert default_task("fixed") == TaskConfig() == default_task("moving")
     assert default_task("moving").calibration == "fastest-gait"
     # the moving target's path, chosen in this unit (docs/algorithm.md section 0)
-    assert (TaskConfig().target_speed, TaskConfig().sweep_deg, TaskConfig().hold_steps) == (0.5, 45.0, 5)
+    assert (TaskConfig().target_speed, TaskConfig().sweep_deg, TaskConfig().hold_steps) == (0.5, 60.0, 5)
     with pytest.raises(ValueError, match="unknown target 'still'"):
         default_task("still")
 

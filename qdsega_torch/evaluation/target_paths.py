@@ -4,12 +4,16 @@ The paper gives neither the moving target's path, speed nor start. Tables 1-2 on
 a path where not following scores low, so a path is chosen by three reference controllers
 (:mod:`qdsega_torch.evaluation.references`) in full physics::
 
-    every candidate (speed, sweep, hold) --stationary, straight, oracle in PyBullet--> Ahead %, max gain
-    feasible:  stationary <= MAX_IDLE_AHEAD and straight <= MAX_IDLE_AHEAD and oracle >= MIN_ORACLE_AHEAD
+    every candidate (speed, sweep, hold) --stationary, straight, oracle in PyBullet--> Ahead %, max gain,
+                                                                                   beyond +/-45 deg %
+    feasible:  stationary beyond >= MIN_IDLE_BEYOND and stationary <= MAX_IDLE_AHEAD
+               and straight <= MAX_IDLE_AHEAD and oracle >= MIN_ORACLE_AHEAD
     chosen:    the feasible candidate with the largest oracle max gain (ties: the first in the grid)
 
 so the learned controllers' "Ahead" has room between what not following and what following score,
-and their max gain has the largest range a candidate path allows.
+standing still costs (eq. 6's -100 applies to a robot that stands still), and their max gain has the
+largest range a candidate path allows. The posture-only optimum's criterion needs its search
+(:func:`posture_optimum_report`), run on the chosen path.
 
 :func:`score_candidate_paths` runs that choice (``recipes/calibrate_target.py --paths``);
 :func:`reference_scores`, what the references score on one named path (``--references``).
@@ -116,9 +120,11 @@ def score_paths(tasks: Sequence[TaskConfig], *, physics_env_factory: Callable, m
 
 
 def feasible(row: dict) -> bool:
-    """Whether a scored candidate meets the criteria of the module docstring (physics)."""
+    """Whether a scored candidate meets the criteria of the module docstring (physics); a row scored
+    before the stationary robot's share beyond +/-45 deg was recorded does not."""
     p = row["physics"]
-    return (p["stationary"]["ahead"] <= MAX_IDLE_AHEAD and p["straight"]["ahead"] <= MAX_IDLE_AHEAD
+    return (p["stationary"].get("beyond_side_bin", -1.0) >= MIN_IDLE_BEYOND
+            and p["stationary"]["ahead"] <= MAX_IDLE_AHEAD and p["straight"]["ahead"] <= MAX_IDLE_AHEAD
             and p["oracle"]["ahead"] >= MIN_ORACLE_AHEAD)
 
 
