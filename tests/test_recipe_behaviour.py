@@ -2,8 +2,10 @@
 Ctrl-C, resume (with changed run-only options, under Ray, ``ga_ablation``), ``--dry-run``'s cost,
 ``--replot``.
 
-The runs train on the quasi-static model (no PyBullet measurement) at the smallest sizes, so a
-run takes seconds; the final physics replay still runs. Where a run is stopped, the checkpoint it
+The runs train on the quasi-static model (no PyBullet measurement) at the smallest sizes, without the
+in-context correction (its physics episodes are no subject here: it runs after training, and
+tests/test_recipes.py's smoke runs and quasi-static run keep it), so a run takes seconds; the final
+physics replay still runs. Where a run is stopped, the checkpoint it
 left says how many generations were done, and the resumed run must say it starts there and end
 with the uninterrupted run's results.
 """
@@ -22,8 +24,9 @@ from qdsega_torch.runs.checkpoint import load_checkpoint
 from recipe_helpers import ROOT, recipe_cmd, run_recipe, without_run
 
 QS = ["--preset", "smoke", "--model", "quasi-static", "--experiments", "1", "--generations", "3",
-      "--population", "6", "--trials", "60", "--cache-dir", ""]
-"""fixed_target.py in seconds: 2 methods x 3 generations."""
+      "--population", "6", "--trials", "60", "--cache-dir", "", "--correction-rounds", "0"]
+"""fixed_target.py in seconds: 2 methods x 3 generations, no correction (the smoke preset's 1 round of physics
+episodes per experiment and method cost twice the rest of the run)."""
 GENERATIONS = 2 * 3
 ABLATION = ["--preset", "smoke", "--variants", "paper-ga", "fresh-q", "--experiments", "2", "--generations", "6",
             "--population", "6", "--trials", "60", "--seed", "5"]  # seed 5: not the default, so resume must know it
