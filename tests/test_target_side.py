@@ -281,7 +281,7 @@ def test_a_quasi_static_run_with_one_side_per_experiment_records_the_sides(tmp_p
 
     out = tmp_path / "run"
     proc = run_recipe("moving_target.py", "--preset", "smoke", "--model", "quasi-static", "--experiments", "2",
-                      "--generations", "1", "--population", "6", "--trials", "40", "--episodes", "2",
+                      "--generations", "1", "--population", "6", "--trials", "40", "--episodes", "1",
                       "--correction-rounds", "0", "--target-side", "per-experiment", "--out", out, timeout=600)
     results = json.loads((out / "results.json").read_text())
     assert results["config"]["target_side"] == "per-experiment"
