@@ -17,6 +17,11 @@ from qdsega_torch.runs.training_loop import history_entry
 ROOT = Path(__file__).resolve().parents[1]
 RAY_REASON = "Ray is not installed (pip install .[ray])"
 TINY = ["--experiments", "2", "--generations", "2", "--population", "6", "--trials", "60", "--episodes", "1"]
+MECHANICS = ["--model", "quasi-static", "--correction-rounds", "0"]
+"""Where the subject is local vs Ray, not the physics: train on the quasi-static model (no PyBullet
+measurement) and skip the in-context correction (it runs in the driver after training, the same code under
+either backend); the final physics evaluation still runs. The physics model under Ray (shards measuring
+their own pairs) stays covered by the shard-killing test below."""
 
 
 def test_shard_experiments_contiguous_balanced():
@@ -72,9 +77,10 @@ def _run(out, *extra, recipe="moving_target.py", sizes=TINY):
 @pytest.mark.slow
 def test_ray_backend_gives_the_local_results(tmp_path):
     pytest.importorskip("ray", reason=RAY_REASON)
-    local = _run(tmp_path / "local")
+    local = _run(tmp_path / "local", *MECHANICS)
     # the recipe starts a local Ray instance (all cores) and shuts it down when it ends
-    remote = _run(tmp_path / "ray", "--backend", "ray")
+    remote = _run(tmp_path / "ray", *MECHANICS, "--backend", "ray")
+    assert local["model"] == remote["model"] == "quasi-static"
     assert remote["run"]["backend"] == "ray"
     assert all(r for r in remote["run"]["ray"].values())  # every configuration trained on Ray
     local.pop("run"), remote.pop("run")
@@ -85,8 +91,9 @@ def test_ray_backend_gives_the_local_results(tmp_path):
 def test_fixed_target_ray_backend_gives_the_local_results(tmp_path):
     pytest.importorskip("ray", reason=RAY_REASON)
     sizes = TINY[:-2]  # fixed_target has no --episodes
-    local = _run(tmp_path / "local", recipe="fixed_target.py", sizes=sizes)
-    remote = _run(tmp_path / "ray", "--backend", "ray", recipe="fixed_target.py", sizes=sizes)
+    local = _run(tmp_path / "local", *MECHANICS, recipe="fixed_target.py", sizes=sizes)
+    remote = _run(tmp_path / "ray", *MECHANICS, "--backend", "ray", recipe="fixed_target.py", sizes=sizes)
+    assert local["model"] == remote["model"] == "quasi-static"
     assert local["run"]["backend"] == "local" and remote["run"]["backend"] == "ray"
     assert all(remote["run"]["ray"].values())  # both methods trained on Ray
     local.pop("run"), remote.pop("run")
