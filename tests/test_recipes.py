@@ -11,6 +11,10 @@ import pytest
 from recipe_helpers import RECIPES, ROOT, run_recipe, without_run
 
 FAST = ["--experiments", "1", "--generations", "3", "--population", "6", "--trials", "60", "--episodes", "1"]
+MECHANICS = ["--model", "quasi-static", "--correction-rounds", "0"]
+"""For runs whose subject is the run's mechanics (same seed, stop and resume), not the physics: train on the
+quasi-static model (no PyBullet measurement) without the in-context correction; the final physics evaluation
+still runs. The smoke runs below keep the default model (physics) and the correction."""
 
 
 def stopped_at(out):
@@ -74,6 +78,8 @@ def test_moving_target_smoke_outputs(smoke_run):
     results = json.loads((out / "results.json").read_text())
     assert set(results) >= {"preset", "config", "paper", "configs", "run"}
     assert results["preset"] == "smoke"
+    # the default model: trained and evaluated in physics
+    assert results["model"] == results["config"]["model"] == "physics" and results["evaluation_model"] == "physics"
     for method in ("conventional", "proposed"):
         for column in ("without_adjustment", "with_adjustment"):
             r = results["configs"][method][column]
@@ -111,23 +117,26 @@ def test_moving_target_tensorboard_tags(smoke_run):
 
 
 @pytest.mark.slow
-def test_same_seed_same_results_and_printed_resume_line_after_sigterm_and_kill(tmp_path, cache):
+def test_same_seed_same_results_and_printed_resume_line_after_sigterm_and_kill(tmp_path):
     ref = tmp_path / "ref"
-    run_recipe("moving_target.py", "--preset", "smoke", *FAST, "--out", ref, "--cache-dir", cache)
+    run_recipe("moving_target.py", "--preset", "smoke", *FAST, *MECHANICS, "--out", ref, "--cache-dir", "")
     again = tmp_path / "again"
-    run_recipe("moving_target.py", "--preset", "smoke", *FAST, "--out", again, "--cache-dir", cache)
+    run_recipe("moving_target.py", "--preset", "smoke", *FAST, *MECHANICS, "--out", again, "--cache-dir", "")
     assert without_run(ref / "results.json") == without_run(again / "results.json")
     results = json.loads((ref / "results.json").read_text())
-    assert results["model"] == results["config"]["model"] == "physics" and results["evaluation_model"] == "physics"
+    # trained on the model asked for, evaluated in physics (the default model: test_moving_target_smoke_outputs)
+    assert results["model"] == results["config"]["model"] == "quasi-static"
+    assert results["evaluation_model"] == "physics"
 
     # SIGTERM: the recipe prints how to resume; that line, run exactly as printed, finishes the run
+    # (with the saved options: the quasi-static model, no correction; results.json says so and equals ref's)
     term = tmp_path / "term"
-    err, where = start_and_stop("moving_target.py", term, "--preset", "smoke", *FAST, "--cache-dir", cache)
+    err, where = start_and_stop("moving_target.py", term, "--preset", "smoke", *FAST, *MECHANICS, "--cache-dir", "")
     run_printed_resume_line(err, term, where)
     assert without_run(term / "results.json") == without_run(ref / "results.json")
     # SIGKILL: nothing printed; --resume DIR alone continues from the last checkpoint
     kill = tmp_path / "kill"
-    _, where = start_and_stop("moving_target.py", kill, "--preset", "smoke", *FAST, "--cache-dir", cache,
+    _, where = start_and_stop("moving_target.py", kill, "--preset", "smoke", *FAST, *MECHANICS, "--cache-dir", "",
                               sig=signal.SIGKILL)
     assert f"resuming {kill} {where}" in run_recipe("moving_target.py", "--resume", kill).stdout
     assert without_run(kill / "results.json") == without_run(ref / "results.json")
@@ -255,13 +264,16 @@ def test_fixed_target_smoke_and_printed_resume_line(tmp_path, cache):
 
 
 @pytest.mark.slow
-def test_torchrl_ppo_printed_resume_line(tmp_path, cache):
-    four = ["--preset", "smoke", "--total-frames", "256", "--cache-dir", cache]  # 4 iterations
+def test_torchrl_ppo_printed_resume_line(tmp_path):
+    # 4 iterations, on the quasi-static model (no PyBullet measurement: the printed line is the subject; the
+    # physics model's stop and resume: tests/test_torchrl_ppo.py::test_stop_and_resume_equals_uninterrupted)
+    four = ["--preset", "smoke", "--total-frames", "256", "--model", "quasi-static", "--cache-dir", ""]
     run_recipe("torchrl_ppo.py", *four, "--out", tmp_path / "full")
     stopped = tmp_path / "stopped"
     err, where = start_and_stop("torchrl_ppo.py", stopped, *four)
     run_printed_resume_line(err, stopped, where)
     assert without_run(stopped / "results.json") == without_run(tmp_path / "full" / "results.json")
+    assert json.loads((stopped / "results.json").read_text())["config"]["model"] == "quasi-static"
 
 
 @pytest.mark.slow
@@ -269,12 +281,14 @@ def test_quasi_static_results_say_so(tmp_path):
     pytest.importorskip("envs.transitions.quasi_static", reason="envs.transitions.quasi_static (the qs branch) is not merged yet")
     out = tmp_path / "qs"
     proc = run_recipe("fixed_target.py", "--preset", "smoke", "--model", "quasi-static", "--out", out,
-                      "--cache-dir", "", "--generations", "2", "--population", "6", "--trials", "60")
+                      "--cache-dir", "", "--experiments", "1", "--generations", "2", "--population", "6",
+                      "--trials", "60")  # the smoke preset's correction round kept: 1 experiment halves its physics
     assert "final mean gain (quasi-static)" in proc.stdout
     results = json.loads((out / "results.json").read_text())
     assert results["model"] == results["config"]["model"] == "quasi-static"
     assert results["evaluation_model"] == "physics"  # the final replay stays physics
     assert (out / "tb" / "quasi-static" / "proposed").is_dir() and not (out / "tb" / "physics").exists()
     assert results["run"]["transitions"]["kind"] == "quasi-static"
-    assert len(results["methods"]["proposed"]["final_physics_gain"]) == 2
+    assert len(results["methods"]["proposed"]["final_physics_gain"]) == 1  # one replay per experiment
+    assert "correction" in results["methods"]["proposed"]  # corrected in physics, the tb folder still quasi-static
     assert json.loads((out / "options.json").read_text())["model"] == "quasi-static"
