@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from qdsega_torch.reports.fragments.moving_target import (
-    POSTURE_OPTIMUM, _following_words, configurations_table, findings,
+    POSTURE_OPTIMUM, POSTURE_OPTIMUM_SWEEP45, _following_words, configurations_table, findings,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,16 +51,17 @@ def test_a_standing_still_run_is_called_so():
     assert findings(results).count("do no better than standing still") == 2
 
 
-def _optimum() -> dict:
-    return json.loads((ROOT / POSTURE_OPTIMUM).read_text())
+def _optimum(path: str = POSTURE_OPTIMUM_SWEEP45) -> dict:
+    """The posture-only optimum's search on the path the committed runs read here met (sweep 45 deg)."""
+    return json.loads((ROOT / path).read_text())
 
 
 def test_the_table_says_how_the_side_was_drawn():
-    per_experiment = configurations_table(_results("moving_target-default"), _optimum())
+    per_experiment = configurations_table(_results("moving_target-default-sweep45"), _optimum())
     assert "one per experiment (`--target-side per-experiment`: experiment 0 left, 1 right)" in per_experiment
     per_trial = configurations_table(_results("moving_target-per-trial"), _optimum())  # made before the option
     assert "drawn per training trial" in per_trial
-    recorded = copy.deepcopy(_results("moving_target-default"))
+    recorded = copy.deepcopy(_results("moving_target-default-sweep45"))
     recorded["target_side"] = {"mode": "per-trial"}
     assert "drawn per training trial" in configurations_table(recorded, _optimum())
 
@@ -68,11 +69,14 @@ def test_the_table_says_how_the_side_was_drawn():
 def test_the_posture_only_optimum_is_a_reference_row_only_on_the_path_it_was_searched_on():
     optimum = _optimum()
     best = optimum["row"]["physics"]["posture_optimum"]
-    row = next(line for line in configurations_table(_results("moving_target-default"), optimum).splitlines()
-               if "posture-only optimum" in line)
+    run = _results("moving_target-default-sweep45")
+    row = next(line for line in configurations_table(run, optimum).splitlines() if "posture-only optimum" in line)
     assert f"| {best['ahead']:.1f} |" in row and f"| {best['max_gain']:.2f} |" in row
+    # of several searches, the one made on the run's path
+    other = _optimum(POSTURE_OPTIMUM)
+    assert other["task"]["sweep_deg"] != optimum["task"]["sweep_deg"]
+    assert configurations_table(run, other, optimum) == configurations_table(run, optimum)
     elsewhere = copy.deepcopy(optimum)
     elsewhere["task"]["sweep_deg"] += 15.0  # searched on another path: its scores are not this run's bound
-    row = next(line for line in configurations_table(_results("moving_target-default"), elsewhere).splitlines()
-               if "posture-only optimum" in line)
+    row = next(line for line in configurations_table(run, elsewhere).splitlines() if "posture-only optimum" in line)
     assert "not searched on this run's path" in row and f"{best['ahead']:.1f}" not in row

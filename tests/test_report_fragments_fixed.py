@@ -102,12 +102,13 @@ def test_the_protocol_cost_is_derived_from_the_counts():
 
 def test_the_chosen_path_is_bold_and_the_criteria_come_from_the_flag():
     row = {"hold_steps": 5, "target_speed": 0.5, "sweep_deg": 45.0, "feasible": False,
-           "physics": {"stationary": {"ahead": 21.58}, "straight": {"ahead": 17.37, "max_gain": 12.706},
+           "physics": {"stationary": {"ahead": 21.58, "beyond_side_bin": 17.37},
+                       "straight": {"ahead": 17.37, "max_gain": 12.706},
                        "oracle": {"ahead": 88.42, "max_gain": 12.753}}}
     other = {**row, "sweep_deg": 60.0, "feasible": True}
     text = fixed_target.moving_target_paths({"rows": [row, other], "chosen": row})
     lines = text.splitlines()
-    assert lines[2] == ("| **0.5** | **45** | **21.6** | **17.4, 12.71** | **88.4, 12.75** | **no (chosen)** |")
+    assert lines[2] == ("| **0.5** | **45** | **21.6** | **17.4** | **17.4, 12.71** | **88.4, 12.75** | **no (chosen)** |")
     assert lines[3].endswith("| yes |") and "**" not in lines[3]
 
 

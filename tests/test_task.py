@@ -95,8 +95,8 @@ def test_sweep_target_holds_then_circles_the_heads_start_and_stops():
     radius = torch.linalg.vector_norm(from_head, dim=-1) / cfg.unit_m
     assert torch.allclose(radius, torch.full_like(radius, 40.0), rtol=1e-5)      # D0 from the head's start
     angle = torch.rad2deg(torch.atan2(from_head[:, 1], from_head[:, 0]))
-    stop = cfg.hold_steps + math.ceil(math.radians(45.0) * 40.0 / 0.5)           # step 68
-    assert angle[stop - 1] < 45.0 and torch.allclose(angle[stop:], torch.full_like(angle[stop:], 45.0), atol=1e-4)
+    stop = cfg.hold_steps + math.ceil(math.radians(60.0) * 40.0 / 0.5)           # step 89
+    assert angle[stop - 1] < 60.0 and torch.allclose(angle[stop:], torch.full_like(angle[stop:], 60.0), atol=1e-4)
     assert (angle[6:].diff() >= 0).all() and angle[6] > 0                        # to its side (left = +y)
     assert torch.equal(left[:, 0], right[:, 0]) and torch.equal(left[:, 1], -right[:, 1])  # mirror sides
 

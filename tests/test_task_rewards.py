@@ -152,7 +152,7 @@ def test_target_position_batched_over_steps_and_sides():
     assert got.shape == (2, 3, 2)
     assert torch.allclose(got[0, :, 0], got[1, :, 0]) and torch.allclose(got[0, :, 1], -got[1, :, 1])
     # it stops sweep_deg round the head's start
-    assert math.degrees(math.atan2(float(got[0, 2, 1]), float(got[0, 2, 0]) - 0.2)) == pytest.approx(45.0, abs=1e-4)
+    assert math.degrees(math.atan2(float(got[0, 2, 1]), float(got[0, 2, 0]) - 0.2)) == pytest.approx(cfg.sweep_deg, abs=1e-4)
     with pytest.raises(ValueError, match="unknown target 'orbit'"):
         target_position(steps, sides, 0.2, cfg, kind="orbit")
 

@@ -238,14 +238,15 @@ def moving_target_paths(paths: dict) -> str:
     """The moving-target candidates in full physics, as ``score_paths`` wrote them; the chosen row in
     bold, the criteria column from the committed ``feasible`` flag."""
     chosen = require(paths, "chosen")
-    lines = ["| speed (units/step) | sweep (deg) | stationary Ahead | straight Ahead, max gain | oracle Ahead, max gain "
-             "| meets the criteria |", "|---|---|---|---|---|---|"]
+    lines = ["| speed (units/step) | sweep (deg) | stationary Ahead | stationary: target beyond +/-45 deg | "
+             "straight Ahead, max gain | oracle Ahead, max gain | meets the criteria |", "|---|---|---|---|---|---|---|"]
     for row in require(paths, "rows"):
         ph = require(row, "physics")
         is_chosen = all(row[k] == chosen[k] for k in ("hold_steps", "target_speed", "sweep_deg"))
         feasible = "yes" if require(row, "feasible") else "no"
         cells = [f"{require(row, 'target_speed'):g}", f"{require(row, 'sweep_deg'):g}",
                  f"{require(ph, 'stationary.ahead'):.1f}",
+                 "-" if "beyond_side_bin" not in ph["stationary"] else f"{ph['stationary']['beyond_side_bin']:.1f}",
                  f"{require(ph, 'straight.ahead'):.1f}, {require(ph, 'straight.max_gain'):.2f}",
                  f"{require(ph, 'oracle.ahead'):.1f}, {require(ph, 'oracle.max_gain'):.2f}",
                  feasible + (" (chosen)" if is_chosen else "")]

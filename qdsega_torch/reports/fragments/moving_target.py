@@ -28,8 +28,11 @@ REFERENCE_ROWS = {"stationary": "stationary", "straight": "straight (fastest gai
                   "oracle": "oracle (fastest gaits and spins by bearing)"}
 REWARD_WORDS = {"without_adjustment": "without adjustment", "with_adjustment": "with adjustment"}
 POSTURE_OPTIMUM = "docs/results/posture_optimum.json"
-"""The posture-only optimum's search (``recipes/calibrate_target.py --posture-optimum``): the upper bound of
-what the paper's posture-only state can reach on the path it was searched on."""
+"""The posture-only optimum's search (``recipes/calibrate_target.py --posture-optimum``) on the default path:
+the upper bound of what the paper's posture-only state can reach on the path it was searched on."""
+POSTURE_OPTIMUM_SWEEP45 = "docs/results/posture_optimum-sweep45.json"
+"""The same search on the earlier default path (sweep 45 deg), which the runs made before issue 26's
+re-derivation met."""
 PATH_KEYS = ("calibration", "moving_path", "hold_steps", "target_speed", "sweep_deg")
 """What makes two moving targets the same path (``TaskConfig`` fields)."""
 
@@ -39,12 +42,13 @@ def same_path(task: dict, other: dict) -> bool:
     return all(task.get(k) == other.get(k) for k in PATH_KEYS)
 
 
-def posture_optimum_row(results: dict, optimum: dict) -> str:
-    """The posture-only optimum's reference row for a run's table: its physics scores where it was
-    searched on the run's path (on the search's own episodes, one a side), else a row that says so."""
+def posture_optimum_row(results: dict, *optima: dict) -> str:
+    """The posture-only optimum's reference row for a run's table: the physics scores of the search (of
+    ``optima``) made on the run's path (on the search's own episodes, one a side), else a row that says so."""
     label = "reference: posture-only optimum [ours], best fixed posture sequence a side"
     run_task = {**results["config"]["task"], "calibration": results["config"].get("calibration")}
-    if not same_path(run_task, optimum["task"]):
+    optimum = next((o for o in optima if same_path(run_task, o["task"])), None)
+    if optimum is None:
         return f"| {label} | not searched on this run's path | | | | | |"
     best = optimum["row"]["physics"]["posture_optimum"]
     return (f"| {label} (searched in physics, its own {best['episodes']} episodes) | {best['left']:.1f} | "
@@ -76,10 +80,10 @@ def _rows(results: dict) -> list[tuple[str, dict, dict, str]]:
     return rows
 
 
-def configurations_table(results: dict, optimum: dict) -> str:
+def configurations_table(results: dict, *optima: dict) -> str:
     """The Tables 1-3 rows of a run: physics shares and max gain with their intervals over experiments, the
     training model's Ahead and max gain, the paper's Ahead; then the reference controllers, the posture-only
-    optimum (``optimum``: ``posture_optimum.json``, :func:`posture_optimum_row`) last."""
+    optimum (``optima``: its searches, ``posture_optimum*.json``; :func:`posture_optimum_row`) last."""
     n = results["config"]["experiments"]
     lines = [f"| configuration (physics, {n} experiments) | Left % | Ahead % [95%] | Right % | max gain [95%] | "
              f"on the {results['model']} model: Ahead %, max gain | paper Ahead % |",
@@ -92,7 +96,7 @@ def configurations_table(results: dict, optimum: dict) -> str:
         ref = results["references"][name]
         lines.append(f"| reference: {label} | {ref['left']:.1f} | {ref['ahead']:.1f} | {ref['right']:.1f} | "
                      f"{ref['max_gain']:.2f} | {ref['model']['ahead']:.1f}, {ref['model']['max_gain']:.2f} | |")
-    lines.append(posture_optimum_row(results, optimum))
+    lines.append(posture_optimum_row(results, *optima))
     return "\n".join(lines) + "\n\n" + _sides_words(results)
 
 
@@ -234,7 +238,7 @@ def correction_block(results: dict) -> str:
 
 def _register(run: str, *, target_aware_alone: bool = False) -> None:
     source = f"docs/results/{run}/results.json"
-    fragment(f"{run}-table", source, POSTURE_OPTIMUM)(configurations_table)
+    fragment(f"{run}-table", source, POSTURE_OPTIMUM, POSTURE_OPTIMUM_SWEEP45)(configurations_table)
     fragment(f"{run}-findings", source)(findings)
     fragment(f"{run}-correction", source)(correction_block)
     if target_aware_alone:  # docs/algorithm.md section 10 quotes the default run's

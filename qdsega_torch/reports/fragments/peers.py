@@ -9,7 +9,9 @@ equal physics budget"):
 - ``docs/results/torchrl_ppo-fixed-20k`` and ``torchrl_ppo-moving-20k``: ``recipes/torchrl_ppo.py
   --env physics`` (``--target fixed`` for the first), 4 seeds, 19,712 and 20,000 frames;
 - QDSEGA's runs: the paper protocol on the learned model and the physics-measured 4 x 10 run (fixed
-  target); the 16 x 100 reproduce run on the quasi-static model and the default main job (moving).
+  target); the 16 x 100 reproduce run on the quasi-static model and the default main job (moving), the
+  latter as it ran on the moving target's earlier path (sweep 45 deg), where the peers ran too: the
+  moving comparison is on that path (:data:`MOVING_PATH_NOTE`).
 
 A measured transition pair counts as one physics step (its settle, like a reset's, is not a step);
 a run's pairs are shared by all its experiments, so QDSEGA's cost is given for the whole run, and
@@ -29,7 +31,11 @@ TORCHRL_FIXED = "docs/results/torchrl_ppo-fixed-20k/results.json"
 TORCHRL_MOVING = "docs/results/torchrl_ppo-moving-20k/results.json"
 QDSEGA_LEARNED = "docs/results/fixed_target-learned-paper-100x200/results.json"
 QDSEGA_MEASURED = "docs/results/fixed_target-physics-4x10/results.json"
-QDSEGA_MOVING = "docs/results/moving_target-default/results.json"
+QDSEGA_MOVING = "docs/results/moving_target-default-sweep45/results.json"
+MOVING_PATH_NOTE = ("All on the moving target's earlier path (sweep 45 deg at 0.5 units/step), where every row here was "
+                    "measured; issue 26 re-derived the default path (sweep 60 deg), on which these have not been rerun.")
+"""The moving comparison's path: the peers' and TorchRL PPO's runs (made at the sweep-45 default, before their
+results recorded the task) and QDSEGA's two runs share it."""
 QDSEGA_MOVING_16 = "docs/results/moving_target-reproduce-16x100/results.json"
 PEER_NAMES = {"sb3-ppo": "Stable-Baselines3 PPO", "evotorch-ga": "EvoTorch GA, open-loop cycles k = 2..6",
               "torchrl-ppo": "TorchRL PPO"}
@@ -222,7 +228,7 @@ def peers_moving(peers: dict, torchrl: dict, main: dict, reproduce: dict) -> str
     learners["TorchRL PPO"] = ahead, gains
     lines.append(f"| TorchRL PPO (`recipes/torchrl_ppo.py --env physics`) | posture, target distance and bearing | both | "
                  f"{len(seeds)} | {max(steps):,} a seed at most | {_interval(ahead, 1)} | {_interval(gains)} |")
-    for run, label in ((reproduce, "quasi-static model, 16 x 100"), (main, "the default main job")):
+    for run, label in ((reproduce, "quasi-static model, 16 x 100"), (main, "the default main job, sweep 45")):
         rows, found = _qdsega_moving(run, label)
         lines += rows + [_moving_cost(run)]
         learners.update(found)
@@ -232,7 +238,10 @@ def peers_moving(peers: dict, torchrl: dict, main: dict, reproduce: dict) -> str
     best, second = ranked[:2]
     test = permutation_test(learners[best][0], learners[second][0])
     oracle = reproduce["references"]["oracle"]["ahead"]
-    lines += ["", f"Peers: {budget:,} full-physics steps a seed, their {peers['options']['episodes']} evaluation "
+    sweeps = {run["config"]["task"]["sweep_deg"] for run in (main, reproduce)}
+    if sweeps != {45.0}:
+        raise ValueError(f"peers-moving compares runs on the sweep-45 path; QDSEGA's runs have sweeps {sorted(sweeps)}")
+    lines += ["", MOVING_PATH_NOTE + f" Peers: {budget:,} full-physics steps a seed, their {peers['options']['episodes']} evaluation "
               "episodes included; TorchRL PPO: its frames plus its evaluation episodes. QDSEGA: bootstrap intervals "
               "over its experiments, as in Tables 1-2; the references as the 16 x 100 run measured them, on its "
               "episodes.", "",
