@@ -81,6 +81,14 @@ def test_torchrl_ppo_can_be_the_best_fixed_peer():
     assert "the best peer is the TorchRL PPO (30.00 units)" in text
 
 
+def test_qdsega_rows_say_how_each_run_drew_the_target_side():
+    text = peers.peers_moving(_peers("moving", {"sb3-ppo": [1.0, 2.0, 1.5, 2.5]}), _torchrl([1.0, 1.0, 2.0, 2.0]),
+                              _committed(peers.QDSEGA_MOVING), _committed(peers.QDSEGA_MOVING_16))
+    rows = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith("| QDSEGA")}
+    assert all("| per trial |" in r for n, r in rows.items() if "16 x 100" in n and "target-aware" not in n)
+    assert all("| one per experiment |" in r for n, r in rows.items() if "main job" in n and "target-aware" not in n)
+
+
 def test_qdsega_per_experiment_values_pool_to_its_table_entry():
     run = _committed(peers.QDSEGA_MOVING_16)
     entry = run["configs"]["proposed"]["with_adjustment"]

@@ -158,7 +158,9 @@ def _qdsega_moving(run: dict, label: str) -> tuple[list[str], dict[str, tuple[li
     1-2) and each learner's per-experiment (Ahead %, max gain)."""
     stats = run["statistics"]["physics"]["configs"]
     rows, learners = [], {}
-    entries = [(f"QDSEGA {method}, {adjustment.replace('_', ' ')}", "posture", "one per experiment",
+    # a run made before --target-side records none: its training drew the side per trial
+    side = "one per experiment" if run.get("target_side", {}).get("mode") == "per-experiment" else "per trial"
+    entries = [(f"QDSEGA {method}, {adjustment.replace('_', ' ')}", "posture", side,
                 run["configs"][method][adjustment], s)
                for method, configs in stats.items() for adjustment, s in configs.items()]
     aware = run["statistics"]["extension"]["physics"]["configs"]["proposed"].get("target_aware")

@@ -25,7 +25,7 @@ def _best_single_spin(candidates: list[dict]) -> dict:
 def posture_optimum(report: dict) -> str:
     task, episodes, row = report["task"], report["episodes"], report["row"]["physics"]
     lines = [f"Measured in full physics on the current default path ({task['moving_path']}, "
-             f"{task['sweep_deg']:g} deg, {task['target_speed']:g} deg per step, calibration "
+             f"{task['sweep_deg']:g} deg, {task['target_speed']:g} units per step, calibration "
              f"`{task['calibration']}`; {episodes['per_side']} episode(s) per side, start yaw within "
              f"+/-{episodes['yaw_deg']:g} deg):", "",
              "| controller | side | sequence | Left % | Ahead % | Right % | max gain | target beyond +/-45 deg % |",
