@@ -36,6 +36,7 @@ import logging
 import time
 from dataclasses import asdict, dataclass
 
+from envs.task import default_task
 from qdsega_torch.runs.recipe_run import (
     Interrupted, atomic_write_json, cli, handle_signals, host_info, parse_dataclass_args, prepare_out_dir,
     resume_command, save_options,
@@ -172,6 +173,7 @@ def main(argv=None) -> dict:
     unit_wall = [{"task": r["task"], "method": r["method"], "seed": r["seed"], "wall_s": r["wall_s"]} for r in finished]
     summary = {
         "tasks": {t: {**TASKS[t], "model": "physics"} for t in args.tasks},
+        "task_config": asdict(default_task("moving")),  # the path the moving target took (and the fixed D0)
         "measure": {"fixed": "gain d(0) - d(end), paper units, one episode <= 100 steps",
                     "moving": f"Ahead % and max gain after the target starts, {args.episodes} evaluation episodes"},
         "budget_physics_steps": args.physics_steps, "options": computed, "results": results,

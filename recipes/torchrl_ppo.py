@@ -58,12 +58,14 @@ Run::
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import sys
 import time
 from pathlib import Path
 
+from envs.task import default_task
 from qdsega_torch.baselines.ppo import mean_of
 from qdsega_torch.runs.checkpoint import fingerprint, load_checkpoint, save_checkpoint
 from qdsega_torch.runs.ppo_run import PPOArgs, RUN_ONLY, effective_config, seed_dir, train_seed, train_seed_task
@@ -135,13 +137,14 @@ def main(argv=None) -> dict:
                 raise SystemExit(130)
 
     run = {**{k: getattr(args, k) for k in RUN_ONLY}, "out": str(out)}
+    task = {"task_config": dataclasses.asdict(default_task(args.target))}  # the target's path, beside the config
     if args.seeds == 1:
         (only,) = done.values()
         only["run"]["seconds"]["total"] = round(time.perf_counter() - t_start, 2)
-        results = {"preset": args.preset, "config": config, **only["result"], "run": {**run, **only["run"]}}
+        results = {"preset": args.preset, "config": config, **task, **only["result"], "run": {**run, **only["run"]}}
     else:
         per_seed = {str(s): done[s]["result"] for s in seeds}
-        results = {"preset": args.preset, "config": config, "seeds": per_seed,
+        results = {"preset": args.preset, "config": config, **task, "seeds": per_seed,
                    "mean": mean_of(list(per_seed.values())),
                    "run": {**run, "seconds_total": round(time.perf_counter() - t_start, 2),
                            "seeds": {str(s): done[s]["run"] for s in seeds}}}

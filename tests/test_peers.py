@@ -12,6 +12,7 @@ import torch
 pytest.importorskip("gymnasium", reason='the gym extra: pip install -e ".[gym]"')
 
 from envs import fastest_cycle, gait_sequence  # noqa: E402
+from envs.task import TaskConfig  # noqa: E402
 from qdsega_torch.baselines.peers import check_ga_budget, cycle_policy, decode_cycle  # noqa: E402
 from recipe_helpers import run_recipe  # noqa: E402
 
@@ -62,6 +63,7 @@ def test_smoke_run_counts_each_peers_physics_steps_within_the_budget(tmp_path):
                       "--ppo-n-steps", "64", "--episodes", "1", "--out", out)
     results = json.loads((out / "results.json").read_text())
     assert results["budget_physics_steps"] == 500 and results["tasks"]["fixed"]["model"] == "physics"
+    assert results["task_config"]["sweep_deg"] == TaskConfig().sweep_deg  # the moving target's path, named
     assert [(r["task"], r["method"]) for r in results["results"]] == [
         ("fixed", "sb3-ppo"), ("fixed", "evotorch-ga"), ("moving", "sb3-ppo"), ("moving", "evotorch-ga")]
     ppo, ga, moving_ppo, moving_ga = results["results"]

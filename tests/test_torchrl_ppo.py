@@ -4,6 +4,7 @@ preset trains, evaluates and logs; stop and resume; Ray), and its library parts
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -145,6 +146,9 @@ def test_fixed_target_smoke_reports_gains(tmp_path):
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     results = json.loads((out / "results.json").read_text())
     assert results["config"]["target"] == "fixed"
+    from envs.task import TaskConfig
+
+    assert results["task_config"] == {**json.loads(json.dumps(dataclasses.asdict(TaskConfig())))}  # names its task
     for where in ("physics", "model"):  # one episode from the start posture, its steps counted
         assert set(results[where]) == {"gain_units", "steps"}
         assert 1 <= results[where]["steps"] <= results["config"]["max_steps"]
