@@ -80,3 +80,24 @@ def test_the_posture_only_optimum_is_a_reference_row_only_on_the_path_it_was_sea
     elsewhere["task"]["sweep_deg"] += 15.0  # searched on another path: its scores are not this run's bound
     row = next(line for line in configurations_table(run, elsewhere).splitlines() if "posture-only optimum" in line)
     assert "not searched on this run's path" in row and f"{best['ahead']:.1f}" not in row
+
+
+def test_the_transfer_block_puts_the_training_models_verdict_beside_the_physics_one():
+    from qdsega_torch.reports.fragments.moving_target import transfer
+
+    results = _results("moving_target-reproduce-learned-16x100")
+    text = transfer(results)
+    for method in ("conventional", "proposed"):
+        row = next(line for line in text.splitlines() if line.startswith(f"| {method} |"))
+        model_cell, physics_cell = row.split(" | ")[1:3]
+        for where, cell in (("model", model_cell), ("physics", physics_cell)):
+            ahead = results["statistics"][where]["differences"][method]["with_adjustment"]["ahead"]
+            assert cell.startswith(f"{ahead['estimate']:+.1f} [")
+            expected = ("holds" if ahead["ci"][0] > 0 else "is reversed" if ahead["ci"][1] < 0 else "not established")
+            if ahead["paired_test"]["p_value"] >= 0.05:
+                expected = "not established"
+            assert cell.endswith(expected) or expected in cell
+    flipped = copy.deepcopy(results)
+    flipped["statistics"]["model"]["differences"]["conventional"]["with_adjustment"]["ahead"]["paired_test"][
+        "p_value"] = 0.5
+    assert "p = 0.5: is not established" in transfer(flipped).splitlines()[2]

@@ -236,15 +236,43 @@ def correction_block(results: dict) -> str:
     return "\n".join(lines)
 
 
-def _register(run: str, *, target_aware_alone: bool = False) -> None:
+def transfer(results: dict) -> str:
+    """Where the paper's direction is lost: per method, Ahead and max gain with minus without the adjustment
+    on the training model and in full physics (paired over experiments, each with its verdict), and the
+    adjusted controllers' Ahead in both places."""
+    stats = results["statistics"]
+    model = results["model"]
+    lines = [f"| method | Ahead with minus without the adjustment, on the {model} model (training) | in full physics | "
+             f"adjusted Ahead %, {model} model / physics |", "|---|---|---|---|"]
+    for method in METHODS:
+        cells = []
+        for where in ("model", "physics"):
+            d = stats[where]["differences"][method]["with_adjustment"]
+            p = d["ahead"]["paired_test"]["p_value"]
+            ahead = d["ahead"]
+            cells.append(f"{signed_ci(ahead['estimate'], ahead['ci'], '+.1f')} points, p = {p:.2g}: "
+                         f"{verdict(ahead['estimate'], ahead['ci'], p)}")
+        adjusted = {where: stats[where]["configs"][method]["with_adjustment"]["ahead"]["estimate"]
+                    for where in ("model", "physics")}
+        lines.append(f"| {method} | {cells[0]} | {cells[1]} | {adjusted['model']:.1f} / {adjusted['physics']:.1f} |")
+    n = results["config"]["experiments"]
+    return "\n".join(lines) + (f"\n\n{n} experiments, paired by experiment (they share its seed); 95 % percentile "
+                               "bootstrap intervals; verdicts by `qdsega_torch.stats.verdict`.")
+
+
+def _register(run: str, *, target_aware_alone: bool = False, corrected: bool = True) -> None:
     source = f"docs/results/{run}/results.json"
     fragment(f"{run}-table", source, POSTURE_OPTIMUM, POSTURE_OPTIMUM_SWEEP45)(configurations_table)
     fragment(f"{run}-findings", source)(findings)
-    fragment(f"{run}-correction", source)(correction_block)
+    if corrected:  # a run with --correction-rounds 0 has no correction to report
+        fragment(f"{run}-correction", source)(correction_block)
     if target_aware_alone:  # docs/algorithm.md section 10 quotes the default run's
         fragment(f"{run}-target-aware", source)(target_aware)
 
 
 _register("moving_target-default", target_aware_alone=True)
 _register("moving_target-per-trial")  # the default job before --target-side, kept beside it
-_register("moving_target-reproduce-16x100")
+_register("moving_target-reproduce-16x100")  # on the earlier 45-deg path, quasi-static, per trial
+_register("moving_target-reproduce-learned-16x100", corrected=False)  # issue 26: the re-derived path, the learned model, 16 x 100
+fragment("moving_target-reproduce-learned-16x100-transfer",
+         "docs/results/moving_target-reproduce-learned-16x100/results.json")(transfer)
