@@ -10,7 +10,7 @@ and the tables are printed beside the paper's numbers; results say which model m
     python recipes/moving_target.py                      # default preset (< 15 min on 2 cores)
     python recipes/moving_target.py --preset smoke       # < 3 min
     python recipes/moving_target.py --preset paper       # the paper's protocol in physics (prints its cost)
-    python recipes/moving_target.py --preset reproduce   # the same on the quasi-static model, physics evaluation
+    python recipes/moving_target.py --preset reproduce   # Tables 1-2 at 16 x 100 on the learned model, physics evaluation
     python recipes/moving_target.py --preset paper --dry-run   # only print the cost
     tensorboard --logdir runs                            # watch it
 
@@ -64,11 +64,13 @@ PRESETS = {
     "smoke": dict(experiments=1, generations=2, population=8, trials=100, episodes=2),
     "default": dict(experiments=2, generations=3, population=50, trials=3000, episodes=4),
     "paper": dict(experiments=100, generations=200, population=50, trials=3000, episodes=10),
-    "reproduce": dict(experiments=100, generations=200, population=50, trials=3000, episodes=2),
+    # issue 26: 16 experiments (8 a side), the paper's n and trials, 100 generations (where the gains level off)
+    "reproduce": dict(experiments=16, generations=100, population=50, trials=3000, episodes=2),
 }
-PRESET_MODELS = {"reproduce": "quasi-static"}
+PRESET_MODELS = {"reproduce": "learned"}
 """The training model of a preset when ``--model`` is not given (otherwise physics): ``reproduce``
-is the paper's protocol on the quasi-static model, every final controller evaluated in physics."""
+trains on the learned transition model (the fastest model that holds in physics), every final
+controller evaluated in physics."""
 
 
 @dataclass
@@ -83,11 +85,12 @@ class Args(QDSEGARunArgs):
 
     preset: str = "default"
     """``smoke`` (tests, < 3 min), ``default`` (n = 50, 3,000 trials: the paper's per-generation size, < 15 min
-    on 2 cores), ``paper`` (the paper's protocol in physics) or ``reproduce`` (the paper's protocol on the
-    quasi-static model, every final controller evaluated in physics)."""
+    on 2 cores), ``paper`` (the paper's protocol in physics) or ``reproduce`` (Tables 1-2 at a size that can
+    decide: 16 experiments x 100 generations at the paper's n and trials on the learned model, no correction,
+    every final controller evaluated in physics; about 40 min on 2 cores)."""
     model: str | None = None
     """Training model: ``physics`` (PyBullet, measured once), ``quasi-static`` or ``learned`` (default: physics; the
-    ``reproduce`` preset: quasi-static); the evaluation stays physics."""
+    ``reproduce`` preset: learned); the evaluation stays physics."""
     episodes: int | None = None
     """Moving-target evaluation episodes per experiment, in physics and on the model."""
     video: bool = False

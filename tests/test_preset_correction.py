@@ -26,12 +26,13 @@ def _recipe(name: str):
 @pytest.mark.parametrize("name", ["fixed_target", "moving_target"])
 def test_the_preset_sets_the_rounds_unless_given(name):
     recipe = _recipe(name)
-    assert CORRECTION_ROUNDS == 3 and preset_correction_rounds("smoke") == 1
+    assert CORRECTION_ROUNDS == 3 and preset_correction_rounds("smoke") == 1 and preset_correction_rounds("reproduce") == 0
+    expected = {"smoke": 1, "reproduce": 0}
     for preset in recipe.PRESETS:
         args = recipe.parse_args(["--preset", preset, "--model", "quasi-static"])
         assert args.correction_rounds is None  # not given
         config = recipe.effective_config(args).to_dict()
-        assert config["correction"]["rounds"] == args.correction_rounds == (1 if preset == "smoke" else 3), preset
+        assert config["correction"]["rounds"] == args.correction_rounds == expected.get(preset, 3), preset
         assert "correction_rounds" not in config  # the preset's sizes alone are spread into the config
         given = recipe.parse_args(["--preset", preset, "--model", "quasi-static", "--correction-rounds", "2"])
         assert recipe.effective_config(given).correction_rounds == 2

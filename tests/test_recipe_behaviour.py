@@ -217,7 +217,7 @@ def test_dry_run_prints_the_paper_cost_and_does_nothing_else(tmp_path):
 
 def test_dry_run_cost_follows_the_options(tmp_path):
     proc = run_recipe("moving_target.py", "--preset", "reproduce", "--experiments", "10", "--generations", "20",
-                      "--dry-run", "--out", tmp_path / "never", timeout=200)
+                      "--model", "quasi-static", "--dry-run", "--out", tmp_path / "never", timeout=200)
     cost = printed_cost(proc.stdout, "reproduce", "quasi-static")
     # 4 configurations of the paper + the target-aware one, 2 evaluation episodes of 100 steps at 0.02 s
     assert cost["agent_steps"] == 5 * 10 * 20 * 3000 * 100

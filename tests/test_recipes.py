@@ -203,11 +203,11 @@ def dry_run_line(*args) -> str:
 
 
 def test_moving_target_presets_pick_their_model_and_sizes():
-    """``reproduce`` is the paper's protocol on the quasi-static model; ``default`` the paper's per-generation
+    """``reproduce`` is Tables 1-2 at 16 x 100 on the learned model; ``default`` the paper's per-generation
     size in physics; an explicit --model wins; the target-aware configuration runs unless refused."""
     reproduce = dry_run_line("--preset", "reproduce")
-    assert reproduce.startswith("reproduce preset on the quasi-static model: ")
-    assert ("dry run: 5 configurations x 100 experiments x 200 generations (n = 50, 3000 trials, 2 evaluation "
+    assert reproduce.startswith("reproduce preset on the learned model: ")
+    assert ("dry run: 5 configurations x 16 experiments x 100 generations (n = 50, 3000 trials, 2 evaluation "
             "episodes)") in reproduce
     default = dry_run_line()
     assert default.startswith("default preset on the physics model: ") and "(n = 50, 3000 trials," in default

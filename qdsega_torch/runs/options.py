@@ -43,9 +43,11 @@ def as_option_error(exc: ValueError) -> ValueError:
 CORRECTION_ROUNDS = 3
 """The in-context correction's rounds when ``--correction-rounds`` is not given, in every preset but those
 of :data:`PRESET_CORRECTION_ROUNDS`."""
-PRESET_CORRECTION_ROUNDS = {"smoke": 1}
+PRESET_CORRECTION_ROUNDS = {"smoke": 1, "reproduce": 0}
 """The presets whose correction has other rounds by default: ``smoke`` checks that the correction runs and
-is recorded, not what it gains, so one round (each round pays physics episodes and a generation)."""
+is recorded, not what it gains, so one round (each round pays physics episodes and a generation);
+``reproduce`` (the moving target's Tables 1-2 at 16 experiments) evaluates the controllers as trained: the
+correction's rounds would cost four times the evaluation's physics, and the default job measures it."""
 
 
 def preset_correction_rounds(preset: str) -> int:
