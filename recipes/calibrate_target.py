@@ -41,7 +41,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import sys
 
 from envs.searches.target_calibration import CALIBRATION_GAITS, calibrate
@@ -109,15 +108,17 @@ def main() -> None:
     path = {k: v for k, v in (("target_speed", args.target_speed), ("sweep_deg", args.sweep_deg)) if v is not None}
     if path and not args.posture_optimum:
         parser.error("--target-speed and --sweep-deg choose the path of --posture-optimum")
-    for name, value in path.items():
-        if not math.isfinite(value) or value <= 0:
-            parser.error(f"--{name.replace('_', '-')} must be a number > 0, got {value:g}")
+    task = dataclasses.replace(TaskConfig(), **path)
+    try:  # the task's own checks, naming the field
+        task.validate()
+    except ValueError as exc:
+        parser.error(str(exc))
     if args.posture_optimum:
         if not args.ks:
             parser.error("--ks must give at least one spin length")
         if bool(args.walks) != bool(args.k2s):
             parser.error("--walks and --k2s go together: give both or neither")
-        report = posture_optimum_report(task=dataclasses.replace(TaskConfig(), **path), ks=args.ks, walks=args.walks,
+        report = posture_optimum_report(task=task, ks=args.ks, walks=args.walks,
                                         k2s=args.k2s, episodes=args.episodes,
                                         seed=args.seed, yaw_deg=args.yaw_deg,
                                         log=lambda msg: print(msg, file=sys.stderr, flush=True))

@@ -237,9 +237,9 @@ def correction_block(results: dict) -> str:
 
 
 def transfer(results: dict) -> str:
-    """Where the paper's direction is lost: per method, Ahead and max gain with minus without the adjustment
-    on the training model and in full physics (paired over experiments, each with its verdict), and the
-    adjusted controllers' Ahead in both places."""
+    """Where the paper's direction is lost: per method, Ahead with minus without the adjustment on the
+    training model and in full physics (paired over experiments, each with its verdict), and the adjusted
+    controllers' Ahead in both places."""
     stats = results["statistics"]
     model = results["model"]
     lines = [f"| method | Ahead with minus without the adjustment, on the {model} model (training) | in full physics | "
@@ -247,9 +247,8 @@ def transfer(results: dict) -> str:
     for method in METHODS:
         cells = []
         for where in ("model", "physics"):
-            d = stats[where]["differences"][method]["with_adjustment"]
-            p = d["ahead"]["paired_test"]["p_value"]
-            ahead = d["ahead"]
+            ahead = stats[where]["differences"][method]["with_adjustment"]["ahead"]
+            p = ahead["paired_test"]["p_value"]
             cells.append(f"{signed_ci(ahead['estimate'], ahead['ci'], '+.1f')} points, p = {p:.2g}: "
                          f"{verdict(ahead['estimate'], ahead['ci'], p)}")
         adjusted = {where: stats[where]["configs"][method]["with_adjustment"]["ahead"]["estimate"]
