@@ -37,6 +37,7 @@ from qdsega_torch.paper import THRESHOLD
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain
 from qdsega_torch.runs.options import preset_values
 from qdsega_torch.runs.run_args import DEFAULT_CACHE_DIR, StudyArgs
+from qdsega_torch.runs.study_config import AblationConfig
 from qdsega_torch.learning.qlearning import QLearningConfig
 from qdsega_torch.runs.recipe_run import (
     Interrupted, atomic_write_json, handle_signals, host_info, open_checkpointed_run, parse_dataclass_args, progress_bar,
@@ -93,7 +94,8 @@ class Args(StudyArgs):
     """Persistent transition cache for ``--model physics`` ('' to disable)."""
 
 
-def effective_config(args: Args) -> dict:
+def effective_config(args: Args) -> AblationConfig:
+    """What the run computes (validated; typed until the run writes it, :class:`AblationConfig`)."""
     values = preset_values(args, PRESETS)
     unknown = [v for v in args.variants if v not in VARIANTS]
     if unknown or not args.variants:
@@ -109,48 +111,46 @@ def effective_config(args: Args) -> dict:
             ga = dataclasses.replace(ga, elites=values["population"] // 2)
         cfg = QDSEGAConfig(ga=ga, qlearning=QLearningConfig(trials=values["trials"]), target="fixed",
                            reward="progress", generations=values["generations"], survival=survival)
-        qdsega[name] = cfg.validate().to_dict()
-    return {"preset": args.preset, **values, "seed": args.seed, "model": args.model, "crossover": args.crossover,
-            "threshold": THRESHOLD, "variants": list(args.variants), "qdsega": qdsega,
-            "task": dataclasses.asdict(TaskConfig()), "calibration": TaskConfig().calibration}
+        qdsega[name] = cfg.validate()
+    return AblationConfig(preset=args.preset, **values, seed=args.seed, model=args.model, crossover=args.crossover,
+                          threshold=THRESHOLD, qdsega=qdsega, task=TaskConfig())
 
 
 def main(argv=None) -> dict:
     args = parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0])
     config = effective_config(args)
-    out, ckpt, fp, state = open_checkpointed_run(args, config, default_prefix="runs/ga_ablation",
+    out, ckpt, fp, state = open_checkpointed_run(args, config.to_dict(), default_prefix="runs/ga_ablation",
                                                  fresh_state={"configs": {}})
-    model = make_transition_model(config["model"], cache_dir=args.cache_dir or None)
+    model = make_transition_model(config.model, cache_dir=args.cache_dir or None)
     t0 = time.time()
-    with handle_signals() as stop, progress_bar(len(config["variants"]) * config["generations"]) as bar:
+    with handle_signals() as stop, progress_bar(len(config.variants) * config.generations) as bar:
         def save():
             save_checkpoint(ckpt, state, config_fingerprint=fp)
             stop.check()
 
         bar.update(sum(len(c["history"]) for c in state["configs"].values()))
         try:
-            for name in config["variants"]:
+            for name, cfg in config.qdsega.items():
                 progress = state["configs"].setdefault(name, {"history": [], "qdsega": None})
-                if len(progress["history"]) >= config["generations"]:
+                if len(progress["history"]) >= config.generations:
                     continue
-                runner = QDSEGA(QDSEGAConfig.from_dict(config["qdsega"][name]), model,
-                                experiments=config["experiments"], seed=config["seed"])
+                runner = QDSEGA(cfg, model, experiments=config.experiments, seed=config.seed)
                 if progress["qdsega"] is not None:
                     runner.load_state_dict(progress["qdsega"])
                 run_generations(runner, name=name, progress=progress, writer_dir=out / "tb" / name, bar=bar, save=save)
             # what the populations are worth: fresh Q-learning on the initial (shared by all
             # variants: common random numbers) and on each variant's final population
             relearn = state.setdefault("relearn", {})
-            for name in ["initial", *config["variants"]]:
+            for name in ["initial", *config.variants]:
                 if name in relearn:
                     continue
                 bar.set_description(f"relearn {name}")
-                cfg = QDSEGAConfig.from_dict(config["qdsega"][config["variants"][0] if name == "initial" else name])
+                cfg = config.qdsega[config.variants[0] if name == "initial" else name]
                 if name == "initial":
-                    population = QDSEGA(cfg, model, experiments=config["experiments"], seed=config["seed"]).population
+                    population = QDSEGA(cfg, model, experiments=config.experiments, seed=config.seed).population
                 else:
                     population = state["configs"][name]["qdsega"]["population"]
-                relearn[name] = relearn_gain(population, model, cfg, seed=config["seed"],
+                relearn[name] = relearn_gain(population, model, cfg, seed=config.seed,
                                              repeats=RELEARN_REPEATS).tolist()
                 save()
         except Interrupted as exc:
@@ -161,20 +161,20 @@ def main(argv=None) -> dict:
     model.close()
 
     gains = {name: torch.tensor([h["gain"] for h in state["configs"][name]["history"]], dtype=torch.float64)
-             for name in config["variants"]}
+             for name in config.variants}
     reference = gains.get("paper-ga")
     variants = {}
     for name, g in gains.items():
         proposals = torch.tensor([h["proposal_gain"] for h in state["configs"][name]["history"]], dtype=torch.float64)
-        variants[name] = summarize(g, None if name == "paper-ga" else reference, config["seed"], proposals=proposals,
+        variants[name] = summarize(g, None if name == "paper-ga" else reference, config.seed, proposals=proposals,
                                    relearn_final=state["relearn"][name], relearn_initial=state["relearn"]["initial"])
-    table = format_table(config, variants)
-    results = {"config": config, "model": config["model"], "variants": variants, "table": table,
+    table = format_table(variants, generations=config.generations, experiments=config.experiments)
+    results = {"config": config.to_dict(), "model": config.model, "variants": variants, "table": table,
                "run": {"elapsed_s": round(time.time() - t0, 1), "host": host_info()}}
     atomic_write_json(out / "results.json", results)
     (out / "results.md").write_text(
-        f"# GA ablation ({config['model']} model, {config['crossover']} crossover, {config['experiments']} experiments"
-        f" x {config['generations']} generations, n = {config['population']}, {config['trials']} trials)\n\n"
+        f"# GA ablation ({config.model} model, {config.crossover} crossover, {config.experiments} experiments"
+        f" x {config.generations} generations, n = {config.population}, {config.trials} trials)\n\n"
         f"Mean greedy gain [95% t-interval over experiments] of the controller each experiment holds; the paired "
         f"test compares each variant's mean gain over the last 10 generations with paper-ga's, experiment by "
         f"experiment (common random numbers). 'New controllers': the gain of the controllers learned in those "
@@ -183,7 +183,7 @@ def main(argv=None) -> dict:
         f"initial one (paired difference, p): whether the GA made the *postures* better.\n\n"
         f"{table}\n")
     print(table)
-    print(f"results: {out / 'results.json'} ({config['model']} model)")
+    print(f"results: {out / 'results.json'} ({config.model} model)")
     return results
 
 

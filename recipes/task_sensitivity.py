@@ -29,7 +29,6 @@ Outputs in ``--out``: ``results.json``, ``results.md`` (the table), ``config.jso
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 import time
 from dataclasses import dataclass, field
@@ -37,12 +36,12 @@ from dataclasses import dataclass, field
 import torch
 
 from envs.transitions.models import make_transition_model
-from envs.task import TaskConfig
 from qdsega_torch.runs.checkpoint import save_checkpoint
 from qdsega_torch.runs.training_loop import run_generations
 from qdsega_torch.ga.generation import GAConfig
 from qdsega_torch.runs.options import preset_values
 from qdsega_torch.runs.run_args import StudyArgs
+from qdsega_torch.runs.study_config import SensitivityConfig
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig, relearn_gain
 from qdsega_torch.learning.qlearning import QLearningConfig
 from qdsega_torch.runs.recipe_run import (
@@ -72,7 +71,8 @@ class Args(StudyArgs):
     """Cells to run (names of ``CELLS``)."""
 
 
-def effective_config(args: Args) -> dict:
+def effective_config(args: Args) -> SensitivityConfig:
+    """What the run computes (validated; typed until the run writes it, :class:`SensitivityConfig`)."""
     values = preset_values(args, PRESETS)
     unknown = [c for c in args.cells if c not in CELLS]
     if unknown or not args.cells:
@@ -84,36 +84,32 @@ def effective_config(args: Args) -> dict:
                           keep_start=CELLS[cell].get("keep_start", False))
             cfg = QDSEGAConfig(ga=ga, qlearning=QLearningConfig(trials=values["trials"]), target="fixed",
                                reward="progress", generations=values["generations"])
-            runs[f"{cell}/{method}"] = cfg.validate().to_dict()
-    tasks = {}
-    for cell in args.cells:
-        task = cell_task(cell)
-        tasks[cell] = {**dataclasses.asdict(task), "unit_m": task.unit_m, "calibration": task.calibration}
-    return {"preset": args.preset, **values, "seed": args.seed, "model": "quasi-static", "cells": list(args.cells),
-            "report_unit_m": TaskConfig().unit_m, "tasks": tasks, "qdsega": runs}
+            runs[f"{cell}/{method}"] = cfg.validate()
+    return SensitivityConfig(preset=args.preset, **values, seed=args.seed,
+                             tasks={cell: cell_task(cell) for cell in args.cells}, qdsega=runs)
 
 
 def main(argv=None) -> dict:
     args = parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0])
     config = effective_config(args)
-    out, ckpt, fp, state = open_checkpointed_run(args, config, default_prefix="runs/task_sensitivity",
+    out, ckpt, fp, state = open_checkpointed_run(args, config.to_dict(), default_prefix="runs/task_sensitivity",
                                                  fresh_state={"configs": {}, "relearn": {}})
-    model = make_transition_model("quasi-static")
-    report = config["report_unit_m"]
+    model = make_transition_model(config.model)
+    report = config.report_unit_m
     t0 = time.time()
-    with handle_signals() as stop, progress_bar(len(config["qdsega"]) * config["generations"]) as bar:
+    with handle_signals() as stop, progress_bar(len(config.qdsega) * config.generations) as bar:
         def save():
             save_checkpoint(ckpt, state, config_fingerprint=fp)
             stop.check()
 
         bar.update(sum(len(c["history"]) for c in state["configs"].values()))
         try:
-            for run, cfg in config["qdsega"].items():
+            for run, cfg in config.qdsega.items():
                 cell = run.split("/")[0]
+                task = config.tasks[cell]
                 progress = state["configs"].setdefault(run, {"history": [], "qdsega": None})
-                if len(progress["history"]) < config["generations"]:
-                    runner = QDSEGA(QDSEGAConfig.from_dict(cfg), model, experiments=config["experiments"],
-                                    seed=config["seed"], task_config=cell_task(cell))
+                if len(progress["history"]) < config.generations:
+                    runner = QDSEGA(cfg, model, experiments=config.experiments, seed=config.seed, task_config=task)
                     if progress["qdsega"] is not None:
                         runner.load_state_dict(progress["qdsega"])
                     run_generations(runner, name=run, progress=progress, writer_dir=out / "tb" / run, bar=bar,
@@ -122,15 +118,13 @@ def main(argv=None) -> dict:
                     if name in state["relearn"]:
                         continue
                     bar.set_description(f"relearn {name}")
-                    qcfg = QDSEGAConfig.from_dict(cfg)
                     if name.endswith("/initial"):
-                        population = QDSEGA(qcfg, model, experiments=config["experiments"],
-                                            seed=config["seed"]).population
+                        population = QDSEGA(cfg, model, experiments=config.experiments, seed=config.seed).population
                     else:
                         population = progress["qdsega"]["population"]
-                    gains = relearn_gain(population, model, qcfg, seed=config["seed"], repeats=RELEARN_REPEATS,
-                                         task_config=cell_task(cell))
-                    state["relearn"][name] = (gains * (cell_task(cell).unit_m / report)).tolist()
+                    gains = relearn_gain(population, model, cfg, seed=config.seed, repeats=RELEARN_REPEATS,
+                                         task_config=task)
+                    state["relearn"][name] = (gains * (task.unit_m / report)).tolist()
                     save()
         except Interrupted as exc:
             print(f"\n{exc}: stopped; the last checkpoint is {ckpt}.\nResume with: {resume_command(__file__, out)}",
@@ -138,27 +132,27 @@ def main(argv=None) -> dict:
             raise SystemExit(130)
 
     cells = {}
-    for cell in config["cells"]:
-        scale = cell_task(cell).unit_m / report  # cell units -> report units
+    for cell, task in config.tasks.items():
+        scale = task.unit_m / report  # cell units -> report units
         gains = {m: torch.tensor([h["gain"] for h in state["configs"][f"{cell}/{m}"]["history"]],
                                  dtype=torch.float64) * scale for m in CROSSOVERS}
         relearn = {"initial": state["relearn"][f"{cell}/initial"],
                    **{m: state["relearn"][f"{cell}/{m}"] for m in CROSSOVERS}}
-        cells[cell] = summarize_cell(gains, relearn, config["seed"])
-    table = format_table(config, cells)
-    results = {"config": config, "model": "quasi-static", "report_unit_m": report, "cells": cells, "table": table,
-               "run": {"elapsed_s": round(time.time() - t0, 1), "host": host_info()}}
+        cells[cell] = summarize_cell(gains, relearn, config.seed)
+    table = format_table(cells, tasks=config.tasks, generations=config.generations)
+    results = {"config": config.to_dict(), "model": config.model, "report_unit_m": report, "cells": cells,
+               "table": table, "run": {"elapsed_s": round(time.time() - t0, 1), "host": host_info()}}
     atomic_write_json(out / "results.json", results)
     (out / "results.md").write_text(
-        f"# Task sensitivity (quasi-static model, {config['experiments']} experiments x {config['generations']} "
-        f"generations, n = {config['population']}, {config['trials']} trials, seed {config['seed']})\n\n"
+        f"# Task sensitivity ({config.model} model, {config.experiments} experiments x {config.generations} "
+        f"generations, n = {config.population}, {config.trials} trials, seed {config.seed})\n\n"
         f"Gains in units of {1000 * report:.3f} mm (40 = the fastest gait's 100 physics steps), whatever unit the "
         f"cell learned in. Mean [95% t-interval over experiments]. 'Relearned': fresh Q-learning "
         f"({RELEARN_REPEATS} runs) on the final population minus on the initial one, paired by experiment "
         f"(permutation p). The last column: the neighboring crossover's last-10-generation gain minus the "
         f"conventional one's, paired by experiment (common random numbers).\n\n{table}\n")
     print(table)
-    print(f"results: {out / 'results.json'} (quasi-static model)")
+    print(f"results: {out / 'results.json'} ({config.model} model)")
     return results
 
 

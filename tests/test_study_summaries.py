@@ -21,7 +21,7 @@ def test_ga_ablation_summary_and_table():
     other = ga_ablation.summarize(_gains(slope=5.0), _gains(), 0, proposals=_gains(), relearn_final=relearn,
                                   relearn_initial=relearn)
     assert other["generations_to_mean_gain_38"] is not None and other["vs_paper_ga_last10"]["difference"] > 0
-    table = ga_ablation.format_table({"generations": 12, "experiments": 3}, {"paper-ga": ref, "fast": other})
+    table = ga_ablation.format_table({"paper-ga": ref, "fast": other}, generations=12, experiments=3)
     lines = table.splitlines()
     assert len(lines) == 4 and lines[0].startswith("| variant | gain @ 1 | gain @ 10 |")
     assert lines[3].startswith("| fast |") and " / 3 |" in lines[3]
@@ -36,9 +36,7 @@ def test_task_sensitivity_cells_summary_and_table():
     diff = cell["proposed_minus_conventional_last10"]
     assert diff["mean"] == 1.0 and diff["proposed_ahead"] == 3 and diff["experiments"] == 3
     assert cell["proposed"]["relearn_final_minus_initial"]["mean"] == 2.0
-    task = task_sensitivity.cell_task("canonical-80")
-    config = {"generations": 12, "tasks": {"canonical-80": {"target_distance_m": task.target_distance_m,
-                                                            "unit_m": task.unit_m}}}
-    lines = task_sensitivity.format_table(config, {"canonical-80": cell}).splitlines()
+    tasks = {"canonical-80": task_sensitivity.cell_task("canonical-80")}
+    lines = task_sensitivity.format_table({"canonical-80": cell}, tasks=tasks, generations=12).splitlines()
     assert len(lines) == 4 and lines[2].startswith("| canonical-80 | 0.435 | 10.875 | conventional |")
     assert lines[3].endswith("(p = " + f"{diff['paired']['p_value']:.3f}; 3 of 3) |")

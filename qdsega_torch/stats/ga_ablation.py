@@ -44,9 +44,10 @@ def summarize(gains: torch.Tensor, reference: torch.Tensor | None, seed: int, *,
     return out
 
 
-def format_table(config: dict, variants: dict) -> str:
-    """The variants' entries (:func:`summarize`) as the markdown table of ``results.md``."""
-    cols = [g for g in (1, 10, 50, 100, 200) if g <= config["generations"]]
+def format_table(variants: dict, *, generations: int, experiments: int) -> str:
+    """The variants' entries (:func:`summarize`) of a run of ``generations`` x ``experiments`` as the
+    markdown table of ``results.md``."""
+    cols = [g for g in (1, 10, 50, 100, 200) if g <= generations]
     head = ("| variant | " + " | ".join(f"gain @ {g}" for g in cols)
             + " | last 10 gens | gens to mean > 38 | experiments ever > 38 | vs paper-ga (paired p) "
               "| new controllers, last 10 | final population relearned (initial: "
@@ -61,7 +62,7 @@ def format_table(config: dict, variants: dict) -> str:
         vs = f"{test['difference']:+.2f} (p = {test['p_value']:.2f})" if test else "-"
         lines.append(f"| {name} | " + " | ".join(cell(v[f"gain_at_{g}"]) for g in cols)
                      + f" | {cell(v['gain_last10'])} | {v['generations_to_mean_gain_38'] or 'not reached'}"
-                     f" | {v['experiments_ever_above_38']} / {config['experiments']} | {vs}"
+                     f" | {v['experiments_ever_above_38']} / {experiments} | {vs}"
                      f" | {cell(v['proposal_gain_last10'])}"
                      f" | {cell(v['relearn_final'])} ({v['relearn_final_vs_initial']['difference']:+.2f},"
                      f" p = {v['relearn_final_vs_initial']['p_value']:.2f}) |")
