@@ -139,8 +139,9 @@ def main(argv=None) -> dict:
         relearn = {"initial": state["relearn"][f"{cell}/initial"],
                    **{m: state["relearn"][f"{cell}/{m}"] for m in CROSSOVERS}}
         cells[cell] = summarize_cell(gains, relearn, config.seed)
-    table = format_table(cells, tasks=config.tasks, generations=config.generations)
-    results = {"config": config.to_dict(), "model": config.model, "report_unit_m": report, "cells": cells,
+    written = config.to_dict()  # the table reads what results.json records, as docs/algorithm.md's fragment does
+    table = format_table(written, cells)
+    results = {"config": written, "model": config.model, "report_unit_m": report, "cells": cells,
                "table": table, "run": {"elapsed_s": round(time.time() - t0, 1), "host": host_info()}}
     atomic_write_json(out / "results.json", results)
     (out / "results.md").write_text(

@@ -36,7 +36,9 @@ def test_task_sensitivity_cells_summary_and_table():
     diff = cell["proposed_minus_conventional_last10"]
     assert diff["mean"] == 1.0 and diff["proposed_ahead"] == 3 and diff["experiments"] == 3
     assert cell["proposed"]["relearn_final_minus_initial"]["mean"] == 2.0
-    tasks = {"canonical-80": task_sensitivity.cell_task("canonical-80")}
-    lines = task_sensitivity.format_table({"canonical-80": cell}, tasks=tasks, generations=12).splitlines()
+    task = task_sensitivity.cell_task("canonical-80")
+    config = {"generations": 12, "tasks": {"canonical-80": {"target_distance_m": task.target_distance_m,
+                                                            "unit_m": task.unit_m}}}
+    lines = task_sensitivity.format_table(config, {"canonical-80": cell}).splitlines()
     assert len(lines) == 4 and lines[2].startswith("| canonical-80 | 0.435 | 10.875 | conventional |")
     assert lines[3].endswith("(p = " + f"{diff['paired']['p_value']:.3f}; 3 of 3) |")

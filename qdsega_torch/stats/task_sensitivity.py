@@ -66,10 +66,9 @@ def summarize_cell(gains: dict[str, torch.Tensor], relearn: dict[str, list], see
     return out
 
 
-def format_table(cells: dict, *, tasks: dict[str, TaskConfig], generations: int) -> str:
-    """The cells' entries (:func:`summarize_cell`) of a run of ``generations``, each cell's task in
-    ``tasks``, as the markdown table of ``results.md``."""
-    cols = [k for k in GENERATIONS_REPORTED if k <= generations]
+def format_table(config: dict, cells: dict) -> str:
+    """The cells' entries (:func:`summarize_cell`) as the markdown table of ``results.md``."""
+    cols = [k for k in GENERATIONS_REPORTED if k <= config["generations"]]
 
     def ci(c):
         return f"{c['mean']:.2f} [{c['ci95'][0]:.2f}, {c['ci95'][1]:.2f}]" if c.get("ci95") else f"{c['mean']:.2f}"
@@ -78,7 +77,7 @@ def format_table(cells: dict, *, tasks: dict[str, TaskConfig], generations: int)
              + " | last 10 | relearned final - initial (p) | proposed - conventional, last 10 (p; ahead) |",
              "|" + "---|" * (len(cols) + 7)]
     for cell, c in cells.items():
-        task = tasks[cell]
+        task = config["tasks"][cell]
         for method in CROSSOVERS:
             if method not in c:
                 continue
@@ -89,7 +88,7 @@ def format_table(cells: dict, *, tasks: dict[str, TaskConfig], generations: int)
                 d = c["proposed_minus_conventional_last10"]
                 cmp = (f"{ci(d)} (p = {d['paired']['p_value']:.3f}; {d['proposed_ahead']} of "
                        f"{d['experiments']})")
-            lines.append(f"| {cell} | {task.target_distance_m:.4g} | {1000 * task.unit_m:.3f} | {method} | "
+            lines.append(f"| {cell} | {task['target_distance_m']:.4g} | {1000 * task['unit_m']:.3f} | {method} | "
                          + " | ".join(ci(m[f"gain_at_{k}"]) for k in cols)
                          + f" | {ci(m['gain_last10'])} | {rl['mean']:+.2f} (p = {rl['paired']['p_value']:.3f}) | {cmp} |")
     return "\n".join(lines)
