@@ -4,7 +4,7 @@ the report's quasi-static part and its cache handling, and model-vs-physics agre
 import math
 
 import pytest
-from recipe_helpers import run_recipe
+from recipe_helpers import run_in_process
 import torch
 
 from tensordict import TensorDict
@@ -168,9 +168,9 @@ def test_quasi_static_pairs_read_the_measured_cache(tmp_path):
 
 def test_options_are_validated_by_name():
     for option in ("--steps", "--workers"):
-        proc = run_recipe("fidelity.py", option, "0", check=False, timeout=120)
+        proc = run_in_process("fidelity.py", option, "0")
         assert proc.returncode != 0 and option in proc.stderr
-    help_text = run_recipe("fidelity.py", "--help", timeout=120).stdout
+    help_text = run_in_process("fidelity.py", "--help").stdout
     assert ".cache/transitions" in "".join(c for c in help_text if not c.isspace() and c != "│")  # the default
 
 

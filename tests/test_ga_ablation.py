@@ -3,7 +3,7 @@
 import json
 
 import pytest
-from recipe_helpers import run_recipe
+from recipe_helpers import run_in_process, run_recipe
 
 
 def test_smoke_run_reports_every_variant(tmp_path):
@@ -27,5 +27,5 @@ def test_smoke_run_reports_every_variant(tmp_path):
     (["--preset", "huge"], "--preset 'huge' is unknown"),
 ])
 def test_options_are_validated_before_work(argv, message, tmp_path):
-    proc = run_recipe("ga_ablation.py", *argv, "--out", tmp_path / "x", check=False, timeout=120)
+    proc = run_in_process("ga_ablation.py", *argv, "--out", tmp_path / "x")
     assert proc.returncode == 1 and "Traceback" not in proc.stderr and message in proc.stderr

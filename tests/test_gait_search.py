@@ -5,7 +5,7 @@ recipe end to end (slow)."""
 import json
 
 import pytest
-from recipe_helpers import run_recipe
+from recipe_helpers import run_in_process, run_recipe
 import torch
 
 from envs.transitions.fidelity import model_rollout
@@ -149,7 +149,7 @@ def test_fastest_cycle_beats_the_canonical_gait_on_measured_transitions(tmp_path
 def test_recipe_rejects_bad_options(tmp_path):
     for option, message in ((["--screen", "exact"], "--screen must be one of physics, quasi-static"),
                             (["--qdsega-target-m", "0"], "--qdsega-target-m must be > 0")):
-        proc = run_recipe("gait_search.py", "--out", tmp_path / "x", *option, check=False, timeout=120)
+        proc = run_in_process("gait_search.py", "--out", tmp_path / "x", *option)
         assert proc.returncode != 0 and message in proc.stderr
 
 

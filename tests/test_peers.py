@@ -14,7 +14,7 @@ pytest.importorskip("gymnasium", reason='the gym extra: pip install -e ".[gym]"'
 from envs import fastest_cycle, gait_sequence  # noqa: E402
 from envs.task import TaskConfig  # noqa: E402
 from qdsega_torch.baselines.peers import check_ga_budget, cycle_policy, decode_cycle  # noqa: E402
-from recipe_helpers import run_recipe  # noqa: E402
+from recipe_helpers import run_in_process, run_recipe  # noqa: E402
 
 
 def test_a_solution_decodes_to_a_cycle_of_genes():
@@ -50,7 +50,7 @@ def test_the_ga_budget_is_split_and_checked_before_any_physics():
     (["--references", "moonwalk"], "unknown gait"),
 ])
 def test_bad_options_are_one_line_before_any_work(args, message, tmp_path):
-    proc = run_recipe("peers.py", *args, "--out", tmp_path / "run", check=False, timeout=120)
+    proc = run_in_process("peers.py", *args, "--out", tmp_path / "run")
     assert proc.returncode == 1 and message in proc.stderr.strip().splitlines()[-1]
     assert not (tmp_path / "run").exists()
 
@@ -103,5 +103,5 @@ def test_a_resumed_run_runs_only_the_units_left_and_ends_with_the_same_results(t
     proc = run_recipe("peers.py", "--resume", out)
     assert "1 of 2 units done; 1 to run" in proc.stdout and "seed 0:" not in proc.stdout
     assert without_run(out / "results.json") == whole
-    refused = run_recipe("peers.py", "--resume", out, "--physics-steps", "500", check=False)
+    refused = run_in_process("peers.py", "--resume", out, "--physics-steps", "500")
     assert refused.returncode == 1 and "disagrees" in refused.stderr

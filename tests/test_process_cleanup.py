@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from envs.transitions.lifeline import in_forkserver, process_alive, process_start_time
+from proc_helpers import cmdline, descendants
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc (Linux)")
@@ -38,37 +39,6 @@ RUN = textwrap.dedent("""
 """)
 
 
-def _children() -> dict[int, list[int]]:
-    """Every process's children, from each ``/proc/<pid>/stat``'s parent field."""
-    out: dict[int, list[int]] = {}
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            stat = Path(f"/proc/{entry}/stat").read_bytes()
-        except OSError:
-            continue
-        ppid = int(stat[stat.rfind(b")") + 2:].split()[1])
-        out.setdefault(ppid, []).append(int(entry))
-    return out
-
-
-def _descendants(pid: int) -> list[int]:
-    children, seen, todo = _children(), [], [pid]
-    while todo:
-        for child in children.get(todo.pop(), []):
-            seen.append(child)
-            todo.append(child)
-    return seen
-
-
-def _cmdline(pid: int) -> str:
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-    except OSError:
-        return "?"
-
-
 @pytest.mark.slow
 def test_sigkill_of_a_run_leaves_none_of_its_processes(tmp_path):
     script = tmp_path / "run.py"
@@ -84,9 +54,9 @@ def test_sigkill_of_a_run_leaves_none_of_its_processes(tmp_path):
         else:
             pytest.fail(f"the run ended before measuring: {proc.stderr.read()}")
         time.sleep(1.0)  # the workers are mid-measurement of later batches
-        tree = {pid: process_start_time(pid) for pid in _descendants(proc.pid)}
+        tree = {pid: process_start_time(pid) for pid in descendants(proc.pid)}
         # the forkserver, its two workers and the resource tracker
-        assert len(tree) >= 4, {pid: _cmdline(pid) for pid in tree}
+        assert len(tree) >= 4, {pid: cmdline(pid) for pid in tree}
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
         deadline = time.monotonic() + 5.0
@@ -95,7 +65,7 @@ def test_sigkill_of_a_run_leaves_none_of_its_processes(tmp_path):
             if not left or time.monotonic() > deadline:
                 break
             time.sleep(0.1)
-        assert not left, {pid: _cmdline(pid) for pid in left}
+        assert not left, {pid: cmdline(pid) for pid in left}
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -13,6 +13,7 @@ from qdsega_torch.runs.distributed import (
     RAY_MISSING, merge_records, merge_states, ray_init, shard_experiments, slice_state, train_shard,
 )
 from qdsega_torch.runs.training_loop import history_entry
+from proc_helpers import cmdline, descendants
 
 ROOT = Path(__file__).resolve().parents[1]
 RAY_REASON = "Ray is not installed (pip install .[ray])"
@@ -75,11 +76,11 @@ def _run(out, *extra, recipe="moving_target.py", sizes=TINY):
 
 
 @pytest.mark.slow
-def test_ray_backend_gives_the_local_results(tmp_path):
+def test_ray_backend_gives_the_local_results(tmp_path, moving_mechanics_run):
     pytest.importorskip("ray", reason=RAY_REASON)
-    local = _run(tmp_path / "local", *MECHANICS)
+    local = json.loads((moving_mechanics_run / "results.json").read_text())
     # the recipe starts a local Ray instance (all cores) and shuts it down when it ends
-    remote = _run(tmp_path / "ray", *MECHANICS, "--backend", "ray")
+    remote = _run(tmp_path / "ray", *MECHANICS, "--backend", "ray")  # MOVING_MECHANICS' options: the configs compare
     assert local["model"] == remote["model"] == "quasi-static"
     assert remote["run"]["backend"] == "ray"
     assert all(r for r in remote["run"]["ray"].values())  # every configuration trained on Ray
@@ -101,18 +102,14 @@ def test_fixed_target_ray_backend_gives_the_local_results(tmp_path):
     assert len(local["methods"]["proposed"]["gain_curve"]) == 2
 
 
-def _shard_processes() -> list[int]:
-    """The pids of this machine's Ray shard actors (``ray::ShardRunner`` in their command line)."""
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                cmdline = (entry / "cmdline").read_bytes()
-            except OSError:
-                continue
-            if cmdline.startswith(b"ray::ShardRunner"):
-                pids.append(int(entry.name))
-    return pids
+def _shard_processes(root: int) -> list[int]:
+    """The pids of the Ray shard actors (``ray::ShardRunner`` in their command line) that the run ``root``
+    started (its Ray instance's raylet is its child): another run's shards, a parallel test's, are not its."""
+    return [pid for pid in descendants(root) if _is_shard(pid)]
+
+
+def _is_shard(pid: int) -> bool:
+    return cmdline(pid).startswith("ray::ShardRunner")
 
 
 @pytest.mark.slow
@@ -136,7 +133,7 @@ def test_a_shard_killed_mid_run_costs_one_generation_and_the_results_are_the_loc
     killed, deadline = None, time.monotonic() + 600
     try:
         while killed is None and proc.poll() is None and time.monotonic() < deadline:
-            shards = _shard_processes()
+            shards = _shard_processes(proc.pid)
             if shards and (out / "checkpoint.pt").exists():  # generation 1 is saved
                 killed = shards[0]
                 os.kill(killed, signal.SIGKILL)
@@ -150,7 +147,7 @@ def test_a_shard_killed_mid_run_costs_one_generation_and_the_results_are_the_loc
     remote = json.loads((out / "results.json").read_text())
     restarts = [r for calls in remote["run"]["ray"].values() for call in calls for r in call["restarts"]]
     assert len(restarts) == 1 and restarts[0]["generation"] >= 2  # one generation lost, not the configuration
-    assert killed not in _shard_processes()
+    assert not _is_shard(killed)  # it stayed dead: Ray restarted the shard elsewhere
     local.pop("run"), remote.pop("run")
     assert remote == local
 

@@ -117,7 +117,9 @@ def test_readme_python_block_runs(line, code, tmp_path):
     script = tmp_path / f"readme_block_line{line}.py"
     script.write_text(code, encoding="utf-8")
     env = {
-        **os.environ,
+        # block-buffered output (a pipe's default), so each process writes its lines whole: unbuffered, the
+        # ParallelEnv's workers' prints interleave mid-line ("torch.Size(..)torch.Size(..)")
+        **{k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"},
         "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p),
         "TMPDIR": str(tmp_path),
         "XDG_CACHE_HOME": str(tmp_path / "cache"),

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from qdsega_torch.runs.checkpoint import load_checkpoint
-from recipe_helpers import ROOT, recipe_cmd, run_recipe, without_run
+from recipe_helpers import ROOT, recipe_cmd, run_in_process, run_recipe, without_run
 
 QS = ["--preset", "smoke", "--model", "quasi-static", "--experiments", "1", "--generations", "3",
       "--population", "6", "--trials", "60", "--cache-dir", "", "--correction-rounds", "0"]
@@ -70,7 +70,10 @@ def resume_line(stderr):
 
 
 def resume(words, out, done, *extra, check=True):
-    """Run the printed resume command (plus ``extra``); it must say it starts where the checkpoint stopped."""
+    """Run the printed resume command (plus ``extra``); it must say it starts where the checkpoint stopped.
+    Without ``check`` (a resume that must be refused before any work) it runs in this process."""
+    if not check:
+        return run_in_process(Path(words[1]).name, *words[2:], *extra)
     proc = subprocess.run([*words, *map(str, extra)], cwd=ROOT, capture_output=True, text=True, timeout=400)
     if check:
         assert proc.returncode == 0, f"{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
@@ -93,7 +96,7 @@ def test_overwrite_replaces_the_run(tmp_path, reference):
     run_recipe("fixed_target.py", *QS, "--seed", "1", "--out", out)
     (out / "stale.txt").write_text("left by the old run")
     seed1 = without_run(out / "results.json")
-    refused = run_recipe("fixed_target.py", *QS, "--out", out, check=False)
+    refused = run_in_process("fixed_target.py", *QS, "--out", out)
     assert refused.returncode == 1 and "--overwrite to replace it" in refused.stderr
     run_recipe("fixed_target.py", *QS, "--out", out, "--overwrite")
     assert not (out / "stale.txt").exists()  # the old folder's content is gone ...
@@ -199,10 +202,16 @@ def check_learn_hours(cost):
     assert cost["learn_hours"] == pytest.approx(cost["agent_steps"] / rate / 3600, abs=0.006)
 
 
-@pytest.mark.slow
+def dry_run(name, *args):
+    """``recipes/<name> args`` (with ``--dry-run``) in this process: it prints and returns before any work."""
+    proc = run_in_process(name, *args)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc
+
+
 def test_dry_run_prints_the_paper_cost_and_does_nothing_else(tmp_path):
     out = tmp_path / "never"
-    proc = run_recipe("fixed_target.py", "--preset", "paper", "--dry-run", "--out", out, timeout=200)
+    proc = dry_run("fixed_target.py", "--preset", "paper", "--dry-run", "--out", out)
     cost = printed_cost(proc.stdout, "paper", "physics")
     # 2 methods x 100 experiments x 200 generations x 3,000 trials x 100 steps
     assert cost["agent_steps"] == 2 * 100 * 200 * 3000 * 100
@@ -216,17 +225,17 @@ def test_dry_run_prints_the_paper_cost_and_does_nothing_else(tmp_path):
 
 
 def test_dry_run_cost_follows_the_options(tmp_path):
-    proc = run_recipe("moving_target.py", "--preset", "reproduce", "--experiments", "10", "--generations", "20",
-                      "--model", "quasi-static", "--dry-run", "--out", tmp_path / "never", timeout=200)
+    proc = dry_run("moving_target.py", "--preset", "reproduce", "--experiments", "10", "--generations", "20",
+                   "--model", "quasi-static", "--dry-run", "--out", tmp_path / "never")
     cost = printed_cost(proc.stdout, "reproduce", "quasi-static")
     # 4 configurations of the paper + the target-aware one, 2 evaluation episodes of 100 steps at 0.02 s
     assert cost["agent_steps"] == 5 * 10 * 20 * 3000 * 100
     assert cost["physics_eval_core_hours"] == round(5 * 10 * 2 * 100 * 0.02 / 3600, 2)
     assert "measure_core_hours" not in cost  # the quasi-static model measures nothing
     check_learn_hours(cost)
-    fewer = printed_cost(run_recipe("moving_target.py", "--preset", "smoke", "--no-target-aware", "--population", "10",
-                                    "--model", "physics", "--dry-run", "--out", tmp_path / "never",
-                                    timeout=200).stdout, "smoke", "physics")
+    fewer = printed_cost(dry_run("moving_target.py", "--preset", "smoke", "--no-target-aware", "--population", "10",
+                                 "--model", "physics", "--dry-run", "--out", tmp_path / "never").stdout,
+                         "smoke", "physics")
     assert fewer["agent_steps"] == 4 * 1 * 2 * 100 * 100  # the smoke preset: 1 experiment x 2 generations x 100
     assert fewer["measure_core_hours"] == round(1 * (1 + 4 * 1) * 0.873 * 100 / 81 / 3600, 1)
     assert not (tmp_path / "never").exists()

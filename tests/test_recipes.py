@@ -8,13 +8,10 @@ import sys
 import time
 
 import pytest
-from recipe_helpers import RECIPES, ROOT, run_recipe, without_run
+from recipe_helpers import MOVING_MECHANICS, RECIPES, ROOT, run_in_process, run_recipe, without_run
 
 FAST = ["--experiments", "1", "--generations", "3", "--population", "6", "--trials", "60", "--episodes", "1"]
-MECHANICS = ["--model", "quasi-static", "--correction-rounds", "0"]
-"""For runs whose subject is the run's mechanics (same seed, stop and resume), not the physics: train on the
-quasi-static model (no PyBullet measurement) without the in-context correction; the final physics evaluation
-still runs. The smoke runs below keep the default model (physics) and the correction."""
+"""The smoke preset made smaller, for the refusals: the default model (physics) and the correction kept."""
 
 
 def stopped_at(out):
@@ -117,12 +114,10 @@ def test_moving_target_tensorboard_tags(smoke_run):
 
 
 @pytest.mark.slow
-def test_same_seed_same_results_and_printed_resume_line_after_sigterm_and_kill(tmp_path):
-    ref = tmp_path / "ref"
-    run_recipe("moving_target.py", "--preset", "smoke", *FAST, *MECHANICS, "--out", ref, "--cache-dir", "")
-    again = tmp_path / "again"
-    run_recipe("moving_target.py", "--preset", "smoke", *FAST, *MECHANICS, "--out", again, "--cache-dir", "")
-    assert without_run(ref / "results.json") == without_run(again / "results.json")
+def test_same_seed_same_results_and_printed_resume_line_after_sigterm_and_kill(tmp_path, moving_mechanics_run):
+    """Two runs of one seed, each stopped and resumed, end equal to an uninterrupted one: the resume is
+    exact, and so is the seed (a run that drew differently would differ from ``ref`` too)."""
+    ref = moving_mechanics_run
     results = json.loads((ref / "results.json").read_text())
     # trained on the model asked for, evaluated in physics (the default model: test_moving_target_smoke_outputs)
     assert results["model"] == results["config"]["model"] == "quasi-static"
@@ -131,13 +126,12 @@ def test_same_seed_same_results_and_printed_resume_line_after_sigterm_and_kill(t
     # SIGTERM: the recipe prints how to resume; that line, run exactly as printed, finishes the run
     # (with the saved options: the quasi-static model, no correction; results.json says so and equals ref's)
     term = tmp_path / "term"
-    err, where = start_and_stop("moving_target.py", term, "--preset", "smoke", *FAST, *MECHANICS, "--cache-dir", "")
+    err, where = start_and_stop("moving_target.py", term, *MOVING_MECHANICS)
     run_printed_resume_line(err, term, where)
     assert without_run(term / "results.json") == without_run(ref / "results.json")
     # SIGKILL: nothing printed; --resume DIR alone continues from the last checkpoint
     kill = tmp_path / "kill"
-    _, where = start_and_stop("moving_target.py", kill, "--preset", "smoke", *FAST, *MECHANICS, "--cache-dir", "",
-                              sig=signal.SIGKILL)
+    _, where = start_and_stop("moving_target.py", kill, *MOVING_MECHANICS, sig=signal.SIGKILL)
     assert f"resuming {kill} {where}" in run_recipe("moving_target.py", "--resume", kill).stdout
     assert without_run(kill / "results.json") == without_run(ref / "results.json")
 
@@ -153,23 +147,21 @@ def test_corrupt_checkpoint_and_existing_run_are_refused(tmp_path, cache):
     proc.send_signal(signal.SIGKILL)
     proc.communicate()
     # a second run into the same folder is refused
-    refused = run_recipe("moving_target.py", "--preset", "smoke", *FAST, "--out", out, check=False)
+    refused = run_in_process("moving_target.py", "--preset", "smoke", *FAST, "--out", out)
     assert refused.returncode != 0 and "--resume" in refused.stderr and "--overwrite" in refused.stderr
     # other options than the saved ones: refused, naming the option
-    other = run_recipe("moving_target.py", "--preset", "smoke", *FAST[:-2], "--episodes", "2", "--resume", out,
-                       check=False)
+    other = run_in_process("moving_target.py", "--preset", "smoke", *FAST[:-2], "--episodes", "2", "--resume", out)
     assert other.returncode == 1 and "--episodes 2 disagrees with the resumed run's 1" in other.stderr
     # a folder without its options (a run from before they were saved): the checkpoint's fingerprint refuses
     (out / "options.json").rename(out / "options.json.bak")
-    other = run_recipe("moving_target.py", "--preset", "smoke", *FAST[:-2], "--episodes", "2", "--resume", out,
-                       check=False)
+    other = run_in_process("moving_target.py", "--preset", "smoke", *FAST[:-2], "--episodes", "2", "--resume", out)
     assert other.returncode != 0 and "another config" in other.stderr and "checkpoint.pt" in other.stderr
     (out / "options.json.bak").rename(out / "options.json")
     # a truncated checkpoint: refused and left alone
     ckpt = out / "checkpoint.pt"
     blob = ckpt.read_bytes()
     ckpt.write_bytes(blob[: len(blob) // 2])
-    bad = run_recipe("moving_target.py", "--preset", "smoke", *FAST, "--resume", out, check=False)
+    bad = run_in_process("moving_target.py", "--preset", "smoke", *FAST, "--resume", out)
     assert bad.returncode != 0 and "truncated or corrupt" in bad.stderr and str(ckpt) in bad.stderr
     assert ckpt.read_bytes() == blob[: len(blob) // 2]
 
@@ -190,14 +182,15 @@ def test_corrupt_checkpoint_and_existing_run_are_refused(tmp_path, cache):
 ])
 @pytest.mark.parametrize("recipe", ["moving_target", "fixed_target"])
 def test_qdsega_recipes_validate_options_before_work(recipe, args, message, tmp_path):
-    proc = run_recipe(f"{recipe}.py", *args, "--out", tmp_path / "x", check=False, timeout=120)
+    proc = run_in_process(f"{recipe}.py", *args, "--out", tmp_path / "x")
     assert proc.returncode == 1 and message in proc.stderr
     assert not (tmp_path / "x").exists()
 
 
 def dry_run_line(*args) -> str:
     """The line of ``moving_target.py --dry-run`` that says what would run."""
-    proc = run_recipe("moving_target.py", *args, "--dry-run", timeout=200)
+    proc = run_in_process("moving_target.py", *args, "--dry-run")
+    assert proc.returncode == 0, proc.stderr[-3000:]
     (line,) = [ln for ln in proc.stdout.splitlines() if ln.startswith("dry run: ")]
     return proc.stdout.splitlines()[0] + "\n" + line
 
@@ -244,7 +237,10 @@ def test_unwritable_out_is_refused(tmp_path):
 
 
 @pytest.mark.slow
-def test_fixed_target_smoke_and_printed_resume_line(tmp_path, cache):
+def test_fixed_target_smoke_outputs(tmp_path, cache):
+    """The smoke preset as a user runs it: trained and evaluated in physics, with the correction round. (Its
+    stop and printed resume line: tests/test_recipe_behaviour.py, on the quasi-static model, and the
+    physics model's stop and resume under Ray: tests/test_ray_backend.py's shard kill.)"""
     out = tmp_path / "fixed"
     run_recipe("fixed_target.py", "--preset", "smoke", "--out", out, "--cache-dir", cache)
     results = json.loads((out / "results.json").read_text())
@@ -256,11 +252,6 @@ def test_fixed_target_smoke_and_printed_resume_line(tmp_path, cache):
         assert m["paper_generations_to_38"] in (108.5, 56.2)
     assert (out / "fig2.png").stat().st_size > 1000
     assert (out / "tb" / "physics" / "proposed").is_dir()
-
-    stopped = tmp_path / "stopped"
-    err, where = start_and_stop("fixed_target.py", stopped, "--preset", "smoke", "--cache-dir", cache)
-    run_printed_resume_line(err, stopped, where)
-    assert without_run(stopped / "results.json") == without_run(out / "results.json")
 
 
 @pytest.mark.slow

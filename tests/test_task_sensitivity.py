@@ -4,7 +4,7 @@ default's unit, the paired crossover comparison, resume and option errors."""
 import json
 
 import pytest
-from recipe_helpers import run_recipe, without_run
+from recipe_helpers import run_in_process, run_recipe, without_run
 
 from envs.task import CALIBRATIONS, TaskConfig
 
@@ -44,6 +44,6 @@ def test_smoke_grid_reports_in_the_default_unit_and_resumes(tmp_path):
 
 
 def test_unknown_cells_are_named_with_the_choices(tmp_path):
-    proc = run_recipe("task_sensitivity.py", "--preset", "smoke", "--cells", "far", "--out", tmp_path / "x", check=False)
+    proc = run_in_process("task_sensitivity.py", "--preset", "smoke", "--cells", "far", "--out", tmp_path / "x")
     assert proc.returncode != 0
-    assert "--cells far unknown; choose from canonical-80, fastest-D0,old-unit, fastest-gait" in proc.stderr + proc.stdout
+    assert "--cells far unknown; choose from canonical-80, fastest-D0,old-unit, fastest-gait" in proc.stderr

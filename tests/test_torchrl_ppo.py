@@ -301,8 +301,9 @@ def test_stop_and_resume_equals_uninterrupted(tmp_path, shared_cache):
     stopped_at = load_checkpoint(out / "checkpoint.pt", config_fingerprint=None)["iteration"]
     assert 1 <= stopped_at < 4
     # a plain rerun into the stopped folder is refused, --resume continues it
-    refused = subprocess.run([sys.executable, str(RECIPE), *FOUR, "--out", str(out)], cwd=REPO,
-                             capture_output=True, text=True, timeout=120)
+    from recipe_helpers import run_in_process
+
+    refused = run_in_process(RECIPE.name, *FOUR, "--out", str(out))
     assert refused.returncode == 1 and "--resume" in refused.stderr
     resumed = _run(["--resume", str(out), *cache])
     assert f"resuming {out} at iteration {stopped_at} of 4" in resumed.stdout  # from the checkpoint, not before it
