@@ -7,10 +7,11 @@ each take a core. Two rules make that pay without repeating work:
   tests read, a trained model) are one ``xdist_group`` per module, and the tests that use a session
   fixture of this file one group per fixture, so one worker runs them all; the other tests are
   scheduled one by one.
-* **The long work starts first.** On a worker the work units (a group, or a single test) are
-  ordered units with a ``slow`` test first, each kept in collection order, so the workers end
-  together instead of one finishing a long recipe test alone. xdist would sort the units by their
-  number of tests instead; ``pytest_configure`` below turns that off (``--no-loadscope-reorder``).
+* **The long work starts first.** The work units (a group, or a single test) are ordered by their
+  number of ``slow`` tests, most first (collection order within a tie), so the groups of recipe runs
+  start early and the workers end together instead of one finishing a long group alone. xdist
+  would sort the units by their number of tests instead; ``pytest_configure`` below turns that
+  off (``--no-loadscope-reorder``).
 
 Without ``-n`` (one process) nothing is reordered or grouped.
 """
@@ -50,7 +51,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         else:
             item.add_marker(pytest.mark.xdist_group(group))
         units.setdefault(group, []).append(item)
-    ordered = sorted(units.values(), key=lambda unit: not any(i.get_closest_marker("slow") for i in unit))
+    # the most slow tests first (a group of recipe runs, then a single one), collection order within a tie
+    ordered = sorted(units.values(), key=lambda unit: -sum(i.get_closest_marker("slow") is not None for i in unit))
     items[:] = [item for unit in ordered for item in unit]
 
 

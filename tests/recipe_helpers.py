@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import io
 import json
 import runpy
@@ -69,3 +70,13 @@ def run_in_process(name: str, *args) -> subprocess.CompletedProcess:
         sys.argv = argv
         torch.set_num_threads(threads)
     return subprocess.CompletedProcess([name, *map(str, args)], status, out.getvalue(), err.getvalue())
+
+
+def load_recipe(name: str):
+    """``recipes/<name>.py`` as a module (its ``main`` not run), to test its options and configs directly.
+    Registered in ``sys.modules`` (as ``recipe_<name>``), so its dataclasses resolve their annotations."""
+    spec = importlib.util.spec_from_file_location(f"recipe_{name}", RECIPES / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module

@@ -4,9 +4,7 @@ what the recipe saved before the class (so saved runs keep their fingerprints) a
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import pytest
@@ -15,16 +13,9 @@ from envs.task import TaskConfig
 from qdsega_torch.qdsega import QDSEGAConfig
 from qdsega_torch.runs.checkpoint import fingerprint
 from qdsega_torch.runs.run_config import RunConfig
+from recipe_helpers import load_recipe
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _recipe(name: str):
-    spec = importlib.util.spec_from_file_location(f"_run_config_{name}", ROOT / "recipes" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.mark.parametrize("recipe, argv", [
@@ -37,7 +28,7 @@ def _recipe(name: str):
     ("moving_target", ["--model", "learned", "--active-every", "1", "--no-target-aware"]),
 ])
 def test_a_recipe_config_is_typed_and_its_dict_reads_back(recipe, argv):
-    module = _recipe(recipe)
+    module = load_recipe(recipe)
     config = module.effective_config(module.parse_args(argv))
     assert isinstance(config, RunConfig) and isinstance(config.task, TaskConfig)
     assert all(isinstance(c, QDSEGAConfig) for c in config.qdsega.values())

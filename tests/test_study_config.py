@@ -5,9 +5,7 @@ the dict the recipe built before the class (so saved runs keep their fingerprint
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import pytest
@@ -21,20 +19,13 @@ from qdsega_torch.runs.checkpoint import fingerprint
 from qdsega_torch.runs.options import preset_values
 from qdsega_torch.runs.study_config import AblationConfig, SensitivityConfig
 from qdsega_torch.stats.task_sensitivity import CELLS, CROSSOVERS, cell_task
+from recipe_helpers import load_recipe
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _recipe(name: str):
-    spec = importlib.util.spec_from_file_location(f"_study_config_{name}", ROOT / "recipes" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-ablation = _recipe("ga_ablation")
-sensitivity = _recipe("task_sensitivity")
+ablation = load_recipe("ga_ablation")
+sensitivity = load_recipe("task_sensitivity")
 
 
 def ablation_dict_before_the_class(args) -> dict:

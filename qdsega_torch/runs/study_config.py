@@ -26,17 +26,17 @@ from envs.task import TaskConfig
 
 from ..qdsega import QDSEGAConfig
 
-__all__ = ["AblationConfig", "SensitivityConfig"]
+__all__ = ["StudySizes", "AblationConfig", "SensitivityConfig"]
 
 
 @dataclass(frozen=True, kw_only=True)
-class AblationConfig:
-    """One GA-ablation run: its sizes, seed, model and the QDSEGA configuration of every variant."""
+class StudySizes:
+    """What every GA study's run has (the options of ``run_args.StudyArgs``, resolved by the preset)."""
 
     preset: str
     """The preset the sizes came from (options given beside it override them)."""
     experiments: int
-    """Experiments per variant (experiment b of every variant shares its population and seed)."""
+    """Experiments per configuration (experiment b of every configuration shares its population and seed)."""
     generations: int
     """GA generations per experiment."""
     population: int
@@ -45,6 +45,17 @@ class AblationConfig:
     """Q-learning trials per generation."""
     seed: int
     """Base seed."""
+
+    def _sizes(self) -> dict:
+        """The fields above, in this order: how each study's JSON starts."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(StudySizes)}
+
+
+@dataclass(frozen=True, kw_only=True)
+class AblationConfig(StudySizes):
+    """One GA-ablation run: its sizes and seed (:class:`StudySizes`), model and the QDSEGA configuration of
+    every variant."""
+
     model: str
     """The training model's registry name (``envs.transitions.models.TRANSITION_MODELS``)."""
     crossover: str
@@ -64,8 +75,7 @@ class AblationConfig:
 
     def to_dict(self) -> dict:
         """The JSON the run writes (``config.json``, results.json's ``"config"``, the fingerprint's input)."""
-        return {"preset": self.preset, "experiments": self.experiments, "generations": self.generations,
-                "population": self.population, "trials": self.trials, "seed": self.seed, "model": self.model,
+        return {**self._sizes(), "model": self.model,
                 "crossover": self.crossover, "threshold": self.threshold, "variants": self.variants,
                 "qdsega": {name: cfg.to_dict() for name, cfg in self.qdsega.items()},
                 "task": dataclasses.asdict(self.task), "calibration": self.task.calibration}
@@ -74,30 +84,17 @@ class AblationConfig:
     def from_dict(cls, data: dict) -> "AblationConfig":
         """Inverse of :meth:`to_dict` (a saved run's ``config.json``; ``variants`` and ``calibration``
         follow from ``qdsega`` and ``task``)."""
-        return cls(preset=data["preset"], experiments=data["experiments"], generations=data["generations"],
-                   population=data["population"], trials=data["trials"], seed=data["seed"], model=data["model"],
+        return cls(**{f.name: data[f.name] for f in dataclasses.fields(StudySizes)}, model=data["model"],
                    crossover=data["crossover"], threshold=data["threshold"],
                    qdsega={name: QDSEGAConfig.from_dict(c) for name, c in data["qdsega"].items()},
                    task=TaskConfig(**data["task"]))
 
 
 @dataclass(frozen=True, kw_only=True)
-class SensitivityConfig:
-    """One task-sensitivity run: its sizes, seed, each cell's task and the QDSEGA configuration of every
-    (cell, crossover) run."""
+class SensitivityConfig(StudySizes):
+    """One task-sensitivity run: its sizes and seed (:class:`StudySizes`), each cell's task and the QDSEGA
+    configuration of every (cell, crossover) run."""
 
-    preset: str
-    """The preset the sizes came from (options given beside it override them)."""
-    experiments: int
-    """Experiments per run (experiment b of every run shares its population and seed)."""
-    generations: int
-    """GA generations per experiment."""
-    population: int
-    """Individuals n."""
-    trials: int
-    """Q-learning trials per generation."""
-    seed: int
-    """Base seed."""
     model: str = "quasi-static"
     """The training model's registry name: the quasi-static model, the only one the study's grid is
     affordable on."""
@@ -119,8 +116,7 @@ class SensitivityConfig:
         each task with its ``unit_m`` and ``calibration`` beside its fields, as the table reads them."""
         tasks = {cell: {**dataclasses.asdict(task), "unit_m": task.unit_m, "calibration": task.calibration}
                  for cell, task in self.tasks.items()}
-        return {"preset": self.preset, "experiments": self.experiments, "generations": self.generations,
-                "population": self.population, "trials": self.trials, "seed": self.seed, "model": self.model,
+        return {**self._sizes(), "model": self.model,
                 "cells": self.cells, "report_unit_m": self.report_unit_m, "tasks": tasks,
                 "qdsega": {name: cfg.to_dict() for name, cfg in self.qdsega.items()}}
 
@@ -130,7 +126,6 @@ class SensitivityConfig:
         each task's ``unit_m`` and ``calibration`` from its fields)."""
         tasks = {cell: TaskConfig(**{k: v for k, v in task.items() if k not in ("unit_m", "calibration")})
                  for cell, task in data["tasks"].items()}
-        return cls(preset=data["preset"], experiments=data["experiments"], generations=data["generations"],
-                   population=data["population"], trials=data["trials"], seed=data["seed"], model=data["model"],
+        return cls(**{f.name: data[f.name] for f in dataclasses.fields(StudySizes)}, model=data["model"],
                    report_unit_m=data["report_unit_m"], tasks=tasks,
                    qdsega={name: QDSEGAConfig.from_dict(c) for name, c in data["qdsega"].items()})
