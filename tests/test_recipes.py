@@ -65,7 +65,10 @@ def cache(tmp_path_factory):
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory, cache):
     out = tmp_path_factory.mktemp("smoke") / "run"
-    proc = run_recipe("moving_target.py", "--preset", "smoke", "--out", out, "--cache-dir", cache, "--video")
+    # the paper's four configurations as a user's smoke run trains them (physics, the correction round, video);
+    # the target-aware one's run and report: tests/test_target_side.py, tests/test_target_aware.py
+    proc = run_recipe("moving_target.py", "--preset", "smoke", "--no-target-aware", "--out", out, "--cache-dir", cache,
+                      "--video")
     return out, proc
 
 

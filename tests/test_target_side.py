@@ -294,3 +294,6 @@ def test_a_quasi_static_run_with_one_side_per_experiment_records_the_sides(tmp_p
             assert summary["sides"] == [1, -1]
     assert results["extension"]["proposed/with_adjustment/target-aware"]["sides"] == [1, -1]
     assert "Target side per experiment" in proc.stdout and "left [0], right [1]" in proc.stdout
+    # the target-aware configuration's own table and its paired comparison with the posture-only state
+    assert "Table 3 (beyond the paper)" in proc.stdout and "Target-aware minus posture-only state" in proc.stdout
+    assert set(results["statistics"]["extension"]) == {"physics", "model"}
