@@ -44,7 +44,6 @@ def without_run(path) -> dict:
     return data
 
 
-
 def run_in_process(name: str, *args) -> subprocess.CompletedProcess:
     """Run ``recipes/<name> args`` as its command line would, in this process, for a run that ends before
     any work (a refused option, ``--dry-run``, ``--help``): its exit status and what it printed, as
