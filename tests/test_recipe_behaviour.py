@@ -75,10 +75,9 @@ def resume(words, out, done, *extra, check=True):
     if not check:
         return run_in_process(Path(words[1]).name, *words[2:], *extra)
     proc = subprocess.run([*words, *map(str, extra)], cwd=ROOT, capture_output=True, text=True, timeout=400)
-    if check:
-        assert proc.returncode == 0, f"{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
-        total = sum(len(h) for h in done.values())
-        assert f"resuming {out} ({total} generations done)" in proc.stdout
+    assert proc.returncode == 0, f"{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    total = sum(len(h) for h in done.values())
+    assert f"resuming {out} ({total} generations done)" in proc.stdout
     return proc
 
 
