@@ -53,11 +53,14 @@ from qdsega_torch.runs.recipe_run import (
 from qdsega_torch.runs.run_args import EXTENSION, QDSEGARunArgs, table_configs
 from qdsega_torch.runs.run_config import RunConfig
 from qdsega_torch.runs.configuration import RunContext, open_models, train_configuration
-from qdsega_torch.stats.correction import correction_line, correction_summary
+from qdsega_torch.stats.correction import correction_summary
 from qdsega_torch.stats.moving_target_tables import (
-    format_extension, format_extension_statistics, format_tables, models_note,
+    load_posture_optimum_searches, posture_optimum_record, results_markdown,
 )
-from qdsega_torch.stats.tables import format_statistics, tables_summary
+from qdsega_torch.stats.tables import tables_summary
+
+REPO = Path(__file__).resolve().parents[1]
+"""The repository: its ``docs/results`` holds the posture-only optimum's searches (the tables' last row)."""
 
 PRESETS = {
     # experiments, generations, population n, trials per generation, evaluation episodes
@@ -147,14 +150,6 @@ def sides_record(config: RunConfig) -> dict | None:
             "sides": sides, "left": [b for b, s in enumerate(sides) if s > 0],
             "right": [b for b, s in enumerate(sides) if s < 0],
             "target_aware_training": "per-trial"}
-
-
-def sides_line(record: dict, *, target_aware: bool) -> str:
-    """One line for results.md: which experiments went which way."""
-    aware = ("; the target-aware configuration trains on per-trial sides, evaluated on the same episodes"
-             if target_aware else "")
-    return (f"Target side per experiment (--target-side per-experiment{aware}): left {record['left']}, "
-            f"right {record['right']}; Left / Ahead / Right pool both groups.")
 
 
 # ----------------------------------------------------------------------------- one configuration
@@ -270,35 +265,25 @@ def main(argv: list[str] | None = None) -> dict:
         results["run"]["ray"] = {n: state["configs"][n].get("ray", []) for n in names}
     if active_transitions is not None:
         results["run"]["active_transitions"] = active_transitions
-    table = models_note(config.model) + "\n\n" + format_tables(configs, state["references"])
-    if sides is not None:
-        table += "\n" + sides_line(sides, target_aware=EXTENSION in state["results"]) + "\n"
-    corrected = {n: r["correction"]["summary"] for n, r in state["results"].items() if "correction" in r}
-    if corrected:
-        table += "\n\n" + "\n".join(f"- {n}: {correction_line(s)}" for n, s in corrected.items()) + "\n"
-    distinct = {n: (r["episodes"], r["distinct_episodes"]) for n, r in state["results"].items()}
-    table += ("\nPhysics evaluation episodes (all, distinct): "
-              + "; ".join(f"{n} {e}, {d}" for n, (e, d) in distinct.items())
-              + f" (each experiment's start yaws drawn within +/-{EPISODE_YAW_DEG:g} deg)\n")
     if EXTENSION in state["results"]:
         extension = state["results"][EXTENSION]
         extension["gain_curve"] = [h["gain_mean"] for h in state["configs"][EXTENSION]["history"]]
         results["extension"] = {EXTENSION: extension}
-        table += "\n" + format_extension(configs["proposed"]["with_adjustment"], extension, state["references"])
     if all("per_episode" in configs[m][c] for m in METHODS for c in TABLE_REWARDS):  # only when every configuration kept them
         results["statistics"] = {where: tables_summary({m: {c: configs[m][c]["per_episode"][where] for c in TABLE_REWARDS}
                                                         for m in METHODS}, paper=PAPER_TABLES, seed=config.seed,
                                                        references={n: r if where == "physics" else r["model"]
                                                                    for n, r in state["references"].items()})
                                  for where in ("physics", "model")}
-        table += "\n" + format_statistics(results["statistics"]["physics"])
         if "extension" in results:  # target-aware minus posture-only, same seeds: paired by experiment
             results["statistics"]["extension"] = {
                 where: tables_summary({"proposed": {"with_adjustment": configs["proposed"]["with_adjustment"][
                     "per_episode"][where], "target_aware": results["extension"][EXTENSION]["per_episode"][where]}},
                     baseline="with_adjustment", treatment="target_aware", seed=config.seed)
                 for where in ("physics", "model")}
-            table += "\n" + format_extension_statistics(results["statistics"]["extension"]["physics"])
+    # the upper bound of the posture-only state on this path, searched once in physics (committed beside the code)
+    results["posture_optimum"] = posture_optimum_record(results["config"], load_posture_optimum_searches(REPO))
+    table = results_markdown(results, episode_yaw_deg=EPISODE_YAW_DEG)
     atomic_write_json(out / "results.json", results)
     atomic_write_text(out / "results.md", table + "\n")
     with tb.open_writer(out / "tb" / config.model / "summary") as writer:

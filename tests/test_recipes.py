@@ -87,6 +87,13 @@ def test_moving_target_smoke_outputs(smoke_run):
                 assert abs(where["left"] + where["ahead"] + where["right"] - 100.0) < 0.1
                 assert 0.0 <= where["max_gain"] <= 60.0
     assert "Table 1" in (out / "results.md").read_text() and "Table 1" in proc.stdout
+    # results.md is results.json rendered; on the default path the posture-only optimum's search is found
+    from qdsega_torch.evaluation.measures import EPISODE_YAW_DEG
+    from qdsega_torch.stats.moving_target_tables import POSTURE_OPTIMUM_SEARCHES, results_markdown
+
+    assert results["posture_optimum"]["source"] == POSTURE_OPTIMUM_SEARCHES[0]
+    assert (out / "results.md").read_text() == results_markdown(results, episode_yaw_deg=EPISODE_YAW_DEG) + "\n"
+    assert (out / "results.md").read_text().count("reference: posture-only optimum [ours]") == 2
     assert (out / "trajectories-proposed-with_adjustment.png").stat().st_size > 1000
     assert (out / "episode-proposed-with_adjustment.gif").exists()
     # the run's config rebuilds the task it was made with

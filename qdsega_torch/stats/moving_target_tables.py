@@ -9,15 +9,79 @@ statistics under the tables are :mod:`qdsega_torch.stats.tables`.
   and :func:`reference_sentence`;
 - :func:`format_extension` / :func:`format_extension_statistics`: Table 3, the target-aware
   state beside the paper's posture-only state, and their paired difference;
-- :func:`models_note`: which model made which number.
+- :func:`posture_optimum_row`, :func:`same_path`, :func:`find_posture_optimum`: the posture-only
+  optimum [ours] (the best fixed posture sequence a side, searched in physics by
+  ``recipes/calibrate_target.py --posture-optimum``) as the last reference row, when it was searched on
+  the run's path;
+- :func:`models_note`: which model made which number;
+- :func:`results_markdown`: a run's whole ``results.md``, from its ``results.json`` alone (so a
+  committed run's text can be re-rendered, and tested against its JSON).
 """
 
 from __future__ import annotations
 
 from ..paper import METHODS, PAPER_TABLES, TABLE_REWARDS
+from .correction import correction_line
+from .tables import format_statistics
 
-__all__ = ["reference_rows", "reference_sentence", "format_tables", "format_extension",
-           "format_extension_statistics", "models_note"]
+__all__ = ["reference_rows", "reference_sentence", "PATH_KEYS", "same_path", "find_posture_optimum",
+           "posture_optimum_row", "format_tables", "format_extension", "format_extension_statistics", "models_note",
+           "sides_line", "POSTURE_OPTIMUM_SEARCHES", "load_posture_optimum_searches",
+           "posture_optimum_record", "run_posture_optimum", "results_markdown"]
+
+PATH_KEYS = ("calibration", "moving_path", "hold_steps", "target_speed", "sweep_deg")
+"""What makes two moving targets the same path (``TaskConfig`` fields, and the run's calibration)."""
+
+POSTURE_OPTIMUM_SEARCHES = ("docs/results/posture_optimum.json", "docs/results/posture_optimum-sweep45.json")
+"""The committed searches of the posture-only optimum (``recipes/calibrate_target.py --posture-optimum``),
+relative to the repository: on the default path (sweep 60 deg) and on the earlier one (sweep 45 deg)."""
+
+POSTURE_OPTIMUM_LABEL = "reference: posture-only optimum [ours], best fixed posture sequence a side"
+
+
+def same_path(task: dict, other: dict) -> bool:
+    """Whether two ``TaskConfig`` dicts (with ``"calibration"``) move the target along the same path
+    (:data:`PATH_KEYS`)."""
+    return all(task.get(k) == other.get(k) for k in PATH_KEYS)
+
+
+def find_posture_optimum(config: dict, *searches: dict) -> dict | None:
+    """The posture-only optimum's search (of ``searches``, each a ``posture_optimum*.json``:
+    :func:`qdsega_torch.evaluation.target_paths.posture_optimum_report`) made on the path of a run whose
+    ``config.json`` is ``config``; None when none was."""
+    run_task = {**config["task"], "calibration": config.get("calibration")}
+    return next((s for s in searches if same_path(run_task, s["task"])), None)
+
+
+def load_posture_optimum_searches(root) -> dict[str, dict]:
+    """The searches of :data:`POSTURE_OPTIMUM_SEARCHES` under the repository ``root`` that exist (an
+    installed package without the repository has none), by relative path."""
+    import json
+    from pathlib import Path
+
+    files = {rel: Path(root) / rel for rel in POSTURE_OPTIMUM_SEARCHES}
+    return {rel: json.loads(f.read_text()) for rel, f in files.items() if f.is_file()}
+
+
+def posture_optimum_record(config: dict, searches: dict[str, dict]) -> dict | None:
+    """What a run's ``results.json`` records of the posture-only optimum on its path: ``{"source", "physics"}``
+    (the search's file, :func:`load_posture_optimum_searches`, and its pooled physics row), or None when no
+    search of ``searches`` was made on the path of the run's ``config`` (its ``config.json``)."""
+    for source, search in searches.items():
+        if find_posture_optimum(config, search) is not None:
+            return {"source": source, "physics": search["row"]["physics"]["posture_optimum"]}
+    return None
+
+
+def posture_optimum_row(optimum: dict | None, *, columns: int = 6) -> str:
+    """The posture-only optimum's reference row: its physics scores (``optimum``: the search's
+    ``row["physics"]["posture_optimum"]``, pooled over its own episodes, one a side), or a row that says
+    it was not searched on this path. ``columns``: the table's (the run's results.md has 6, the README's 7)."""
+    if optimum is None:
+        return f"| {POSTURE_OPTIMUM_LABEL} | not searched on this run's path |" + " |" * (columns - 2)
+    head = (f"| {POSTURE_OPTIMUM_LABEL} (searched in physics, its own {optimum['episodes']} episodes) | "
+            f"{optimum['left']:.1f} | {optimum['ahead']:.1f} | {optimum['right']:.1f} | {optimum['max_gain']:.2f} |")
+    return head + " - |" + " |" * (columns - 6)
 
 
 def reference_rows(references: dict) -> list[str]:
@@ -40,8 +104,10 @@ def reference_sentence(references: dict) -> str:
             "without following; the oracle is what following with the canonical gaits reaches.")
 
 
-def format_tables(configs: dict, references: dict | None = None) -> str:
-    """Tables 1 and 2 (physics; paper in brackets), each with the reference controllers' rows.
+def format_tables(configs: dict, references: dict | None = None, *, posture_optimum: dict | None = None) -> str:
+    """Tables 1 and 2 (physics; paper in brackets), each with the reference controllers' rows and, last,
+    the posture-only optimum's (:func:`posture_optimum_row` of ``posture_optimum``: None says it was not
+    searched on this path).
 
     ``configs[method][column]``: a configuration's summary, ``column`` one of ``paper.TABLE_REWARDS``."""
     lines = []
@@ -59,6 +125,8 @@ def format_tables(configs: dict, references: dict | None = None) -> str:
                 f"{m['left']:.1f} / {m['ahead']:.1f} / {m['right']:.1f} (max gain {m['max_gain']:.2f}) |"
             )
         lines += reference_rows(references or {})
+        if references:  # the optimum is a reference too: runs from before the references have neither
+            lines.append(posture_optimum_row(posture_optimum))
         lines.append("")  # whether "Ahead" rose: the statistics' words, which always quote max gain
     if references:
         lines += [reference_sentence(references), ""]
@@ -100,3 +168,52 @@ def models_note(model: str) -> str:
     """Which model made which number (heads results.md and the printed tables)."""
     return (f"Trained on the {model} transition model (per-generation gains and the 'model' columns); "
             "Left / Ahead / Right % and max gain: the final controllers replayed in full physics (PyBullet).")
+
+
+def sides_line(record: dict, *, target_aware: bool) -> str:
+    """One line for results.md: which experiments went which way (``record``: results.json's
+    ``"target_side"`` under ``--target-side per-experiment``)."""
+    aware = ("; the target-aware configuration trains on per-trial sides, evaluated on the same episodes"
+             if target_aware else "")
+    return (f"Target side per experiment (--target-side per-experiment{aware}): left {record['left']}, "
+            f"right {record['right']}; Left / Ahead / Right pool both groups.")
+
+
+def run_posture_optimum(results: dict, *searches: dict) -> dict | None:
+    """The posture-only optimum of a run's tables: the one its ``results.json`` recorded
+    (``"posture_optimum"``: ``{"source", "physics"}``, or None when none was searched on its path), else,
+    for a run saved before it recorded one, the search of ``searches`` on its path
+    (:func:`find_posture_optimum`). Returns the physics row (:func:`posture_optimum_row`'s input) or None."""
+    if "posture_optimum" in results:
+        return (results["posture_optimum"] or {}).get("physics")
+    search = find_posture_optimum(results["config"], *searches)
+    return None if search is None else search["row"]["physics"]["posture_optimum"]
+
+
+def results_markdown(results: dict, *searches: dict, episode_yaw_deg: float) -> str:
+    """A moving-target run's ``results.md`` from its ``results.json`` (``recipes/moving_target.py`` writes
+    both): which model made which number, Tables 1-2 with the references and the posture-only optimum
+    (:func:`run_posture_optimum` of ``searches``), the sides, the correction per configuration, the
+    evaluation episodes, Table 3 and the paired statistics. ``episode_yaw_deg``: the spread of the
+    episodes' start yaws (:data:`qdsega_torch.evaluation.measures.EPISODE_YAW_DEG`)."""
+    configs, references = results["configs"], results["references"]
+    extension = results.get("extension", {})
+    per_config = {f"{m}/{c}": configs[m][c] for m in METHODS for c in TABLE_REWARDS} | extension
+    text = models_note(results["model"]) + "\n\n" + format_tables(
+        configs, references, posture_optimum=run_posture_optimum(results, *searches))
+    if "target_side" in results:
+        text += "\n" + sides_line(results["target_side"], target_aware=bool(extension)) + "\n"
+    corrected = {n: r["correction"]["summary"] for n, r in per_config.items() if "correction" in r}
+    if corrected:
+        text += "\n\n" + "\n".join(f"- {n}: {correction_line(s)}" for n, s in corrected.items()) + "\n"
+    text += ("\nPhysics evaluation episodes (all, distinct): "
+             + "; ".join(f"{n} {r['episodes']}, {r['distinct_episodes']}" for n, r in per_config.items())
+             + f" (each experiment's start yaws drawn within +/-{episode_yaw_deg:g} deg)\n")
+    for row in extension.values():
+        text += "\n" + format_extension(configs["proposed"]["with_adjustment"], row, references)
+    statistics = results.get("statistics")
+    if statistics is not None:
+        text += "\n" + format_statistics(statistics["physics"])
+        if "extension" in statistics:
+            text += "\n" + format_extension_statistics(statistics["extension"]["physics"])
+    return text

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 from ...paper import METHODS, TABLE_REWARDS
 from ...stats.correction import correction_summary
+from ...stats.moving_target_tables import POSTURE_OPTIMUM_SEARCHES, run_posture_optimum, same_path
+from ...stats.moving_target_tables import posture_optimum_row as _optimum_row
 from ...stats.verdict import HOLDS, evidence, signed_ci, verdict, against_reference
 from ..registry import fragment
 
@@ -27,32 +29,15 @@ EXTENSION = "proposed/with_adjustment/target-aware"
 REFERENCE_ROWS = {"stationary": "stationary", "straight": "straight (fastest gait)", "random": "random postures",
                   "oracle": "oracle (fastest gaits and spins by bearing)"}
 REWARD_WORDS = {"without_adjustment": "without adjustment", "with_adjustment": "with adjustment"}
-POSTURE_OPTIMUM = "docs/results/posture_optimum.json"
-"""The posture-only optimum's search (``recipes/calibrate_target.py --posture-optimum``) on the default path:
-the upper bound of what the paper's posture-only state can reach on the path it was searched on."""
-POSTURE_OPTIMUM_SWEEP45 = "docs/results/posture_optimum-sweep45.json"
-"""The same search on the earlier default path (sweep 45 deg), which the runs made before issue 26's
-re-derivation met."""
-PATH_KEYS = ("calibration", "moving_path", "hold_steps", "target_speed", "sweep_deg")
-"""What makes two moving targets the same path (``TaskConfig`` fields)."""
-
-
-def same_path(task: dict, other: dict) -> bool:
-    """Whether two ``TaskConfig`` dicts move the target along the same path (:data:`PATH_KEYS`)."""
-    return all(task.get(k) == other.get(k) for k in PATH_KEYS)
+POSTURE_OPTIMUM, POSTURE_OPTIMUM_SWEEP45 = POSTURE_OPTIMUM_SEARCHES
+"""The posture-only optimum's searches (``recipes/calibrate_target.py --posture-optimum``): on the default
+path, and on the earlier default path (sweep 45 deg), which the runs made before issue 26's re-derivation met."""
 
 
 def posture_optimum_row(results: dict, *optima: dict) -> str:
-    """The posture-only optimum's reference row for a run's table: the physics scores of the search (of
-    ``optima``) made on the run's path (on the search's own episodes, one a side), else a row that says so."""
-    label = "reference: posture-only optimum [ours], best fixed posture sequence a side"
-    run_task = {**results["config"]["task"], "calibration": results["config"].get("calibration")}
-    optimum = next((o for o in optima if same_path(run_task, o["task"])), None)
-    if optimum is None:
-        return f"| {label} | not searched on this run's path | | | | | |"
-    best = optimum["row"]["physics"]["posture_optimum"]
-    return (f"| {label} (searched in physics, its own {best['episodes']} episodes) | {best['left']:.1f} | "
-            f"{best['ahead']:.1f} | {best['right']:.1f} | {best['max_gain']:.2f} | - | |")
+    """The posture-only optimum's reference row for a run's README table (7 columns): the physics scores of
+    the search on the run's path (its results.json's record, else the search of ``optima`` on its path)."""
+    return _optimum_row(run_posture_optimum(results, *optima), columns=7)
 
 
 def _est(x: dict, fmt: str = ".1f") -> str:
