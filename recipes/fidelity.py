@@ -65,6 +65,12 @@ turn), for every model and controller group, with each episode's physics and mod
     python recipes/fidelity.py --on-policy --workers 2 --json docs/results/fidelity-on-policy.json
     python recipes/fidelity.py --gaits --json /tmp/gaits.json   # the named gaits on every model and in physics
     python recipes/fidelity.py --trade-off --variants "default;substeps=30;substeps=45;global_cfm=8e-3"
+    python recipes/fidelity.py --held-out --workers 2 --json docs/results/fidelity-held-out.json
+
+``--held-out`` measures, in a cache of its own (``--held-out-cache-dir``, which no run trains on), the
+``n x n`` tables of ``--held-out-populations`` random populations (generation-1-like; seed
+``--held-out-seed``) in physics, and reports each model's error on those pairs of unseen postures, its
+MAE as a share of the quasi-static model's, and the aims (:mod:`envs.transitions.held_out`).
 """
 
 from __future__ import annotations
@@ -76,6 +82,7 @@ from pathlib import Path
 from envs.robot import RobotConfig
 from envs.transitions.fidelity_report import CANONICAL_GAITS, format_report
 from envs.transitions.fidelity_trade_off import DEFAULT_VARIANTS, format_trade_off, parse_variants, trade_off
+from envs.transitions.held_out import HELD_OUT_SEED
 from envs.transitions.models import check_model_kind, make_transition_model
 from qdsega_torch.evaluation.fidelity import fidelity_report
 from qdsega_torch.evaluation.on_policy_report import ON_POLICY_DEFAULTS, format_on_policy, on_policy_report
@@ -83,6 +90,8 @@ from qdsega_torch.runs.recipe_run import atomic_write_json, cli, parse_dataclass
 
 DEFAULT_CACHE_DIR = str(Path(__file__).resolve().parents[1] / ".cache" / "transitions")
 """The repository's persistent transition cache."""
+HELD_OUT_CACHE_DIR = str(Path(__file__).resolve().parents[1] / ".cache" / "held-out")
+"""The held-out pairs' own cache: no run, and no training command, reads it."""
 
 
 @dataclass
@@ -126,6 +135,17 @@ class Args:
     """Gaits: the transition models (comma-separated names) walked beside full physics."""
     oracle_episodes: int = ON_POLICY_DEFAULTS["oracle_episodes"]
     """On-policy: oracle episodes on the moving target in physics (sides left, right, ..., seeded start yaws; 0 = none)."""
+    held_out: bool = False
+    """Instead of the fidelity report: the models' error on held-out pairs of random postures, measured in
+    physics in ``--held-out-cache-dir``."""
+    held_out_populations: int = 4
+    """Held-out: random populations of 50 postures, each giving its 2,500 pairs."""
+    held_out_seed: int = HELD_OUT_SEED
+    """Held-out: seed of the populations (training populations use seeds below it)."""
+    held_out_cache_dir: str = HELD_OUT_CACHE_DIR
+    """Held-out: where the held-out pairs are measured and kept (apart from any run's cache)."""
+    held_out_models: str = "quasi-static,learned"
+    """Held-out: the models compared (comma-separated names; the quasi-static one is always included)."""
 
     def validate(self) -> "Args":
         if self.steps < 1:
@@ -134,8 +154,15 @@ class Args:
             raise ValueError(f"--random-walks must be >= 0, got {self.random_walks}")
         if self.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {self.workers}")
-        if self.on_policy + self.trade_off + self.gaits > 1:
-            raise ValueError("choose one of --on-policy, --trade-off and --gaits")
+        if self.on_policy + self.trade_off + self.gaits + self.held_out > 1:
+            raise ValueError("choose one of --on-policy, --trade-off, --gaits and --held-out")
+        if self.held_out_populations < 1:
+            raise ValueError(f"--held-out-populations must be >= 1, got {self.held_out_populations}")
+        for kind in self.held_out_kinds():
+            check_model_kind(kind)
+            if kind == "physics":
+                raise ValueError("--held-out-models: the pairs are the physics model's own measurements; "
+                                 "compare quasi-static, learned (or a registered computed model)")
         for kind in [k.strip() for k in self.gait_models.split(",") if k.strip()]:
             check_model_kind(kind)
         for kind in self.model_kinds():
@@ -146,6 +173,10 @@ class Args:
         if self.oracle_episodes < 0:
             raise ValueError(f"--oracle-episodes must be >= 0, got {self.oracle_episodes}")
         return self
+
+    def held_out_kinds(self) -> list[str]:
+        kinds = [k.strip() for k in self.held_out_models.split(",") if k.strip()]
+        return ["quasi-static"] + [k for k in kinds if k != "quasi-static"]
 
     def model_kinds(self) -> list[str]:
         kinds = [k.strip() for k in self.on_policy_models.split(",") if k.strip()]
@@ -186,6 +217,27 @@ def main(argv=None) -> dict:
             for model in models.values():
                 model.close()
         print(format_gait_walks(table, args.steps))
+    elif args.held_out:
+        from envs.transitions.held_out import format_held_out, held_out_report, measure_tables, random_populations
+        from envs.transitions.measured_model import PostureTransitionModel
+
+        populations = random_populations(args.held_out_populations, 50, seed=args.held_out_seed)
+        with PostureTransitionModel(workers=args.workers, cache_dir=args.held_out_cache_dir,
+                                    private_cache=True) as measured:
+            test = measure_tables(measured, populations, log=lambda s: print(f"held-out {s}", file=sys.stderr))
+            physics = measured.stats()
+        models = {kind: make_transition_model(kind) for kind in args.held_out_kinds()}
+        try:
+            out = held_out_report(test, models)
+            out.update(populations=args.held_out_populations, population=50, seed=args.held_out_seed,
+                       measured=physics, models={k: m.stats() for k, m in models.items()},
+                       robot_config=RobotConfig().to_dict())
+            if "learned" in models:
+                out["learned_model"] = {k: models["learned"].metadata[k] for k in ("pairs", "pairs_sha256", "training")}
+        finally:
+            for model in models.values():
+                model.close()
+        print(format_held_out(out))
     elif args.trade_off:
         variants = parse_variants(args.variants)
         print(f"trade-off: {len(variants)} variants x {len(CANONICAL_GAITS)} gaits x {args.steps} steps",

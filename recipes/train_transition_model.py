@@ -1,8 +1,10 @@
 """Train the learned transition model on measured pairs; report its held-out error beside the quasi-static model's.
 
 Reads every pair measured for the default robot (``RobotConfig()``) in ``--cache-dir`` (the shards of
-``<cache-dir>/<robot digest>/``, read only; a ``--model physics`` run of ``recipes/fixed_target.py`` or
-``recipes/moving_target.py`` with that ``--cache-dir`` measures them), then
+``<cache-dir>/<robot digest>/``; a ``--model physics`` run of ``recipes/fixed_target.py`` or
+``recipes/moving_target.py`` with that ``--cache-dir`` measures them; ``--random-populations K`` first
+measures there, in physics, the ``50 x 50`` tables of K random populations, generation-1-like, seed
+``--random-seed``: :mod:`envs.transitions.held_out`), then
 
 1. splits them *by posture*: ``--held-out`` of the distinct postures (each with its mirror image) are
    held out; the test pairs have both ends held out, the training pairs touch no held-out posture;
@@ -10,6 +12,9 @@ Reads every pair measured for the default robot (``RobotConfig()``) in ``--cache
    R², the stuck accuracy against the base rate) of the learned model, the quasi-static model
    (``envs.transitions.quasi_static.QuasiStaticModel``) and the training mean; with ``--compare`` also
    of the other architectures, features and losses tried (the comparison docs/robot.md keeps);
+   and, when ``--held-out-cache-dir`` holds the held-out pairs of random postures that
+   ``recipes/fidelity.py --held-out`` measures (apart from any run), the same table on them, with each
+   model's MAE as a share of the quasi-static model's (the fidelity aim);
 3. trains the final model on all pairs and saves it to ``--save`` (default: the weights the package
    ships for the robot, ``envs/transitions/weights/learned-<digest>.pt``).
 
@@ -17,6 +22,7 @@ The library code (features, split, training loop, metrics) is :mod:`envs.transit
 
     python recipes/train_transition_model.py --cache-dir /path/to/.cache/transitions
     python recipes/train_transition_model.py --cache-dir DIR --compare --no-final --json /tmp/compare.json
+    python recipes/train_transition_model.py --random-populations 60 --workers 2   # + 150,000 random pairs
 """
 
 from __future__ import annotations
@@ -30,6 +36,8 @@ from pathlib import Path
 import torch
 
 from envs.robot import RobotConfig
+from envs.transitions.held_out import HELD_OUT_SEED, format_held_out, held_out_report, measure_tables, \
+    random_populations, shared_postures
 from envs.transitions.learned import default_weights_path
 from envs.transitions.learned_training import (
     TrainingConfig, error_table, format_error_table, mean_predictor, read_measured_pairs, split_by_posture,
@@ -40,6 +48,8 @@ from qdsega_torch.runs.recipe_run import atomic_write_json, cli, host_info, pars
 
 DEFAULT_CACHE_DIR = str(Path(__file__).resolve().parents[1] / ".cache" / "transitions")
 """The repository's persistent transition cache."""
+HELD_OUT_CACHE_DIR = str(Path(__file__).resolve().parents[1] / ".cache" / "held-out")
+"""Where ``recipes/fidelity.py --held-out`` measures the held-out pairs (read only here)."""
 _DEFAULTS = TrainingConfig()
 
 COMPARISON = {
@@ -54,7 +64,18 @@ COMPARISON = {
 @dataclass
 class Args:
     cache_dir: str = DEFAULT_CACHE_DIR
-    """Transition cache holding the measured pairs (``<cache-dir>/<robot digest>/*.shard``; read only)."""
+    """Transition cache holding the measured pairs (``<cache-dir>/<robot digest>/*.shard``; written only by
+    ``--random-populations``)."""
+    random_populations: int = 0
+    """Before training, measure in physics the 50 x 50 tables of this many random populations into
+    ``--cache-dir`` (cached pairs are not measured again; 0 = none)."""
+    random_seed: int = 0
+    """Seed of the random populations (not ``HELD_OUT_SEED``, the held-out pairs')."""
+    workers: int = 1
+    """Processes that measure the random populations' pairs (1 = in this process)."""
+    held_out_cache_dir: str = HELD_OUT_CACHE_DIR
+    """The held-out pairs of random postures (``recipes/fidelity.py --held-out``): every model's error on them
+    is reported too when the folder holds them."""
     held_out: float = 0.2
     """Share of the distinct postures held out (with their mirror images) for the test pairs."""
     split_seed: int = 0
@@ -108,6 +129,11 @@ def main(argv=None) -> dict:
     args = parse_dataclass_args(Args, argv, description=__doc__)
     if args.threads < 1:
         raise ValueError(f"--threads must be >= 1, got {args.threads}")
+    if args.random_populations < 0 or args.workers < 1:
+        raise ValueError(f"--random-populations must be >= 0 and --workers >= 1, got {args.random_populations} "
+                         f"and {args.workers}")
+    if args.random_populations and args.random_seed == HELD_OUT_SEED:
+        raise ValueError(f"--random-seed {HELD_OUT_SEED} draws the held-out populations; choose another seed")
     torch.set_num_threads(args.threads)
     log = lambda s: print(s, file=sys.stderr)  # noqa: E731
     config = RobotConfig()
@@ -116,6 +142,16 @@ def main(argv=None) -> dict:
     if args.compare:
         variants.update({f"learned, {name}": args.training(**change) for name, change in COMPARISON.items()})
 
+    random = None
+    if args.random_populations:
+        from envs.transitions.measured_model import PostureTransitionModel
+
+        populations = random_populations(args.random_populations, 50, seed=args.random_seed)
+        with PostureTransitionModel(config, workers=args.workers, cache_dir=args.cache_dir,
+                                    private_cache=True) as measured:
+            measure_tables(measured, populations, log=lambda s: log(f"random {s}"))
+            random = {"populations": args.random_populations, "population": 50, "seed": args.random_seed,
+                      "measured": measured.stats()}
     pairs = read_measured_pairs(args.cache_dir, config)
     split = split_by_posture(pairs, held_out=args.held_out, seed=args.split_seed)
     train, test = pairs.subset(split.train), pairs.subset(split.test)
@@ -133,10 +169,21 @@ def main(argv=None) -> dict:
     predictors = {**models, "quasi-static": QuasiStaticModel(config), "training mean": mean_predictor(train)}
     table = error_table(test, predictors, train=train)
     print(format_error_table(table))
+    held_out_dir = Path(args.held_out_cache_dir) / config.digest()
+    random_test = None
+    if held_out_dir.is_dir() and any(held_out_dir.iterdir()):
+        test_random = read_measured_pairs(args.held_out_cache_dir, config)
+        random_test = held_out_report(test_random, {"quasi-static": predictors["quasi-static"], **models,
+                                                    "training mean": predictors["training mean"]})
+        random_test["shared_postures_with_training"] = shared_postures(test_random, train)
+        random_test["cache_dir"] = str(args.held_out_cache_dir)
+        print("\nOn the held-out pairs of random postures (recipes/fidelity.py --held-out; "
+              f"{random_test['shared_postures_with_training']} of their postures among the training pairs'):")
+        print(format_held_out(random_test))
     results = {"robot_digest": config.digest(), "cache_dir": str(args.cache_dir), "pairs": len(pairs),
                "pairs_sha256": pairs.fingerprint(), "split": {**split.summary(), "held_out": args.held_out,
                                                               "seed": args.split_seed},
-               "held_out": table, "variants": {name: t.to_dict() for name, t in variants.items()},
+               "held_out": table, "held_out_random": random_test, "random_populations": random, "variants": {name: t.to_dict() for name, t in variants.items()},
                "train_seconds": seconds, "threads": args.threads, "host": host_info(),
                "command": "python recipes/train_transition_model.py " + " ".join(sys.argv[1:] if argv is None else argv)}
     if not args.no_final:

@@ -312,8 +312,10 @@ def test_the_training_recipe_reports_the_held_out_table_and_saves(truth, tmp_pat
     (tmp_path / config.digest() / "pairs-x.shard").write_bytes(encode_shard(rec, config.digest()))
     results = train_transition_model.main(["--cache-dir", str(tmp_path), "--epochs", "2", "--hidden", "16",
                                            "--members", "2", "--save", str(tmp_path / "m.pt"),
-                                           "--json", str(tmp_path / "r.json")])
+                                           "--json", str(tmp_path / "r.json"),
+                                           "--held-out-cache-dir", str(tmp_path / "no-held-out")])
     assert set(results["held_out"]["rows"]) == {"learned", "quasi-static", "training mean"}
+    assert results["held_out_random"] is None and results["random_populations"] is None
     assert results["split"]["test_pairs"] > 0 and results["pairs"] == len(src)
     assert json.loads((tmp_path / "r.json").read_text())["final"]["weights"] == str(tmp_path / "m.pt")
     assert LearnedTransitionModel.load(tmp_path / "m.pt").metadata["pairs"] == len(src)
