@@ -15,6 +15,8 @@ Sections (JSON keys):
                table speed, model.table() on 16 random populations of n = 50 (nothing cached)
   qlearning    agent-steps/s, the library's kernel beside the plain baseline kernel (ratio), B = 1, 64, 1024
                (n = 50) and n = 20, 100 (B = 64), both targets and rewards; the reference; compile_s
+  host         (always) the CPU, its vector extensions (AVX2, FMA, AVX-512), cores and load at the start
+               (benchmarks/host.py): figures compare only between runs whose host agrees
 
 Each section is a module of the ``benchmarks`` package, which is not installed with the library: this
 recipe runs from a checkout and finds it at the checkout's root.
@@ -46,7 +48,9 @@ def main(argv=None) -> dict:
     unknown = [s for s in wanted if s not in SECTIONS]
     if unknown:
         parser.error(f"unknown section(s) {unknown}; choose from {', '.join(SECTIONS)}")
-    results = {}
+    from benchmarks.host import describe
+
+    results = {"host": describe()}  # before the sections: the load they find
     for section in wanted:
         t0 = time.perf_counter()
         print(f"[benchmark] {section} ...", file=sys.stderr, flush=True)

@@ -50,3 +50,23 @@ def test_the_models_section_times_both_computed_models_and_refuses_an_empty_work
         out["learned_pairs_per_s"] / out["quasi_static_pairs_per_s"], rel=1e-3, abs=1e-4)
     with pytest.raises(ValueError, match="experiments >= 1"):
         run(experiments=0)
+
+
+def test_every_benchmark_run_records_its_host():
+    """Figures compare only between runs on the same kind of machine: the run says which it was."""
+    from benchmarks.host import SIMD_FLAGS, describe
+
+    host = describe()
+    assert host["cpus"] >= 1 and host["torch"] and host["python"]
+    if host["simd"] is not None:  # Linux: /proc/cpuinfo's flags
+        assert set(host["simd"]) == set(SIMD_FLAGS) and all(isinstance(v, bool) for v in host["simd"].values())
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "recipes"))
+    import benchmark
+
+    import pytest
+
+    with pytest.raises(SystemExit):  # an unknown section is refused before any work, host or not
+        benchmark.main(["--only", "nope"])
