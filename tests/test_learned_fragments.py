@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from qdsega_torch.reports.fragments.learned import (FIG2_LEARNED_PAPER, GAITS, fig2_learned_paper,
+from qdsega_torch.reports.fragments.learned import (FIG2_LEARNED_PAPER, GAITS_F78791BD, fig2_learned_paper,
                                                     model_ceiling_threshold)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def committed():
-    return json.loads((ROOT / FIG2_LEARNED_PAPER).read_text()), json.loads((ROOT / GAITS).read_text())
+    return json.loads((ROOT / FIG2_LEARNED_PAPER).read_text()), json.loads((ROOT / GAITS_F78791BD).read_text())
 
 
 def test_the_second_threshold_is_95_percent_of_the_models_fastest_gait_gain(committed):
@@ -26,6 +26,10 @@ def test_the_second_threshold_is_95_percent_of_the_models_fastest_gait_gain(comm
     shorter = copy.deepcopy(walks)
     shorter["gaits"]["fastest"]["learned"]["forward_m"] /= 2
     assert model_ceiling_threshold(results, shorter)[1] == pytest.approx(threshold / 2)
+    other = copy.deepcopy(walks)  # the gaits of another model than the run's cannot give its ceiling
+    other["models"]["learned"]["digest"] = "0123456789abcdef"
+    with pytest.raises(ValueError, match="the ceiling must be the run's own model's"):
+        model_ceiling_threshold(results, other)
 
 
 def test_the_crossover_words_follow_which_method_gets_there_first(committed):

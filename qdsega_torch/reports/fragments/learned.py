@@ -1,6 +1,8 @@
 """Generated blocks: the learned transition model (``docs/robot.md``, "The learned model").
 
-Sources (committed): ``docs/results/learned_model/training.json`` (``recipes/train_transition_model.py
+Sources (committed): ``docs/results/learned_model/held_out.json`` (``recipes/fidelity.py --held-out``: the
+shipped model on held-out pairs of random postures; ``learned_model-f78791bd/`` holds the earlier model's files),
+``docs/results/learned_model/training.json`` (``recipes/train_transition_model.py
 --compare``: the split by posture, the held-out error of every variant beside the quasi-static model
 and the training mean, the shipped weights) and ``docs/results/learned_model/gaits.json``
 (``recipes/fidelity.py --gaits``: the named gaits on every model and in full physics). The tables are
@@ -10,12 +12,20 @@ the training and fidelity code's own formatters, so a document cannot print them
 from __future__ import annotations
 
 from envs.transitions.fidelity import format_gait_walks
+from envs.transitions.held_out import format_held_out
 from envs.transitions.learned_training import format_error_table
 
 from ..registry import fragment
 
 TRAINING = "docs/results/learned_model/training.json"
 GAITS = "docs/results/learned_model/gaits.json"
+HELD_OUT = "docs/results/learned_model/held_out.json"
+"""The shipped model: its training (split-by-posture table), its named gaits, its error on the held-out pairs of
+random postures (``recipes/fidelity.py --held-out``)."""
+HELD_OUT_F78791BD = "docs/results/learned_model-f78791bd/held_out.json"
+GAITS_F78791BD = "docs/results/learned_model-f78791bd/gaits.json"
+"""The named gaits of the model the committed learned-model runs used (``f78791bdd03acd3b``, the weights shipped
+until the retraining on random populations; its training is ``learned_model-f78791bd/training.json``)."""
 HELD_OUT_AIM = 0.4
 """Issue 25's aim: the learned model's held-out dx and dyaw MAE at most this share of the quasi-static model's."""
 GAIT_AIM_SHARE, GAIT_AIM_DEG = 0.05, 5.0
@@ -48,6 +58,25 @@ def held_out(training: dict) -> str:
     return "\n\n".join([head, format_error_table(training["held_out"]), aim, tail])
 
 
+@fragment("learned-held-out-random", HELD_OUT, HELD_OUT_F78791BD)
+def held_out_random(report: dict, earlier: dict) -> str:
+    """The shipped model and the quasi-static one on the held-out pairs of random postures (``recipes/fidelity.py
+    --held-out``), and the earlier shipped model's shares on the same pairs."""
+    model, old = report["learned_model"], earlier["learned_model"]
+    if (report["seed"], report["populations"]) != (earlier["seed"], earlier["populations"]):
+        raise ValueError("the two held-out reports measured different populations: their errors do not compare")
+    new_row, old_row = report["rows"]["learned"], earlier["rows"]["learned"]
+    return (f"{report['populations']} random populations of {report['population']} postures (seed {report['seed']}), "
+            f"every pair of each: {report['test_pairs']:,} pairs, measured in physics apart from any run. The shipped "
+            f"model is fitted to {model['pairs']:,} pairs (sha256 `{model['pairs_sha256'][:12]}`).\n\n"
+            + format_held_out(report)
+            + f"\n\nThe earlier shipped model (fitted to the {old['pairs']:,} pairs of one main job, sha256 "
+              f"`{old['pairs_sha256'][:12]}`) on the same pairs: dx and dyaw MAE {old_row['dx_mae_ratio']:.2f} and "
+              f"{old_row['dyaw_mae_ratio']:.2f} of the quasi-static model's (now {new_row['dx_mae_ratio']:.2f} and "
+              f"{new_row['dyaw_mae_ratio']:.2f}), stuck accuracy {100 * old_row['stuck_accuracy']:.1f} % (now "
+              f"{100 * new_row['stuck_accuracy']:.1f} %).")
+
+
 @fragment("learned-gaits", GAITS)
 def gaits(walks: dict) -> str:
     """The named gaits walked on each model and in full physics."""
@@ -72,6 +101,8 @@ def gaits(walks: dict) -> str:
 
 FIG2_LEARNED = "docs/results/fixed_target-learned-8x40/results.json"
 FIG2_LEARNED_ACTIVE = "docs/results/fixed_target-learned-active-8x40/results.json"
+FIG2_LEARNED_REFIT = "docs/results/fixed_target-learned-refit-8x40/results.json"
+"""The same run as ``FIG2_LEARNED`` on the model shipped now (fitted to random populations as well)."""
 
 
 def _climb_words(summary: dict, method: str) -> str:
@@ -126,8 +157,30 @@ def _correction_words(results: dict, method: str) -> str:
 
 @fragment("fig2-learned", FIG2_LEARNED)
 def fig2_learned(results: dict) -> str:
-    """Fig. 2 on the learned model (shipped weights, no active measurement), replayed in physics."""
+    """Fig. 2 on the learned model (its earlier weights, no active measurement), replayed in physics."""
     return _fig2_learned(results)
+
+
+@fragment("fig2-learned-refit", FIG2_LEARNED_REFIT, FIG2_LEARNED)
+def fig2_learned_refit(results: dict, earlier: dict) -> str:
+    """The same run on the model shipped now, and its physics replay beside the earlier model's."""
+    from .fixed_target import METHODS, require
+
+    def replay(r: dict) -> dict:
+        return {m: [p / q for p, q in zip(require(r, f"methods.{m}.final_physics_gain"),
+                                          require(r, f"methods.{m}.final_model_gain"))] for m in METHODS}
+
+    now, before = replay(results), replay(earlier)
+    shares = "; ".join(f"{m} {sum(now[m]) / len(now[m]):.2f} (lowest {min(now[m]):.2f}; the earlier model "
+                       f"{sum(before[m]) / len(before[m]):.2f}, lowest {min(before[m]):.2f})" for m in METHODS)
+    physics = "; ".join(f"{m} {sum(require(results, f'methods.{m}.final_physics_gain')) / len(now[m]):.2f} "
+                        f"(the earlier model {sum(require(earlier, f'methods.{m}.final_physics_gain')) / len(before[m]):.2f})"
+                        for m in METHODS)
+    model = require(results, "run.transitions")
+    return (f"Model `{model['digest']}` ({model['pairs']:,} pairs, sha256 `{model['pairs_sha256'][:12]}`).\n\n"
+            + _fig2_learned(results)
+            + f"\n\nUncorrected replay ratio, per experiment, mean: {shares}. Uncorrected gain in full physics, mean: "
+              f"{physics}.")
 
 
 @fragment("fig2-learned-active", FIG2_LEARNED_ACTIVE)
@@ -158,6 +211,10 @@ def model_ceiling_threshold(results: dict, walks: dict) -> tuple[float, float]:
     from .fixed_target import require
 
     unit_m = require(results, "config.task.target_distance_m")
+    ran_on, walked = results["run"]["transitions"].get("digest"), walks["models"]["learned"].get("digest")
+    if ran_on != walked:
+        raise ValueError(f"the run used learned model {ran_on}, the gaits file walked {walked}: the ceiling must be "
+                         "the run's own model's")
     learned_m = require(walks, "gaits.fastest.learned.forward_m")
     ceiling = 40.0 * learned_m / unit_m
     return ceiling, MODEL_CEILING_SHARE * ceiling
@@ -207,7 +264,7 @@ def _physics_crossover_words(results: dict) -> str:
             f"of {len(conv)}.")
 
 
-@fragment("fig2-learned-paper", FIG2_LEARNED_PAPER, GAITS)
+@fragment("fig2-learned-paper", FIG2_LEARNED_PAPER, GAITS_F78791BD)
 def fig2_learned_paper(results: dict, walks: dict) -> str:
     """Fig. 2 at the paper's protocol on the learned model, reported as pre-registered in ``docs/algorithm.md``
     section 12: both thresholds (38, and 95 % of the model's fastest-gait gain), the paired crossover tests,

@@ -33,7 +33,7 @@ STRAIGHT_GAITS = ("forward", "wave3", "fastest")
 """fidelity.json's gaits that walk (their position error is a share of the distance)."""
 TURNS = ("turn_left", "turn_right")
 """fidelity.json's gaits that turn on the spot (position error as a share of the head's path)."""
-MODEL_NAMES = {"physics": "physics-measured", "quasi-static": "quasi-static"}
+MODEL_NAMES = {"physics": "physics-measured", "quasi-static": "quasi-static", "learned": "learned"}
 """How the documents name the transition models of fidelity-on-policy.json."""
 
 
@@ -351,7 +351,8 @@ def _register_on_policy(model: str, group: str, slug: str) -> None:
 
 for _model, _group, _slug in (("physics", "trained_on_physics", "physics-own"), ("physics", "oracle", "physics-oracle"),
                               ("quasi-static", "trained_on_quasi-static", "qs-own"),
-                              ("quasi-static", "oracle", "qs-oracle")):
+                              ("quasi-static", "oracle", "qs-oracle"),
+                              ("learned", "trained_on_learned", "learned-own"), ("learned", "oracle", "learned-oracle")):
     _register_on_policy(_model, _group, _slug)
 
 
@@ -427,4 +428,19 @@ def robot_on_policy_summary(report: dict) -> str:
             f"and move it {forward:.2f} of the forward motion; the oracle's first forward step after a turn moves "
             f"{oracle_after:.2f} of it); the quasi-static model is wrong from the first step ({qs_first:.2f} mm forward "
             f"error there; its own controllers make {field(qs_own, 'all.forward_ratio', source=source):.2f} of the "
-            "forward progress it predicts).")
+            "forward progress it predicts)." + _learned_on_policy_words(report))
+
+
+def _learned_on_policy_words(report: dict) -> str:
+    """The learned model's turn and forward ratios in context (its own controllers, the oracle), when the
+    report has it."""
+    source = ON_POLICY
+    if "learned" not in field(report, "config.models", source=source):
+        return ""
+    learned = field(report, "errors.learned", source=source)
+    own = field(learned, f"{field(report, 'own.learned', source=source)}.all", source=source)
+    oracle = field(learned, "oracle.all", source=source)
+    return (f" On the learned model's own controllers physics turns {field(own, 'turn_ratio', source=source):.2f} of "
+            f"what it predicts and makes {field(own, 'forward_ratio', source=source):.2f} of the forward motion (on "
+            f"the oracle's steps {field(oracle, 'turn_ratio', source=source):.2f} and "
+            f"{field(oracle, 'forward_ratio', source=source):.2f}).")
