@@ -69,7 +69,8 @@ def test_the_table_says_how_the_side_was_drawn():
 def test_the_posture_only_optimum_is_a_reference_row_only_on_the_path_it_was_searched_on():
     optimum = _optimum()
     best = optimum["row"]["physics"]["posture_optimum"]
-    run = _results("moving_target-default-sweep45")
+    recorded = _results("moving_target-default-sweep45")
+    run = {k: v for k, v in recorded.items() if k != "posture_optimum"}  # a run saved before it recorded one
     row = next(line for line in configurations_table(run, optimum).splitlines() if "posture-only optimum" in line)
     assert f"| {best['ahead']:.1f} |" in row and f"| {best['max_gain']:.2f} |" in row
     # of several searches, the one made on the run's path
@@ -80,6 +81,9 @@ def test_the_posture_only_optimum_is_a_reference_row_only_on_the_path_it_was_sea
     elsewhere["task"]["sweep_deg"] += 15.0  # searched on another path: its scores are not this run's bound
     row = next(line for line in configurations_table(run, elsewhere).splitlines() if "posture-only optimum" in line)
     assert "not searched on this run's path" in row and f"{best['ahead']:.1f}" not in row
+    # a run that recorded its optimum keeps its own record, whatever searches are passed
+    assert recorded["posture_optimum"]["physics"] == best
+    assert configurations_table(recorded, elsewhere) == configurations_table(run, optimum)
 
 
 def test_the_transfer_block_puts_the_training_models_verdict_beside_the_physics_one():

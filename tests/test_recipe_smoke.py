@@ -71,7 +71,8 @@ def test_benchmark_writes_the_printed_figures(tmp_path):
     out = tmp_path / "bench.json"
     proc = run("benchmark.py", "--only", "model_env", "--json", out)
     printed, written = printed_json(proc.stdout), json.loads(out.read_text())
-    assert printed == written and list(written) == ["model_env"]
+    assert printed == written and list(written) == ["host", "model_env"]  # every run says where it ran
+    assert written["host"]["cpus"] >= 1
     rates = written["model_env"]
     assert list(rates) == ["1", "64", "1024"]  # robot-steps/s at B robots
     assert all(1.0 < r < 1e9 for r in rates.values())
