@@ -22,7 +22,7 @@ The library code (features, split, training loop, metrics) is :mod:`envs.transit
 
     python recipes/train_transition_model.py --cache-dir /path/to/.cache/transitions
     python recipes/train_transition_model.py --cache-dir DIR --compare --no-final --json /tmp/compare.json
-    python recipes/train_transition_model.py --random-populations 60 --workers 2   # + 150,000 random pairs
+    python recipes/train_transition_model.py --random-populations 120 --workers 2  # + 300,000 random pairs (as shipped)
 """
 
 from __future__ import annotations
@@ -142,7 +142,7 @@ def main(argv=None) -> dict:
     if args.compare:
         variants.update({f"learned, {name}": args.training(**change) for name, change in COMPARISON.items()})
 
-    random = None
+    measured_random = None
     if args.random_populations:
         from envs.transitions.measured_model import PostureTransitionModel
 
@@ -150,7 +150,7 @@ def main(argv=None) -> dict:
         with PostureTransitionModel(config, workers=args.workers, cache_dir=args.cache_dir,
                                     private_cache=True) as measured:
             measure_tables(measured, populations, log=lambda s: log(f"random {s}"))
-            random = {"populations": args.random_populations, "population": 50, "seed": args.random_seed,
+            measured_random = {"populations": args.random_populations, "population": 50, "seed": args.random_seed,
                       "measured": measured.stats()}
     pairs = read_measured_pairs(args.cache_dir, config)
     split = split_by_posture(pairs, held_out=args.held_out, seed=args.split_seed)
@@ -183,7 +183,7 @@ def main(argv=None) -> dict:
     results = {"robot_digest": config.digest(), "cache_dir": str(args.cache_dir), "pairs": len(pairs),
                "pairs_sha256": pairs.fingerprint(), "split": {**split.summary(), "held_out": args.held_out,
                                                               "seed": args.split_seed},
-               "held_out": table, "held_out_random": random_test, "random_populations": random, "variants": {name: t.to_dict() for name, t in variants.items()},
+               "held_out": table, "held_out_random": random_test, "random_populations": measured_random, "variants": {name: t.to_dict() for name, t in variants.items()},
                "train_seconds": seconds, "threads": args.threads, "host": host_info(),
                "command": "python recipes/train_transition_model.py " + " ".join(sys.argv[1:] if argv is None else argv)}
     if not args.no_final:

@@ -20,6 +20,9 @@ statistics under the tables are :mod:`qdsega_torch.stats.tables`.
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 from ..paper import METHODS, PAPER_TABLES, TABLE_REWARDS
 from .correction import correction_line
 from .tables import format_statistics
@@ -56,9 +59,6 @@ def find_posture_optimum(config: dict, *searches: dict) -> dict | None:
 def load_posture_optimum_searches(root) -> dict[str, dict]:
     """The searches of :data:`POSTURE_OPTIMUM_SEARCHES` under the repository ``root`` that exist (an
     installed package without the repository has none), by relative path."""
-    import json
-    from pathlib import Path
-
     files = {rel: Path(root) / rel for rel in POSTURE_OPTIMUM_SEARCHES}
     return {rel: json.loads(f.read_text()) for rel, f in files.items() if f.is_file()}
 
