@@ -6,27 +6,19 @@ from __future__ import annotations
 
 import os
 import platform
-from pathlib import Path
 
 import torch
+
+from qdsega_torch.selfcheck import cpu_info
 
 SIMD_FLAGS = ("sse4_2", "avx", "avx2", "fma", "avx512f")
 """The ``/proc/cpuinfo`` flags that decide which code paths the C kernels and torch take."""
 
 
 def describe() -> dict:
-    """``{"cpu", "simd": {flag: bool}, "cpus", "load_avg_1min", "python", "torch", "platform"}``; the CPU
-    fields are None where ``/proc/cpuinfo`` is not readable (not Linux)."""
-    model, flags = None, None
-    info = Path("/proc/cpuinfo")
-    if info.is_file():
-        for line in info.read_text().splitlines():
-            key, _, value = line.partition(":")
-            if key.strip() == "model name" and model is None:
-                model = value.strip()
-            elif key.strip() == "flags" and flags is None:
-                flags = set(value.split())
-    return {"cpu": model or platform.processor() or None,
-            "simd": None if flags is None else {f: f in flags for f in SIMD_FLAGS},
+    """``{"cpu", "simd": {flag: bool}, "cpus", "load_avg_1min", "python", "torch", "platform"}``; ``simd`` is
+    None where ``/proc/cpuinfo`` is not readable (not Linux)."""
+    model, flags = cpu_info()
+    return {"cpu": model or None, "simd": None if flags is None else {f: f in flags for f in SIMD_FLAGS},
             "cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
             "python": platform.python_version(), "torch": torch.__version__, "platform": platform.platform()}

@@ -50,9 +50,9 @@ def _digest(*tensors: torch.Tensor) -> str:
     return h.hexdigest()[:16]
 
 
-def machine() -> dict:
-    """The CPU, torch's build and the kernel's status."""
-    model, flags = platform.processor() or platform.machine(), set()
+def cpu_info() -> tuple[str, set[str] | None]:
+    """The CPU's model name and its ``/proc/cpuinfo`` flags (None where that file cannot be read)."""
+    model, flags = platform.processor() or platform.machine(), None
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name") and ":" in line:
@@ -61,6 +61,13 @@ def machine() -> dict:
                 flags = set(line.split(":", 1)[1].split())
     except OSError:
         pass
+    return model, flags
+
+
+def machine() -> dict:
+    """The CPU, torch's build and the kernel's status."""
+    model, flags = cpu_info()
+    flags = flags or set()
     info = {
         "cpu": model, "arch": platform.machine(),
         "vector_extensions": sorted(f for f in flags if f in ("sse4_2", "avx", "avx2", "fma", "avx512f", "asimd", "sve")),
