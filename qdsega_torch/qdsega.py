@@ -35,7 +35,7 @@ from envs.transitions.protocol import TransitionModel
 
 from .ga.fitness import FitnessConfig, qdsega_fitness
 from .ga.generation import GAConfig, diversity, ga_step
-from .ga.operators import random_population
+from .ga.operators import random_population, seed_population
 from .learning.qlearning import GreedyResult, QLearningConfig, greedy_trial, learn
 
 STATES = ("posture", "posture+target")
@@ -44,6 +44,23 @@ TARGET_SECTORS = tuple(s for s in SECTOR_COUNTS if s > 1)  # (3, 5)
 
 
 SURVIVAL_MODES = ("generational", "best-controller")
+
+START_POPULATIONS = ("random", "gaits")
+"""What generation 1's population is: ``"random"`` (the paper: distinct random postures) or
+``"gaits"`` [ours]: the same with the postures of :data:`SEED_GAITS` in its first rows."""
+SEED_GAITS = ("fastest", "spin_left", "spin_right")
+"""The named gaits (:data:`envs.gaits.GAITS`) whose cycles ``start_population="gaits"`` puts in the start
+population: the oracle's building blocks (the fastest straight gait and the two spins, 12 postures)."""
+
+
+def start_population_seeds(name: str) -> torch.Tensor | None:
+    """``[k, 12]`` the postures a start population ``name`` (:data:`START_POPULATIONS`) is seeded with,
+    or None for ``"random"``."""
+    check_choice("QDSEGAConfig.start_population", name, START_POPULATIONS)
+    if name == "random":
+        return None
+    from envs.gaits import GAITS
+    return torch.cat([GAITS[g]() for g in SEED_GAITS])
 
 
 @dataclass
@@ -86,6 +103,13 @@ class QDSEGAConfig:
     greedy evaluation and the correction's episodes; only for ``state="posture"`` and the moving target
     (the target-aware state sees the target and keeps the per-trial side). docs/algorithm.md, section 10."""
 
+    start_population: str = "random"
+    """[ours; the paper starts from random postures] Generation 1's population (:data:`START_POPULATIONS`):
+    ``"random"`` (the default), or ``"gaits"``: its first 12 rows are the cycles of :data:`SEED_GAITS` (the
+    fastest gait and the two spins, what the oracle walks), the rest random, to measure whether a
+    learner uses the turning postures that a random population lacks (issue 26; needs n >= 12).
+    docs/algorithm.md, section 10."""
+
     @property
     def num_sectors(self) -> int:
         """``S``, the target sectors in the state: 1 for ``"posture"``, else :attr:`sectors`."""
@@ -122,6 +146,10 @@ class QDSEGAConfig:
         if self.ga.population_size > NUM_POSTURES:
             raise ValueError(f"population_size must be <= {NUM_POSTURES} distinct postures")
         validate_genes(torch.as_tensor(self.start_posture), what="start_posture")
+        seeds = start_population_seeds(self.start_population)
+        if seeds is not None and seeds.shape[0] > self.ga.population_size:
+            raise ValueError(f"QDSEGAConfig.start_population {self.start_population!r} seeds {seeds.shape[0]} postures, "
+                             f"more than the population's n = {self.ga.population_size}; use n >= {seeds.shape[0]}")
         return self
 
     def to_dict(self) -> dict:
@@ -133,6 +161,8 @@ class QDSEGAConfig:
             del data["state"], data["sectors"]
         if self.target_side == QDSEGAConfig.target_side:  # likewise: configs without it are per-trial
             del data["target_side"]
+        if self.start_population == QDSEGAConfig.start_population:  # likewise: configs without it start at random
+            del data["start_population"]
         return data
 
     @classmethod
@@ -148,6 +178,7 @@ class QDSEGAConfig:
             start_posture=tuple(data.get("start_posture", (0,) * NUM_LEGS)),
             state=data.get("state", "posture"), sectors=data.get("sectors", 3),
             survival=data.get("survival", "generational"), target_side=data.get("target_side", "per-trial"),
+            start_population=data.get("start_population", "random"),
         )
 
 
@@ -229,6 +260,10 @@ class QDSEGA(TaskHolder):
         self.population = torch.stack(
             [random_population((), n, generator=g) for g in self.generators]
         ).to(self.device)
+        seeds = start_population_seeds(self.config.start_population)
+        if seeds is not None:  # after the random draw, so the random rows are the unseeded run's
+            self.population = torch.stack([seed_population(p, seeds.to(self.device), generator=g)
+                                           for p, g in zip(self.population, self.generators)])
         rows = config.num_sectors * n  # states: (target sector, posture), row sector * n + posture
         self.q_table = torch.zeros(len(self.generators), rows, n, dtype=torch.float32, device=self.device)
         self.generation = 0
@@ -386,7 +421,8 @@ class QDSEGA(TaskHolder):
             g.set_state(s)
 
 
-__all__ = ["QDSEGA", "QDSEGAConfig", "STATES", "SURVIVAL_MODES", "TARGET_SECTORS", "relearn_gain",
+__all__ = ["QDSEGA", "QDSEGAConfig", "STATES", "SURVIVAL_MODES", "START_POPULATIONS", "SEED_GAITS",
+           "start_population_seeds", "TARGET_SECTORS", "relearn_gain",
            "GenerationRecord", "start_individual", "experiment_generators"]
 
 

@@ -26,6 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
     ("moving_target", ["--preset", "reproduce", "--target-side", "per-trial"]),
     ("moving_target", ["--state", "posture+target", "--model", "quasi-static"]),
     ("moving_target", ["--model", "learned", "--active-every", "1", "--no-target-aware"]),
+    ("moving_target", ["--preset", "reproduce", "--start-population", "gaits"]),
 ])
 def test_a_recipe_config_is_typed_and_its_dict_reads_back(recipe, argv):
     module = load_recipe(recipe)

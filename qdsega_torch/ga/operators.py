@@ -38,6 +38,7 @@ __all__ = [
     "deduplicate",
     "mutate",
     "random_population",
+    "seed_population",
     "select_parents",
     "similarity",
 ]
@@ -514,3 +515,32 @@ def random_population(
         device = generator.device if generator is not None else torch.device("cpu")
     ids = torch.randint(0, NUM_POSTURES, (*batch_shape, n), generator=generator, device=device)
     return deduplicate(posture_from_index(ids), generator=generator)
+
+
+def seed_population(population: torch.Tensor, seeds: torch.Tensor, *, generator: torch.Generator | None = None) -> torch.Tensor:
+    """``population`` ``[..., n, 12]`` with its first ``k`` rows replaced by the ``seeds`` ``[k, 12]``
+    (the same seeds in every experiment), then made distinct again with the seeds protected::
+
+        population:  r0 r1 r2 r3 r4 r5        (random postures)
+        seeds:       S0 S1                    k = 2
+        result:      S0 S1 r2 r3 r4 r5        an r equal to a seed is redrawn (deduplicate)
+
+    [ours] A start population that holds given postures (``QDSEGAConfig.start_population``), e.g.
+    the named gaits' cycles, to measure whether a learner that has the turning postures uses them.
+
+    Raises ``ValueError`` when the seeds repeat a posture or do not fit (``k > n``).
+    """
+    population = _as_population(population)
+    seeds = torch.as_tensor(seeds, dtype=torch.int64, device=population.device)
+    if seeds.ndim != 2 or seeds.shape[-1] != NUM_LEGS:
+        raise ValueError(f"seeds must be [k, {NUM_LEGS}] genes, got shape {tuple(seeds.shape)}")
+    validate_genes(seeds, what="seeds")
+    k, n = seeds.shape[0], population.shape[-2]
+    if k > n:
+        raise ValueError(f"{k} seed postures do not fit a population of n = {n}; use n >= {k}")
+    if int(posture_index(seeds).unique().numel()) != k:
+        raise ValueError("seed postures must be distinct")
+    out = population.clone()
+    out[..., :k, :] = seeds
+    protect = torch.arange(n, device=population.device) < k
+    return deduplicate(out, generator=generator, protect=protect)

@@ -28,7 +28,8 @@ BACKENDS = ("local", "ray")
 OPTION_NAMES = {"GAConfig.k_sim": "--k-sim", "GAConfig.pc": "--pc", "GAConfig.pm": "--pm",
                 "GAConfig.population_size": "--population", "QLearningConfig.trials": "--trials",
                 "unknown survival": "unknown --survival", "QDSEGAConfig.state": "--state",
-                "QDSEGAConfig.sectors": "--sectors", "QDSEGAConfig.target_side": "--target-side"}
+                "QDSEGAConfig.sectors": "--sectors", "QDSEGAConfig.target_side": "--target-side",
+                "QDSEGAConfig.start_population": "--start-population"}
 """Config fields the recipes set from an option: a config error is re-worded with the option."""
 
 
@@ -132,6 +133,7 @@ def qdsega_config(args, values: dict, *, crossover: str, target: str, reward: st
         survival=getattr(args, "survival", "generational"),
         state=state or getattr(args, "state", "posture"), sectors=getattr(args, "sectors", 3),
         target_side="per-trial" if state is not None else getattr(args, "target_side", "per-trial"),
+        start_population=getattr(args, "start_population", "random"),
     )
     try:
         return cfg.validate()

@@ -85,6 +85,10 @@ class QDSEGARunArgs(StudyArgs):
     """[ours] ``generational`` (each generation starts from the GA's offspring) or ``best-controller``
     (an experiment whose new controller is worse goes back to its best population and Q-table;
     docs/algorithm.md, GA ablation)."""
+    start_population: str = "random"
+    """[ours] Generation 1's population: ``random`` (the paper) or ``gaits`` (its first 12 rows the cycles of the
+    fastest gait and the two spins, the oracle's postures, the rest random; needs n >= 12; docs/algorithm.md,
+    section 10)."""
     state: str = "posture"
     """The Q-table's state: ``posture`` (the paper) or ``posture+target`` ([ours, beyond the paper]: (target
     sector, posture), sectors from the reward's +/-15 deg bins; docs/algorithm.md)."""
