@@ -95,3 +95,51 @@ def test_the_recipes_option_names_its_values(recipe):
     assert {c.start_population for c in config.qdsega.values()} == {"gaits"}
     default = module.effective_config(module.parse_args(["--model", "quasi-static"])).to_dict()
     assert all("start_population" not in c for c in default["qdsega"].values())
+
+
+# --------------------------------------------------------------------------- two runs compared
+def _run_pair():
+    import copy
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "docs/results/moving_target-reproduce-learned-16x100/results.json"
+    base = json.loads(path.read_text())
+    seeded = copy.deepcopy(base)
+    for c in seeded["config"]["qdsega"].values():
+        c["start_population"] = "gaits"
+    return base, seeded
+
+
+def test_the_comparison_pairs_experiments_and_finds_a_planted_difference():
+    from qdsega_torch.stats.start_population import EXTENSION, start_population_comparison
+
+    base, seeded = _run_pair()
+    record = seeded["extension"][EXTENSION]["per_episode"]["physics"]
+    for episodes in record["counts"]:  # every episode of the seeded target-aware runs: 10 steps moved to Ahead
+        for c in episodes:
+            moved = min(10, c[0])
+            c[0] -= moved
+            c[1] += moved
+    cmp = start_population_comparison(base, seeded, n_resamples=999, permutations=999)
+    assert cmp["start_populations"] == ["random", "gaits"] and cmp["experiments"] == 16
+    same = cmp["physics"]["differences"]["proposed/with_adjustment"]["gaits"]["ahead"]
+    assert same["estimate"] == 0 and same["paired_test"]["p_value"] == 1
+    planted = cmp["physics"]["differences"][EXTENSION]["gaits"]["ahead"]
+    assert planted["estimate"] > 5 and planted["ci"][0] > 0 and planted["paired_test"]["p_value"] < 0.01
+    assert cmp["model"]["differences"][EXTENSION]["gaits"]["ahead"]["estimate"] == 0  # the model's episodes untouched
+
+
+def test_the_comparison_refuses_runs_that_differ_in_more():
+    from qdsega_torch.stats.start_population import start_population_comparison
+
+    base, seeded = _run_pair()
+    with pytest.raises(ValueError, match=r"compare a random start population with a seeded one, got 'random' and 'random'"):
+        start_population_comparison(base, base)
+    seeded["config"]["generations"] = 50
+    with pytest.raises(ValueError, match=r"differ in more than their start population: generations"):
+        start_population_comparison(base, seeded)
+    seeded["config"]["generations"] = base["config"]["generations"]
+    seeded["config"]["qdsega"]["proposed/with_adjustment"]["start_population"] = "random"
+    with pytest.raises(ValueError, match="start from different populations"):
+        start_population_comparison(base, seeded)

@@ -24,6 +24,7 @@ import json
 from pathlib import Path
 
 from ..paper import METHODS, PAPER_TABLES, TABLE_REWARDS
+from ..qdsega import SEED_GAITS
 from .correction import correction_line
 from .tables import format_statistics
 
@@ -179,6 +180,16 @@ def sides_line(record: dict, *, target_aware: bool) -> str:
             f"right {record['right']}; Left / Ahead / Right pool both groups.")
 
 
+def start_population_line(results: dict) -> str:
+    """One line for results.md where the run's configurations started from a seeded population
+    (``--start-population``, :data:`qdsega_torch.qdsega.START_POPULATIONS`); "" for random starts (the paper)."""
+    found = sorted({c.get("start_population", "random") for c in results["config"]["qdsega"].values()})
+    if found == ["random"]:
+        return ""
+    return (f"Start population (--start-population {', '.join(found)}) [ours]: generation 1 held the cycles of "
+            f"{', '.join(SEED_GAITS)} (12 postures) in its first rows, the rest random.")
+
+
 def run_posture_optimum(results: dict, *searches: dict) -> dict | None:
     """The posture-only optimum of a run's tables: the one its ``results.json`` recorded
     (``"posture_optimum"``: ``{"source", "physics"}``, or None when none was searched on its path), else,
@@ -203,6 +214,9 @@ def results_markdown(results: dict, *searches: dict, episode_yaw_deg: float) -> 
         configs, references, posture_optimum=run_posture_optimum(results, *searches))
     if "target_side" in results:
         text += "\n" + sides_line(results["target_side"], target_aware=bool(extension)) + "\n"
+    seeded = start_population_line(results)
+    if seeded:
+        text += "\n" + seeded + "\n"
     corrected = {n: r["correction"]["summary"] for n, r in per_config.items() if "correction" in r}
     if corrected:
         text += "\n\n" + "\n".join(f"- {n}: {correction_line(s)}" for n, s in corrected.items()) + "\n"

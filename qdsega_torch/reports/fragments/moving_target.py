@@ -20,10 +20,12 @@ from ...paper import METHODS, TABLE_REWARDS
 from ...stats.correction import correction_summary
 from ...stats.moving_target_tables import POSTURE_OPTIMUM_SEARCHES, run_posture_optimum, same_path
 from ...stats.moving_target_tables import posture_optimum_row as _optimum_row
+from ...stats.start_population import TARGET_AWARE_AIMS, start_population_comparison
 from ...stats.verdict import HOLDS, evidence, signed_ci, verdict, against_reference
 from ..registry import fragment
 
-__all__ = ["configurations_table", "posture_optimum_row", "same_path", "findings", "target_aware", "correction_block"]
+__all__ = ["configurations_table", "posture_optimum_row", "same_path", "findings", "target_aware", "correction_block",
+           "start_population_block"]
 
 EXTENSION = "proposed/with_adjustment/target-aware"
 REFERENCE_ROWS = {"stationary": "stationary", "straight": "straight (fastest gait)", "random": "random postures",
@@ -121,7 +123,7 @@ def findings(results: dict) -> str:
     the target-aware state against the posture-only one and the oracle."""
     phys = results["statistics"]["physics"]
     alpha = 1.0 - phys["confidence"]
-    still, oracle = results["references"]["stationary"], results["references"]["oracle"]
+    still = results["references"]["stationary"]
     lines = []
     for method in METHODS:
         d = phys["differences"][method]["with_adjustment"]
@@ -260,3 +262,45 @@ _register("moving_target-reproduce-16x100")  # on the earlier 45-deg path, quasi
 _register("moving_target-reproduce-learned-16x100", corrected=False)  # issue 26: the re-derived path, the learned model, 16 x 100
 fragment("moving_target-reproduce-learned-16x100-transfer",
          "docs/results/moving_target-reproduce-learned-16x100/results.json")(transfer)
+
+
+def start_population_block(random_run: dict, seeded_run: dict) -> str:
+    """Two runs that differ only in ``--start-population`` (:mod:`qdsega_torch.stats.start_population`): per
+    configuration, each run's Ahead and max gain in physics and on its training model, seeded minus random paired
+    by experiment, and the target-aware state against issue 26's aims (Ahead >= 70 %, >= 0.8 of the oracle's max
+    gain) for both start populations."""
+    cmp = start_population_comparison(random_run, seeded_run, seed=random_run["config"]["seed"])
+    base, treated = cmp["start_populations"]
+    model = random_run["model"]
+    lines = [f"| configuration ({cmp['experiments']} experiments) | physics Ahead %, {base} -> {treated} | "
+             f"physics max gain, {base} -> {treated} | {treated} minus {base}, physics: Ahead points; max gain | "
+             f"on the {model} model: Ahead %, {base} -> {treated} | {treated} minus {base}, {model} model: Ahead points |",
+             "|---|---|---|---|---|---|"]
+    for name in cmp["physics"]["configs"]:
+        cells = []
+        for where in ("physics", "model"):
+            rows, d = cmp[where]["configs"][name], cmp[where]["differences"][name][treated]
+            words = []
+            for measure, fmt in (("ahead", "+.1f"), ("max_gain", "+.2f")):
+                p = d[measure]["paired_test"]["p_value"]
+                words.append(f"{signed_ci(d[measure]['estimate'], d[measure]['ci'], fmt)} (p = {p:.2g}, "
+                             f"{verdict(d[measure]['estimate'], d[measure]['ci'], p)})")
+            cells.append((rows[base], rows[treated], words))
+        (pa, pb, pw), (ma, mb, mw) = cells
+        lines.append(f"| {name} | {_est(pa['ahead'])} -> {_est(pb['ahead'])} | {_est(pa['max_gain'], '.2f')} -> "
+                     f"{_est(pb['max_gain'], '.2f')} | {pw[0]}; {pw[1]} | {ma['ahead']['estimate']:.1f} -> "
+                     f"{mb['ahead']['estimate']:.1f} | {mw[0]} |")
+    oracle = random_run["references"]["oracle"]
+    aware = []
+    for label, rows in ((base, cmp["physics"]["configs"][EXTENSION][base]),
+                        (treated, cmp["physics"]["configs"][EXTENSION][treated])):
+        ahead, gain = rows["ahead"]["estimate"], rows["max_gain"]["estimate"]
+        share = gain / oracle["max_gain"]
+        met = ahead >= TARGET_AWARE_AIMS["ahead"] and share >= TARGET_AWARE_AIMS["oracle_max_gain_share"]
+        aware.append(f"{label} start, Ahead {ahead:.1f} % and {share:.2f} of the oracle's max gain "
+                     f"{oracle['max_gain']:.2f}: **{'met' if met else 'not met'}**")
+    return ("\n".join(lines) + f"\n\nPaired by experiment (experiment b of both runs shares its seed, side and "
+            f"episodes); 95 % percentile bootstrap intervals over experiments, two-sided paired permutation tests; "
+            f"verdicts by `qdsega_torch.stats.verdict`. The target-aware state against issue 26's aims (Ahead at "
+            f"least {TARGET_AWARE_AIMS['ahead']:g} %, max gain at least {TARGET_AWARE_AIMS['oracle_max_gain_share']:g} "
+            f"of the oracle's, in physics): " + "; ".join(aware) + ".")

@@ -1,0 +1,75 @@
+"""Two moving-target runs that differ only in their start population (``--start-population``), compared per
+configuration: the seeded run minus the random one, paired by experiment.
+
+Experiment b of both runs shares its seed, its target side and its evaluation episodes, and the seeded
+population is the random one with the seed postures written over its first rows
+(:func:`qdsega_torch.ga.operators.seed_population`), so the difference is paired by experiment as the
+Tables' with-minus-without is (:func:`qdsega_torch.stats.tables.tables_summary`, the same cluster bootstrap and
+paired label-permutation test)::
+
+    random run  results.json  configs[m][c].per_episode[where]  --+
+                                                                   +--> per configuration: gaits - random
+    seeded run  results.json  configs[m][c].per_episode[where]  --+     (Ahead, max gain; interval, paired p)
+"""
+
+from __future__ import annotations
+
+from ..paper import METHODS, TABLE_REWARDS
+from .tables import tables_summary
+
+__all__ = ["EXTENSION", "TARGET_AWARE_AIMS", "configurations", "start_population_of", "start_population_comparison"]
+
+EXTENSION = "proposed/with_adjustment/target-aware"
+TARGET_AWARE_AIMS = {"ahead": 70.0, "oracle_max_gain_share": 0.8}
+"""Issue 26's aims for the target-aware state, in full physics: Ahead at least 70 % of the steps, and a max
+gain at least 0.8 of the oracle's."""
+WHERE = ("physics", "model")
+
+
+def configurations(results: dict) -> dict[str, dict]:
+    """A moving-target run's configurations by name (``<method>/<column>``, the target-aware one last)."""
+    configs = {f"{m}/{c}": results["configs"][m][c] for m in METHODS for c in TABLE_REWARDS}
+    configs.update(results.get("extension", {}))
+    return configs
+
+
+def start_population_of(results: dict) -> str:
+    """The start population a run's configurations used (``"random"`` where its config leaves the key out);
+    ``ValueError`` if they differ."""
+    found = {c.get("start_population", "random") for c in results["config"]["qdsega"].values()}
+    if len(found) != 1:
+        raise ValueError(f"the run's configurations start from different populations: {sorted(found)}")
+    return found.pop()
+
+
+def _comparable(config: dict) -> dict:
+    return {**config, "qdsega": {name: {k: v for k, v in c.items() if k != "start_population"}
+                                 for name, c in config["qdsega"].items()}}
+
+
+def start_population_comparison(random_run: dict, seeded_run: dict, *, confidence: float = 0.95,
+                                n_resamples: int = 9999, permutations: int = 9999, seed: int = 0) -> dict:
+    """Per configuration, in full physics and on the training model: each run's row (Left / Ahead / Right %,
+    max gain with intervals over experiments) and seeded minus random (Ahead and max gain, paired interval and
+    test). ``ValueError`` unless the runs differ only in their start population.
+
+    Returns ``{"start_populations": [random, seeded], "experiments", "physics": summary, "model": summary}``,
+    each summary a :func:`~qdsega_torch.stats.tables.tables_summary` whose "methods" are the configurations and
+    whose columns are the two start populations."""
+    base, treated = start_population_of(random_run), start_population_of(seeded_run)
+    if base != "random" or treated == "random":
+        raise ValueError(f"compare a random start population with a seeded one, got {base!r} and {treated!r}")
+    a, b = dict(random_run["config"]), dict(seeded_run["config"])
+    a.pop("run", None), b.pop("run", None)
+    if _comparable(a) != _comparable(b):
+        differ = sorted(k for k in set(a) | set(b) if k != "qdsega" and a.get(k) != b.get(k))
+        raise ValueError("the runs differ in more than their start population"
+                         + (f": {', '.join(differ)}" if differ else " (their QDSEGA configurations)"))
+    out = {"start_populations": [base, treated], "experiments": a["experiments"]}
+    configs_a, configs_b = configurations(random_run), configurations(seeded_run)
+    for where in WHERE:
+        records = {name: {base: configs_a[name]["per_episode"][where], treated: configs_b[name]["per_episode"][where]}
+                   for name in configs_a}
+        out[where] = tables_summary(records, baseline=base, treatment=treated, confidence=confidence,
+                                    n_resamples=n_resamples, permutations=permutations, seed=seed)
+    return out
