@@ -59,6 +59,10 @@ class ActiveConfig:
     (``--active-budget``; 0: the visited pairs only)."""
     epochs: int = DEFAULT_EPOCHS
     """Refit epochs after each measuring generation (``--active-epochs``; 0: measure, never refit)."""
+    exact: bool = False
+    """[ours] ``--active-exact``: the run learns on the model with every pair it measured answered by its
+    measurement (:class:`envs.transitions.overlay.MeasuredOverlay`), not by the fit alone, so the GA cannot
+    go on crediting a visited pair with more than physics measured."""
 
     @property
     def enabled(self) -> bool:
@@ -71,10 +75,17 @@ class ActiveConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"{option} must be an int >= 0 ({meaning}), got {value!r}")
+        if not isinstance(self.exact, bool):
+            raise ValueError(f"--active-exact is a flag (True or False), got {self.exact!r}")
         return self
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The config as a dict; ``exact`` only when set, so configs and fingerprints made before it read as
+        they did."""
+        data = asdict(self)
+        if not self.exact:
+            del data["exact"]
+        return data
 
     def measuring_generations(self, generations: int) -> int:
         """How many of ``generations`` generations measure."""
@@ -116,13 +127,23 @@ class ActiveMeasurement:
         if not isinstance(model, LearnedTransitionModel):
             raise TypeError(f"active measurement refits a learned model (--model learned), got {type(model).__name__}")
         self.model = model
-        """The current model (the last refit's)."""
+        """The current fit (the last refit's)."""
         self.source = source
         self.seed = int(seed)
         self.pairs: MeasuredPairs | None = None
         """Every pair this run measured, each once."""
         self.rounds: list[dict] = []
         """One record per measuring generation."""
+
+    @property
+    def training_model(self):
+        """What the run learns on: :attr:`model`, or with ``exact`` the same with every pair this run measured
+        answered by its measurement."""
+        if not self.config.exact or self.pairs is None:
+            return self.model
+        from envs.transitions.overlay import MeasuredOverlay
+
+        return MeasuredOverlay(self.model, self.pairs)
 
     def due(self, generation: int) -> bool:
         return self.config.enabled and generation % self.config.every == 0
@@ -151,9 +172,9 @@ class ActiveMeasurement:
             data = self._refit_data(new, earlier, generation)
             self.model = refit_model(self.model, data, epochs=self.config.epochs,
                                      seed=self.seed * 1_000_003 + generation)
-            runner.model = self.model
             record.update(refit_pairs=len(data), refit_s=round(time.perf_counter() - t1, 2))
-        record["model_digest"] = self.model.digest
+        runner.model = self.training_model
+        record["model_digest"] = runner.model.digest
         self.rounds.append(record)
         return record
 

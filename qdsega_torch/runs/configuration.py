@@ -167,7 +167,7 @@ def train_configuration(config: QDSEGAConfig, model, *, name: str, experiments: 
         measurement = ActiveMeasurement(active.config, model, PairSource(active.truth), seed=seed)
         if progress.get("active") is not None:
             measurement.load_state_dict(progress["active"])
-        runner.model = measurement.model
+        runner.model = measurement.training_model
     run_generations(runner, name=name, progress=progress, writer_dir=writer_dir, bar=run.bar, save=run.save,
                     active=measurement)
     return runner.model

@@ -92,7 +92,8 @@ def check_run_options(args) -> None:
 
 
 def active_options(args) -> "ActiveConfig | None":
-    """The run's active measurement (``--active-every``, ``--active-budget``, ``--active-epochs``) as an
+    """The run's active measurement (``--active-every``, ``--active-budget``, ``--active-epochs``,
+    ``--active-exact``) as an
     :class:`~qdsega_torch.active_measurement.ActiveConfig`, or ``None`` when it is off
     (``--active-every 0``, the default: the effective configuration then has no ``"active"`` entry, so
     runs and checkpoints made before the option read as they did). ``ValueError`` naming the option:
@@ -102,11 +103,12 @@ def active_options(args) -> "ActiveConfig | None":
 
     every = getattr(args, "active_every", 0)
     budget, epochs = getattr(args, "active_budget", None), getattr(args, "active_epochs", None)
+    exact = getattr(args, "active_exact", False)
     config = ActiveConfig(every=every, budget=DEFAULT_BUDGET if budget is None else budget,
-                          epochs=DEFAULT_EPOCHS if epochs is None else epochs).validate()
+                          epochs=DEFAULT_EPOCHS if epochs is None else epochs, exact=exact).validate()
     if not config.enabled:
         given = [f"--active-{name} {value}" for name, value in (("budget", budget), ("epochs", epochs))
-                 if value is not None]
+                 if value is not None] + (["--active-exact"] if exact else [])
         if given:
             raise ValueError(f"{' and '.join(given)} need active measurement on: --active-every G with G >= 1 "
                              "(0, the default, is off)")

@@ -111,6 +111,10 @@ class QDSEGARunArgs(StudyArgs):
     active_epochs: int | None = None
     """[ours] Refit epochs after each measuring generation (0: measure, never refit). Default 3; needs
     ``--active-every``."""
+    active_exact: bool = False
+    """[ours] With ``--active-every``: learn on the model with every pair this run measured answered by its
+    measurement (a lookup before the fit), not by the refitted fit alone (docs/algorithm.md, "Active
+    measurement")."""
     backend: str = "local"
     """Where the work runs: ``local`` (this machine) or ``ray`` (experiments as Ray tasks; docs/ray.md)."""
     address: str | None = None

@@ -1,0 +1,140 @@
+"""The measured overlay (a model answering its measured pairs by their measurements), active measurement with
+``exact`` (``--active-exact``), and the replay gap's split into pair and context factors; a quasi-static model
+with another slip stands in for physics."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from envs.posture import NUM_POSTURES, posture_from_index, posture_index
+from envs.task import Task
+from envs.transitions.active import PairSource
+from envs.transitions.learned_training import TrainingConfig, merge_pairs, pairs_from_model, train_model
+from envs.transitions.overlay import MeasuredOverlay
+from envs.transitions.quasi_static import QuasiStaticConfig, QuasiStaticModel
+from qdsega_torch.active_measurement import ActiveConfig, ActiveMeasurement
+from qdsega_torch.evaluation.replay_gap import pair_exact_gains, replay_factors
+from qdsega_torch.ga.generation import GAConfig
+from qdsega_torch.learning.qlearning import QLearningConfig, greedy_trial
+from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
+from recipe_helpers import load_recipe
+
+TINY = TrainingConfig(members=3, hidden=32, layers=2, epochs=3, batch_size=256, lr=3e-3, seed=0)
+KEYS = ("delta", "stuck", "fallen", "belly_contact")
+
+
+def random_pairs(count: int, seed: int):
+    g = torch.Generator().manual_seed(seed)
+    return (posture_from_index(torch.randint(0, NUM_POSTURES, (count,), generator=g)),
+            posture_from_index(torch.randint(0, NUM_POSTURES, (count,), generator=g)))
+
+
+@pytest.fixture(scope="module")
+def truth() -> QuasiStaticModel:
+    return QuasiStaticModel(quasi_static=QuasiStaticConfig(displacement_scale=0.62))
+
+
+@pytest.fixture(scope="module")
+def model(truth):
+    return train_model(pairs_from_model(QuasiStaticModel(), *random_pairs(1500, 1)), TINY)
+
+
+def small_config(**overrides) -> QDSEGAConfig:
+    return QDSEGAConfig(ga=GAConfig(population_size=6), qlearning=QLearningConfig(trials=20, steps=15),
+                        generations=3, **overrides)
+
+
+# ----------------------------------------------------------------------------- the overlay
+def test_the_overlay_answers_measured_pairs_by_their_measurement_and_the_rest_by_the_base(model, truth):
+    population = posture_from_index(torch.randint(0, NUM_POSTURES, (2, 5), generator=torch.Generator().manual_seed(3)))
+    # measure three pairs of experiment 0 (i -> j) and one of experiment 1
+    chosen = [(0, 0, 1), (0, 2, 2), (0, 4, 3), (1, 1, 0)]
+    src = torch.stack([population[b, i] for b, i, _ in chosen])
+    dst = torch.stack([population[b, j] for b, _, j in chosen])
+    overlay = MeasuredOverlay(model, pairs_from_model(truth, src, dst))
+    table, base, exact = overlay.table(population), model.table(population), truth.table(population)
+    for b in range(2):
+        for i in range(5):
+            for j in range(5):
+                want = exact if (b, i, j) in chosen else base
+                assert torch.allclose(table["delta"][b, i, j], want["delta"][b, i, j].float(), atol=1e-6), (b, i, j)
+                for k in KEYS[1:]:
+                    assert torch.equal(table[k][b, i, j], want[k][b, i, j]), (b, i, j, k)
+    called = overlay(src, dst)  # the pairwise call agrees with the table
+    assert torch.allclose(called["delta"], truth(src, dst)["delta"])
+    assert overlay.kind == model.kind and overlay.config == model.config and overlay.digest != model.digest
+    assert overlay.stats()["overlay"]["measured_pairs"] == 4
+    with pytest.raises(ValueError, match="every pair once"):
+        MeasuredOverlay(model, merge_pairs_twice(pairs_from_model(truth, src, dst)))
+    assert torch.equal(MeasuredOverlay(model, pairs_from_model(truth, src[:0], dst[:0])).table(population)["delta"],
+                       base["delta"])
+
+
+def merge_pairs_twice(pairs):
+    from envs.transitions.learned_training import MeasuredPairs
+
+    return MeasuredPairs(*(torch.cat((getattr(pairs, f), getattr(pairs, f)))
+                           for f in ("src", "dst", "delta", "belly", "fallen")))
+
+
+# ----------------------------------------------------------------------------- active measurement, exact
+def test_an_exact_run_learns_its_measured_pairs_as_measured_and_resumes(model, truth):
+    cfg = ActiveConfig(every=1, budget=2, epochs=1, exact=True)
+    assert cfg.to_dict() == {"every": 1, "budget": 2, "epochs": 1, "exact": True}
+    assert "exact" not in ActiveConfig(every=1).to_dict()  # configs made before the option read as before
+
+    def run(stop_after=None, state=None):
+        runner = QDSEGA(small_config(), model, experiments=2, seed=1)
+        active = ActiveMeasurement(cfg, model, PairSource(truth), seed=1)
+        if state is not None:
+            runner.load_state_dict(state["qdsega"])
+            active.load_state_dict(state["active"])
+            runner.model = active.training_model
+        while runner.generation < (stop_after or runner.config.generations):
+            runner.step(evolve=runner.generation + 1 < runner.config.generations)
+            active.after_generation(runner)
+            assert isinstance(runner.model, MeasuredOverlay) and runner.model.base is active.model
+            measured = active.pairs
+            answered = runner.model(measured.src, measured.dst)
+            assert torch.allclose(answered["delta"].double(), measured.delta.double(), atol=1e-6)
+            assert torch.equal(answered["stuck"], measured.stuck)
+        return runner, active
+
+    full_runner, full_active = run()
+    part_runner, part_active = run(stop_after=2)
+    resumed_runner, _ = run(state={"qdsega": part_runner.state_dict(), "active": part_active.state_dict()})
+    assert torch.equal(resumed_runner.q_table, full_runner.q_table)
+    assert resumed_runner.model.digest == full_runner.model.digest
+
+
+@pytest.mark.parametrize("name", ["fixed_target", "moving_target"])
+def test_the_exact_option_needs_active_measurement(name):
+    recipe = load_recipe(name)
+    with pytest.raises(ValueError, match=r"--active-exact need active measurement on: --active-every G"):
+        recipe.effective_config(recipe.parse_args(["--preset", "smoke", "--model", "learned", "--active-exact"]))
+    on = recipe.effective_config(recipe.parse_args(["--preset", "smoke", "--model", "learned", "--active-every", "1",
+                                                    "--active-budget", "0", "--active-exact"]))
+    assert on.to_dict()["active"] == {"every": 1, "budget": 0, "epochs": 3, "exact": True}
+
+
+# ----------------------------------------------------------------------------- the replay gap
+def test_the_pair_exact_gain_is_the_controllers_gain_on_the_truths_tables(model, truth):
+    runner = QDSEGA(small_config(), model, experiments=3, seed=2)
+    runner.step(evolve=False)
+    task = Task.for_robot(model.config, target="fixed", reward="progress")
+    start = runner.start_index()
+    gains = pair_exact_gains(runner.population, runner.q_table, start, model=model, truth=truth, task=task, steps=15)
+    on_model = greedy_trial(runner.q_table, *(model.table(runner.population)[k] for k in ("delta", "stuck", "fallen")),
+                            start, steps=15, task=task)
+    on_truth = greedy_trial(runner.q_table, *(truth.table(runner.population)[k] for k in ("delta", "stuck", "fallen")),
+                            start, steps=15, task=task)
+    # a posture-only controller walks the same postures on any tables: measuring its pairs is the truth's gain
+    assert torch.allclose(gains.model_gain, on_model.gain.double())
+    assert torch.allclose(gains.pair_exact_gain, on_truth.gain.double())
+    assert not torch.allclose(gains.model_gain, gains.pair_exact_gain)  # the stand-in world differs
+    assert gains.rounds == 2 and bool((gains.pairs >= 1).all())
+    same = pair_exact_gains(runner.population, runner.q_table, start, model=model, truth=model, task=task, steps=15)
+    assert torch.allclose(same.pair_exact_gain, same.model_gain)  # the model as its own truth: no pair error
+    factors = replay_factors([10.0, 20.0, 0.0], [5.0, 20.0, 1.0], [6.0, 10.0, 2.0])
+    assert factors == {"replay": [0.6, 0.5, None], "pair_factor": [0.5, 1.0, None], "context_factor": [1.2, 0.5, 2.0]}
