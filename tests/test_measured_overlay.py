@@ -138,3 +138,37 @@ def test_the_pair_exact_gain_is_the_controllers_gain_on_the_truths_tables(model,
     assert torch.allclose(same.pair_exact_gain, same.model_gain)  # the model as its own truth: no pair error
     factors = replay_factors([10.0, 20.0, 0.0], [5.0, 20.0, 1.0], [6.0, 10.0, 2.0])
     assert factors == {"replay": [0.6, 0.5, None], "pair_factor": [0.5, 1.0, None], "context_factor": [1.2, 0.5, 2.0]}
+
+
+def test_a_fixed_target_runs_replay_gap_reads_its_state_back_and_splits_the_ratio(tmp_path, monkeypatch):
+    """A small exact run (tiny fit, a quasi-static stand-in for the measuring physics; the replay is real
+    physics), then its replay gap: the controllers' gains on the model the run ended with reproduce its
+    final_model_gain (the overlay rebuilt from the checkpoint), and the factors multiply to the replay."""
+    from qdsega_torch.evaluation.replay_gap import fixed_target_replay_gap
+    from qdsega_torch.runs import configuration
+
+    def models():  # the run closes the models it opens: the same ones again (deterministic fits) for afterwards
+        truth = QuasiStaticModel(quasi_static=QuasiStaticConfig(displacement_scale=0.62))
+        return train_model(pairs_from_model(QuasiStaticModel(), *random_pairs(1500, 1)), TINY), truth
+
+    recipe = load_recipe("fixed_target")
+    run_model, run_truth = models()
+    monkeypatch.setattr(configuration, "make_transition_model",
+                        lambda kind, **kw: run_model if kind == "learned" else run_truth)
+    out = tmp_path / "run"
+    results = recipe.main(["--preset", "smoke", "--model", "learned", "--experiments", "2", "--generations", "2",
+                           "--population", "6", "--trials", "20", "--correction-rounds", "0", "--active-every", "1",
+                           "--active-budget", "0", "--active-epochs", "0", "--active-exact", "--out", str(out)])
+    assert results["config"]["active"]["exact"] is True
+    model, truth = models()
+    assert model.digest == run_model.digest
+    gap = fixed_target_replay_gap(out, model=model, truth=truth)
+    for method, r in gap["methods"].items():
+        assert r["model_gain"] == pytest.approx(results["methods"][method]["final_model_gain"], abs=1e-3)
+        assert r["physics_gain"] == results["methods"][method]["final_physics_gain"]
+        for b in range(2):
+            if None not in (r["pair_factor"][b], r["context_factor"][b]):
+                assert r["pair_factor"][b] * r["context_factor"][b] == pytest.approx(r["replay"][b])
+    other = MeasuredOverlay(model, pairs_from_model(truth, *random_pairs(3, 9)))
+    with pytest.raises(ValueError, match="pass the weights it ran on"):
+        fixed_target_replay_gap(out, model=other, truth=truth)

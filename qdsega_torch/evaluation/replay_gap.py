@@ -37,7 +37,7 @@ from envs.transitions.protocol import TransitionModel
 from ..active_measurement import greedy_paths
 from ..learning.qlearning import greedy_trial
 
-__all__ = ["PairExactGains", "pair_exact_gains", "replay_factors"]
+__all__ = ["PairExactGains", "pair_exact_gains", "replay_factors", "fixed_target_replay_gap"]
 
 TABLE_KEYS = ("delta", "stuck", "fallen")
 
@@ -99,3 +99,84 @@ def replay_factors(model_gain, pair_exact_gain, physics_gain, *, floor: float = 
 
     return {"replay": ratio(physics_gain, model_gain), "pair_factor": ratio(pair_exact_gain, model_gain),
             "context_factor": ratio(physics_gain, pair_exact_gain)}
+
+
+def fixed_target_replay_gap(run_dir, *, model, truth, steps: int | None = None) -> dict:
+    """The replay gap of a finished ``recipes/fixed_target.py`` run in ``run_dir`` (its ``checkpoint.pt`` and
+    ``results.json``), per method: every final controller's model, pair-exact and physics gains (the
+    uncorrected replay the run recorded) and :func:`replay_factors`, with their means.
+
+    ``model``: the fast model the run trained on (its digest must be the run's; a run with active measurement
+    gets its own refitted, or with ``exact`` its overlaid, model back from the checkpoint, and its model gains
+    are the recorded ones: its last measuring round measured the final controllers' paths after they learned);
+    ``truth``: physics
+    (a :class:`~envs.transitions.measured_model.PostureTransitionModel`). ``ValueError`` naming what differs."""
+    import json
+    from pathlib import Path
+
+    from envs.posture import start_individual
+    from envs.task import TaskConfig
+
+    from ..active_measurement import ActiveConfig, ActiveMeasurement
+    from ..qdsega import QDSEGAConfig
+    from ..runs.checkpoint import load_checkpoint
+
+    run_dir = Path(run_dir)
+    results = json.loads((run_dir / "results.json").read_text())
+    if "methods" not in results or "fig2" not in results:
+        raise ValueError(f"{run_dir}: not a fixed-target run's results.json (no 'methods')")
+    ran_on = results["run"]["transitions"].get("digest")
+    if model.digest != ran_on:
+        raise ValueError(f"{run_dir} ran on model {ran_on}, this model is {model.digest}: pass the weights it ran on")
+    state = load_checkpoint(run_dir / "checkpoint.pt", config_fingerprint=None)
+    config = results["config"]
+    task = Task.for_robot(model.config, target="fixed", reward="progress", config=TaskConfig(**config["task"]))
+    out = {"run": str(run_dir), "model": {"kind": model.kind, "digest": model.digest}, "truth": truth.kind,
+           "methods": {}}
+    for method, progress in state["configs"].items():
+        qdsega = QDSEGAConfig.from_dict(config["qdsega"][method])
+        trained_on = model
+        if progress.get("active") is not None:
+            from envs.transitions.active import PairSource
+
+            active = ActiveMeasurement(ActiveConfig(**progress["active"]["config"]), model, PairSource(truth))
+            active.load_state_dict(progress["active"])
+            trained_on = active.training_model
+        population, q_table = progress["qdsega"]["population"], progress["qdsega"]["q_table"]
+        start = start_individual(population, torch.tensor(qdsega.start_posture, dtype=torch.int64))
+        gains = pair_exact_gains(population, q_table, start, model=trained_on, truth=truth, task=task,
+                                 steps=steps or qdsega.qlearning.steps)
+        physics = results["methods"][method]["final_physics_gain"]
+        recorded = torch.tensor(results["methods"][method]["final_model_gain"], dtype=torch.float64)
+        if progress.get("active") is not None:
+            # the run's last measuring round came after its final controllers learned (it measured their paths),
+            # so the model they learned on is the one before it: their model gain is the one the run recorded
+            model_gain = recorded
+        elif torch.allclose(gains.model_gain, recorded, atol=1e-3):
+            model_gain = gains.model_gain
+        else:
+            raise ValueError(f"{run_dir}: the {method} controllers' gains on this model differ from the run's "
+                             f"final_model_gain: not the model (or the state) the run ended with")
+        factors = replay_factors(model_gain.tolist(), gains.pair_exact_gain.tolist(), physics)
+        means = {"model_gain": float(model_gain.mean()), "pair_exact_gain": float(gains.pair_exact_gain.mean()),
+                 "physics_gain": sum(physics) / len(physics)}
+        out["methods"][method] = {
+            "experiments": len(physics), "model_gain": model_gain.tolist(),
+            "pair_exact_gain": gains.pair_exact_gain.tolist(), "physics_gain": list(physics),
+            "pairs_measured": gains.pairs.tolist(), "rounds": gains.rounds, **factors,
+            "mean": means,
+            # a ratio of two small gains is unstable, so the summary is the ratio of the means and the median ratio
+            "factors_of_means": {k: v[0] for k, v in replay_factors(
+                [means["model_gain"]], [means["pair_exact_gain"]], [means["physics_gain"]]).items()},
+            "median": {k: _median(v) for k, v in factors.items()},
+            "below_0_75": {k: sum(x is not None and x < 0.75 for x in v) for k, v in factors.items()},
+        }
+    return out
+
+
+def _median(values) -> float | None:
+    kept = sorted(x for x in values if x is not None)
+    if not kept:
+        return None
+    mid = len(kept) // 2
+    return kept[mid] if len(kept) % 2 else (kept[mid - 1] + kept[mid]) / 2
