@@ -297,3 +297,32 @@ def fig2_learned_paper(results: dict, walks: dict) -> str:
         f"below {REPLAY_AIM_LOWEST:g}, for each method): **{'met' if met else 'not met'}**; {below} of "
         f"{len(ratios)} final controllers below {REPLAY_AIM_LOWEST:g}.",
     ])
+
+
+REPLAY_GAP_PAPER = "docs/results/fixed_target-learned-paper-100x200/replay_gap.json"
+
+
+def replay_gap_table(gap: dict) -> str:
+    """A run's replay split (``recipes/replay_gap.py``): per method the mean gains on the model, pair-exact and in
+    physics, the replay ratio as the pair factor times the context factor (of the means, and the medians over
+    experiments), and how many controllers each factor alone puts below the aim's 0.75."""
+    def num(x):
+        return "n/a" if x is None else f"{x:.2f}"
+
+    lines = ["| method | gain on the model / pair-exact / in physics (mean) | replay = pair factor x context factor "
+             "(of the means) | medians over experiments | controllers below 0.75: replay, by the pairs, by the "
+             "context |", "|---|---|---|---|---|"]
+    for method, r in gap["methods"].items():
+        m, f, med, low = r["mean"], r["factors_of_means"], r["median"], r["below_0_75"]
+        lines.append(f"| {method} | {m['model_gain']:.2f} / {m['pair_exact_gain']:.2f} / {m['physics_gain']:.2f} | "
+                     f"{num(f['replay'])} = {num(f['pair_factor'])} x {num(f['context_factor'])} | "
+                     f"{num(med['replay'])}, {num(med['pair_factor'])}, {num(med['context_factor'])} | "
+                     f"{low['replay']}, {low['pair_factor']}, {low['context_factor']} of {r['experiments']} |")
+    pairs = {method: sum(r["pairs_measured"]) / r["experiments"] for method, r in gap["methods"].items()}
+    return ("\n".join(lines) + f"\n\nModel `{gap['model']['digest']}`. The pair-exact gain is the same controller on "
+            f"the same tables with every pair its greedy path takes measured alone in physics (a settled step, as the "
+            f"physics-measured model measures); its paths take "
+            + ", ".join(f"{p:.1f} distinct pairs ({m})" for m, p in pairs.items()) + " per controller.")
+
+
+fragment("fig2-learned-paper-replay-gap", REPLAY_GAP_PAPER)(replay_gap_table)
