@@ -15,30 +15,22 @@ from envs.transitions.active import PairSource, path_pairs, select_pairs
 from envs.transitions.learned_training import (
     TrainingConfig, error_metrics, merge_pairs, pairs_from_model, refit_model, split_by_posture, train_model,
 )
-from envs.transitions.quasi_static import QuasiStaticConfig, QuasiStaticModel
 from qdsega_torch.active_measurement import ActiveConfig, ActiveMeasurement, greedy_paths
 from qdsega_torch.ga.generation import GAConfig
 from qdsega_torch.learning.qlearning import QLearningConfig
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
+from synthetic_models import TINY, random_pairs, stand_in_truth, tiny_fit
 
-TINY = TrainingConfig(members=3, hidden=32, layers=2, epochs=3, batch_size=256, lr=3e-3, seed=0)
-
-
-def random_pairs(count: int, seed: int) -> tuple[torch.Tensor, torch.Tensor]:
-    g = torch.Generator().manual_seed(seed)
-    return (posture_from_index(torch.randint(0, NUM_POSTURES, (count,), generator=g)),
-            posture_from_index(torch.randint(0, NUM_POSTURES, (count,), generator=g)))
 
 
 @pytest.fixture(scope="module")
-def truth() -> QuasiStaticModel:
-    return QuasiStaticModel(quasi_static=QuasiStaticConfig(displacement_scale=0.62))
+def truth():
+    return stand_in_truth()
 
 
 @pytest.fixture(scope="module")
 def model(truth):
-    """A tiny ensemble trained briefly on the quasi-static model's pairs (another world than the truth)."""
-    return train_model(pairs_from_model(QuasiStaticModel(), *random_pairs(1500, 1)), TINY)
+    return tiny_fit()
 
 
 def keys_of(src, dst):

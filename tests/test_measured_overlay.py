@@ -7,37 +7,26 @@ from __future__ import annotations
 import pytest
 import torch
 
-from envs.posture import NUM_POSTURES, posture_from_index, posture_index
+from envs.posture import NUM_POSTURES, posture_from_index
 from envs.task import Task
 from envs.transitions.active import PairSource
-from envs.transitions.learned_training import TrainingConfig, merge_pairs, pairs_from_model, train_model
+from envs.transitions.learned_training import pairs_from_model
 from envs.transitions.overlay import MeasuredOverlay
-from envs.transitions.quasi_static import QuasiStaticConfig, QuasiStaticModel
 from qdsega_torch.active_measurement import ActiveConfig, ActiveMeasurement
 from qdsega_torch.evaluation.replay_gap import pair_exact_gains, replay_factors
 from qdsega_torch.ga.generation import GAConfig
 from qdsega_torch.learning.qlearning import QLearningConfig, greedy_trial
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
 from recipe_helpers import load_recipe
+from synthetic_models import random_pairs, stand_in_truth, tiny_fit
 
-TINY = TrainingConfig(members=3, hidden=32, layers=2, epochs=3, batch_size=256, lr=3e-3, seed=0)
 KEYS = ("delta", "stuck", "fallen", "belly_contact")
 
 
-def random_pairs(count: int, seed: int):
-    g = torch.Generator().manual_seed(seed)
-    return (posture_from_index(torch.randint(0, NUM_POSTURES, (count,), generator=g)),
-            posture_from_index(torch.randint(0, NUM_POSTURES, (count,), generator=g)))
-
-
 @pytest.fixture(scope="module")
-def truth() -> QuasiStaticModel:
-    return QuasiStaticModel(quasi_static=QuasiStaticConfig(displacement_scale=0.62))
-
-
-@pytest.fixture(scope="module")
-def model(truth):
-    return train_model(pairs_from_model(QuasiStaticModel(), *random_pairs(1500, 1)), TINY)
+def world():
+    """(the tiny fit, the physics stand-in), once for the module."""
+    return tiny_fit(), stand_in_truth()
 
 
 def small_config(**overrides) -> QDSEGAConfig:
@@ -46,7 +35,8 @@ def small_config(**overrides) -> QDSEGAConfig:
 
 
 # ----------------------------------------------------------------------------- the overlay
-def test_the_overlay_answers_measured_pairs_by_their_measurement_and_the_rest_by_the_base(model, truth):
+def test_the_overlay_answers_measured_pairs_by_their_measurement_and_the_rest_by_the_base(world):
+    model, truth = world
     population = posture_from_index(torch.randint(0, NUM_POSTURES, (2, 5), generator=torch.Generator().manual_seed(3)))
     # measure three pairs of experiment 0 (i -> j) and one of experiment 1
     chosen = [(0, 0, 1), (0, 2, 2), (0, 4, 3), (1, 1, 0)]
@@ -79,7 +69,8 @@ def merge_pairs_twice(pairs):
 
 
 # ----------------------------------------------------------------------------- active measurement, exact
-def test_an_exact_run_learns_its_measured_pairs_as_measured_and_resumes(model, truth):
+def test_an_exact_run_learns_its_measured_pairs_as_measured_and_resumes(world):
+    model, truth = world
     cfg = ActiveConfig(every=1, budget=2, epochs=1, exact=True)
     assert cfg.to_dict() == {"every": 1, "budget": 2, "epochs": 1, "exact": True}
     assert "exact" not in ActiveConfig(every=1).to_dict()  # configs made before the option read as before
@@ -119,7 +110,8 @@ def test_the_exact_option_needs_active_measurement(name):
 
 
 # ----------------------------------------------------------------------------- the replay gap
-def test_the_pair_exact_gain_is_the_controllers_gain_on_the_truths_tables(model, truth):
+def test_the_pair_exact_gain_is_the_controllers_gain_on_the_truths_tables(world):
+    model, truth = world
     runner = QDSEGA(small_config(), model, experiments=3, seed=2)
     runner.step(evolve=False)
     task = Task.for_robot(model.config, target="fixed", reward="progress")
@@ -148,8 +140,7 @@ def test_a_fixed_target_runs_replay_gap_reads_its_state_back_and_splits_the_rati
     from qdsega_torch.runs import configuration
 
     def models():  # the run closes the models it opens: the same ones again (deterministic fits) for afterwards
-        truth = QuasiStaticModel(quasi_static=QuasiStaticConfig(displacement_scale=0.62))
-        return train_model(pairs_from_model(QuasiStaticModel(), *random_pairs(1500, 1)), TINY), truth
+        return tiny_fit(), stand_in_truth()
 
     recipe = load_recipe("fixed_target")
     run_model, run_truth = models()
