@@ -326,3 +326,43 @@ def replay_gap_table(gap: dict) -> str:
 
 
 fragment("fig2-learned-paper-replay-gap", REPLAY_GAP_PAPER)(replay_gap_table)
+
+
+FIG2_LEARNED_EXACT = "docs/results/fixed_target-learned-exact-8x40/results.json"
+REPLAY_GAP_EXACT = "docs/results/fixed_target-learned-exact-8x40/replay_gap.json"
+
+
+def _replay_ratios(results: dict) -> dict[str, list[float]]:
+    from .fixed_target import METHODS, require
+
+    return {m: [p / q for p, q in zip(require(results, f"methods.{m}.final_physics_gain"),
+                                      require(results, f"methods.{m}.final_model_gain"))] for m in METHODS}
+
+
+@fragment("fig2-learned-exact", FIG2_LEARNED_EXACT, FIG2_LEARNED_REFIT)
+def fig2_learned_exact(results: dict, without: dict) -> str:
+    """The same run with ``--active-exact`` (the visited pairs measured and learned as measured): Fig. 2's
+    statistics, what it measured, and the uncorrected physics replay per method against issue 25's aim, beside
+    the same run without active measurement."""
+    from .fixed_target import METHODS, require
+
+    active = require(results, "config.active")
+    measured = "; ".join(f"{m} {require(results, f'methods.{m}.active.physics_pairs'):,} pairs measured in physics "
+                         f"over {len(require(results, f'methods.{m}.active.rounds'))} rounds" for m in METHODS)
+    now, before = _replay_ratios(results), _replay_ratios(without)
+    words = []
+    for m in METHODS:
+        mean, low = sum(now[m]) / len(now[m]), min(now[m])
+        met = mean >= REPLAY_AIM_MEAN and low >= REPLAY_AIM_LOWEST
+        words.append(f"{m} {mean:.2f}, lowest {low:.2f}: **{'met' if met else 'not met'}** (without active "
+                     f"measurement {sum(before[m]) / len(before[m]):.2f}, lowest {min(before[m]):.2f}); gain in full "
+                     f"physics {sum(require(results, f'methods.{m}.final_physics_gain')) / len(now[m]):.2f} (without "
+                     f"{sum(require(without, f'methods.{m}.final_physics_gain')) / len(before[m]):.2f})")
+    return (_fig2_learned(results)
+            + f"\n\nActive measurement, exact (every {active['every']} generation(s), budget {active['budget']} "
+              f"uncertain pairs, {active['epochs']} refit epochs, measured pairs answered by their measurement): "
+              f"{measured}.\n\nUncorrected replay ratio per experiment against issue 25's aim (mean at least "
+              f"{REPLAY_AIM_MEAN:g}, none below {REPLAY_AIM_LOWEST:g}): " + "; ".join(words) + ".")
+
+
+fragment("fig2-learned-exact-replay-gap", REPLAY_GAP_EXACT)(replay_gap_table)
