@@ -262,6 +262,9 @@ _register("moving_target-reproduce-16x100")  # on the earlier 45-deg path, quasi
 _register("moving_target-reproduce-learned-16x100", corrected=False)  # issue 26: the re-derived path, the learned model, 16 x 100
 fragment("moving_target-reproduce-learned-16x100-transfer",
          "docs/results/moving_target-reproduce-learned-16x100/results.json")(transfer)
+_register("moving_target-reproduce-refit-16x100", corrected=False)  # the same on the model shipped now (777a085e)
+fragment("moving_target-reproduce-refit-16x100-transfer",
+         "docs/results/moving_target-reproduce-refit-16x100/results.json")(transfer)
 
 
 def start_population_block(random_run: dict, seeded_run: dict) -> str:
