@@ -71,7 +71,8 @@ def test_the_optimum_is_found_on_the_runs_path_only():
 
 
 @pytest.mark.parametrize("run", ["moving_target-default", "moving_target-default-sweep45", "moving_target-per-trial",
-                                 "moving_target-reproduce-learned-16x100"])
+                                 "moving_target-reproduce-learned-16x100", "moving_target-reproduce-refit-16x100",
+                                 "moving_target-reproduce-seeded-16x100"])
 def test_a_committed_runs_results_md_is_its_results_json_rendered(run):
     """results.md is generated from results.json alone (with the optimum's search the JSON names)."""
     folder = REPO / "docs" / "results" / run
