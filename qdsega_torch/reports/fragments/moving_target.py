@@ -307,6 +307,6 @@ def start_population_block(random_run: dict, seeded_run: dict) -> str:
             f"verdicts by `qdsega_torch.stats.verdict`. The target-aware state against issue 26's aims (Ahead at "
             f"least {TARGET_AWARE_AIMS['ahead']:g} %, max gain at least {TARGET_AWARE_AIMS['oracle_max_gain_share']:g} "
             f"of the oracle's, in physics): " + "; ".join(aware) + ".")
-_register("moving_target-reproduce-seeded-16x100", corrected=False)  # the same with --start-population gaits
+# the same with --start-population gaits: its tables are its results.md; the README shows the paired comparison
 fragment("moving_target-start-population", "docs/results/moving_target-reproduce-refit-16x100/results.json",
          "docs/results/moving_target-reproduce-seeded-16x100/results.json")(start_population_block)
