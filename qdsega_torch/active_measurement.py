@@ -36,6 +36,7 @@ import torch
 from envs.transitions.active import PairSource, select_pairs
 from envs.transitions.learned import LearnedTransitionModel, PairEnsemble
 from envs.transitions.learned_training import MeasuredPairs, merge_pairs, pairs_from_model, refit_model
+from envs.transitions.overlay import MeasuredOverlay
 from envs.posture import NUM_POSTURES, posture_from_index
 
 from .learning.qlearning import GreedyResult
@@ -141,8 +142,6 @@ class ActiveMeasurement:
         answered by its measurement."""
         if not self.config.exact or self.pairs is None:
             return self.model
-        from envs.transitions.overlay import MeasuredOverlay
-
         return MeasuredOverlay(self.model, self.pairs)
 
     def due(self, generation: int) -> bool:

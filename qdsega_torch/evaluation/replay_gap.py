@@ -27,15 +27,21 @@ is stuck or fallen) and differs only in how far each step goes.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import torch
 
-from envs.task import Task
+from envs.posture import start_individual
+from envs.task import Task, TaskConfig
+from envs.transitions.active import PairSource
 from envs.transitions.protocol import TransitionModel
 
-from ..active_measurement import greedy_paths
+from ..active_measurement import ActiveConfig, ActiveMeasurement, greedy_paths
 from ..learning.qlearning import greedy_trial
+from ..qdsega import QDSEGAConfig
+from ..runs.checkpoint import load_checkpoint
 
 __all__ = ["PairExactGains", "pair_exact_gains", "replay_factors", "fixed_target_replay_gap"]
 
@@ -49,7 +55,7 @@ class PairExactGains:
     model_gain: torch.Tensor        # [B] float64 greedy gain on the model's tables
     pair_exact_gain: torch.Tensor   # [B] float64 the same controller with its pairs measured in physics
     pairs: torch.Tensor             # [B] int64 distinct pairs of its path, measured (all rounds)
-    rounds: int                     # trials until no path took an unmeasured pair (1 = the path never changed)
+    rounds: int                     # greedy trials run: 2 where the first paths' pairs were all the paths took
 
 
 def _visited(result, B: int) -> list[set[tuple[int, int]]]:
@@ -111,16 +117,6 @@ def fixed_target_replay_gap(run_dir, *, model, truth, steps: int | None = None) 
     are the recorded ones: its last measuring round measured the final controllers' paths after they learned);
     ``truth``: physics
     (a :class:`~envs.transitions.measured_model.PostureTransitionModel`). ``ValueError`` naming what differs."""
-    import json
-    from pathlib import Path
-
-    from envs.posture import start_individual
-    from envs.task import TaskConfig
-
-    from ..active_measurement import ActiveConfig, ActiveMeasurement
-    from ..qdsega import QDSEGAConfig
-    from ..runs.checkpoint import load_checkpoint
-
     run_dir = Path(run_dir)
     results = json.loads((run_dir / "results.json").read_text())
     if "methods" not in results or "fig2" not in results:
@@ -137,8 +133,6 @@ def fixed_target_replay_gap(run_dir, *, model, truth, steps: int | None = None) 
         qdsega = QDSEGAConfig.from_dict(config["qdsega"][method])
         trained_on = model
         if progress.get("active") is not None:
-            from envs.transitions.active import PairSource
-
             active = ActiveMeasurement(ActiveConfig(**progress["active"]["config"]), model, PairSource(truth))
             active.load_state_dict(progress["active"])
             trained_on = active.training_model
