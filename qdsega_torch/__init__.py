@@ -7,7 +7,7 @@ The names a user starts from, importable from here::
 - the generation loop and its configuration: :class:`QDSEGA`, :class:`QDSEGAConfig`, and the
   parts' configurations :class:`GAConfig`, :class:`QLearningConfig`, :class:`FitnessConfig`;
 - the GA (:mod:`qdsega_torch.ga`): the operators ``similarity``, ``crossover``, ``mutate``,
-  ``select_parents``, ``deduplicate``, ``random_population``; one generation ``ga_step``; the
+  ``select_parents``, ``deduplicate``, ``random_population``, ``seed_population``; one generation ``ga_step``; the
   fitness ``qdsega_fitness``;
 - Q-learning (:mod:`qdsega_torch.learning`): ``learn`` and the greedy trial ``greedy_trial``;
 - evaluation (:mod:`qdsega_torch.evaluation`): the learned controller as a TorchRL policy
@@ -41,6 +41,7 @@ _EXPORTS: dict[str, str] = {
     "select_parents": "qdsega_torch.ga.operators",
     "deduplicate": "qdsega_torch.ga.operators",
     "random_population": "qdsega_torch.ga.operators",
+    "seed_population": "qdsega_torch.ga.operators",
     # Q-learning
     "QLearningConfig": "qdsega_torch.learning.qlearning",
     "learn": "qdsega_torch.learning.qlearning",
@@ -64,7 +65,8 @@ if TYPE_CHECKING:  # what static tools see; at run time the names load on first 
     from .evaluation.references import evaluate_references, reference_policy
     from .ga.fitness import FitnessConfig, qdsega_fitness
     from .ga.generation import GAConfig, ga_step
-    from .ga.operators import crossover, deduplicate, mutate, random_population, select_parents, similarity
+    from .ga.operators import (crossover, deduplicate, mutate, random_population, seed_population, select_parents,
+                               similarity)
     from .learning.qlearning import QLearningConfig, greedy_trial, learn
     from .qdsega import QDSEGA, QDSEGAConfig
 

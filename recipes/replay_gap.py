@@ -18,12 +18,14 @@ shipped ones; a run on other weights is refused by digest). Writes ``--json`` (d
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
 from envs.transitions.learned import LearnedTransitionModel
 from envs.transitions.measured_model import PostureTransitionModel
 from qdsega_torch.evaluation.replay_gap import fixed_target_replay_gap
+from qdsega_torch.runs.checkpoint import load_checkpoint
 from qdsega_torch.runs.recipe_run import atomic_write_json, parse_dataclass_args
 from qdsega_torch.runs.run_args import DEFAULT_CACHE_DIR
 
@@ -52,7 +54,9 @@ def main(argv: list[str] | None = None) -> dict:
             raise SystemExit(f"{run}: no {name} (a finished recipes/fixed_target.py run's folder holds both)")
     model = LearnedTransitionModel.load(args.weights) if args.weights else LearnedTransitionModel.default()
     with PostureTransitionModel(workers=args.workers, cache_dir=args.cache_dir or None) as truth:
-        report = fixed_target_replay_gap(run, model=model, truth=truth)
+        results = json.loads((run / "results.json").read_text())
+        state = load_checkpoint(run / "checkpoint.pt", config_fingerprint=None)
+        report = fixed_target_replay_gap(results, state, model=model, truth=truth, run=str(run))
         report["truth_pairs_measured"] = truth.misses
     out = Path(args.json) if args.json else run / "replay_gap.json"
     atomic_write_json(out, report)

@@ -153,7 +153,12 @@ def test_a_fixed_target_runs_replay_gap_reads_its_state_back_and_splits_the_rati
     assert results["config"]["active"]["exact"] is True
     model, truth = models()
     assert model.digest == run_model.digest
-    gap = fixed_target_replay_gap(out, model=model, truth=truth)
+    import json
+
+    from qdsega_torch.runs.checkpoint import load_checkpoint
+
+    saved = json.loads((out / "results.json").read_text()), load_checkpoint(out / "checkpoint.pt", config_fingerprint=None)
+    gap = fixed_target_replay_gap(*saved, model=model, truth=truth, run=str(out))
     for method, r in gap["methods"].items():
         assert r["model_gain"] == pytest.approx(results["methods"][method]["final_model_gain"], abs=1e-3)
         assert r["physics_gain"] == results["methods"][method]["final_physics_gain"]
@@ -162,4 +167,4 @@ def test_a_fixed_target_runs_replay_gap_reads_its_state_back_and_splits_the_rati
                 assert r["pair_factor"][b] * r["context_factor"][b] == pytest.approx(r["replay"][b])
     other = MeasuredOverlay(model, pairs_from_model(truth, *random_pairs(3, 9)))
     with pytest.raises(ValueError, match="pass the weights it ran on"):
-        fixed_target_replay_gap(out, model=other, truth=truth)
+        fixed_target_replay_gap(*saved, model=other, truth=truth)

@@ -27,9 +27,7 @@ is stuck or fallen) and differs only in how far each step goes.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
-from pathlib import Path
 
 import torch
 
@@ -41,7 +39,6 @@ from envs.transitions.protocol import TransitionModel
 from ..active_measurement import ActiveConfig, ActiveMeasurement, greedy_paths
 from ..learning.qlearning import greedy_trial
 from ..qdsega import QDSEGAConfig
-from ..runs.checkpoint import load_checkpoint
 
 __all__ = ["PairExactGains", "pair_exact_gains", "replay_factors", "fixed_target_replay_gap"]
 
@@ -107,27 +104,26 @@ def replay_factors(model_gain, pair_exact_gain, physics_gain, *, floor: float = 
             "context_factor": ratio(physics_gain, pair_exact_gain)}
 
 
-def fixed_target_replay_gap(run_dir, *, model, truth, steps: int | None = None) -> dict:
-    """The replay gap of a finished ``recipes/fixed_target.py`` run in ``run_dir`` (its ``checkpoint.pt`` and
-    ``results.json``), per method: every final controller's model, pair-exact and physics gains (the
-    uncorrected replay the run recorded) and :func:`replay_factors`, with their means.
+def fixed_target_replay_gap(results: dict, state: dict, *, model, truth, run: str = "", steps: int | None = None) -> dict:
+    """The replay gap of a finished ``recipes/fixed_target.py`` run, from its ``results.json`` (``results``) and
+    its checkpoint's state (``state``; ``recipes/replay_gap.py`` reads both from the run's folder ``run``), per
+    method: every final controller's model, pair-exact and physics gains (the uncorrected replay the run
+    recorded) and :func:`replay_factors`, with their means, the ratios of the means and the medians.
 
     ``model``: the fast model the run trained on (its digest must be the run's; a run with active measurement
-    gets its own refitted, or with ``exact`` its overlaid, model back from the checkpoint, and its model gains
+    gets its own refitted, or with ``exact`` its overlaid, model back from the state, and its model gains
     are the recorded ones: its last measuring round measured the final controllers' paths after they learned);
-    ``truth``: physics
-    (a :class:`~envs.transitions.measured_model.PostureTransitionModel`). ``ValueError`` naming what differs."""
-    run_dir = Path(run_dir)
-    results = json.loads((run_dir / "results.json").read_text())
+    ``truth``: physics (a :class:`~envs.transitions.measured_model.PostureTransitionModel`). ``ValueError``
+    naming what differs."""
     if "methods" not in results or "fig2" not in results:
-        raise ValueError(f"{run_dir}: not a fixed-target run's results.json (no 'methods')")
+        raise ValueError(f"{run or 'results'}: not a fixed-target run's results.json (no 'methods' and 'fig2')")
     ran_on = results["run"]["transitions"].get("digest")
     if model.digest != ran_on:
-        raise ValueError(f"{run_dir} ran on model {ran_on}, this model is {model.digest}: pass the weights it ran on")
-    state = load_checkpoint(run_dir / "checkpoint.pt", config_fingerprint=None)
+        raise ValueError(f"{run or 'the run'} ran on model {ran_on}, this model is {model.digest}: pass the weights "
+                         "it ran on")
     config = results["config"]
     task = Task.for_robot(model.config, target="fixed", reward="progress", config=TaskConfig(**config["task"]))
-    out = {"run": str(run_dir), "model": {"kind": model.kind, "digest": model.digest}, "truth": truth.kind,
+    out = {"run": run, "model": {"kind": model.kind, "digest": model.digest}, "truth": truth.kind,
            "methods": {}}
     for method, progress in state["configs"].items():
         qdsega = QDSEGAConfig.from_dict(config["qdsega"][method])
@@ -149,7 +145,7 @@ def fixed_target_replay_gap(run_dir, *, model, truth, steps: int | None = None) 
         elif torch.allclose(gains.model_gain, recorded, atol=1e-3):
             model_gain = gains.model_gain
         else:
-            raise ValueError(f"{run_dir}: the {method} controllers' gains on this model differ from the run's "
+            raise ValueError(f"{run or 'the run'}: the {method} controllers' gains on this model differ from the run's "
                              f"final_model_gain: not the model (or the state) the run ended with")
         factors = replay_factors(model_gain.tolist(), gains.pair_exact_gain.tolist(), physics)
         means = {"model_gain": float(model_gain.mean()), "pair_exact_gain": float(gains.pair_exact_gain.mean()),
