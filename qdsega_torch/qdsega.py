@@ -26,6 +26,7 @@ from typing import Callable
 
 import torch
 
+from envs.gaits import GAITS
 from envs.posture import NUM_LEGS, NUM_POSTURES, start_individual, validate_genes
 from envs.robot import RobotConfig
 from envs.task import (
@@ -59,7 +60,6 @@ def start_population_seeds(name: str) -> torch.Tensor | None:
     check_choice("QDSEGAConfig.start_population", name, START_POPULATIONS)
     if name == "random":
         return None
-    from envs.gaits import GAITS
     return torch.cat([GAITS[g]() for g in SEED_GAITS])
 
 
