@@ -344,6 +344,8 @@ def fig2_learned_exact(results: dict, without: dict) -> str:
     """The same run with ``--active-exact`` (the visited pairs measured and learned as measured): Fig. 2's
     statistics, what it measured, and the uncorrected physics replay per method against issue 25's aim, beside
     the same run without active measurement."""
+    from ...stats.resampling import mean_ci, paired_permutation_test
+    from ...stats.verdict import evidence, signed_ci, verdict
     from .fixed_target import METHODS, require
 
     active = require(results, "config.active")
@@ -358,11 +360,21 @@ def fig2_learned_exact(results: dict, without: dict) -> str:
                      f"measurement {sum(before[m]) / len(before[m]):.2f}, lowest {min(before[m]):.2f}); gain in full "
                      f"physics {sum(require(results, f'methods.{m}.final_physics_gain')) / len(now[m]):.2f} (without "
                      f"{sum(require(without, f'methods.{m}.final_physics_gain')) / len(before[m]):.2f})")
+    paired = []
+    for m in METHODS:  # experiment b of both runs shares its seed (common random numbers): paired by experiment
+        for label, a, b in (("replay ratio", now[m], before[m]),
+                            ("gain in full physics", require(results, f"methods.{m}.final_physics_gain"),
+                             require(without, f"methods.{m}.final_physics_gain"))):
+            diff = mean_ci([x - y for x, y in zip(a, b)])
+            p = paired_permutation_test(a, b)["p_value"]
+            paired.append(f"{m} {label} {signed_ci(diff['mean'], diff['ci95'])} ({evidence(p, len(a))}), "
+                          f"{verdict(diff['mean'], diff['ci95'], p)}")
     return (_fig2_learned(results)
             + f"\n\nActive measurement, exact (every {active['every']} generation(s), budget {active['budget']} "
               f"uncertain pairs, {active['epochs']} refit epochs, measured pairs answered by their measurement): "
               f"{measured}.\n\nUncorrected replay ratio per experiment against issue 25's aim (mean at least "
-              f"{REPLAY_AIM_MEAN:g}, none below {REPLAY_AIM_LOWEST:g}): " + "; ".join(words) + ".")
+              f"{REPLAY_AIM_MEAN:g}, none below {REPLAY_AIM_LOWEST:g}): " + "; ".join(words) + ".\n\nExact minus "
+              "without, paired by experiment: " + "; ".join(paired) + ".")
 
 
 fragment("fig2-learned-exact-replay-gap", REPLAY_GAP_EXACT)(replay_gap_table)
