@@ -29,7 +29,8 @@ from .correction import correction_line
 from .tables import format_statistics
 
 __all__ = ["reference_rows", "reference_sentence", "PATH_KEYS", "same_path", "find_posture_optimum",
-           "posture_optimum_row", "format_tables", "format_extension", "format_extension_statistics", "models_note",
+           "EXTENSION", "configurations", "posture_optimum_row", "format_tables", "format_extension",
+           "format_extension_statistics", "models_note",
            "sides_line", "POSTURE_OPTIMUM_SEARCHES", "load_posture_optimum_searches",
            "posture_optimum_record", "run_posture_optimum", "results_markdown"]
 
@@ -180,6 +181,16 @@ def sides_line(record: dict, *, target_aware: bool) -> str:
             f"right {record['right']}; Left / Ahead / Right pool both groups.")
 
 
+EXTENSION = "proposed/with_adjustment/target-aware"
+"""The configuration beyond the paper in a moving-target run (``results["extension"]``'s key)."""
+
+
+def configurations(results: dict) -> dict[str, dict]:
+    """A moving-target run's configurations by name (``<method>/<column>``, the target-aware one last)."""
+    return ({f"{m}/{c}": results["configs"][m][c] for m in METHODS for c in TABLE_REWARDS}
+            | results.get("extension", {}))
+
+
 def start_population_line(results: dict) -> str:
     """One line for results.md where the run's configurations started from a seeded population
     (``--start-population``, :data:`qdsega_torch.qdsega.START_POPULATIONS`); "" for random starts (the paper)."""
@@ -209,7 +220,7 @@ def results_markdown(results: dict, *searches: dict, episode_yaw_deg: float) -> 
     episodes' start yaws (:data:`qdsega_torch.evaluation.measures.EPISODE_YAW_DEG`)."""
     configs, references = results["configs"], results["references"]
     extension = results.get("extension", {})
-    per_config = {f"{m}/{c}": configs[m][c] for m in METHODS for c in TABLE_REWARDS} | extension
+    per_config = configurations(results)
     text = models_note(results["model"]) + "\n\n" + format_tables(
         configs, references, posture_optimum=run_posture_optimum(results, *searches))
     if "target_side" in results:

@@ -14,23 +14,15 @@ paired label-permutation test)::
 
 from __future__ import annotations
 
-from ..paper import METHODS, TABLE_REWARDS
+from .moving_target_tables import EXTENSION, configurations
 from .tables import tables_summary
 
 __all__ = ["EXTENSION", "TARGET_AWARE_AIMS", "configurations", "start_population_of", "start_population_comparison"]
 
-EXTENSION = "proposed/with_adjustment/target-aware"
 TARGET_AWARE_AIMS = {"ahead": 70.0, "oracle_max_gain_share": 0.8}
 """Issue 26's aims for the target-aware state, in full physics: Ahead at least 70 % of the steps, and a max
 gain at least 0.8 of the oracle's."""
 WHERE = ("physics", "model")
-
-
-def configurations(results: dict) -> dict[str, dict]:
-    """A moving-target run's configurations by name (``<method>/<column>``, the target-aware one last)."""
-    configs = {f"{m}/{c}": results["configs"][m][c] for m in METHODS for c in TABLE_REWARDS}
-    configs.update(results.get("extension", {}))
-    return configs
 
 
 def start_population_of(results: dict) -> str:

@@ -18,7 +18,9 @@ from __future__ import annotations
 
 from ...paper import METHODS, TABLE_REWARDS
 from ...stats.correction import correction_summary
-from ...stats.moving_target_tables import POSTURE_OPTIMUM_SEARCHES, run_posture_optimum, same_path
+from ...stats.moving_target_tables import (
+    EXTENSION, POSTURE_OPTIMUM_SEARCHES, configurations, run_posture_optimum, same_path,
+)
 from ...stats.moving_target_tables import posture_optimum_row as _optimum_row
 from ...stats.start_population import TARGET_AWARE_AIMS, start_population_comparison
 from ...stats.verdict import HOLDS, evidence, signed_ci, verdict, against_reference
@@ -27,7 +29,6 @@ from ..registry import fragment
 __all__ = ["configurations_table", "posture_optimum_row", "same_path", "findings", "target_aware", "correction_block",
            "start_population_block"]
 
-EXTENSION = "proposed/with_adjustment/target-aware"
 REFERENCE_ROWS = {"stationary": "stationary", "straight": "straight (fastest gait)", "random": "random postures",
                   "oracle": "oracle (fastest gaits and spins by bearing)"}
 REWARD_WORDS = {"without_adjustment": "without adjustment", "with_adjustment": "with adjustment"}
@@ -183,8 +184,7 @@ def correction_block(results: dict) -> str:
     """The in-context correction of every configuration of a run: physics gain on the report episodes before
     and after (the kept round minus round 0, paired), the selection episodes' change beside it, and the
     per-round report means; a run whose round was chosen on the episodes that reported it says so."""
-    configs = {f"{m}/{c}": results["configs"][m][c] for m in METHODS for c in TABLE_REWARDS}
-    configs.update(results.get("extension", {}))
+    configs = configurations(results)
     lines = ["| configuration | rounds | physics gain per round (report episodes) | kept minus round 0 [95%] | "
              "test | verdict | on the selection episodes | last round alone minus round 0 |",
              "|---|---|---|---|---|---|---|---|"]
