@@ -33,7 +33,7 @@ from dataclasses import asdict, dataclass
 
 import torch
 
-from envs.transitions.active import PairSource, select_pairs
+from envs.transitions.active import PairSource, path_pairs, select_pairs
 from envs.transitions.learned import LearnedTransitionModel, PairEnsemble
 from envs.transitions.learned_training import MeasuredPairs, merge_pairs, pairs_from_model, refit_model
 from envs.transitions.overlay import MeasuredOverlay
@@ -64,6 +64,12 @@ class ActiveConfig:
     """[ours] ``--active-exact``: the run learns on the model with every pair it measured answered by its
     measurement (:class:`envs.transitions.overlay.MeasuredOverlay`), not by the fit alone, so the GA cannot
     go on crediting a visited pair with more than physics measured."""
+    close: int = 0
+    """[ours] ``--active-close R`` (needs ``exact``): after the last generation, up to ``R`` rounds of the
+    closure (:meth:`ActiveMeasurement.close`): learn the final population's Q-table again on the model
+    with every pair measured so far, then measure the pairs its new greedy paths take that were never
+    measured; it stops at the first round whose paths take none. A closed controller's gain on the model
+    is then its gain on measured pairs alone. 0: off (the final controllers are the last generation's)."""
 
     @property
     def enabled(self) -> bool:
@@ -78,14 +84,20 @@ class ActiveConfig:
                 raise ValueError(f"{option} must be an int >= 0 ({meaning}), got {value!r}")
         if not isinstance(self.exact, bool):
             raise ValueError(f"--active-exact is a flag (True or False), got {self.exact!r}")
+        if isinstance(self.close, bool) or not isinstance(self.close, int) or self.close < 0:
+            raise ValueError(f"--active-close must be an int >= 0 (0: off), got {self.close!r}")
+        if self.close and not self.exact:
+            raise ValueError(f"--active-close {self.close} needs --active-exact: the closure learns on the measured "
+                             "pairs themselves (without it a measurement reaches the model through a refit only)")
         return self
 
     def to_dict(self) -> dict:
-        """The config as a dict; ``exact`` only when set, so configs and fingerprints made before it read as
-        they did."""
+        """The config as a dict; ``exact`` and ``close`` only when set, so configs and fingerprints made before
+        them read as they did."""
         data = asdict(self)
-        if not self.exact:
-            del data["exact"]
+        for name in ("exact", "close"):  # omitted when off
+            if not data[name]:
+                del data[name]
         return data
 
     def measuring_generations(self, generations: int) -> int:
@@ -176,6 +188,53 @@ class ActiveMeasurement:
         record["model_digest"] = runner.model.digest
         self.rounds.append(record)
         return record
+
+    def unmeasured_visits(self, runner) -> list[torch.Tensor]:
+        """Per experiment: the store keys (sorted) of the distinct pairs the runner's last greedy paths take
+        that this run never measured."""
+        if runner.last_greedy is None:
+            raise RuntimeError("the closure needs the greedy trials of the runner's controller")
+        population, results = runner.last_greedy
+        measured = self.pairs.keys() if self.pairs is not None else torch.empty(0, dtype=torch.int64)
+        return [keys[~torch.isin(keys, measured)] for keys in path_pairs(population, greedy_paths(results))]
+
+    def close(self, runner) -> dict:
+        """[ours] The closure (``config.close`` rounds at most; see :class:`ActiveConfig`) of the runner's
+        final controllers, in place: each round learns the Q-table again (:meth:`QDSEGA.relearn`) on the
+        model with every pair measured so far, and measures the pairs its new greedy paths take that were
+        never measured; it stops at the first round whose paths take none. Returns the record::
+
+            {"rounds": [{"round", "gain_mean", "open_pairs", "physics_pairs", "measure_s"}, ...],
+             "gain": [B] the closed controllers' gains on the model the run ends with,
+             "open_pairs": [B] pairs their paths take that were never measured (0: closed),
+             "closed": bool (every experiment), "physics_pairs": int}
+
+        The runner's model ends as :attr:`training_model` (every pair measured, answered by its measurement)."""
+        if not self.config.close:
+            raise ValueError("the closure is off (ActiveConfig.close = 0)")
+        rounds, physics = [], 0
+        for r in range(1, self.config.close + 1):
+            t0 = time.perf_counter()
+            gain = runner.relearn()
+            unmeasured = self.unmeasured_visits(runner)
+            record = {"round": r, "gain_mean": round(float(gain.double().mean()), 4),
+                      "open_pairs": [int(k.numel()) for k in unmeasured], "physics_pairs": 0}
+            keys = torch.unique(torch.cat(unmeasured))
+            if keys.numel():
+                physics0 = self.source.pairs_measured
+                new = self.source.measure(posture_from_index(keys // NUM_POSTURES), posture_from_index(keys % NUM_POSTURES))
+                self.pairs = _by_key(new if self.pairs is None else merge_pairs(self.pairs, new))
+                record["physics_pairs"] = self.source.pairs_measured - physics0
+                physics += record["physics_pairs"]
+                runner.model = self.training_model
+            record["measure_s"] = round(time.perf_counter() - t0, 2)
+            rounds.append(record)
+            if not keys.numel():
+                break
+        gain = runner.greedy_gain()  # on the model with the last round's measurements
+        open_pairs = [int(k.numel()) for k in self.unmeasured_visits(runner)]
+        return {"rounds": rounds, "gain": [round(float(x), 4) for x in gain], "open_pairs": open_pairs,
+                "closed": not any(open_pairs), "physics_pairs": physics}
 
     def _refit_data(self, new: MeasuredPairs, earlier: MeasuredPairs | None, generation: int) -> MeasuredPairs:
         """The pairs just measured, then up to as many earlier ones (not among them), drawn at random."""

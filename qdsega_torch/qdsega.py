@@ -318,6 +318,23 @@ class QDSEGA(TaskHolder):
         left, right = results
         return (left.gain + right.gain) / 2, (left.usage + right.usage) / 2
 
+    def relearn(self) -> torch.Tensor:
+        """Q-learning once more on the current population and model, from the current Q-table (the
+        config's trials and schedule, the experiments' generators going on), then the greedy trial:
+        the gain ``[B]``. The population and the generation count stay; :attr:`last_greedy` is the new
+        controller's. (Active measurement's closure, ``--active-close``: the last generation learned
+        again after its paths were measured.)"""
+        tables = self.transition_tables()
+        learn(self.q_table, tables["delta"], tables["stuck"], tables["fallen"], self.start_index(),
+              config=self.config.qlearning, task=self.task, generators=self.generators, backend=self.backend,
+              sides=self.sides)
+        return self.evaluate_greedy(tables)[0]
+
+    def greedy_gain(self) -> torch.Tensor:
+        """The current controller's greedy gain ``[B]`` on the current model (no learning); sets
+        :attr:`last_greedy`."""
+        return self.evaluate_greedy(self.transition_tables())[0]
+
     # ------------------------------------------------------------------ one generation
     def step(self, *, evolve: bool = True) -> GenerationRecord:
         """Run one generation; with ``evolve=False`` (the last generation) keep the population."""

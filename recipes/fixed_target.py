@@ -20,9 +20,14 @@ generation the pairs the new greedy controllers visit and ``--active-budget K`` 
 where the ensemble disagrees most (default 64) are measured in physics (into the ``--cache-dir``
 store the physics model uses) and the learned model is refitted from its current weights for
 ``--active-epochs E`` epochs (default 3); each method refits its own copy, and the refitted weights
-are checkpointed. The dry run prints its physics cost (an upper bound: ``active_measure_core_hours_max``).
+are checkpointed. ``--active-exact`` learns on every measured pair as measured, and ``--active-close R``
+closes the final controllers (up to R rounds: learn again, measure the pairs their new paths take
+that were never measured), so their model gain is a gain on measured pairs. The dry run prints its
+physics cost (an upper bound: ``active_measure_core_hours_max``).
 
     python recipes/fixed_target.py --model learned --active-every 1 --active-budget 64 --active-epochs 3
+    python recipes/fixed_target.py --model learned --active-every 1 --active-budget 0 --active-epochs 0 \
+        --active-exact --active-close 5
 
 Outputs in ``--out``: ``results.json``, ``fig2.png``, ``config.json``, ``options.json``,
 TensorBoard runs under ``tb/<model>/<method>/`` and ``checkpoint.pt`` (after every generation,
@@ -176,6 +181,7 @@ def main(argv=None) -> dict:
     methods = {}
     for method in METHODS:
         ms = summary["methods"][method]
+        closure = state["configs"][method].get("closure")  # --active-close: the final controllers closed
         methods[method] = {
             "gain_curve": ms["mean_curve"],
             "generations_to_mean_gain_38": ms["mean_curve_first_above"],
@@ -183,7 +189,8 @@ def main(argv=None) -> dict:
             "reached": ms["reached"],
             "experiments": ms["experiments"],
             "gain_curves": [[round(float(x), 4) for x in row] for row in gains[method]],  # [B][G], for the tests
-            "final_model_gain": [round(float(x), 4) for x in gains[method][:, -1]],
+            # the final controllers' gains on the model: the last generation's, or the closed controllers'
+            "final_model_gain": closure["gain"] if closure else [round(float(x), 4) for x in gains[method][:, -1]],
             "final_physics_gain": state["results"][method]["physics_gain"],
             "paper_generations_to_38": PAPER_GENERATIONS[method],
         }
@@ -196,6 +203,8 @@ def main(argv=None) -> dict:
                 "rounds": rounds, "physics_pairs": sum(r["physics_pairs"] for r in rounds),
                 "run_pairs": rounds[-1]["run_pairs"] if rounds else 0,
                 "model_digest": rounds[-1]["model_digest"] if rounds else None}
+        if closure:
+            methods[method]["closure"] = closure
         if "correction_control" in state["results"][method]:
             ctrl = state["results"][method]["correction_control"]
             methods[method]["correction_control"] = {**ctrl, "summary": correction_summary(ctrl, seed=config.seed)}

@@ -19,7 +19,10 @@ generation the pairs of the new greedy controllers' left and right trials and ``
 pairs per experiment where the ensemble disagrees most (default 64) are measured in physics (into
 the ``--cache-dir`` store) and the configuration's own copy of the learned model is refitted from its
 current weights for ``--active-epochs E`` epochs (default 3); the refitted weights are checkpointed,
-and the evaluation on the training model uses them. docs/algorithm.md, "Active measurement".
+and the evaluation on the training model uses them. ``--active-exact`` learns on every measured pair
+as measured, and ``--active-close R`` closes the final controllers (up to R rounds: learn again,
+measure the pairs their new paths take that were never measured). docs/algorithm.md, "Active
+measurement".
 
 Outputs in ``--out`` (default ``runs/moving_target-<timestamp>``): ``results.json``,
 ``results.md``, ``config.json``, ``options.json``, TensorBoard runs under
@@ -179,7 +182,11 @@ def evaluate_configuration(name: str, progress: dict, config: RunConfig, model, 
     result = evaluation.result
     if correction is not None:
         result["correction"] = {**correction, "summary": correction_summary(correction, seed=config.seed)}
-    result["final_model_gain_mean"] = progress["history"][-1]["gain_mean"]
+    closure = progress.get("closure")  # --active-close: the final controllers closed, their gains on the model
+    result["final_model_gain_mean"] = (round(sum(closure["gain"]) / len(closure["gain"]), 4) if closure
+                                       else progress["history"][-1]["gain_mean"])
+    if closure:
+        result["closure"] = closure
     stem = name.replace("/", "-")
     kind = tb.log_evaluation(
         progress["writer_dir"], result, step=cfg.generations, title=f"{name}: physics evaluation, experiment 0",

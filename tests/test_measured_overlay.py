@@ -168,3 +168,75 @@ def test_a_fixed_target_runs_replay_gap_reads_its_state_back_and_splits_the_rati
     other = MeasuredOverlay(model, pairs_from_model(truth, *random_pairs(3, 9)))
     with pytest.raises(ValueError, match="pass the weights it ran on"):
         fixed_target_replay_gap(*saved, model=other, truth=truth)
+
+
+# ----------------------------------------------------------------------------- the closure (--active-close)
+def test_the_closure_leaves_controllers_whose_model_gain_is_their_gain_on_the_truths_tables(world):
+    model, truth = world
+    cfg = ActiveConfig(every=1, budget=0, epochs=0, exact=True, close=6)
+    assert cfg.to_dict() == {"every": 1, "budget": 0, "epochs": 0, "exact": True, "close": 6}
+    runner = QDSEGA(small_config(), model, experiments=3, seed=4)
+    active = ActiveMeasurement(cfg, model, PairSource(truth), seed=4)
+    while runner.generation < runner.config.generations:
+        runner.step(evolve=runner.generation + 1 < runner.config.generations)
+        active.after_generation(runner)
+    before = runner.q_table.clone()
+    population = runner.population.clone()
+    record = active.close(runner)
+    assert torch.equal(runner.population, population) and not torch.equal(runner.q_table, before)  # learned again
+    assert 1 <= len(record["rounds"]) <= 6 and record["physics_pairs"] == sum(r["physics_pairs"] for r in record["rounds"])
+    assert record["closed"], record  # a tiny case closes well within 6 rounds
+    assert record["open_pairs"] == [0, 0, 0]
+    # it stops at the first round whose paths take no unmeasured pair, else after the last round
+    assert record["rounds"][-1]["open_pairs"] == [0, 0, 0] or len(record["rounds"]) == 6
+    assert all(any(r["open_pairs"]) for r in record["rounds"][:-1])
+    assert all(n == 0 for n in active.unmeasured_visits(runner)[0].shape)
+    # closed: every pair its path takes is measured, so the model gain is the gain on the truth's tables
+    task, start = runner.task, runner.start_index()
+    on_truth = greedy_trial(runner.q_table, *(truth.table(runner.population)[k] for k in ("delta", "stuck", "fallen")),
+                            start, steps=15, task=task)
+    assert torch.allclose(torch.tensor(record["gain"], dtype=torch.float64), on_truth.gain.double(), atol=1e-3)
+    assert isinstance(runner.model, MeasuredOverlay) and len(active.pairs) == len(active.source)
+
+
+def test_the_closure_needs_the_exact_overlay_and_is_refused_when_off(world):
+    model, truth = world
+    with pytest.raises(ValueError, match="--active-close 2 needs --active-exact"):
+        ActiveConfig(every=1, close=2).validate()
+    with pytest.raises(ValueError, match=r"--active-close must be an int >= 0"):
+        ActiveConfig(every=1, exact=True, close=-1).validate()
+    assert "close" not in ActiveConfig(every=1, exact=True).to_dict()  # configs made before it read as before
+    active = ActiveMeasurement(ActiveConfig(every=1, exact=True), model, PairSource(truth))
+    with pytest.raises(ValueError, match="the closure is off"):
+        active.close(QDSEGA(small_config(), model, experiments=1))
+    recipe = load_recipe("fixed_target")
+    with pytest.raises(ValueError, match=r"--active-close 3 need active measurement on"):
+        recipe.effective_config(recipe.parse_args(["--preset", "smoke", "--model", "learned", "--active-close", "3"]))
+    with pytest.raises(ValueError, match="needs --active-exact"):
+        recipe.effective_config(recipe.parse_args(["--preset", "smoke", "--model", "learned", "--active-every", "1",
+                                                   "--active-close", "3"]))
+
+
+def test_a_closed_fixed_target_run_reports_the_closed_gains_and_resumes_to_them(tmp_path, monkeypatch):
+    """A small exact run with the closure (tiny fit; a quasi-static stand-in for the measuring physics; the
+    replay is real physics): its final model gains are the closure's, the closure is in results.json and
+    the checkpoint, and a resumed run does not close twice."""
+    from qdsega_torch.runs import configuration
+
+    run_model, run_truth = tiny_fit(), stand_in_truth()
+    monkeypatch.setattr(configuration, "make_transition_model",
+                        lambda kind, **kw: run_model if kind == "learned" else run_truth)
+    out = tmp_path / "run"
+    argv = ["--preset", "smoke", "--model", "learned", "--experiments", "2", "--generations", "2", "--population", "6",
+            "--trials", "20", "--correction-rounds", "0", "--active-every", "1", "--active-budget", "0",
+            "--active-epochs", "0", "--active-exact", "--active-close", "4", "--out", str(out)]
+    results = load_recipe("fixed_target").main(argv)
+    assert results["config"]["active"]["close"] == 4
+    for method, m in results["methods"].items():
+        assert m["final_model_gain"] == m["closure"]["gain"]
+        assert m["closure"]["rounds"] and len(m["closure"]["open_pairs"]) == 2
+    from qdsega_torch.runs.checkpoint import load_checkpoint
+
+    state = load_checkpoint(out / "checkpoint.pt", config_fingerprint=None)
+    for method in results["methods"]:
+        assert state["configs"][method]["closure"] == results["methods"][method]["closure"]

@@ -93,7 +93,7 @@ def check_run_options(args) -> None:
 
 def active_options(args) -> "ActiveConfig | None":
     """The run's active measurement (``--active-every``, ``--active-budget``, ``--active-epochs``,
-    ``--active-exact``) as an
+    ``--active-exact``, ``--active-close``) as an
     :class:`~qdsega_torch.active_measurement.ActiveConfig`, or ``None`` when it is off
     (``--active-every 0``, the default: the effective configuration then has no ``"active"`` entry, so
     runs and checkpoints made before the option read as they did). ``ValueError`` naming the option:
@@ -104,15 +104,18 @@ def active_options(args) -> "ActiveConfig | None":
     every = getattr(args, "active_every", 0)
     budget, epochs = getattr(args, "active_budget", None), getattr(args, "active_epochs", None)
     exact = getattr(args, "active_exact", False)
+    close = getattr(args, "active_close", 0)
     config = ActiveConfig(every=every, budget=DEFAULT_BUDGET if budget is None else budget,
-                          epochs=DEFAULT_EPOCHS if epochs is None else epochs, exact=exact).validate()
+                          epochs=DEFAULT_EPOCHS if epochs is None else epochs, exact=exact, close=close)
     if not config.enabled:
         given = [f"--active-{name} {value}" for name, value in (("budget", budget), ("epochs", epochs))
-                 if value is not None] + (["--active-exact"] if exact else [])
+                 if value is not None] + (["--active-exact"] if exact else []) + \
+            ([f"--active-close {close}"] if close else [])
         if given:
             raise ValueError(f"{' and '.join(given)} need active measurement on: --active-every G with G >= 1 "
                              "(0, the default, is off)")
         return None
+    config.validate()
     if args.model != "learned":
         raise ValueError(f"--active-every {every} measures and refits the learned model: it needs --model learned, "
                          f"got --model {args.model} (choose learned, or --active-every 0)")
@@ -176,7 +179,8 @@ def run_cost(config: "RunConfig", *, configurations: int, target: str, reward: s
 
     With active measurement (``config.active``, ``--model learned``): an upper bound on the pairs it
     measures, configurations x experiments x measuring generations x (greedy steps x trials per
-    generation (1 fixed, 2 moving) + budget), as if none were cached, at ``PAIRS_PER_CORE_S``; and the
+    generation (1 fixed, 2 moving) + budget), plus the closure's rounds' greedy steps, as if none were
+    cached, at ``PAIRS_PER_CORE_S``; and the
     refits' pair-epochs (a refit trains on at most twice the round's pairs, each with its mirror). The
     refits' time is not estimated (not measured yet)."""
     from ..learning.qlearning import measure_rate
@@ -194,7 +198,7 @@ def run_cost(config: "RunConfig", *, configurations: int, target: str, reward: s
         paths = 1 if target == "fixed" else 2  # the moving target's greedy trials: left and right
         steps = next(iter(config.qdsega.values())).qlearning.steps if config.qdsega else 100
         rounds = g // active.every
-        pairs = configurations * e * rounds * (paths * steps + active.budget)
+        pairs = configurations * e * (rounds * (paths * steps + active.budget) + active.close * paths * steps)
         out["active_measure_pairs_max"] = int(pairs)
         out["active_measure_core_hours_max"] = round(pairs / PAIRS_PER_CORE_S / 3600, 2)
         if active.epochs:  # each refit: the round's pairs and as many earlier ones, with their mirrors

@@ -115,6 +115,11 @@ class QDSEGARunArgs(StudyArgs):
     """[ours] With ``--active-every``: learn on the model with every pair this run measured answered by its
     measurement (a lookup before the fit), not by the refitted fit alone (docs/algorithm.md, "Active
     measurement")."""
+    active_close: int = 0
+    """[ours] With ``--active-exact``: after the last generation, up to ``R`` rounds of the closure (learn the
+    final Q-tables again on the measured pairs, measure the pairs their new greedy paths take that were
+    never measured; it stops when they take none), so the final controllers' model gain is a gain on
+    measured pairs (docs/algorithm.md, "Active measurement"). 0: off."""
     backend: str = "local"
     """Where the work runs: ``local`` (this machine) or ``ray`` (experiments as Ray tasks; docs/ray.md)."""
     address: str | None = None

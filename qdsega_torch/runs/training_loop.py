@@ -35,7 +35,12 @@ def run_generations(
 
     ``active``: after each generation, active measurement (measure, refit, the runner's model replaced);
     its round goes into the generation's history entry (``"active"``) and its state (the refitted
-    weights) into ``progress["active"]``, checkpointed with the runner's."""
+    weights) into ``progress["active"]``, checkpointed with the runner's. With the closure on
+    (``active.config.close``, ``--active-close``) the last generation's controllers are closed
+    (:meth:`ActiveMeasurement.close`) once, after the last generation: its record goes into
+    ``progress["closure"]`` and the closed state into ``progress["qdsega"]``, checkpointed (a run stopped
+    during the closure closes again from the last generation's checkpoint: the same draws, its pairs
+    cache hits)."""
     generations = runner.config.generations
     # resume: drop events from the generation we restart at, so no step is duplicated
     writer = tb.open_writer(writer_dir, resume_step=runner.generation + 1)
@@ -57,5 +62,11 @@ def run_generations(
             progress["qdsega"] = runner.state_dict()
             save()
             bar.update(1)
+        if active is not None and active.config.close and progress.get("closure") is None:
+            bar.set_description(f"closure {name}")
+            progress["closure"] = active.close(runner)
+            progress["active"] = active.state_dict()
+            progress["qdsega"] = runner.state_dict()
+            save()
     finally:
         writer.close()
