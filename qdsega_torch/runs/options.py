@@ -107,7 +107,7 @@ def active_options(args) -> "ActiveConfig | None":
     close = getattr(args, "active_close", 0)
     config = ActiveConfig(every=every, budget=DEFAULT_BUDGET if budget is None else budget,
                           epochs=DEFAULT_EPOCHS if epochs is None else epochs, exact=exact, close=close)
-    if not config.enabled:
+    if every == 0:  # off: nothing else of it may be given (a negative or non-integer value: validate's error)
         given = [f"--active-{name} {value}" for name, value in (("budget", budget), ("epochs", epochs))
                  if value is not None] + (["--active-exact"] if exact else []) + \
             ([f"--active-close {close}"] if close else [])
