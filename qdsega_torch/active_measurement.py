@@ -198,6 +198,23 @@ class ActiveMeasurement:
         measured = self.pairs.keys() if self.pairs is not None else torch.empty(0, dtype=torch.int64)
         return [keys[~torch.isin(keys, measured)] for keys in path_pairs(population, greedy_paths(results))]
 
+    def _measure_keys(self, keys: torch.Tensor) -> int:
+        """Measure the pairs of store ``keys`` and add them to :attr:`pairs`; returns the physics pairs it cost."""
+        physics0 = self.source.pairs_measured
+        new = self.source.measure(posture_from_index(keys // NUM_POSTURES), posture_from_index(keys % NUM_POSTURES))
+        self.pairs = _by_key(new if self.pairs is None else merge_pairs(self.pairs, new))
+        return self.source.pairs_measured - physics0
+
+    def measure_visits(self, runner) -> dict:
+        """Measure the pairs the runner's last greedy paths take that this run never measured (a run that
+        did not measure its final controllers' paths: before :meth:`close`), and put :attr:`training_model`
+        into the runner. Returns ``{"open_pairs": [B], "physics_pairs": int}``."""
+        unmeasured = self.unmeasured_visits(runner)
+        keys = torch.unique(torch.cat(unmeasured))
+        physics = self._measure_keys(keys) if keys.numel() else 0
+        runner.model = self.training_model
+        return {"open_pairs": [int(k.numel()) for k in unmeasured], "physics_pairs": physics}
+
     def close(self, runner) -> dict:
         """[ours] The closure (``config.close`` rounds at most; see :class:`ActiveConfig`) of the runner's
         final controllers, in place: each round learns the Q-table again (:meth:`QDSEGA.relearn`) on the
@@ -221,10 +238,7 @@ class ActiveMeasurement:
                       "open_pairs": [int(k.numel()) for k in unmeasured], "physics_pairs": 0}
             keys = torch.unique(torch.cat(unmeasured))
             if keys.numel():
-                physics0 = self.source.pairs_measured
-                new = self.source.measure(posture_from_index(keys // NUM_POSTURES), posture_from_index(keys % NUM_POSTURES))
-                self.pairs = _by_key(new if self.pairs is None else merge_pairs(self.pairs, new))
-                record["physics_pairs"] = self.source.pairs_measured - physics0
+                record["physics_pairs"] = self._measure_keys(keys)
                 physics += record["physics_pairs"]
                 runner.model = self.training_model
             record["measure_s"] = round(time.perf_counter() - t0, 2)

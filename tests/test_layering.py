@@ -29,8 +29,8 @@ ALGORITHM = ("qdsega_torch.ga", "qdsega_torch.learning", "qdsega_torch.qdsega")
 RUN_PLUMBING = ("qdsega_torch.runs",)
 """Run folders, options, checkpoints, the training loop, TensorBoard, Ray."""
 STUDIES = tuple(f"qdsega_torch.evaluation.{name}" for name in (
-    "correction", "far_target", "fidelity", "ga_diagnostics", "moving_target", "on_policy_report", "references",
-    "target_paths"))
+    "closure", "correction", "far_target", "fidelity", "ga_diagnostics", "moving_target", "on_policy_report",
+    "references", "replay_gap", "target_paths"))
 """The evaluation's studies (each a measurement with its summary); ``measures`` and ``policy`` are their tools."""
 REPORTING = ("qdsega_torch.evaluation", "qdsega_torch.stats", "qdsega_torch.baselines", "qdsega_torch.reports")
 """What judges or competes with a learned controller: it builds on the algorithm, never under it."""

@@ -40,7 +40,7 @@ from ..active_measurement import ActiveConfig, ActiveMeasurement, greedy_paths
 from ..learning.qlearning import greedy_trial
 from ..qdsega import QDSEGAConfig
 
-__all__ = ["PairExactGains", "pair_exact_gains", "replay_factors", "fixed_target_replay_gap"]
+__all__ = ["PairExactGains", "pair_exact_gains", "replay_factors", "check_run_model", "fixed_target_replay_gap"]
 
 TABLE_KEYS = ("delta", "stuck", "fallen")
 
@@ -104,6 +104,17 @@ def replay_factors(model_gain, pair_exact_gain, physics_gain, *, floor: float = 
             "context_factor": ratio(physics_gain, pair_exact_gain)}
 
 
+def check_run_model(results: dict, model, *, run: str = "") -> None:
+    """``ValueError`` unless ``results`` is a fixed-target run's ``results.json`` and ``model`` the model it
+    trained on (by digest)."""
+    if "methods" not in results or "fig2" not in results:
+        raise ValueError(f"{run or 'results'}: not a fixed-target run's results.json (no 'methods' and 'fig2')")
+    ran_on = results["run"]["transitions"].get("digest")
+    if model.digest != ran_on:
+        raise ValueError(f"{run or 'the run'} ran on model {ran_on}, this model is {model.digest}: pass the weights "
+                         "it ran on")
+
+
 def fixed_target_replay_gap(results: dict, state: dict, *, model, truth, run: str = "", steps: int | None = None) -> dict:
     """The replay gap of a finished ``recipes/fixed_target.py`` run, from its ``results.json`` (``results``) and
     its checkpoint's state (``state``; ``recipes/replay_gap.py`` reads both from the run's folder ``run``), per
@@ -115,12 +126,7 @@ def fixed_target_replay_gap(results: dict, state: dict, *, model, truth, run: st
     are the recorded ones: its last measuring round measured the final controllers' paths after they learned);
     ``truth``: physics (a :class:`~envs.transitions.measured_model.PostureTransitionModel`). ``ValueError``
     naming what differs."""
-    if "methods" not in results or "fig2" not in results:
-        raise ValueError(f"{run or 'results'}: not a fixed-target run's results.json (no 'methods' and 'fig2')")
-    ran_on = results["run"]["transitions"].get("digest")
-    if model.digest != ran_on:
-        raise ValueError(f"{run or 'the run'} ran on model {ran_on}, this model is {model.digest}: pass the weights "
-                         "it ran on")
+    check_run_model(results, model, run=run)
     config = results["config"]
     task = Task.for_robot(model.config, target="fixed", reward="progress", config=TaskConfig(**config["task"]))
     out = {"run": run, "model": {"kind": model.kind, "digest": model.digest}, "truth": truth.kind,
