@@ -215,7 +215,7 @@ class ActiveMeasurement:
         runner.model = self.training_model
         return {"open_pairs": [int(k.numel()) for k in unmeasured], "physics_pairs": physics}
 
-    def close(self, runner) -> dict:
+    def close(self, runner, *, log=None) -> dict:
         """[ours] The closure (``config.close`` rounds at most; see :class:`ActiveConfig`) of the runner's
         final controllers, in place: each round learns the Q-table again (:meth:`QDSEGA.relearn`) on the
         model with every pair measured so far, and measures the pairs its new greedy paths take that were
@@ -226,7 +226,8 @@ class ActiveMeasurement:
              "open_pairs": [B] pairs their paths take that were never measured (0: closed),
              "closed": bool (every experiment), "physics_pairs": int}
 
-        The runner's model ends as :attr:`training_model` (every pair measured, answered by its measurement)."""
+        The runner's model ends as :attr:`training_model` (every pair measured, answered by its measurement).
+        ``log(message)``, if given, hears each round."""
         if not self.config.close:
             raise ValueError("the closure is off (ActiveConfig.close = 0)")
         rounds, physics = [], 0
@@ -243,6 +244,9 @@ class ActiveMeasurement:
                 runner.model = self.training_model
             record["measure_s"] = round(time.perf_counter() - t0, 2)
             rounds.append(record)
+            if log is not None:
+                log(f"closure round {r}/{self.config.close}: mean gain {record['gain_mean']:.2f}, "
+                    f"{sum(record['open_pairs'])} unmeasured pairs on the paths, {record['physics_pairs']} measured")
             if not keys.numel():
                 break
         gain = runner.greedy_gain()  # on the model with the last round's measurements

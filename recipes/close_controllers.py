@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> dict:
         results = json.loads((run / "results.json").read_text())
         state = load_checkpoint(run / "checkpoint.pt", config_fingerprint=None)
         report = close_fixed_target_run(results, state, model=model, truth=truth, rounds=args.rounds, run=str(run),
-                                        seed=results["config"]["seed"])
+                                        seed=results["config"]["seed"], log=lambda msg: print(msg, flush=True))
         report["truth_pairs_measured"] = truth.misses
     report["elapsed_s"] = round(time.time() - t0, 1)
     report["host"] = host_info()

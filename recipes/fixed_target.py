@@ -230,7 +230,8 @@ def main(argv=None) -> dict:
     plot_fig2(summary, out / "fig2.png", model=config.model)
     print(f"gains on the {config.model} model (training); physics replay: the final controllers in PyBullet")
     for method, m in methods.items():
-        print(f"{method:13s} final mean gain ({config.model}) {m['gain_curve'][-1]:6.2f} (physics replay "
+        closed = f", closed {sum(m['final_model_gain']) / len(m['final_model_gain']):6.2f}" if "closure" in m else ""
+        print(f"{method:13s} final mean gain ({config.model}) {m['gain_curve'][-1]:6.2f}{closed} (physics replay "
               f"{sum(m['final_physics_gain']) / len(m['final_physics_gain']):6.2f})")
         if "correction" in m:
             print("  " + correction_line(m["correction"]["summary"]))

@@ -39,7 +39,7 @@ def replay_summary(physics: list[float], model: list[float], *, floor: float = 1
 
 
 def close_fixed_target_run(results: dict, state: dict, *, model, truth, rounds: int, run: str = "",
-                           replay=physics_gains, seed: int = 0) -> dict:
+                           replay=physics_gains, seed: int = 0, log=None) -> dict:
     """Close every final controller of a finished ``recipes/fixed_target.py`` run (``results``: its
     ``results.json``; ``state``: its checkpoint's) for at most ``rounds`` rounds, and replay the closed
     controllers with ``replay(population, q_table) -> [B] gains`` (full physics by default).
@@ -48,7 +48,7 @@ def close_fixed_target_run(results: dict, state: dict, *, model, truth, rounds: 
     :class:`~envs.transitions.measured_model.PostureTransitionModel`). Per method: the run's model and
     physics gains, the closure's record, the closed controllers' model and physics gains, both replay
     summaries and the physics change (closed minus the run's replay, paired, with its test).
-    ``ValueError`` for a run with active measurement (``--active-close`` closes it in the run) or a model
+    ``log(message)``, if given, hears each step. ``ValueError`` for a run with active measurement (``--active-close`` closes it in the run) or a model
     that is not the run's."""
     check_run_model(results, model, run=run)
     config = results["config"]
@@ -70,8 +70,13 @@ def close_fixed_target_run(results: dict, state: dict, *, model, truth, rounds: 
                              "final_model_gain: not the model (or the state) the run ended with")
         active = ActiveMeasurement(ActiveConfig(every=1, budget=0, epochs=0, exact=True, close=rounds), model,
                                    PairSource(truth), seed=seed)
+        say = (lambda msg: log(f"{method}: {msg}")) if log is not None else None
         first = active.measure_visits(runner)  # the final controllers' own paths, before they learn again
-        closure = active.close(runner)
+        if say:
+            say(f"measured {first['physics_pairs']} pairs of the final controllers' paths")
+        closure = active.close(runner, log=say)
+        if say:
+            say(f"replaying {len(closure['gain'])} closed controllers")
         physics = list(replay(runner.population.cpu(), runner.q_table.cpu()))
         physics_before = results["methods"][method]["final_physics_gain"]
         out["methods"][method] = {

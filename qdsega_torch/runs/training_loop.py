@@ -64,7 +64,7 @@ def run_generations(
             bar.update(1)
         if active is not None and active.config.close and progress.get("closure") is None:
             bar.set_description(f"closure {name}")
-            progress["closure"] = active.close(runner)
+            progress["closure"] = active.close(runner, log=lambda msg: bar.set_description(f"{name}: {msg}"))
             progress["active"] = active.state_dict()
             progress["qdsega"] = runner.state_dict()
             save()

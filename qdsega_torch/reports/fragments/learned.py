@@ -378,3 +378,62 @@ def fig2_learned_exact(results: dict, without: dict) -> str:
 
 
 fragment("fig2-learned-exact-replay-gap", REPLAY_GAP_EXACT)(replay_gap_table)
+
+
+FIG2_LEARNED_CLOSED = "docs/results/fixed_target-learned-closed-8x40/results.json"
+
+
+def _aim_words(ratios: list[float]) -> str:
+    mean, low = sum(ratios) / len(ratios), min(ratios)
+    met = mean >= REPLAY_AIM_MEAN and low >= REPLAY_AIM_LOWEST
+    return f"{mean:.2f}, lowest {low:.2f}: **{'met' if met else 'not met'}**"
+
+
+@fragment("fig2-learned-closed", FIG2_LEARNED_CLOSED, FIG2_LEARNED_EXACT)
+def fig2_learned_closed(results: dict, unclosed: dict) -> str:
+    """The exact run again with ``--active-close``: its generations are the exact run's (the same curves, checked),
+    its final controllers closed; per method the closure's rounds and physics pairs, the uncorrected and the
+    corrected replay ratios against issue 25's aim, and closed minus unclosed in physics, paired by experiment."""
+    from ...stats.resampling import mean_ci, paired_permutation_test
+    from ...stats.verdict import evidence, signed_ci, verdict
+    from .fixed_target import METHODS, _mean, require
+
+    lines = ["| | " + " | ".join(METHODS) + " |", "|---|" + "---|" * len(METHODS)]
+    same = all(require(results, f"methods.{m}.gain_curves") == require(unclosed, f"methods.{m}.gain_curves")
+               for m in METHODS)
+    if not same:
+        raise ValueError("the closed run's generations differ from the exact run's: not the same run closed")
+    closure = {m: require(results, f"methods.{m}.closure") for m in METHODS}
+    now, before = _replay_ratios(results), _replay_ratios(unclosed)
+
+    def row(label, cell):
+        lines.append(f"| {label} | " + " | ".join(cell(m) for m in METHODS) + " |")
+
+    row("closure: rounds run; unmeasured pairs the new paths took, per round; physics pairs",
+        lambda m: f"{len(closure[m]['rounds'])}; " + " / ".join(str(sum(r['open_pairs'])) for r in closure[m]["rounds"])
+        + f"; {closure[m]['physics_pairs']}")
+    row("experiments closed (their paths take no unmeasured pair)",
+        lambda m: f"{sum(n == 0 for n in closure[m]['open_pairs'])} of {len(closure[m]['open_pairs'])}")
+    row("final controllers' gain on the model, unclosed -> closed (mean)",
+        lambda m: f"{_mean(require(unclosed, f'methods.{m}.final_model_gain')):.2f} -> "
+                  f"{_mean(require(results, f'methods.{m}.final_model_gain')):.2f}")
+    row("gain replayed in full physics, unclosed -> closed (mean)",
+        lambda m: f"{_mean(require(unclosed, f'methods.{m}.final_physics_gain')):.2f} -> "
+                  f"{_mean(require(results, f'methods.{m}.final_physics_gain')):.2f}")
+    row(f"replay ratio (aim: mean at least {REPLAY_AIM_MEAN:g}, none below {REPLAY_AIM_LOWEST:g}), unclosed",
+        lambda m: _aim_words(before[m]))
+    row("replay ratio, closed", lambda m: _aim_words(now[m]))
+
+    def corrected(m):  # the kept round (chosen on the selection episodes), its gain on the report episodes
+        c = require(results, f"methods.{m}.correction")
+        ratios = [p / q for p, q in zip(c["kept_report_gain"], c["kept_model_gain"])]
+        return _aim_words(ratios) + f" ({c['summary']['rounds']} rounds, report episodes)"
+    row("replay ratio, closed and corrected in context", corrected)
+    paired = []
+    for m in METHODS:  # the same experiments and generations: closed minus unclosed, paired
+        a, b = require(results, f"methods.{m}.final_physics_gain"), require(unclosed, f"methods.{m}.final_physics_gain")
+        diff, p = mean_ci([x - y for x, y in zip(a, b)]), paired_permutation_test(a, b)["p_value"]
+        paired.append(f"{m} {signed_ci(diff['mean'], diff['ci95'])} ({evidence(p, len(a))}), "
+                      f"{verdict(diff['mean'], diff['ci95'], p)}")
+    return ("\n".join(lines) + "\n\nClosed minus unclosed, gain in full physics, paired by experiment: "
+            + "; ".join(paired) + ".")
