@@ -143,3 +143,23 @@ def test_the_comparison_refuses_runs_that_differ_in_more():
     seeded["config"]["qdsega"]["proposed/with_adjustment"]["start_population"] = "random"
     with pytest.raises(ValueError, match="start from different populations"):
         start_population_comparison(base, seeded)
+
+
+def test_two_runs_differing_in_their_active_measurement_compare_only_with_it_named():
+    from qdsega_torch.stats.run_comparison import paired_run_comparison
+
+    base, other = _run_pair()
+    for c in other["config"]["qdsega"].values():
+        c.pop("start_population")
+    other["config"]["active"] = {"every": 1, "budget": 0, "epochs": 0, "exact": True, "close": 5}
+
+    def without_active(config):
+        return {k: v for k, v in config.items() if k != "active"}
+
+    cmp = paired_run_comparison(base, other, labels=("fit", "closed"), same=without_active, what="active measurement",
+                                n_resamples=99, permutations=99)
+    assert cmp["labels"] == ["fit", "closed"] and set(cmp) == {"labels", "experiments", "physics", "model"}
+    with pytest.raises(ValueError, match=r"differ in more than active measurement: active"):
+        paired_run_comparison(base, other, labels=("fit", "closed"), same=lambda c: c, what="active measurement")
+    with pytest.raises(ValueError, match="different labels"):
+        paired_run_comparison(base, base, labels=("a", "a"), same=without_active, what="x")

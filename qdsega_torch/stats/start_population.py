@@ -4,8 +4,7 @@ configuration: the seeded run minus the random one, paired by experiment.
 Experiment b of both runs shares its seed, its target side and its evaluation episodes, and the seeded
 population is the random one with the seed postures written over its first rows
 (:func:`qdsega_torch.ga.operators.seed_population`), so the difference is paired by experiment as the
-Tables' with-minus-without is (:func:`qdsega_torch.stats.tables.tables_summary`, the same cluster bootstrap and
-paired label-permutation test)::
+Tables' with-minus-without is (:func:`qdsega_torch.stats.run_comparison.paired_run_comparison`)::
 
     random run  results.json  configs[m][c].per_episode[where]  --+
                                                                    +--> per configuration: gaits - random
@@ -15,14 +14,13 @@ paired label-permutation test)::
 from __future__ import annotations
 
 from .moving_target_tables import EXTENSION, configurations
-from .tables import tables_summary
+from .run_comparison import paired_run_comparison
 
 __all__ = ["EXTENSION", "TARGET_AWARE_AIMS", "configurations", "start_population_of", "start_population_comparison"]
 
 TARGET_AWARE_AIMS = {"ahead": 70.0, "oracle_max_gain_share": 0.8}
 """Issue 26's aims for the target-aware state, in full physics: Ahead at least 70 % of the steps, and a max
 gain at least 0.8 of the oracle's."""
-WHERE = ("physics", "model")
 
 
 def start_population_of(results: dict) -> str:
@@ -43,7 +41,8 @@ def start_population_comparison(random_run: dict, seeded_run: dict, *, confidenc
                                 n_resamples: int = 9999, permutations: int = 9999, seed: int = 0) -> dict:
     """Per configuration, in full physics and on the training model: each run's row (Left / Ahead / Right %,
     max gain with intervals over experiments) and seeded minus random (Ahead and max gain, paired interval and
-    test). ``ValueError`` unless the runs differ only in their start population.
+    test; :func:`~qdsega_torch.stats.run_comparison.paired_run_comparison`). ``ValueError`` unless the runs
+    differ only in their start population.
 
     Returns ``{"start_populations": [random, seeded], "experiments", "physics": summary, "model": summary}``,
     each summary a :func:`~qdsega_torch.stats.tables.tables_summary` whose "methods" are the configurations and
@@ -51,17 +50,7 @@ def start_population_comparison(random_run: dict, seeded_run: dict, *, confidenc
     base, treated = start_population_of(random_run), start_population_of(seeded_run)
     if base != "random" or treated == "random":
         raise ValueError(f"compare a random start population with a seeded one, got {base!r} and {treated!r}")
-    a, b = dict(random_run["config"]), dict(seeded_run["config"])
-    a.pop("run", None), b.pop("run", None)
-    if _comparable(a) != _comparable(b):
-        differ = sorted(k for k in set(a) | set(b) if k != "qdsega" and a.get(k) != b.get(k))
-        raise ValueError("the runs differ in more than their start population"
-                         + (f": {', '.join(differ)}" if differ else " (their QDSEGA configurations)"))
-    out = {"start_populations": [base, treated], "experiments": a["experiments"]}
-    configs_a, configs_b = configurations(random_run), configurations(seeded_run)
-    for where in WHERE:
-        records = {name: {base: configs_a[name]["per_episode"][where], treated: configs_b[name]["per_episode"][where]}
-                   for name in configs_a}
-        out[where] = tables_summary(records, baseline=base, treatment=treated, confidence=confidence,
-                                    n_resamples=n_resamples, permutations=permutations, seed=seed)
-    return out
+    out = paired_run_comparison(random_run, seeded_run, labels=(base, treated), same=_comparable,
+                                what="their start population", confidence=confidence, n_resamples=n_resamples,
+                                permutations=permutations, seed=seed)
+    return {"start_populations": out.pop("labels"), **out}
