@@ -22,12 +22,13 @@ from ...stats.moving_target_tables import (
     EXTENSION, POSTURE_OPTIMUM_SEARCHES, configurations, run_posture_optimum, same_path,
 )
 from ...stats.moving_target_tables import posture_optimum_row as _optimum_row
+from ...stats.run_comparison import paired_run_comparison
 from ...stats.start_population import TARGET_AWARE_AIMS, start_population_comparison
 from ...stats.verdict import HOLDS, evidence, signed_ci, verdict, against_reference
 from ..registry import fragment
 
 __all__ = ["configurations_table", "posture_optimum_row", "same_path", "findings", "target_aware", "correction_block",
-           "start_population_block"]
+           "start_population_block", "closed_block"]
 
 REFERENCE_ROWS = {"stationary": "stationary", "straight": "straight (fastest gait)", "random": "random postures",
                   "oracle": "oracle (fastest gaits and spins by bearing)"}
@@ -267,14 +268,14 @@ fragment("moving_target-reproduce-refit-16x100-transfer",
          "docs/results/moving_target-reproduce-refit-16x100/results.json")(transfer)
 
 
-def start_population_block(random_run: dict, seeded_run: dict) -> str:
-    """Two runs that differ only in ``--start-population`` (:mod:`qdsega_torch.stats.start_population`): per
-    configuration, each run's Ahead and max gain in physics and on its training model, seeded minus random paired
-    by experiment, and the target-aware state against issue 26's aims (Ahead >= 70 %, >= 0.8 of the oracle's max
-    gain) for both start populations."""
-    cmp = start_population_comparison(random_run, seeded_run, seed=random_run["config"]["seed"])
-    base, treated = cmp["start_populations"]
-    model = random_run["model"]
+def _paired_runs_block(cmp: dict, base_run: dict, labels: tuple[str, str],
+                       names: tuple[str, str] | None = None) -> str:
+    """Two runs compared per configuration (:func:`qdsega_torch.stats.run_comparison.paired_run_comparison`):
+    each run's Ahead and max gain in physics and on its training model, treated minus base paired by
+    experiment, and the target-aware state against issue 26's aims (Ahead >= 70 %, >= 0.8 of the oracle's max
+    gain) in both runs (named by ``names``, default the labels)."""
+    base, treated = labels
+    model = base_run["model"]
     lines = [f"| configuration ({cmp['experiments']} experiments) | physics Ahead %, {base} -> {treated} | "
              f"physics max gain, {base} -> {treated} | {treated} minus {base}, physics: Ahead points; max gain | "
              f"on the {model} model: Ahead %, {base} -> {treated} | {treated} minus {base}, {model} model: Ahead points |",
@@ -293,20 +294,44 @@ def start_population_block(random_run: dict, seeded_run: dict) -> str:
         lines.append(f"| {name} | {_est(pa['ahead'])} -> {_est(pb['ahead'])} | {_est(pa['max_gain'], '.2f')} -> "
                      f"{_est(pb['max_gain'], '.2f')} | {pw[0]}; {pw[1]} | {ma['ahead']['estimate']:.1f} -> "
                      f"{mb['ahead']['estimate']:.1f} | {mw[0]} |")
-    oracle = random_run["references"]["oracle"]
+    oracle = base_run["references"]["oracle"]
     aware = []
-    for label, rows in ((base, cmp["physics"]["configs"][EXTENSION][base]),
-                        (treated, cmp["physics"]["configs"][EXTENSION][treated])):
+    for label, name in zip(labels, names or labels):
+        rows = cmp["physics"]["configs"][EXTENSION][label]
         ahead, gain = rows["ahead"]["estimate"], rows["max_gain"]["estimate"]
         share = gain / oracle["max_gain"]
         met = ahead >= TARGET_AWARE_AIMS["ahead"] and share >= TARGET_AWARE_AIMS["oracle_max_gain_share"]
-        aware.append(f"{label} start, Ahead {ahead:.1f} % and {share:.2f} of the oracle's max gain "
+        aware.append(f"{name}, Ahead {ahead:.1f} % and {share:.2f} of the oracle's max gain "
                      f"{oracle['max_gain']:.2f}: **{'met' if met else 'not met'}**")
     return ("\n".join(lines) + f"\n\nPaired by experiment (experiment b of both runs shares its seed, side and "
             f"episodes); 95 % percentile bootstrap intervals over experiments, two-sided paired permutation tests; "
             f"verdicts by `qdsega_torch.stats.verdict`. The target-aware state against issue 26's aims (Ahead at "
             f"least {TARGET_AWARE_AIMS['ahead']:g} %, max gain at least {TARGET_AWARE_AIMS['oracle_max_gain_share']:g} "
             f"of the oracle's, in physics): " + "; ".join(aware) + ".")
+
+
+def start_population_block(random_run: dict, seeded_run: dict) -> str:
+    """Two runs that differ only in ``--start-population`` (:mod:`qdsega_torch.stats.start_population`), by
+    :func:`_paired_runs_block`."""
+    cmp = start_population_comparison(random_run, seeded_run, seed=random_run["config"]["seed"])
+    base, treated = cmp["start_populations"]
+    return _paired_runs_block(cmp, random_run, (base, treated), names=(f"{base} start", f"{treated} start"))
+
+
 # the same with --start-population gaits: its tables are its results.md; the README shows the paired comparison
 fragment("moving_target-start-population", "docs/results/moving_target-reproduce-refit-16x100/results.json",
          "docs/results/moving_target-reproduce-seeded-16x100/results.json")(start_population_block)
+
+
+def _without_active(config: dict) -> dict:
+    return {k: v for k, v in config.items() if k != "active"}
+
+
+def closed_block(fit_run: dict, closed_run: dict) -> str:
+    """The same run with ``--active-exact --active-close`` (the visited pairs measured and learned as measured,
+    the final controllers closed) against the run on the fit alone, paired by experiment
+    (:func:`qdsega_torch.stats.run_comparison.paired_run_comparison`), by :func:`_paired_runs_block`."""
+    labels = ("fit", "closed")
+    cmp = paired_run_comparison(fit_run, closed_run, labels=labels, same=_without_active, what="active measurement",
+                                seed=fit_run["config"]["seed"])
+    return _paired_runs_block(cmp, fit_run, labels, names=("on the fit alone", "exact and closed"))
