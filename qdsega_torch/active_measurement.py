@@ -16,6 +16,11 @@ After every ``every``-th generation of a :class:`~qdsega_torch.qdsega.QDSEGA` ru
    pairs are not forgotten), and puts the refitted model into the runner (``runner.model``): the
    next generation learns on it.
 
+With ``exact`` the run learns on the model with every measured pair answered by its measurement
+(:attr:`ActiveMeasurement.training_model`), and with ``close`` (:meth:`ActiveMeasurement.close`) the final
+controllers are learned again and their new paths measured after the last generation, until they take no
+unmeasured pair.
+
 One model per configuration: the experiments of a batch share it (their pairs refit it together),
 so with active measurement an experiment's result depends on the batch it runs in, unlike a run
 on a fixed model.
