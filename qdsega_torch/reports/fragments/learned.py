@@ -437,3 +437,62 @@ def fig2_learned_closed(results: dict, unclosed: dict) -> str:
                       f"{verdict(diff['mean'], diff['ci95'], p)}")
     return ("\n".join(lines) + "\n\nClosed minus unclosed, gain in full physics, paired by experiment: "
             + "; ".join(paired) + ".")
+
+
+CLOSURE_PAPER = "docs/results/fixed_target-learned-paper-100x200/closure.json"
+
+
+def closure_table(report: dict) -> str:
+    """A finished run's final controllers closed after the run (``recipes/close_controllers.py``): per method the
+    rounds, the gains on the model and in physics before and after, the replay ratio (mean with its interval,
+    median, lowest, how many below the aim's 0.75) before and after, the physics change paired by experiment, and
+    proposed minus conventional in physics before and after (paired: the experiments share their seeds)."""
+    from ...stats.resampling import mean_ci, paired_permutation_test
+    from ...stats.verdict import evidence, signed_ci, verdict
+    from .fixed_target import METHODS, _mean, require
+
+    def ratio_words(summary: dict) -> str:
+        kept = [r for r in summary["ratio"] if r is not None]
+        ci = summary["mean_ci"]
+        below = sum(r < REPLAY_AIM_LOWEST for r in kept)
+        return (f"{signed_ci(ci['mean'], ci['ci95'], '.2f')}, median {_median(kept):.2f}, lowest "
+                f"{summary['lowest']:.2f}; {below} of {len(summary['ratio'])} below {REPLAY_AIM_LOWEST:g}")
+
+    methods = require(report, "methods")
+    lines = ["| | " + " | ".join(METHODS) + " |", "|---|" + "---|" * len(METHODS)]
+
+    def row(label, cell):
+        lines.append(f"| {label} | " + " | ".join(cell(methods[m]) for m in METHODS) + " |")
+
+    row("closure rounds; unmeasured pairs the new paths took, per round; physics pairs (cache misses)",
+        lambda r: f"{len(r['closure']['rounds'])}; " + " / ".join(str(sum(q["open_pairs"])) for q in r["closure"]["rounds"])
+        + f"; {r['physics_pairs']:,}")
+    row("experiments closed", lambda r: f"{sum(n == 0 for n in r['closure']['open_pairs'])} of {r['experiments']}")
+    row("gain on the model, as trained -> closed (mean)",
+        lambda r: f"{_mean(r['model_gain_before']):.2f} -> {_mean(r['model_gain']):.2f}")
+    row("gain replayed in full physics, as trained -> closed (mean)",
+        lambda r: f"{_mean(r['physics_gain_before']):.2f} -> {_mean(r['physics_gain']):.2f}")
+    row("closed minus as trained, in full physics (paired)",
+        lambda r: f"{signed_ci(r['physics_change']['mean'], r['physics_change']['ci95'])} "
+                  f"({evidence(r['physics_change']['test']['p_value'], r['experiments'])}), "
+                  f"{verdict(r['physics_change']['mean'], r['physics_change']['ci95'], r['physics_change']['test']['p_value'])}")
+    row("replay ratio as trained: mean [95% t]", lambda r: ratio_words(r["replay_before"]))
+    row("replay ratio closed: mean [95% t]", lambda r: ratio_words(r["replay"]))
+    crossover = []
+    for label, key in (("as trained", "physics_gain_before"), ("closed", "physics_gain")):
+        a, b = methods["proposed"][key], methods["conventional"][key]
+        diff, p = mean_ci([x - y for x, y in zip(a, b)]), paired_permutation_test(a, b)["p_value"]
+        crossover.append(f"{label} {signed_ci(diff['mean'], diff['ci95'])} ({evidence(p, len(a))}), "
+                         f"{verdict(diff['mean'], diff['ci95'], p)}")
+    return ("\n".join(lines) + f"\n\nModel `{report['model']['digest']}`, at most {report['rounds']} rounds, "
+            f"{report['elapsed_s'] / 60:.0f} min on one measuring worker. Proposed minus conventional in full "
+            "physics, paired by experiment: " + "; ".join(crossover) + ".")
+
+
+def _median(values) -> float:
+    kept = sorted(values)
+    mid = len(kept) // 2
+    return kept[mid] if len(kept) % 2 else (kept[mid - 1] + kept[mid]) / 2
+
+
+fragment("fig2-learned-paper-closure", CLOSURE_PAPER)(closure_table)
