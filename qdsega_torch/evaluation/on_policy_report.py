@@ -43,8 +43,8 @@ from .measures import Episode, EpisodeLog, episode_measures, evaluate_policy, ev
 from .policy import qtable_policy
 from .references import reference_policy
 
-__all__ = ["ON_POLICY_DEFAULTS", "ORACLE_GROUP", "PhysicsRollouts", "train_controllers", "on_policy_report",
-           "format_on_policy"]
+__all__ = ["ON_POLICY_DEFAULTS", "ORACLE_GROUP", "PhysicsRollouts", "train_controllers", "context_table",
+           "episode_totals", "on_policy_report", "format_on_policy"]
 
 ON_POLICY_DEFAULTS = {"experiments": 2, "generations": 2, "population": 20, "trials": 500, "oracle_episodes": 4}
 """The section's default sizes [ours]: small enough to run in a few minutes on 2 cores from an empty
@@ -102,7 +102,7 @@ def train_controllers(model, *, experiments: int, generations: int, population: 
             "model_gain": [round(float(x), 4) for x in record.gain]}
 
 
-def _table(rows: Sequence[dict]) -> dict[str, dict]:
+def context_table(rows: Sequence[dict]) -> dict[str, dict]:
     """:func:`envs.transitions.on_policy.error_table` with ``yaw_bias_deg`` (physics - model yaw per
     step, mean, deg) added to each context: on a turning gait the heading drift, not the per-step
     size of the error, is what moves the robot off its course; and ``turn_ratio``, the yaw physics
@@ -118,7 +118,7 @@ def _table(rows: Sequence[dict]) -> dict[str, dict]:
     return table
 
 
-def _episode_totals(rows: Sequence[dict]) -> dict:
+def episode_totals(rows: Sequence[dict]) -> dict:
     """One episode's sums along its physics path: forward (m) and yaw (deg) in physics and as the
     model predicts the same steps, and the steps' mean absolute errors (``"all"`` of :func:`_table`)."""
     phys_fwd = sum(r["physics"][0] for r in rows)
@@ -128,7 +128,7 @@ def _episode_totals(rows: Sequence[dict]) -> dict:
         "forward_physics_m": round(phys_fwd, 4), "forward_model_m": round(model_fwd, 4),
         "yaw_physics_deg": round(math.degrees(sum(r["physics"][2] for r in rows)), 2),
         "yaw_model_deg": round(math.degrees(sum(r["model"][2] for r in rows)), 2),
-        **{k: v for k, v in _table(rows)["all"].items() if k not in ("steps", "yaw_bias_deg")},
+        **{k: v for k, v in context_table(rows)["all"].items() if k not in ("steps", "yaw_bias_deg")},
     }
 
 
@@ -226,8 +226,8 @@ def on_policy_report(
         errors[kind], per_episode[kind] = {}, {}
         for group, eps in episodes.items():
             rows = step_errors(eps, model)
-            errors[kind][group] = _table(rows)
-            per_episode[kind][group] = [_episode_totals([r for r in rows if r["episode"] == e]) for e in range(len(eps))]
+            errors[kind][group] = context_table(rows)
+            per_episode[kind][group] = [episode_totals([r for r in rows if r["episode"] == e]) for e in range(len(eps))]
     return {
         "errors": errors,
         "own": {kind: _group(kind) for kind in models},

@@ -1,0 +1,88 @@
+"""How much of the turning a moving-target run's controllers expect from their model they make in physics.
+
+For every configuration of a finished ``recipes/moving_target.py`` run, each experiment's final greedy
+controller walks one physics episode to each of its sides (its one side under
+``target_side="per-experiment"``, both otherwise; start yaw 0), and every step is set beside the
+motion the run's training model gives the same pair (:func:`envs.transitions.on_policy.step_errors`;
+for a run with active measurement the configuration's own model, its measured pairs answered by their
+measurement where the run was exact)::
+
+    final controller --physics episode--> steps (src, dst, motion in context)
+                     --the training model--> the motion it promised for each step
+    turn ratio = sum of the physics yaw in the model's turning direction / sum of the model's |yaw|
+
+Below 1, physics turns the body less than the model promised: the controller's heading, and with it
+where it sees the target, drifts from what it learned on (:func:`~.on_policy_report.context_table`).
+"""
+
+from __future__ import annotations
+
+import torch
+
+from envs import LeggedRobotEnv
+from envs.posture import start_individual
+from envs.task import TaskConfig
+from envs.transitions.active import PairSource
+from envs.transitions.on_policy import steps_from_rollout, step_errors
+
+from ..active_measurement import ActiveConfig, ActiveMeasurement
+from ..qdsega import QDSEGAConfig
+from .measures import rollout_physics
+from .on_policy_report import context_table, episode_totals
+from .policy import qtable_policy
+
+__all__ = ["run_turns"]
+
+
+def run_turns(results: dict, state: dict, *, model, truth=None, run: str = "", log=None) -> dict:
+    """The turn table of every configuration of a finished moving-target run (``results``: its
+    ``results.json``; ``state``: its checkpoint's). ``model``: the model it trained on (its digest must be
+    the run's); ``truth``: the physics model a run with active measurement measured with (its pairs come back
+    from it: cache hits). Returns ``{"run", "model", "configs": {name: {"table": context_table,
+    "episodes": [episode_totals + "experiment", "side"], "turn_ratio": all steps'}}}``."""
+    ran_on = results["run"]["transitions"].get("digest")
+    if model.digest != ran_on:
+        raise ValueError(f"{run or 'the run'} ran on model {ran_on}, this model is {model.digest}: pass the weights "
+                         "it ran on")
+    if "configs" not in results or "references" not in results:
+        raise ValueError(f"{run or 'results'}: not a moving-target run's results.json")
+    config = results["config"]
+    task = TaskConfig(**config["task"])
+    envs: dict[str, LeggedRobotEnv] = {}
+    out = {"run": run, "model": {"kind": model.kind, "digest": model.digest}, "configs": {}}
+    try:
+        for name, progress in state["configs"].items():
+            qdsega = QDSEGAConfig.from_dict(config["qdsega"][name])
+            trained_on = model
+            if progress.get("active") is not None:
+                if truth is None:
+                    raise ValueError(f"{name} measured actively: pass the physics truth it measured with")
+                active = ActiveMeasurement(ActiveConfig(**progress["active"]["config"]), model, PairSource(truth))
+                active.load_state_dict(progress["active"])
+                trained_on = active.training_model
+            population, q_table = progress["qdsega"]["population"], progress["qdsega"]["q_table"]
+            ids = list(progress["qdsega"]["experiment_ids"])
+            sides = qdsega.experiment_sides(ids)
+            starts = start_individual(population, torch.tensor(qdsega.start_posture, dtype=torch.int64))
+            if qdsega.reward not in envs:
+                envs[qdsega.reward] = LeggedRobotEnv(target="moving", reward=qdsega.reward, task_config=task)
+            env = envs[qdsega.reward]
+            episodes, rows = [], []
+            for b in range(population.shape[0]):
+                for side in ([sides[b]] if sides is not None else [1, -1]):
+                    if log is not None:
+                        log(f"{name}: experiment {b + 1}/{population.shape[0]}, side {side:+d}")
+                    policy = qtable_policy(population[b], q_table[b], task=task)
+                    steps = steps_from_rollout(rollout_physics(env, policy, population[b][starts[b]], side),
+                                               reach_radius=task.reach_radius)
+                    these = step_errors([steps], trained_on)
+                    for r in these:
+                        r["episode"] = len(episodes)
+                    rows += these
+                    episodes.append({"experiment": ids[b], "side": side, **episode_totals(these)})
+            table = context_table(rows)
+            out["configs"][name] = {"table": table, "episodes": episodes, "turn_ratio": table["all"]["turn_ratio"]}
+    finally:
+        for env in envs.values():
+            env.close()
+    return out

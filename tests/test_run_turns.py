@@ -1,0 +1,64 @@
+"""The turn ratio of a moving-target run's final controllers (``recipes/controller_turns.py``,
+:mod:`qdsega_torch.evaluation.run_turns`): real physics episodes of a tiny run's controllers, each step beside
+the training model's motion for the same pair."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+import torch
+
+from envs.task import default_task
+from qdsega_torch.evaluation.run_turns import run_turns
+from qdsega_torch.ga.generation import GAConfig
+from qdsega_torch.learning.qlearning import QLearningConfig
+from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
+from recipe_helpers import load_recipe
+from synthetic_models import tiny_fit
+
+NAME = "conventional/with_adjustment"
+
+
+def tiny_moving_run(model):
+    """A 2-experiment moving-target run's results.json and checkpoint state, as the recipe writes them."""
+    cfg = QDSEGAConfig(ga=GAConfig(population_size=6), qlearning=QLearningConfig(trials=20, steps=15), generations=1,
+                       target="moving", reward="adjusted", target_side="per-experiment")
+    task = default_task("moving")
+    runner = QDSEGA(cfg, model, experiments=2, seed=3, task_config=task)
+    runner.step(evolve=False)
+    results = {"config": {"task": dataclasses.asdict(task), "qdsega": {NAME: cfg.to_dict()}},
+               "run": {"transitions": {"digest": model.digest}}, "configs": {}, "references": {}}
+    return results, {"configs": {NAME: {"qdsega": runner.state_dict()}}}
+
+
+def test_each_step_is_set_beside_the_training_models_motion_and_the_ratio_sums_them():
+    model = tiny_fit()
+    results, state = tiny_moving_run(model)
+    report = run_turns(results, state, model=model)
+    r = report["configs"][NAME]
+    sides = QDSEGAConfig.from_dict(results["config"]["qdsega"][NAME]).experiment_sides([0, 1])
+    assert [(e["experiment"], e["side"]) for e in r["episodes"]] == [(0, sides[0]), (1, sides[1])]  # one side each
+    assert r["table"]["all"]["steps"] == sum(e["steps"] for e in r["episodes"]) >= 2
+    for e in r["episodes"]:
+        assert math.isfinite(e["yaw_physics_deg"]) and math.isfinite(e["yaw_model_deg"])
+    assert r["turn_ratio"] == r["table"]["all"]["turn_ratio"]
+    assert report["model"]["digest"] == model.digest
+
+
+def test_it_refuses_another_model_a_fixed_target_run_and_an_active_run_without_its_truth():
+    model = tiny_fit()
+    results, state = tiny_moving_run(model)
+    with pytest.raises(ValueError, match="pass the weights it ran on"):
+        run_turns({**results, "run": {"transitions": {"digest": "0" * 16}}}, state, model=model)
+    with pytest.raises(ValueError, match="not a moving-target run"):
+        run_turns({k: v for k, v in results.items() if k != "references"}, state, model=model)
+    active = {"configs": {NAME: {**state["configs"][NAME], "active": {"config": {"every": 1}}}}}
+    with pytest.raises(ValueError, match="pass the physics truth"):
+        run_turns(results, active, model=model)
+
+
+def test_the_recipe_needs_a_finished_runs_folder(tmp_path):
+    with pytest.raises(SystemExit, match="no results.json"):
+        load_recipe("controller_turns").main(["--run", str(tmp_path)])
