@@ -64,8 +64,10 @@ def main(argv: list[str] | None = None) -> dict:
         phys = sum(abs(e["yaw_physics_deg"]) for e in eps) / len(eps)
         promised = sum(abs(e["yaw_model_deg"]) for e in eps) / len(eps)
         ratio = "n/a" if r["turn_ratio"] is None else f"{r['turn_ratio']:.2f}"
-        print(f"{name}: turn ratio {ratio} ({len(eps)} episodes; |yaw| per episode: physics {phys:.1f} deg, the model "
-              f"for the same steps {promised:.1f} deg; forward ratio {r['table']['all']['forward_ratio']:.2f})")
+        net = "n/a" if r["net_yaw_ratio"] is None else f"{r['net_yaw_ratio']:.2f}"
+        print(f"{name}: net yaw ratio {net}, per-step turn ratio {ratio} ({len(eps)} episodes; net |yaw| per episode: "
+              f"physics {phys:.1f} deg, the model for the same steps {promised:.1f} deg; forward ratio "
+              f"{r['table']['all']['forward_ratio']:.2f})")
     print(f"wrote {out}")
     return report
 

@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from envs.task import default_task
-from qdsega_torch.evaluation.run_turns import run_turns
+from qdsega_torch.evaluation.run_turns import net_yaw_ratio, run_turns
 from qdsega_torch.ga.generation import GAConfig
 from qdsega_torch.learning.qlearning import QLearningConfig
 from qdsega_torch.qdsega import QDSEGA, QDSEGAConfig
@@ -43,7 +43,7 @@ def test_each_step_is_set_beside_the_training_models_motion_and_the_ratio_sums_t
     assert r["table"]["all"]["steps"] == sum(e["steps"] for e in r["episodes"]) >= 2
     for e in r["episodes"]:
         assert math.isfinite(e["yaw_physics_deg"]) and math.isfinite(e["yaw_model_deg"])
-    assert r["turn_ratio"] == r["table"]["all"]["turn_ratio"]
+    assert r["turn_ratio"] == r["table"]["all"]["turn_ratio"] and r["net_yaw_ratio"] == net_yaw_ratio(r["episodes"])
     assert report["model"]["digest"] == model.digest
 
 
@@ -62,3 +62,10 @@ def test_it_refuses_another_model_a_fixed_target_run_and_an_active_run_without_i
 def test_the_recipe_needs_a_finished_runs_folder(tmp_path):
     with pytest.raises(SystemExit, match="no results.json"):
         load_recipe("controller_turns").main(["--run", str(tmp_path)])
+
+
+def test_the_net_yaw_ratio_follows_the_heading_not_the_rocking():
+    episodes = [{"yaw_physics_deg": 10.0, "yaw_model_deg": 60.0}, {"yaw_physics_deg": -30.0, "yaw_model_deg": -40.0}]
+    assert net_yaw_ratio(episodes) == pytest.approx((10.0 + 30.0) / 100.0)
+    assert net_yaw_ratio([{"yaw_physics_deg": 5.0, "yaw_model_deg": -20.0}]) == pytest.approx(-0.25)  # turned the other way
+    assert net_yaw_ratio([{"yaw_physics_deg": 5.0, "yaw_model_deg": 0.5}]) is None

@@ -9,7 +9,8 @@ measurement where the run was exact)::
 
     final controller --physics episode--> steps (src, dst, motion in context)
                      --the training model--> the motion it promised for each step
-    turn ratio = sum of the physics yaw in the model's turning direction / sum of the model's |yaw|
+    turn ratio    = sum over steps of the physics yaw in the model's direction / sum of the model's |yaw|
+    net yaw ratio = the same over episodes' net yaws (the heading's: :func:`net_yaw_ratio`)
 
 Below 1, physics turns the body less than the model promised: the controller's heading, and with it
 where it sees the target, drifts from what it learned on (:func:`~.on_policy_report.context_table`).
@@ -31,7 +32,17 @@ from .measures import rollout_physics
 from .on_policy_report import context_table, episode_totals
 from .policy import qtable_policy
 
-__all__ = ["run_turns"]
+__all__ = ["net_yaw_ratio", "run_turns"]
+
+
+def net_yaw_ratio(episodes: list[dict]) -> float | None:
+    """Over episodes, the net yaw physics made in the direction of the model's net yaw for the same steps, over
+    the model's net |yaw| (``None`` where the model's episodes turn under 1 deg in all). A gait whose steps
+    rock the body left and right has a per-step turn ratio near 1 and can still lose its net turn: the
+    heading, and where the robot sees the target, follows the net one."""
+    promised = sum(abs(e["yaw_model_deg"]) for e in episodes)
+    made = sum(e["yaw_physics_deg"] * (1.0 if e["yaw_model_deg"] >= 0 else -1.0) for e in episodes)
+    return round(made / promised, 4) if promised > 1.0 else None
 
 
 def run_turns(results: dict, state: dict, *, model, truth=None, run: str = "", log=None) -> dict:
@@ -39,7 +50,7 @@ def run_turns(results: dict, state: dict, *, model, truth=None, run: str = "", l
     ``results.json``; ``state``: its checkpoint's). ``model``: the model it trained on (its digest must be
     the run's); ``truth``: the physics model a run with active measurement measured with (its pairs come back
     from it: cache hits). Returns ``{"run", "model", "configs": {name: {"table": context_table,
-    "episodes": [episode_totals + "experiment", "side"], "turn_ratio": all steps'}}}``."""
+    "episodes": [episode_totals + "experiment", "side"], "turn_ratio": all steps', "net_yaw_ratio"}}}``."""
     ran_on = results["run"]["transitions"].get("digest")
     if model.digest != ran_on:
         raise ValueError(f"{run or 'the run'} ran on model {ran_on}, this model is {model.digest}: pass the weights "
@@ -81,7 +92,8 @@ def run_turns(results: dict, state: dict, *, model, truth=None, run: str = "", l
                     rows += these
                     episodes.append({"experiment": ids[b], "side": side, **episode_totals(these)})
             table = context_table(rows)
-            out["configs"][name] = {"table": table, "episodes": episodes, "turn_ratio": table["all"]["turn_ratio"]}
+            out["configs"][name] = {"table": table, "episodes": episodes, "turn_ratio": table["all"]["turn_ratio"],
+                                    "net_yaw_ratio": net_yaw_ratio(episodes)}
     finally:
         for env in envs.values():
             env.close()

@@ -335,3 +335,28 @@ def closed_block(fit_run: dict, closed_run: dict) -> str:
     cmp = paired_run_comparison(fit_run, closed_run, labels=labels, same=_without_active, what="active measurement",
                                 seed=fit_run["config"]["seed"])
     return _paired_runs_block(cmp, fit_run, labels, names=("on the fit alone", "exact and closed"))
+
+
+def turns_table(report: dict) -> str:
+    """A moving-target run's final controllers' turning in physics against their training model's word for the
+    same steps (``recipes/controller_turns.py``, :mod:`qdsega_torch.evaluation.run_turns`): per configuration the
+    net yaw per episode in physics and on the model, the net yaw ratio, the per-step turn ratio and the forward
+    ratio."""
+    lines = ["| configuration | episodes | net yaw per episode, physics / the model for the same steps (mean absolute, "
+             "deg) | net yaw ratio | per-step turn ratio | forward ratio |", "|---|---|---|---|---|---|"]
+
+    def num(x):
+        return "n/a" if x is None else f"{x:.2f}"
+
+    for name, r in report["configs"].items():
+        eps = r["episodes"]
+        phys = sum(abs(e["yaw_physics_deg"]) for e in eps) / len(eps)
+        model = sum(abs(e["yaw_model_deg"]) for e in eps) / len(eps)
+        lines.append(f"| {name} | {len(eps)} | {phys:.1f} / {model:.1f} | {num(r['net_yaw_ratio'])} | "
+                     f"{num(r['turn_ratio'])} | {num(r['table']['all']['forward_ratio'])} |")
+    return "\n".join(lines) + (f"\n\nModel `{report['model']['digest']}`; one physics episode per experiment and "
+                                "side (start yaw 0), every step beside the training model's motion for the same pair.")
+
+
+fragment("moving_target-reproduce-refit-16x100-turns",
+         "docs/results/moving_target-reproduce-refit-16x100/turns.json")(turns_table)
