@@ -16,56 +16,38 @@ refused by digest). Writes ``--json`` (default ``<run>/closure.json``).
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
-from envs.transitions.learned import LearnedTransitionModel
 from envs.transitions.measured_model import PostureTransitionModel
 from qdsega_torch.evaluation.closure import close_fixed_target_run
-from qdsega_torch.runs.checkpoint import load_checkpoint
+from qdsega_torch.runs.finished_run import FinishedRunArgs, output_path, read_finished_run, trained_model
 from qdsega_torch.runs.recipe_run import atomic_write_json, host_info, parse_dataclass_args
-from qdsega_torch.runs.run_args import DEFAULT_CACHE_DIR
 
 
 @dataclass
-class Args:
-    """Options of the closure."""
+class Args(FinishedRunArgs):
+    """Options of the closure (a finished fixed-target run without active measurement; output default
+    ``<run>/closure.json``)."""
 
-    run: str
-    """A finished fixed-target run's folder (``results.json`` and ``checkpoint.pt``), without active measurement."""
     rounds: int = 5
     """Closure rounds at most (each: learn again, measure the new paths' unmeasured pairs)."""
-    weights: str | None = None
-    """The learned model's weights the run trained on (default: the shipped weights of the default robot)."""
-    cache_dir: str = DEFAULT_CACHE_DIR
-    """Where the measured pairs are cached (the physics-measured model's store)."""
-    workers: int = 2
-    """Processes measuring pairs in PyBullet."""
-    json: str | None = None
-    """Output file (default ``<run>/closure.json``)."""
 
 
 def main(argv: list[str] | None = None) -> dict:
     args = parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0])
     if args.rounds < 1:
         raise SystemExit(f"--rounds must be >= 1, got {args.rounds}")
-    run = Path(args.run)
-    for name in ("results.json", "checkpoint.pt"):
-        if not (run / name).is_file():
-            raise SystemExit(f"{run}: no {name} (a finished recipes/fixed_target.py run's folder holds both)")
-    model = LearnedTransitionModel.load(args.weights) if args.weights else LearnedTransitionModel.default()
+    results, state = read_finished_run(args.run, recipe="fixed_target.py")
+    model = trained_model(args.weights)
     t0 = time.time()
     with PostureTransitionModel(workers=args.workers, cache_dir=args.cache_dir or None) as truth:
-        results = json.loads((run / "results.json").read_text())
-        state = load_checkpoint(run / "checkpoint.pt", config_fingerprint=None)
-        report = close_fixed_target_run(results, state, model=model, truth=truth, rounds=args.rounds, run=str(run),
+        report = close_fixed_target_run(results, state, model=model, truth=truth, rounds=args.rounds, run=str(args.run),
                                         seed=results["config"]["seed"], log=lambda msg: print(msg, flush=True))
         report["truth_pairs_measured"] = truth.misses
     report["elapsed_s"] = round(time.time() - t0, 1)
     report["host"] = host_info()
-    out = Path(args.json) if args.json else run / "closure.json"
+    out = output_path(args, "closure.json")
     atomic_write_json(out, report)
     for method, r in report["methods"].items():
         before, after, change = r["replay_before"], r["replay"], r["physics_change"]

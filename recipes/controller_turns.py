@@ -14,50 +14,30 @@ reads its measured pairs from ``--cache-dir`` (cache hits). Writes ``--json`` (d
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
-from envs.transitions.learned import LearnedTransitionModel
 from envs.transitions.measured_model import PostureTransitionModel
 from qdsega_torch.evaluation.run_turns import run_turns
-from qdsega_torch.runs.checkpoint import load_checkpoint
+from qdsega_torch.runs.finished_run import FinishedRunArgs, output_path, read_finished_run, trained_model
 from qdsega_torch.runs.recipe_run import atomic_write_json, parse_dataclass_args
-from qdsega_torch.runs.run_args import DEFAULT_CACHE_DIR
 
 
 @dataclass
-class Args:
-    """Options of the turn measurement."""
-
-    run: str
-    """A finished moving-target run's folder (``results.json`` and ``checkpoint.pt``)."""
-    weights: str | None = None
-    """The learned model's weights the run trained on (default: the shipped weights of the default robot)."""
-    cache_dir: str = DEFAULT_CACHE_DIR
-    """Where the run's measured pairs are cached (a run with active measurement)."""
-    workers: int = 1
-    """Processes measuring pairs in PyBullet (only pairs missing from the cache are measured)."""
-    json: str | None = None
-    """Output file (default ``<run>/turns.json``)."""
+class Args(FinishedRunArgs):
+    """Options of the turn measurement (a finished moving-target run; output default ``<run>/turns.json``)."""
 
 
 def main(argv: list[str] | None = None) -> dict:
     args = parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0])
-    run = Path(args.run)
-    for name in ("results.json", "checkpoint.pt"):
-        if not (run / name).is_file():
-            raise SystemExit(f"{run}: no {name} (a finished recipes/moving_target.py run's folder holds both)")
-    model = LearnedTransitionModel.load(args.weights) if args.weights else LearnedTransitionModel.default()
+    results, state = read_finished_run(args.run, recipe="moving_target.py")
+    model = trained_model(args.weights)
     t0 = time.time()
     with PostureTransitionModel(workers=args.workers, cache_dir=args.cache_dir or None) as truth:
-        results = json.loads((run / "results.json").read_text())
-        state = load_checkpoint(run / "checkpoint.pt", config_fingerprint=None)
-        report = run_turns(results, state, model=model, truth=truth, run=str(run),
+        report = run_turns(results, state, model=model, truth=truth, run=str(args.run),
                            log=lambda msg: print(msg, flush=True))
     report["elapsed_s"] = round(time.time() - t0, 1)
-    out = Path(args.json) if args.json else run / "turns.json"
+    out = output_path(args, "turns.json")
     atomic_write_json(out, report)
     for name, r in report["configs"].items():
         eps = r["episodes"]

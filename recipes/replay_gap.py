@@ -18,48 +18,32 @@ shipped ones; a run on other weights is refused by digest). Writes ``--json`` (d
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
-from pathlib import Path
 
-from envs.transitions.learned import LearnedTransitionModel
 from envs.transitions.measured_model import PostureTransitionModel
 from qdsega_torch.evaluation.replay_gap import fixed_target_replay_gap
-from qdsega_torch.runs.checkpoint import load_checkpoint
+from qdsega_torch.runs.finished_run import FinishedRunArgs, output_path, read_finished_run, trained_model
 from qdsega_torch.runs.recipe_run import atomic_write_json, parse_dataclass_args
-from qdsega_torch.runs.run_args import DEFAULT_CACHE_DIR
 
 
 @dataclass
-class Args:
-    """Options of the replay-gap measurement."""
+class Args(FinishedRunArgs):
+    """Options of the replay-gap measurement (a finished fixed-target run; output default ``<run>/replay_gap.json``)."""
 
-    run: str
-    """A finished fixed-target run's folder (``results.json`` and ``checkpoint.pt``)."""
-    weights: str | None = None
-    """The learned model's weights the run trained on (default: the shipped weights of the default robot)."""
-    cache_dir: str = DEFAULT_CACHE_DIR
-    """Where the measured pairs are cached (the physics-measured model's store)."""
     workers: int = 2
     """Processes measuring pairs in PyBullet."""
-    json: str | None = None
-    """Output file (default ``<run>/replay_gap.json``)."""
 
 
 def main(argv: list[str] | None = None) -> dict:
     args = parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0])
-    run = Path(args.run)
-    for name in ("results.json", "checkpoint.pt"):
-        if not (run / name).is_file():
-            raise SystemExit(f"{run}: no {name} (a finished recipes/fixed_target.py run's folder holds both)")
-    model = LearnedTransitionModel.load(args.weights) if args.weights else LearnedTransitionModel.default()
+    results, state = read_finished_run(args.run, recipe="fixed_target.py")
+    model = trained_model(args.weights)
     with PostureTransitionModel(workers=args.workers, cache_dir=args.cache_dir or None) as truth:
-        results = json.loads((run / "results.json").read_text())
-        state = load_checkpoint(run / "checkpoint.pt", config_fingerprint=None)
-        report = fixed_target_replay_gap(results, state, model=model, truth=truth, run=str(run))
+        report = fixed_target_replay_gap(results, state, model=model, truth=truth, run=str(args.run))
         report["truth_pairs_measured"] = truth.misses
-    out = Path(args.json) if args.json else run / "replay_gap.json"
+    out = output_path(args, "replay_gap.json")
     atomic_write_json(out, report)
+
     def num(x):
         return "n/a" if x is None else f"{x:.2f}"
 
