@@ -496,3 +496,29 @@ def _median(values) -> float:
 
 
 fragment("fig2-learned-paper-closure", CLOSURE_PAPER)(closure_table)
+
+
+FIG2_LEARNED_CLOSED_20 = "docs/results/fixed_target-learned-closed-20x100/results.json"
+
+
+@fragment("fig2-learned-closed-20x100", FIG2_LEARNED_CLOSED_20)
+def fig2_learned_closed_run(results: dict) -> str:
+    """A run exact and closed from the start (``--active-exact --active-close``): Fig. 2's statistics on the learned
+    model with its measured pairs, what it measured, and the closed controllers' replay ratios, uncorrected and
+    corrected, against issue 25's aim."""
+    from .fixed_target import METHODS, require
+
+    closure = {m: require(results, f"methods.{m}.closure") for m in METHODS}
+    active = {m: require(results, f"methods.{m}.active") for m in METHODS}
+    ratios = _replay_ratios(results)
+    words = []
+    for m in METHODS:
+        c = require(results, f"methods.{m}.correction")
+        corrected = [p / q for p, q in zip(c["kept_report_gain"], c["kept_model_gain"])]
+        words.append(f"{m}: {active[m]['physics_pairs']:,} physics pairs (cache misses) in {len(active[m]['rounds'])} generations, "
+                     f"{closure[m]['physics_pairs']} more in {len(closure[m]['rounds'])} closure rounds, "
+                     f"{sum(n == 0 for n in closure[m]['open_pairs'])} of {len(closure[m]['open_pairs'])} closed; "
+                     f"replay ratio closed {_aim_words(ratios[m])}; closed and corrected in context "
+                     f"({c['summary']['rounds']} rounds, report episodes) {_aim_words(corrected)}")
+    return (_fig2_learned(results) + "\n\nExact and closed (issue 25's replay aim: mean at least "
+            f"{REPLAY_AIM_MEAN:g}, none below {REPLAY_AIM_LOWEST:g}): " + "; ".join(words) + ".")
