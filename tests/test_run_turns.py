@@ -8,7 +8,6 @@ import dataclasses
 import math
 
 import pytest
-import torch
 
 from envs.task import default_task
 from qdsega_torch.evaluation.run_turns import net_yaw_ratio, run_turns
