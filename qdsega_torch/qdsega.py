@@ -325,10 +325,14 @@ class QDSEGA(TaskHolder):
         controller's. (Active measurement's closure, ``--active-close``: the last generation learned
         again after its paths were measured.)"""
         tables = self.transition_tables()
-        learn(self.q_table, tables["delta"], tables["stuck"], tables["fallen"], self.start_index(),
-              config=self.config.qlearning, task=self.task, generators=self.generators, backend=self.backend,
-              sides=self.sides)
+        self._learn(tables)
         return self.evaluate_greedy(tables)[0]
+
+    def _learn(self, tables):
+        """One generation's Q-learning on ``tables``, in place on :attr:`q_table` (the experiments' generators)."""
+        return learn(self.q_table, tables["delta"], tables["stuck"], tables["fallen"], self.start_index(),
+                     config=self.config.qlearning, task=self.task, generators=self.generators, backend=self.backend,
+                     sides=self.sides)
 
     def greedy_gain(self) -> torch.Tensor:
         """The current controller's greedy gain ``[B]`` on the current model (no learning); sets
@@ -341,11 +345,7 @@ class QDSEGA(TaskHolder):
         t0 = time.perf_counter()
         hits0, misses0 = self.model.hits, self.model.misses
         tables = self.transition_tables()
-        result = learn(
-            self.q_table, tables["delta"], tables["stuck"], tables["fallen"], self.start_index(),
-            config=self.config.qlearning, task=self.task, generators=self.generators, backend=self.backend,
-            sides=self.sides,
-        )
+        result = self._learn(tables)
         gain, usage = self.evaluate_greedy(tables)
         proposal_gain = gain
         if self.config.survival == "best-controller":
