@@ -25,7 +25,7 @@ from ..active_measurement import ActiveConfig, ActiveMeasurement
 from ..qdsega import QDSEGA, QDSEGAConfig
 from ..stats.resampling import mean_ci, paired_permutation_test
 from .measures import physics_gains
-from .replay_gap import check_run_model
+from .replay_gap import check_run_model, floored_ratios
 
 __all__ = ["close_fixed_target_run", "replay_summary"]
 
@@ -33,7 +33,7 @@ __all__ = ["close_fixed_target_run", "replay_summary"]
 def replay_summary(physics: list[float], model: list[float], *, floor: float = 1e-6) -> dict:
     """The physics / model gain ratios of ``B`` controllers (``None`` where the model gain is below
     ``floor``), their mean with its 95 % interval, and the lowest."""
-    ratios = [p / m if abs(m) > floor else None for p, m in zip(physics, model)]
+    ratios = floored_ratios(physics, model, floor=floor)
     kept = [r for r in ratios if r is not None]
     return {"ratio": ratios, **({"mean_ci": mean_ci(kept), "lowest": min(kept)} if kept else {})}
 

@@ -27,6 +27,7 @@ is stuck or fallen) and differs only in how far each step goes.
 
 from __future__ import annotations
 
+import statistics
 from dataclasses import dataclass
 
 import torch
@@ -97,11 +98,14 @@ def pair_exact_gains(population: torch.Tensor, q_table: torch.Tensor, start: tor
 def replay_factors(model_gain, pair_exact_gain, physics_gain, *, floor: float = 1e-6) -> dict[str, list[float | None]]:
     """Per experiment: the replay ratio ``physics / model`` and its two factors, ``pairs / model`` (the pair
     error) and ``physics / pairs`` (the context error); None where a denominator is below ``floor``."""
-    def ratio(a, b):
-        return [None if abs(float(y)) < floor else float(x) / float(y) for x, y in zip(a, b)]
+    return {"replay": floored_ratios(physics_gain, model_gain, floor=floor),
+            "pair_factor": floored_ratios(pair_exact_gain, model_gain, floor=floor),
+            "context_factor": floored_ratios(physics_gain, pair_exact_gain, floor=floor)}
 
-    return {"replay": ratio(physics_gain, model_gain), "pair_factor": ratio(pair_exact_gain, model_gain),
-            "context_factor": ratio(physics_gain, pair_exact_gain)}
+
+def floored_ratios(numerators, denominators, *, floor: float = 1e-6) -> list[float | None]:
+    """``a / b`` element by element; None where ``|b| < floor`` (a gain too small to be a ratio's base)."""
+    return [None if abs(float(b)) < floor else float(a) / float(b) for a, b in zip(numerators, denominators)]
 
 
 def check_run_model(results: dict, model, *, run: str = "") -> None:
@@ -171,8 +175,6 @@ def fixed_target_replay_gap(results: dict, state: dict, *, model, truth, run: st
 
 
 def _median(values) -> float | None:
-    kept = sorted(x for x in values if x is not None)
-    if not kept:
-        return None
-    mid = len(kept) // 2
-    return kept[mid] if len(kept) % 2 else (kept[mid - 1] + kept[mid]) / 2
+    """The median of the values that are not None (None if none are)."""
+    kept = [x for x in values if x is not None]
+    return statistics.median(kept) if kept else None

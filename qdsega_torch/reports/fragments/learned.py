@@ -11,6 +11,8 @@ the training and fidelity code's own formatters, so a document cannot print them
 
 from __future__ import annotations
 
+import statistics
+
 from envs.transitions.fidelity import format_gait_walks
 from envs.transitions.held_out import format_held_out
 from envs.transitions.learned_training import format_error_table
@@ -455,7 +457,7 @@ def closure_table(report: dict) -> str:
         kept = [r for r in summary["ratio"] if r is not None]
         ci = summary["mean_ci"]
         below = sum(r < REPLAY_AIM_LOWEST for r in kept)
-        return (f"{signed_ci(ci['mean'], ci['ci95'], '.2f')}, median {_median(kept):.2f}, lowest "
+        return (f"{signed_ci(ci['mean'], ci['ci95'], '.2f')}, median {statistics.median(kept):.2f}, lowest "
                 f"{summary['lowest']:.2f}; {below} of {len(summary['ratio'])} below {REPLAY_AIM_LOWEST:g}")
 
     methods = require(report, "methods")
@@ -487,12 +489,6 @@ def closure_table(report: dict) -> str:
     return ("\n".join(lines) + f"\n\nModel `{report['model']['digest']}`, at most {report['rounds']} rounds, "
             f"{report['elapsed_s'] / 60:.0f} min on one measuring worker. Proposed minus conventional in full "
             "physics, paired by experiment: " + "; ".join(crossover) + ".")
-
-
-def _median(values) -> float:
-    kept = sorted(values)
-    mid = len(kept) // 2
-    return kept[mid] if len(kept) % 2 else (kept[mid - 1] + kept[mid]) / 2
 
 
 fragment("fig2-learned-paper-closure", CLOSURE_PAPER)(closure_table)
