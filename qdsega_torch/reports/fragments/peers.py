@@ -201,8 +201,7 @@ def moving_physics_steps(run: dict) -> dict:
 
 def _moving_cost(run: dict) -> str:
     steps = moving_physics_steps(run)
-    training = (f"{steps['pairs']:,} measured pairs" if run["model"] == "physics"
-                else f"no physics in training ({run['model']} model)")
+    training = _moving_training(run)
     return (f"| (this QDSEGA run: {run['config']['experiments']} experiments x {run['config']['generations']} "
             f"generations a configuration) | | | | {training} + {steps['evaluation']:,} evaluation + "
             f"{steps['correction']:,} correction steps = {steps['total']:,} for the run, "
@@ -210,8 +209,25 @@ def _moving_cost(run: dict) -> str:
             f"{run['run']['elapsed_s'] / 60:.0f} min | | |")
 
 
-@fragment("peers-moving", PEERS_MOVING, TORCHRL_MOVING, QDSEGA_MOVING, QDSEGA_MOVING_16)
-def peers_moving(peers: dict, torchrl: dict, main: dict, reproduce: dict) -> str:
+def _moving_training(run: dict) -> str:
+    """What a QDSEGA moving-target run's training cost in physics: its measured pairs (the physics-measured
+    model; a run with active measurement adds its own), or none beyond what its fast model was made from."""
+    steps = moving_physics_steps(run)
+    if run["model"] == "physics":
+        return f"{steps['pairs']:,} measured pairs"
+    if run["model"] == "learned":
+        pairs = run["run"]["transitions"].get("pairs")
+        made_from = f"its {pairs:,} training pairs, measured once for every run" if pairs else "its training pairs"
+        return f"no physics in training beyond the learned model's ({made_from})"
+    return f"no physics in training ({run['model']} model)"
+
+
+def _moving_block(peers: dict, torchrl: dict, main: dict, reproduce: dict, *, sweep: float, note: str,
+                  main_label: str) -> str:
+    """Peers, TorchRL PPO and two QDSEGA runs (``reproduce``: a 16 x 100 run, whose references the table shows;
+    ``main``: the default main job) on the moving target's path with sweep ``sweep`` deg, which every source must
+    have (``ValueError`` otherwise; a peers run made before it recorded its task counts as sweep 45, the default
+    then)."""
     budget = peers["budget_physics_steps"]
     lines = ["| method (moving target, adjusted reward) | observation | target side | seeds | physics steps | "
              "Ahead % in full physics [95% CI] | max gain [95% CI] |", "|---|---|---|---|---|---|---|"]
@@ -230,26 +246,36 @@ def peers_moving(peers: dict, torchrl: dict, main: dict, reproduce: dict) -> str
     learners["TorchRL PPO"] = ahead, gains
     lines.append(f"| TorchRL PPO (`recipes/torchrl_ppo.py --env physics`) | posture, target distance and bearing | both | "
                  f"{len(seeds)} | {max(steps):,} a seed at most | {_interval(ahead, 1)} | {_interval(gains)} |")
-    for run, label in ((reproduce, "quasi-static model, 16 x 100"), (main, "the default main job, sweep 45")):
+    config = reproduce["config"]
+    for run, label in ((reproduce, f"{reproduce['model']} model, {config['experiments']} x {config['generations']}"),
+                       (main, main_label)):
         rows, found = _qdsega_moving(run, label)
         lines += rows + [_moving_cost(run)]
         learners.update(found)
     for name, ref in reproduce["references"].items():
         lines.append(f"| reference: {name} | | both | - | - | {ref['ahead']:.1f} | {ref['max_gain']:.2f} |")
+    sweeps = {run["config"]["task"]["sweep_deg"] for run in (main, reproduce)}
+    sweeps |= {p.get("task_config", {}).get("sweep_deg", 45.0) for p in (peers, torchrl)}
+    if sweeps != {sweep}:
+        raise ValueError(f"this comparison is on the sweep-{sweep:g} path; its runs have sweeps {sorted(sweeps)}")
     ranked = sorted(learners, key=lambda n: -mean_ci(learners[n][0])["mean"])
     best, second = ranked[:2]
     test = permutation_test(learners[best][0], learners[second][0])
     oracle = reproduce["references"]["oracle"]["ahead"]
-    sweeps = {run["config"]["task"]["sweep_deg"] for run in (main, reproduce)}
-    if sweeps != {45.0}:
-        raise ValueError(f"peers-moving compares runs on the sweep-45 path; QDSEGA's runs have sweeps {sorted(sweeps)}")
-    lines += ["", MOVING_PATH_NOTE + f" Peers: {budget:,} full-physics steps a seed, their {peers['options']['episodes']} evaluation "
+    lines += ["", note + f" Peers: {budget:,} full-physics steps a seed, their {peers['options']['episodes']} evaluation "
               "episodes included; TorchRL PPO: its frames plus its evaluation episodes. QDSEGA: bootstrap intervals "
-              "over its experiments, as in Tables 1-2; the references as the 16 x 100 run measured them, on its "
-              "episodes.", "",
+              f"over its experiments, as in Tables 1-2; the references as the {config['experiments']} x "
+              f"{config['generations']} run measured them, on its episodes.", "",
               f"Most Ahead: {best} ({mean_ci(learners[best][0])['mean']:.1f} %), then {second} "
               f"({mean_ci(learners[second][0])['mean']:.1f} %): {test['difference']:+.1f} points, two-sample "
               f"permutation test p = {test['p_value']:.4f} ({len(learners[best][0])} against "
               f"{len(learners[second][0])} seeds or experiments); the oracle, which knows the target's path, keeps it "
               f"Ahead {oracle:.1f} %."]
     return "\n".join(lines)
+
+
+@fragment("peers-moving", PEERS_MOVING, TORCHRL_MOVING, QDSEGA_MOVING, QDSEGA_MOVING_16)
+def peers_moving(peers: dict, torchrl: dict, main: dict, reproduce: dict) -> str:
+    """On the moving target's earlier path (sweep 45), where the peers first ran."""
+    return _moving_block(peers, torchrl, main, reproduce, sweep=45.0, note=MOVING_PATH_NOTE,
+                         main_label="the default main job, sweep 45")
