@@ -28,7 +28,7 @@ from ...stats.verdict import HOLDS, evidence, signed_ci, verdict, against_refere
 from ..registry import fragment
 
 __all__ = ["configurations_table", "posture_optimum_row", "same_path", "findings", "target_aware", "correction_block",
-           "start_population_block", "closed_block"]
+           "start_population_block", "closed_block", "corrected_block"]
 
 REFERENCE_ROWS = {"stationary": "stationary", "straight": "straight (fastest gait)", "random": "random postures",
                   "oracle": "oracle (fastest gaits and spins by bearing)"}
@@ -335,6 +335,28 @@ def closed_block(fit_run: dict, closed_run: dict) -> str:
     cmp = paired_run_comparison(fit_run, closed_run, labels=labels, same=_without_active, what="active measurement",
                                 seed=fit_run["config"]["seed"])
     return _paired_runs_block(cmp, fit_run, labels, names=("on the fit alone", "exact and closed"))
+
+
+def _without_correction(config: dict) -> dict:
+    return {k: v for k, v in config.items() if k != "correction"}
+
+
+def corrected_block(fit_run: dict, corrected_run: dict) -> str:
+    """The same run with the in-context correction (``--correction-rounds R``) against the run without it, paired
+    by experiment (:func:`qdsega_torch.stats.run_comparison.paired_run_comparison`), by :func:`_paired_runs_block`.
+    The corrected run's "model" rows are its corrected models'."""
+    labels = ("uncorrected", "corrected")
+    cmp = paired_run_comparison(fit_run, corrected_run, labels=labels, same=_without_correction,
+                                what="the in-context correction", seed=fit_run["config"]["seed"])
+    return _paired_runs_block(cmp, fit_run, labels, names=("without the correction", "with it"))
+
+
+# issue 26: the Tables run of the shipped model with --correction-rounds 3 (its own tables and correction block are
+# its results.md), paired with the same run without the correction
+fragment("moving_target-reproduce-corrected-16x100-transfer",
+         "docs/results/moving_target-reproduce-corrected-16x100/results.json")(transfer)
+fragment("moving_target-correction-16x100", "docs/results/moving_target-reproduce-refit-16x100/results.json",
+         "docs/results/moving_target-reproduce-corrected-16x100/results.json")(corrected_block)
 
 
 def turns_table(report: dict) -> str:
