@@ -163,3 +163,17 @@ def test_two_runs_differing_in_their_active_measurement_compare_only_with_it_nam
         paired_run_comparison(base, other, labels=("fit", "closed"), same=lambda c: c, what="active measurement")
     with pytest.raises(ValueError, match="different labels"):
         paired_run_comparison(base, base, labels=("a", "a"), same=without_active, what="x")
+
+
+def test_the_correction_block_compares_only_runs_that_differ_in_their_correction():
+    from qdsega_torch.reports.fragments.moving_target import corrected_block
+
+    base, other = _run_pair()
+    for c in other["config"]["qdsega"].values():
+        c.pop("start_population")
+    other["config"]["correction"] = {**base["config"]["correction"], "rounds": 3}
+    block = corrected_block(base, other)
+    assert "uncorrected -> corrected" in block and "without the correction, Ahead" in block
+    other["config"]["generations"] = 50
+    with pytest.raises(ValueError, match=r"differ in more than the in-context correction: generations"):
+        corrected_block(base, other)
