@@ -359,6 +359,14 @@ fragment("moving_target-correction-16x100", "docs/results/moving_target-reproduc
          "docs/results/moving_target-reproduce-corrected-16x100/results.json")(corrected_block)
 
 
+# issue 26: the Tables run with --active-exact --active-close 5 (its own tables are its results.md), paired with the
+# run on the fit alone, and where its own model and physics part
+fragment("moving_target-closed-16x100", "docs/results/moving_target-reproduce-refit-16x100/results.json",
+         "docs/results/moving_target-reproduce-closed-16x100/results.json")(closed_block)
+fragment("moving_target-reproduce-closed-16x100-transfer",
+         "docs/results/moving_target-reproduce-closed-16x100/results.json")(transfer)
+
+
 def turns_table(report: dict) -> str:
     """A moving-target run's final controllers' turning in physics against their training model's word for the
     same steps (``recipes/controller_turns.py``, :mod:`qdsega_torch.evaluation.run_turns`): per configuration the
@@ -382,3 +390,5 @@ def turns_table(report: dict) -> str:
 
 fragment("moving_target-reproduce-refit-16x100-turns",
          "docs/results/moving_target-reproduce-refit-16x100/turns.json")(turns_table)
+fragment("moving_target-reproduce-closed-16x100-turns",
+         "docs/results/moving_target-reproduce-closed-16x100/turns.json")(turns_table)

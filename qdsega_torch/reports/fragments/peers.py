@@ -222,9 +222,9 @@ def _moving_training(run: dict) -> str:
     return f"no physics in training ({run['model']} model)"
 
 
-def _moving_block(peers: dict, torchrl: dict, main: dict, reproduce: dict, *, sweep: float, note: str,
+def _moving_block(peers: dict, torchrl: dict | None, main: dict, reproduce: dict, *, sweep: float, note: str,
                   main_label: str) -> str:
-    """Peers, TorchRL PPO and two QDSEGA runs (``reproduce``: a 16 x 100 run, whose references the table shows;
+    """Peers, TorchRL PPO (None: no row) and two QDSEGA runs (``reproduce``: a 16 x 100 run, whose references the table shows;
     ``main``: the default main job) on the moving target's path with sweep ``sweep`` deg, which every source must
     have (``ValueError`` otherwise; a peers run made before it recorded its task counts as sweep 45, the default
     then)."""
@@ -240,12 +240,14 @@ def _moving_block(peers: dict, torchrl: dict, main: dict, reproduce: dict, *, sw
         lines.append(f"| {PEER_NAMES[method]} | {'posture, pose, target' if aware else 'none (open loop)'} | "
                      f"{'both' if aware else 'one per seed'} | {len(results)} | {_steps_range(results)} a seed, "
                      f"{wall:.1f} min | {_interval(ahead, 1)} | {_interval(gains)} |")
-    seeds = torchrl["seeds"]
-    steps = [s["env_steps"] + s["physics"]["episodes"] * EVALUATION_STEPS for s in seeds.values()]
-    ahead, gains = [s["physics"]["ahead"] for s in seeds.values()], [s["physics"]["max_gain"] for s in seeds.values()]
-    learners["TorchRL PPO"] = ahead, gains
-    lines.append(f"| TorchRL PPO (`recipes/torchrl_ppo.py --env physics`) | posture, target distance and bearing | both | "
-                 f"{len(seeds)} | {max(steps):,} a seed at most | {_interval(ahead, 1)} | {_interval(gains)} |")
+    if torchrl is not None:
+        seeds = torchrl["seeds"]
+        steps = [s["env_steps"] + s["physics"]["episodes"] * EVALUATION_STEPS for s in seeds.values()]
+        ahead = [s["physics"]["ahead"] for s in seeds.values()]
+        gains = [s["physics"]["max_gain"] for s in seeds.values()]
+        learners["TorchRL PPO"] = ahead, gains
+        lines.append(f"| TorchRL PPO (`recipes/torchrl_ppo.py --env physics`) | posture, target distance and bearing | "
+                     f"both | {len(seeds)} | {max(steps):,} a seed at most | {_interval(ahead, 1)} | {_interval(gains)} |")
     config = reproduce["config"]
     for run, label in ((reproduce, f"{reproduce['model']} model, {config['experiments']} x {config['generations']}"),
                        (main, main_label)):
@@ -255,7 +257,7 @@ def _moving_block(peers: dict, torchrl: dict, main: dict, reproduce: dict, *, sw
     for name, ref in reproduce["references"].items():
         lines.append(f"| reference: {name} | | both | - | - | {ref['ahead']:.1f} | {ref['max_gain']:.2f} |")
     sweeps = {run["config"]["task"]["sweep_deg"] for run in (main, reproduce)}
-    sweeps |= {p.get("task_config", {}).get("sweep_deg", 45.0) for p in (peers, torchrl)}
+    sweeps |= {p.get("task_config", {}).get("sweep_deg", 45.0) for p in (peers, torchrl) if p is not None}
     if sweeps != {sweep}:
         raise ValueError(f"this comparison is on the sweep-{sweep:g} path; its runs have sweeps {sorted(sweeps)}")
     ranked = sorted(learners, key=lambda n: -mean_ci(learners[n][0])["mean"])
@@ -263,7 +265,8 @@ def _moving_block(peers: dict, torchrl: dict, main: dict, reproduce: dict, *, sw
     test = permutation_test(learners[best][0], learners[second][0])
     oracle = reproduce["references"]["oracle"]["ahead"]
     lines += ["", note + f" Peers: {budget:,} full-physics steps a seed, their {peers['options']['episodes']} evaluation "
-              "episodes included; TorchRL PPO: its frames plus its evaluation episodes. QDSEGA: bootstrap intervals "
+              "episodes included" + ("; TorchRL PPO: its frames plus its evaluation episodes" if torchrl is not None else "")
+              + ". QDSEGA: bootstrap intervals "
               f"over its experiments, as in Tables 1-2; the references as the {config['experiments']} x "
               f"{config['generations']} run measured them, on its episodes.", "",
               f"Most Ahead: {best} ({mean_ci(learners[best][0])['mean']:.1f} %), then {second} "
