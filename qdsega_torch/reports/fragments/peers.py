@@ -37,6 +37,12 @@ MOVING_PATH_NOTE = ("All on the moving target's earlier path (sweep 45 deg at 0.
 """The moving comparison's path: the peers' and TorchRL PPO's runs (made at the sweep-45 default, before their
 results recorded the task) and QDSEGA's two runs share it."""
 QDSEGA_MOVING_16 = "docs/results/moving_target-reproduce-16x100/results.json"
+PEERS_MOVING_60 = "docs/results/peers-moving-sweep60-20k/results.json"
+"""The same peers rerun on the re-derived default path (sweep 60 deg, issue 26); TorchRL PPO not yet."""
+QDSEGA_MOVING_60 = "docs/results/moving_target-default/results.json"
+QDSEGA_MOVING_16_60 = "docs/results/moving_target-reproduce-refit-16x100/results.json"
+MOVING_PATH_NOTE_60 = ("All on the moving target's default path (sweep 60 deg at 0.5 units/step, issue 26); TorchRL PPO "
+                       "has not been rerun on it (its row on the earlier path is in the block below).")
 PEER_NAMES = {"sb3-ppo": "Stable-Baselines3 PPO", "evotorch-ga": "EvoTorch GA, open-loop cycles k = 2..6",
               "torchrl-ppo": "TorchRL PPO"}
 EVALUATION_STEPS = 100
@@ -256,6 +262,11 @@ def _moving_block(peers: dict, torchrl: dict | None, main: dict, reproduce: dict
         learners.update(found)
     for name, ref in reproduce["references"].items():
         lines.append(f"| reference: {name} | | both | - | - | {ref['ahead']:.1f} | {ref['max_gain']:.2f} |")
+    optimum = reproduce.get("posture_optimum", {}).get("physics")
+    if optimum is not None:  # a run made after the posture-only optimum joined the references
+        lines.append(f"| reference: posture-only optimum [ours] (best fixed posture sequence a side, its own "
+                     f"{optimum['episodes']} episodes) | | one per side | - | - | {optimum['ahead']:.1f} | "
+                     f"{optimum['max_gain']:.2f} |")
     sweeps = {run["config"]["task"]["sweep_deg"] for run in (main, reproduce)}
     sweeps |= {p.get("task_config", {}).get("sweep_deg", 45.0) for p in (peers, torchrl) if p is not None}
     if sweeps != {sweep}:
@@ -282,3 +293,10 @@ def peers_moving(peers: dict, torchrl: dict, main: dict, reproduce: dict) -> str
     """On the moving target's earlier path (sweep 45), where the peers first ran."""
     return _moving_block(peers, torchrl, main, reproduce, sweep=45.0, note=MOVING_PATH_NOTE,
                          main_label="the default main job, sweep 45")
+
+
+@fragment("peers-moving-sweep60", PEERS_MOVING_60, QDSEGA_MOVING_60, QDSEGA_MOVING_16_60)
+def peers_moving_sweep60(peers: dict, main: dict, reproduce: dict) -> str:
+    """On the default path (sweep 60): the peers, the default main job and the ``--preset reproduce`` run."""
+    return _moving_block(peers, None, main, reproduce, sweep=60.0, note=MOVING_PATH_NOTE_60,
+                         main_label="the default main job")
