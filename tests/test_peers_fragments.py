@@ -129,3 +129,14 @@ def test_the_fixed_winner_and_qdsega_cost_follow_the_counts():
     experiments = sum(m["experiments"] for m in learned["methods"].values())
     assert f"{pairs / experiments + peers.EVALUATION_STEPS:,.0f} physics steps an experiment" in text
     assert "| Stable-Baselines3 PPO | 4 | 20,000 a seed (budget 20,000) | 1.0 min a seed | 4.00 [" in text
+
+
+def test_the_default_path_block_refuses_a_peers_run_on_another_path_and_names_the_posture_optimum():
+    values = {"sb3-ppo": [20.0, 22.0, 21.0, 23.0], "evotorch-ga": [60.0, 70.0, 65.0, 75.0]}
+    run_60 = _peers("moving", values) | {"task_config": {"sweep_deg": 60.0}}
+    text = peers.peers_moving_sweep60(run_60, _committed(peers.QDSEGA_MOVING_60), _committed(peers.QDSEGA_MOVING_16_60))
+    assert "TorchRL PPO (" not in text and "reference: posture-only optimum [ours]" in text
+    assert text.split("Most Ahead: ")[1].startswith(peers.PEER_NAMES["evotorch-ga"])
+    with pytest.raises(ValueError, match=r"sweep-60 path; its runs have sweeps \[45.0, 60.0\]"):
+        peers.peers_moving_sweep60(_peers("moving", values), _committed(peers.QDSEGA_MOVING_60),
+                                   _committed(peers.QDSEGA_MOVING_16_60))  # recorded no task: the sweep-45 default
