@@ -217,10 +217,10 @@ def _moving_cost(run: dict) -> str:
 
 def _moving_training(run: dict) -> str:
     """What a QDSEGA moving-target run's training cost in physics: its measured pairs (the physics-measured
-    model; a run with active measurement adds its own), or none beyond what its fast model was made from."""
-    steps = moving_physics_steps(run)
+    model), or none beyond what its fast model was made from (a run with active measurement is not counted
+    here: none is shown beside the peers)."""
     if run["model"] == "physics":
-        return f"{steps['pairs']:,} measured pairs"
+        return f"{moving_physics_steps(run)['pairs']:,} measured pairs"
     if run["model"] == "learned":
         pairs = run["run"]["transitions"].get("pairs")
         made_from = f"its {pairs:,} training pairs, measured once for every run" if pairs else "its training pairs"
