@@ -323,8 +323,9 @@ fragment("moving_target-start-population", "docs/results/moving_target-reproduce
          "docs/results/moving_target-reproduce-seeded-16x100/results.json")(start_population_block)
 
 
-def _without_active(config: dict) -> dict:
-    return {k: v for k, v in config.items() if k != "active"}
+def _config_without(key: str):
+    """``config -> config`` less ``key``: the one thing two compared runs may differ in."""
+    return lambda config: {k: v for k, v in config.items() if k != key}
 
 
 def closed_block(fit_run: dict, closed_run: dict) -> str:
@@ -332,13 +333,9 @@ def closed_block(fit_run: dict, closed_run: dict) -> str:
     the final controllers closed) against the run on the fit alone, paired by experiment
     (:func:`qdsega_torch.stats.run_comparison.paired_run_comparison`), by :func:`_paired_runs_block`."""
     labels = ("fit", "closed")
-    cmp = paired_run_comparison(fit_run, closed_run, labels=labels, same=_without_active, what="active measurement",
-                                seed=fit_run["config"]["seed"])
+    cmp = paired_run_comparison(fit_run, closed_run, labels=labels, same=_config_without("active"),
+                                what="active measurement", seed=fit_run["config"]["seed"])
     return _paired_runs_block(cmp, fit_run, labels, names=("on the fit alone", "exact and closed"))
-
-
-def _without_correction(config: dict) -> dict:
-    return {k: v for k, v in config.items() if k != "correction"}
 
 
 def corrected_block(fit_run: dict, corrected_run: dict) -> str:
@@ -346,7 +343,7 @@ def corrected_block(fit_run: dict, corrected_run: dict) -> str:
     by experiment (:func:`qdsega_torch.stats.run_comparison.paired_run_comparison`), by :func:`_paired_runs_block`.
     The corrected run's "model" rows are its corrected models'."""
     labels = ("uncorrected", "corrected")
-    cmp = paired_run_comparison(fit_run, corrected_run, labels=labels, same=_without_correction,
+    cmp = paired_run_comparison(fit_run, corrected_run, labels=labels, same=_config_without("correction"),
                                 what="the in-context correction", seed=fit_run["config"]["seed"])
     return _paired_runs_block(cmp, fit_run, labels, names=("without the correction", "with it"))
 
