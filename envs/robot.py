@@ -41,6 +41,10 @@ PHYSICS_VERSION = 1
 """Bump when the robot's construction or stepping code changes: it is part of the cache key, so
 transitions measured by older code are never reused."""
 
+_CLEAR_OF_GROUND_M = 10.0
+"""Where :meth:`LeggedRobot._restore` lifts the body to empty the contact manifolds: far beyond
+Bullet's contact breaking threshold (0.02 m), so every point is dropped."""
+
 
 @dataclass(frozen=True)
 class RobotConfig:
@@ -299,10 +303,10 @@ class LeggedRobot:
         c, cfg = self.client, self.config
         x, y, yaw = pose
         targets = joint_targets(genes, cfg).reshape(-1)
-        # Restoring the world as it was built (no contact yet) drops every contact manifold and
-        # solver warm start of the last episode, so a reset is canonical: its outcome depends on
-        # (genes, pose) alone (bit-identical to a fresh robot; tests/test_robot.py).
-        c.restoreState(stateId=self._pristine)
+        # Restoring the world as it was built (no contact yet), with the last episode's contact points
+        # cleared first (see _restore), makes a reset canonical: its outcome depends on (genes, pose)
+        # alone, bit-identical to a fresh robot's whatever ran before (tests/test_robot.py).
+        self._restore(self._pristine)
         c.resetBasePositionAndOrientation(
             self.body, [x, y, cfg.standing_height() + 0.002], c.getQuaternionFromEuler([0, 0, yaw])
         )
@@ -394,9 +398,25 @@ class LeggedRobot:
 
     def restore_state(self, state_id: int, genes) -> None:
         """Restore a saved state. Motor commands are not part of a PyBullet state: re-command ``genes``."""
-        self.client.restoreState(stateId=state_id)
+        self._restore(state_id)
         self._genes = np.asarray(genes, dtype=np.int64).copy()
         self._command(self._genes)
+
+    def _restore(self, state_id: int) -> None:
+        """``restoreState`` with no contact point of the present carried into the restored world.
+
+        PyBullet's restoreState writes the contact points the state saved and leaves every other one
+        in place: a state saved with none (the pristine world) keeps the last step's points, and a
+        stale point (a belly contact, say) pushes the next settle. Seen 2026-12-24: source posture
+        745431 settled 6.6 mm apart after the step 412649 -> 15659848 in the same worker, so a pool
+        measured its 8 pairs differently depending on which worker had run what. Lifting the body
+        clear of the ground and running collision detection empties every manifold first, so the
+        restored world holds exactly the saved points, as in a fresh robot.
+        """
+        c = self.client
+        c.resetBasePositionAndOrientation(self.body, [0.0, 0.0, _CLEAR_OF_GROUND_M], [0.0, 0.0, 0.0, 1.0])
+        c.performCollisionDetection()
+        c.restoreState(stateId=state_id)
 
     def remove_state(self, state_id: int) -> None:
         self.client.removeState(state_id)

@@ -21,6 +21,26 @@ def test_reset_is_canonical_after_any_history():
     assert walk(used) == fresh  # bit-identical: no contact or solver state survives a reset
 
 
+def test_reset_is_canonical_after_a_belly_contact_step():
+    # The history found in a main job's worker (2026-12-24): this step ends on the belly, and before
+    # the robot cleared its contact points on restore, the next settle of ``src`` landed 6.6 mm
+    # away from a fresh robot's, because restoreState kept the stale points.
+    from envs.posture import posture_from_index
+    import torch
+
+    genes = lambda i: posture_from_index(torch.tensor(i)).numpy()  # noqa: E731
+    src, dst = genes(745431), genes(3351849)
+    fresh = LeggedRobot()
+    fresh.reset(src)
+    settled, after = fresh.pose(), fresh.step_posture(dst).pose_after
+    used = LeggedRobot()
+    used.reset(genes(412649))
+    assert used.step_posture(genes(15659848)).belly_contact
+    used.reset(src)
+    assert used.pose() == settled
+    assert used.step_posture(dst).pose_after == after
+
+
 def test_cached_settled_state_equals_a_fresh_settle():
     robot = LeggedRobot()
     src = gait_sequence("forward", 2)[1].numpy()

@@ -20,10 +20,11 @@ A pair ``(src, dst)`` is measured as::
 The step always starts from a restored state, even for a single pair, so a pair's
 result is bit-identical whether it is measured alone, together with other
 destinations of its source, in this process or in a worker process, and whatever
-the number of workers (the tests check this; one exception was seen, 2026-12-24: a fresh main job
-beside three other jobs measured the 8 pairs of one source posture differently from two earlier fresh
-runs, every other of 39,638 pairs bit-identical, and settling that source after other histories or
-after the settle cache evicted it gives the earlier value: the cause is not found). ``delta`` is ``(dx, dy, dyaw)``: metres
+the number of workers, and whatever the worker measured before (the tests check this; until
+2026-12-24 it failed in rare histories: PyBullet's restoreState kept contact points the restored state had
+not saved, so a settle after a step that ended on the belly could land millimetres away, and a fresh main
+job beside three other jobs measured the 8 pairs of one source differently; :meth:`LeggedRobot._restore
+<envs.robot.LeggedRobot._restore>` now empties the contact manifolds first). ``delta`` is ``(dx, dy, dyaw)``: metres
 forward and to the left in the body frame of the settled robot at ``src``, and the
 counter-clockwise yaw change in radians; :func:`envs.frames.compose` applies it to a
 world pose. It is computed in float64 and returned as float32.
