@@ -41,6 +41,21 @@ def test_reset_is_canonical_after_a_belly_contact_step():
     assert used.step_posture(dst).pose_after == after
 
 
+def test_a_restore_holds_exactly_the_saved_contact_points():
+    from envs.posture import posture_from_index
+    import torch
+
+    robot = LeggedRobot()
+    state, _ = robot.settled_state(posture_from_index(torch.tensor(412649)).numpy())
+    saved = sorted((p[3], p[4]) for p in robot.client.getContactPoints())
+    robot.step_posture(posture_from_index(torch.tensor(15659848)).numpy())  # ends on the belly
+    assert any(p[3] == -1 for p in robot.client.getContactPoints())
+    robot.restore_state(state, robot.genes)
+    assert sorted((p[3], p[4]) for p in robot.client.getContactPoints()) == saved
+    robot._restore(robot._pristine)  # the world as built saved no contact point
+    assert robot.client.getContactPoints() == ()
+
+
 def test_cached_settled_state_equals_a_fresh_settle():
     robot = LeggedRobot()
     src = gait_sequence("forward", 2)[1].numpy()
