@@ -408,7 +408,7 @@ class LeggedRobot:
         PyBullet's restoreState writes the contact points the state saved and leaves every other one
         in place: a state saved with none (the pristine world) keeps the last step's points, and a
         stale point (a belly contact, say) pushes the next settle. Seen 2026-12-24: source posture
-        745431 settled 6.6 mm apart after the step 412649 -> 15659848 in the same worker, so a pool
+        745431 settled 4.2 mm and 0.4 deg apart after the step 412649 -> 15659848 in the same worker, so a pool
         measured its 8 pairs differently depending on which worker had run what. Lifting the body
         clear of the ground and running collision detection empties every manifold first, so the
         restored world holds exactly the saved points, as in a fresh robot.

@@ -1,9 +1,15 @@
 """The robot's resets are canonical and cached settles are exact."""
 
 import numpy as np
+import torch
 
 from envs.gaits import gait_sequence
+from envs.posture import posture_from_index
 from envs.robot import LeggedRobot, RobotConfig
+
+
+def genes(index):
+    return posture_from_index(torch.tensor(index)).numpy()
 
 
 def walk(robot, steps=6):
@@ -23,12 +29,8 @@ def test_reset_is_canonical_after_any_history():
 
 def test_reset_is_canonical_after_a_belly_contact_step():
     # The history found in a main job's worker (2026-12-24): this step ends on the belly, and before
-    # the robot cleared its contact points on restore, the next settle of ``src`` landed 6.6 mm
-    # away from a fresh robot's, because restoreState kept the stale points.
-    from envs.posture import posture_from_index
-    import torch
-
-    genes = lambda i: posture_from_index(torch.tensor(i)).numpy()  # noqa: E731
+    # the robot cleared its contact points on restore, the next settle of ``src`` landed 4.2 mm and
+    # 0.4 deg away from a fresh robot's, because restoreState kept the stale points.
     src, dst = genes(745431), genes(3351849)
     fresh = LeggedRobot()
     fresh.reset(src)
@@ -42,13 +44,10 @@ def test_reset_is_canonical_after_a_belly_contact_step():
 
 
 def test_a_restore_holds_exactly_the_saved_contact_points():
-    from envs.posture import posture_from_index
-    import torch
-
     robot = LeggedRobot()
-    state, _ = robot.settled_state(posture_from_index(torch.tensor(412649)).numpy())
+    state, _ = robot.settled_state(genes(412649))
     saved = sorted((p[3], p[4]) for p in robot.client.getContactPoints())
-    robot.step_posture(posture_from_index(torch.tensor(15659848)).numpy())  # ends on the belly
+    robot.step_posture(genes(15659848))  # ends on the belly
     assert any(p[3] == -1 for p in robot.client.getContactPoints())
     robot.restore_state(state, robot.genes)
     assert sorted((p[3], p[4]) for p in robot.client.getContactPoints()) == saved
