@@ -58,7 +58,7 @@ def remeasure(cache_dir: str | Path, config: RobotConfig | None = None, *, limit
     bounds = list(zip(starts, np.r_[starts[1:], len(records)]))
     order = np.random.default_rng(seed).permutation(len(bounds))[:limit]
     measurer = TransitionMeasurer(config, workers=1)
-    differing, pairs, worst, t0 = [], 0, 0.0, time.time()
+    differing, pairs, t0 = [], 0, time.time()
     try:
         for i, g in enumerate(order, 1):
             a, b = bounds[g]
@@ -70,7 +70,6 @@ def remeasure(cache_dir: str | Path, config: RobotConfig | None = None, *, limit
             if differ.any():
                 differing.append({"src": int(stored["src"][0]), "pairs": int(b - a), "differ": int(differ.sum()),
                                   "max_abs_delta_diff": float(gap.max())})
-                worst = max(worst, float(gap.max()))
             if log is not None and (i % 100 == 0 or i == len(order)):
                 log(f"{i} of {len(order)} groups, {pairs:,} pairs, {sum(d['differ'] for d in differing)} differ "
                     f"({time.time() - t0:.0f} s)")
@@ -79,5 +78,6 @@ def remeasure(cache_dir: str | Path, config: RobotConfig | None = None, *, limit
     return {
         "cache_dir": str(cache_dir), "digest": config.digest(), "groups": int(len(order)), "pairs": int(pairs),
         "pairs_differ": int(sum(d["differ"] for d in differing)), "groups_differ": len(differing),
-        "max_abs_delta_diff": worst, "differing": differing, "seconds": round(time.time() - t0, 1),
+        "max_abs_delta_diff": max((d["max_abs_delta_diff"] for d in differing), default=0.0),
+        "differing": differing, "seconds": round(time.time() - t0, 1),
     }
