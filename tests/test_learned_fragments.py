@@ -57,3 +57,43 @@ def test_the_replay_aim_is_judged_per_method(committed):
         perfect["methods"][m]["final_physics_gain"] = list(perfect["methods"][m]["final_model_gain"])
     tail = fig2_learned_paper(perfect, walks).split("The physics replay against its aim")[1]
     assert "**met**" in tail and "0 of 200 final controllers below" in tail
+
+
+@pytest.fixture(scope="module")
+def measured_run():
+    """A run exact and closed from the start on the shipped model (20 x 100): the paper-protocol run's layout."""
+    from qdsega_torch.reports.fragments.learned import FIG2_LEARNED_CLOSED_20, GAITS
+
+    return json.loads((ROOT / FIG2_LEARNED_CLOSED_20).read_text()), json.loads((ROOT / GAITS).read_text())
+
+
+def test_the_measured_pairs_report_has_the_pre_registered_thresholds(measured_run):
+    from qdsega_torch.reports.fragments.learned import fig2_measured_paper
+
+    results, walks = measured_run
+    assert model_ceiling_threshold(results, walks, model="learned")[1] == pytest.approx(31.89, abs=5e-3)
+    assert model_ceiling_threshold(results, walks, model="physics")[1] == pytest.approx(36.64, abs=5e-3)
+    with pytest.raises(ValueError, match="model must be one of"):
+        model_ceiling_threshold(results, walks, model="measured")
+    text = fig2_measured_paper(results, walks)
+    for threshold in ("Threshold 38.00 (the paper's)", "Threshold 31.89 (95 % of the learned model's",
+                      "Threshold 36.64 (95 % of the physics-measured model's"):
+        assert threshold in text
+    assert "Neither method's mean curve reaches 38 in 100 generations" in text  # it never did in this run
+    reached = copy.deepcopy(results)
+    reached["fig2"]["methods"]["proposed"]["mean_curve_first_above"] = 90
+    assert "Neither method's mean curve reaches 38" not in fig2_measured_paper(reached, walks)
+
+
+def test_the_measured_pairs_report_judges_closed_and_corrected_replays_apart(measured_run):
+    from qdsega_torch.reports.fragments.learned import fig2_measured_paper
+
+    results, walks = measured_run
+    tail = fig2_measured_paper(results, walks).split("The replay against issue 25's aim")[1]
+    assert tail.count("**not met**") == 4  # closed and corrected, per method: each lowest is below 0.75
+    corrected = copy.deepcopy(results)
+    for m in ("conventional", "proposed"):
+        c = corrected["methods"][m]["correction"]
+        c["kept_report_gain"] = list(c["kept_model_gain"])
+    tail = fig2_measured_paper(corrected, walks).split("The replay against issue 25's aim")[1]
+    assert tail.count("**not met**") == 2 and tail.count("**met**") == 2

@@ -207,9 +207,11 @@ REPLAY_AIM_MEAN, REPLAY_AIM_LOWEST = 0.9, 0.75
 mean at least 0.9 and none below 0.75."""
 
 
-def model_ceiling_threshold(results: dict, walks: dict) -> tuple[float, float]:
-    """``(ceiling, threshold)`` in units: the fastest gait's gain on the learned model, 40 x (its 100-step distance
-    on the learned model) / (the unit's distance, ``config.task.target_distance_m``), and 95 % of it."""
+def model_ceiling_threshold(results: dict, walks: dict, *, model: str = "learned") -> tuple[float, float]:
+    """``(ceiling, threshold)`` in units: the fastest gait's gain on ``model`` (a column of the gaits file:
+    ``"learned"``, or ``"physics"`` for the physics-measured model), 40 x (its 100-step distance on that model) /
+    (the unit's distance, ``config.task.target_distance_m``), and 95 % of it. The gaits file must have walked the
+    run's own learned model."""
     from .fixed_target import require
 
     unit_m = require(results, "config.task.target_distance_m")
@@ -217,8 +219,9 @@ def model_ceiling_threshold(results: dict, walks: dict) -> tuple[float, float]:
     if ran_on != walked:
         raise ValueError(f"the run used learned model {ran_on}, the gaits file walked {walked}: the ceiling must be "
                          "the run's own model's")
-    learned_m = require(walks, "gaits.fastest.learned.forward_m")
-    ceiling = 40.0 * learned_m / unit_m
+    if model not in walks["models"]:
+        raise ValueError(f"model must be one of {sorted(walks['models'])}, got {model!r}")
+    ceiling = 40.0 * require(walks, f"gaits.fastest.{model}.forward_m") / unit_m
     return ceiling, MODEL_CEILING_SHARE * ceiling
 
 
@@ -518,3 +521,48 @@ def fig2_learned_closed_run(results: dict) -> str:
                      f"({c['summary']['rounds']} rounds, report episodes) {_aim_words(corrected)}")
     return (_fig2_learned(results) + "\n\nExact and closed (issue 25's replay aim: mean at least "
             f"{REPLAY_AIM_MEAN:g}, none below {REPLAY_AIM_LOWEST:g}): " + "; ".join(words) + ".")
+
+
+def fig2_measured_paper(results: dict, walks: dict) -> str:
+    """Fig. 2 at the paper's protocol on the learned model with its measured pairs (``--active-exact
+    --active-close``), reported as pre-registered in ``docs/algorithm.md`` ("Fig. 2 at the paper's protocol on
+    measured pairs"): threshold 38 and the two ceilings (95 % of the learned model's and of the physics-measured
+    model's fastest-gait gain), the crossover on the model and in physics, the climb, the replay of the closed and
+    of the closed and corrected controllers against issue 25's aim, the closure, and the physics pairs with their
+    measuring time."""
+    import torch
+
+    from ...stats.fig2 import fig2_summary
+    from .fixed_target import METHODS, require
+
+    ceilings = {name: model_ceiling_threshold(results, walks, model=column)
+                for name, column in (("the learned model's", "learned"), ("the physics-measured model's", "physics"))}
+    curves = {m: torch.tensor(require(results, f"methods.{m}.gain_curves"), dtype=torch.float64) for m in METHODS}
+    thresholds = [_threshold_words(require(results, "fig2"), require(results, "fig2.threshold"), "the paper's")]
+    for name, (ceiling, threshold) in ceilings.items():
+        thresholds.append(_threshold_words(fig2_summary(curves, threshold=threshold), threshold,
+                                           f"{100 * MODEL_CEILING_SHARE:.0f} % of {name} fastest-gait gain, "
+                                           f"{ceiling:.2f}, fixed before the run"))
+    ratios = _replay_ratios(results)
+    measured, replay = [], []
+    for m in METHODS:
+        active, closure = require(results, f"methods.{m}.active"), require(results, f"methods.{m}.closure")
+        seconds = sum(r["measure_s"] for r in active["rounds"]) + sum(r["measure_s"] for r in closure["rounds"])
+        measured.append(f"{m} {active['physics_pairs']:,} pairs in {len(active['rounds'])} generations and "
+                        f"{closure['physics_pairs']:,} in {len(closure['rounds'])} closure rounds, "
+                        f"{seconds / 3600:.2f} h measuring; "
+                        f"{sum(n == 0 for n in closure['open_pairs'])} of {len(closure['open_pairs'])} closed")
+        c = require(results, f"methods.{m}.correction")
+        corrected = [p / q for p, q in zip(c["kept_report_gain"], c["kept_model_gain"])]
+        replay.append(f"{m}: closed {_aim_words(ratios[m])}; closed and corrected in context "
+                      f"({c['summary']['rounds']} rounds, report episodes) {_aim_words(corrected)}")
+    reached = any(require(results, f"fig2.methods.{m}.mean_curve_first_above") for m in METHODS)
+    return "\n".join([
+        _fig2_learned(results), "", _physics_crossover_words(results), "", *"\n\n".join(thresholds).split("\n"),
+        *([] if reached else ["", "Neither method's mean curve reaches 38 in "
+                                  f"{require(results, 'config.generations')} generations; the ceilings are "
+                                  + " and ".join(f"{c:.2f} ({n})" for n, (c, _) in ceilings.items()) + "."]),
+        "", "Physics pairs (cache misses) and the closure: " + "; ".join(measured) + ".",
+        "", f"The replay against issue 25's aim (per-experiment ratio mean at least {REPLAY_AIM_MEAN:g}, none below "
+            f"{REPLAY_AIM_LOWEST:g}): " + "; ".join(replay) + ".",
+    ])
