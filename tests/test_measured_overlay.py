@@ -240,3 +240,46 @@ def test_a_closed_fixed_target_run_reports_the_closed_gains_and_resumes_to_them(
     state = load_checkpoint(out / "checkpoint.pt", config_fingerprint=None)
     for method in results["methods"]:
         assert state["configs"][method]["closure"] == results["methods"][method]["closure"]
+
+
+def test_a_resumed_exact_run_says_it_takes_its_measured_pairs_again_and_ends_where_a_whole_run_does(
+        world, tmp_path, capsys):
+    """The checkpoint holds the measured pairs' keys, not their measurements: a resume asks the truth for them
+    again (physics: the cache, or measured again where the cache was lost) and says so on the progress bar."""
+    import copy
+
+    from qdsega_torch.runs.configuration import ActiveTraining, RunContext, train_configuration
+    from qdsega_torch.runs.recipe_run import Interrupted
+
+    model, truth = world
+    active = ActiveTraining(ActiveConfig(every=1, budget=0, epochs=0, exact=True), truth)
+
+    def context(out, save):
+        return RunContext(script="recipes/fixed_target.py", out=out, checkpoint=out / "checkpoint.pt", save=save,
+                          total=3)
+
+    whole = {"history": [], "qdsega": None}
+    with context(tmp_path / "a", lambda: None) as run:
+        train_configuration(small_config(), model, name="m", experiments=2, seed=1, progress=whole,
+                            writer_dir=tmp_path / "a" / "tb", run=run, active=active)
+    part, saved = {"history": [], "qdsega": None}, []
+
+    def stop():
+        saved.append(copy.deepcopy(part))
+        raise Interrupted("SIGTERM")
+
+    with pytest.raises(SystemExit):
+        with context(tmp_path / "b", stop) as run:
+            train_configuration(small_config(), model, name="m", experiments=2, seed=1, progress=part,
+                                writer_dir=tmp_path / "b" / "tb", run=run, active=active)
+    capsys.readouterr()
+    resumed = saved[0]
+    pairs = len(resumed["active"]["keys"])
+    assert pairs > 0
+    with context(tmp_path / "b", lambda: None) as run:
+        train_configuration(small_config(), model, name="m", experiments=2, seed=1, progress=resumed,
+                            writer_dir=tmp_path / "b" / "tb", run=run, active=active)
+    said = capsys.readouterr()
+    assert f"m: the {pairs:,} measured pairs the checkpoint names" in said.out + said.err
+    assert [h["gain"] for h in resumed["history"]] == [h["gain"] for h in whole["history"]]
+    assert torch.equal(resumed["qdsega"]["q_table"], whole["qdsega"]["q_table"])

@@ -166,6 +166,10 @@ def train_configuration(config: QDSEGAConfig, model, *, name: str, experiments: 
 
         measurement = ActiveMeasurement(active.config, model, PairSource(active.truth), seed=seed)
         if progress.get("active") is not None:
+            pairs = len(progress["active"]["keys"])
+            if pairs:  # a cache that was lost is measured again here, pair by pair: say so, it can take an hour
+                run.bar.write(f"{name}: the {pairs:,} measured pairs the checkpoint names, from the pair cache "
+                              "(measured again in physics where it lacks them)")
             measurement.load_state_dict(progress["active"])
         runner.model = measurement.training_model
     run_generations(runner, name=name, progress=progress, writer_dir=writer_dir, bar=run.bar, save=run.save,
