@@ -22,6 +22,7 @@ import pytest
 import torch
 
 from envs.frames import compose, relative
+from envs.posture import posture_index
 from envs.robot import LeggedRobot, RobotConfig
 from envs.task import is_stuck
 from envs.transitions.measurement import (
@@ -250,6 +251,37 @@ def test_persistent_cache_reload_and_digest_dirs(tmp_path, reference):
     other = PostureTransitionModel(other_cfg, workers=1, cache_dir=tmp_path, private_cache=True)
     assert other.cache_dir == (tmp_path / other_cfg.digest()).resolve() and len(other) == 0
     other.close()
+
+
+def test_a_measurement_stopped_midway_keeps_its_finished_chunks_on_disk(tmp_path, reference, monkeypatch):
+    """A large query is written chunk by chunk (``FLUSH_EVERY_PAIRS``, cut only between source postures): a stop in
+    its third chunk leaves the first two on disk, measured as a whole query measures them."""
+    from envs.transitions import measured_model
+
+    src, dst, ref = reference  # 4 sources x 5 destinations
+    monkeypatch.setattr(measured_model, "FLUSH_EVERY_PAIRS", 5)
+    writer = PostureTransitionModel(workers=1, cache_dir=tmp_path, private_cache=True)
+    measure, calls = writer._measurer.measure, []
+
+    def stopped_in_the_third(keys):
+        calls.append(len(keys))
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return measure(keys)
+
+    monkeypatch.setattr(writer._measurer, "measure", stopped_in_the_third)
+    with pytest.raises(KeyboardInterrupt):
+        writer(src, dst)
+    writer.close()
+    assert calls == [5, 5, 5]  # one source a chunk
+    reader = PostureTransitionModel(workers=1, cache_dir=tmp_path, private_cache=True)
+    assert len(reader) == 10 and len(shards(tmp_path / RobotConfig().digest())) == 2
+    kept = torch.isin(posture_index(src), torch.unique(posture_index(src))[:2])
+    again = reader(src[kept], dst[kept])
+    assert reader.misses == 0
+    for k in KEYS:
+        assert torch.equal(again[k], ref[k][kept]), k
+    reader.close()
 
 
 def test_concurrent_writers_never_clobber_and_reload_sees_them(tmp_path, pop):

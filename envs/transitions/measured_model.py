@@ -45,6 +45,31 @@ from .store import (
 __all__ = ["PostureTransitionModel", "SHARD_MAGIC", "SHARD_VERSION"]
 
 
+FLUSH_EVERY_PAIRS = 4096
+"""A large query is measured in chunks of about this many pairs, each written to ``cache_dir`` as it ends,
+so an interrupted measurement (a stop, a lost machine) keeps what it measured: at 2 workers a chunk is
+a few minutes of physics. Chunks end at a source posture's last pair (a source is settled once)."""
+
+
+def _source_chunks(keys: np.ndarray, size: int) -> list[np.ndarray]:
+    """Sorted unique pair ``keys`` cut into consecutive chunks of at least ``size`` pairs (the last may be
+    smaller), never between two pairs of one source posture::
+
+        keys by source   | a a a | b b | c c c c | d |      size = 4
+        chunks           | a a a   b b | c c c c | d |
+    """
+    if len(keys) == 0:
+        return []
+    sources = keys // NUM_POSTURES
+    last_of_source = np.flatnonzero(np.diff(sources)) + 1  # where a new source begins
+    cuts, start = [], 0
+    for boundary in last_of_source:
+        if boundary - start >= size:
+            cuts.append(boundary)
+            start = boundary
+    return np.split(keys, cuts)
+
+
 # =============================================================================== the model
 _LIVE: "weakref.WeakSet[PostureTransitionModel]" = weakref.WeakSet()
 
@@ -277,8 +302,8 @@ class PostureTransitionModel:
                 if self._dir is not None:
                     self.reload()  # another process sharing cache_dir may have measured some meanwhile
                 todo = todo[self._store.lookup(todo) < 0]  # ... or another thread of this one
-                if len(todo):
-                    measured = self._measure(todo)
+                for chunk in _source_chunks(todo, FLUSH_EVERY_PAIRS):  # a stop loses one chunk at most
+                    measured += self._measure(chunk)
                     self.flush()
             rows = self._store.lookup(keys)
             assert (rows >= 0).all()

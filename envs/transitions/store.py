@@ -12,7 +12,8 @@ needed no measurement, ``misses`` the distinct pairs this model measured.
 
 With ``cache_dir`` the cache persists in ``cache_dir/<digest>/``: ``config.json`` (the
 RobotConfig, for humans) and shard files ``pairs-<pid>-<uuid>-<n>.shard``, one per call
-that measured something. A shard is a 68-byte header (magic ``QDSTRANS``, format
+that measured something (a large call one per chunk of about
+:data:`~envs.transitions.measured_model.FLUSH_EVERY_PAIRS` pairs, so a stop loses one chunk at most). A shard is a 68-byte header (magic ``QDSTRANS``, format
 version, config digest, record count, sha256 of the payload) followed by packed
 records (src index, dst index, float64 delta[3], flags, substeps). Shards are written
 to a temporary file in the same directory, fsynced and ``os.replace``-d into place, with
