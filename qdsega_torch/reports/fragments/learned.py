@@ -556,13 +556,12 @@ def fig2_measured_paper(results: dict, walks: dict) -> str:
         corrected = [p / q for p, q in zip(c["kept_report_gain"], c["kept_model_gain"])]
         replay.append(f"{m}: closed {_aim_words(ratios[m])}; closed and corrected in context "
                       f"({c['summary']['rounds']} rounds, report episodes) {_aim_words(corrected)}")
-    reached = any(require(results, f"fig2.methods.{m}.mean_curve_first_above") for m in METHODS)
-    return "\n".join([
-        _fig2_learned(results), "", _physics_crossover_words(results), "", *"\n\n".join(thresholds).split("\n"),
-        *([] if reached else ["", "Neither method's mean curve reaches 38 in "
-                                  f"{require(results, 'config.generations')} generations; the ceilings are "
-                                  + " and ".join(f"{c:.2f} ({n})" for n, (c, _) in ceilings.items()) + "."]),
-        "", "Physics pairs (cache misses) and the closure: " + "; ".join(measured) + ".",
-        "", f"The replay against issue 25's aim (per-experiment ratio mean at least {REPLAY_AIM_MEAN:g}, none below "
-            f"{REPLAY_AIM_LOWEST:g}): " + "; ".join(replay) + ".",
-    ])
+    paragraphs = [_fig2_learned(results), _physics_crossover_words(results), *thresholds]
+    if not any(require(results, f"fig2.methods.{m}.mean_curve_first_above") for m in METHODS):
+        paragraphs.append(f"Neither method's mean curve reaches 38 in {require(results, 'config.generations')} "
+                          "generations; the ceilings are "
+                          + " and ".join(f"{c:.2f} ({n})" for n, (c, _) in ceilings.items()) + ".")
+    paragraphs += ["Physics pairs (cache misses) and the closure: " + "; ".join(measured) + ".",
+                   f"The replay against issue 25's aim (per-experiment ratio mean at least {REPLAY_AIM_MEAN:g}, none "
+                   f"below {REPLAY_AIM_LOWEST:g}): " + "; ".join(replay) + "."]
+    return "\n\n".join(paragraphs)
