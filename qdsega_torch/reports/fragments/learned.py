@@ -6,7 +6,9 @@ shipped model on held-out pairs of random postures; ``learned_model-f78791bd/`` 
 --compare``: the split by posture, the held-out error of every variant beside the quasi-static model
 and the training mean, the shipped weights) and ``docs/results/learned_model/gaits.json``
 (``recipes/fidelity.py --gaits``: the named gaits on every model and in full physics). The tables are
-the training and fidelity code's own formatters, so a document cannot print them differently.
+the training and fidelity code's own formatters, so a document cannot print them differently. The Fig. 2 blocks
+read the learned-model runs' ``results.json`` under ``docs/results/fixed_target-learned-*/`` (each block names its
+run), the last of them the paper's protocol on measured pairs (``fixed_target-learned-exact-paper-100x200``).
 """
 
 from __future__ import annotations
@@ -523,6 +525,12 @@ def fig2_learned_closed_run(results: dict) -> str:
             f"{REPLAY_AIM_MEAN:g}, none below {REPLAY_AIM_LOWEST:g}): " + "; ".join(words) + ".")
 
 
+FIG2_LEARNED_EXACT_PAPER = "docs/results/fixed_target-learned-exact-paper-100x200/results.json"
+"""The paper's protocol exact and closed (``--active-exact --active-close 5``, 100 x 200), its analysis pre-registered
+in ``docs/algorithm.md``; reported against the gaits of the model it ran on (``GAITS``)."""
+
+
+@fragment("fig2-learned-exact-paper", FIG2_LEARNED_EXACT_PAPER, GAITS)
 def fig2_measured_paper(results: dict, walks: dict) -> str:
     """Fig. 2 at the paper's protocol on the learned model with its measured pairs (``--active-exact
     --active-close``), reported as pre-registered in ``docs/algorithm.md`` ("Fig. 2 at the paper's protocol on
