@@ -487,6 +487,34 @@ def test_workers_from_an_unguarded_script_fail_at_once_saying_what_to_do(tmp_pat
     assert 'if __name__ == "__main__":' in done.stderr and "workers=1" in done.stderr
 
 
+def _ignores_sigint(pid: int) -> bool:
+    """From ``/proc/<pid>/status``: whether the process ignores SIGINT (bit 2 - 1 of the SigIgn mask)."""
+    import signal
+
+    with open(f"/proc/{pid}/status") as f:
+        mask = next(int(line.split()[1], 16) for line in f if line.startswith("SigIgn:"))
+    return bool(mask >> (signal.SIGINT - 1) & 1)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="reads the signal masks from /proc")
+def test_start_returns_once_every_worker_has_started_and_ignores_ctrl_c():
+    """A Ctrl-C right after ``start()`` must find every worker past its initializer, else the one still
+    starting dies of it and breaks the pool (the ctrl-c test below failed so under load): ``start()`` waits for
+    an answer from each of the ``workers`` processes, and each of them ignores SIGINT."""
+    from envs.transitions.measurement import TransitionMeasurer
+
+    measurer = TransitionMeasurer(RobotConfig(), workers=3)
+    try:
+        measurer.start()
+        pids = measurer.worker_pids
+        assert len(pids) == 3 and os.getpid() not in pids
+        assert all(_ignores_sigint(pid) for pid in pids)
+    finally:
+        measurer.close()
+    assert measurer.worker_pids == frozenset()
+
+
 @pytest.mark.slow
 def test_ctrl_c_to_the_process_group_leaves_the_measurement_workers_running(tmp_path):
     """Ctrl-C reaches every process of the foreground group. The recipes turn it into "stop at the

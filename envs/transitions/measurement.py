@@ -126,16 +126,26 @@ _WORKER_ROBOT: LeggedRobot | None = None
 
 def _worker_init(config: RobotConfig, run_pid: int | None = None, run_start_time: str | None = None) -> None:
     global _WORKER_ROBOT
+    # Ctrl-C reaches the whole foreground process group; the parent decides when to stop (the
+    # recipes finish the generation and checkpoint), and a worker killed by it would break the pool.
+    # First, so that no wait below can be cut by it: starting the lifeline thread waits for the thread, and a
+    # Ctrl-C there killed a worker under load (the pool broke; the ctrl-c test saw it in CI).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if run_pid is not None:
         arm_worker(run_pid, run_start_time)  # end with the run, whatever signal ended it
-    # Ctrl-C reaches the whole foreground process group; the parent decides when to stop (the
-    # recipes finish the generation and checkpoint), and a worker killed by it would break the pool
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _WORKER_ROBOT = LeggedRobot(config)
 
 
-def _worker_ping() -> int:
+def _worker_ping(hold_s: float = 0.0) -> int:
+    # holding the answer a moment hands the next ping to another worker, so that a round of pings reaches
+    # workers still in their initializer instead of being answered by the first one ready
+    time.sleep(hold_s)
     return os.getpid()
+
+
+_PING_HOLD_S = 0.05
+_START_TIMEOUT_S = 600.0
+"""How long :meth:`TransitionMeasurer.start` waits for every worker to answer (each builds a robot first)."""
 
 
 def _worker_measure(src: np.ndarray, dsts: np.ndarray):
@@ -304,20 +314,33 @@ class TransitionMeasurer:
         self.workers = workers
         self._robot: LeggedRobot | None = None
         self._pool: _cf.ProcessPoolExecutor | None = None
+        self.worker_pids: frozenset[int] = frozenset()
+        """The pool's processes, once :meth:`start` has seen each answer (empty before, and with ``workers=1``)."""
 
     def start(self) -> None:
-        """Create the robot (workers=1) or the pool with every worker's robot (workers >= 2) now."""
+        """Create the robot (workers=1) or the pool with every worker's robot (workers >= 2) now.
+
+        Returns when every worker has answered a ping, so has run its initializer (its robot built, Ctrl-C
+        ignored): the pool starts its processes one a submit and one ready worker can answer all of a
+        round's pings, so rounds go on until ``workers`` distinct processes have answered. The answering
+        processes are :attr:`worker_pids`."""
         if self.workers == 1:
             self._local_robot()
             return
         pool = self._get_pool()
+        answered: set[int] = set()
+        deadline = time.monotonic() + _START_TIMEOUT_S
         try:
-            futures = [pool.submit(_worker_ping) for _ in range(self.workers)]
-            for f in futures:
-                f.result()
+            while len(answered) < self.workers:
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"{self.workers - len(answered)} of {self.workers} transition-model workers "
+                                       f"did not start within {_START_TIMEOUT_S:.0f} s")
+                futures = [pool.submit(_worker_ping, _PING_HOLD_S) for _ in range(self.workers)]
+                answered.update(f.result() for f in futures)
         except BrokenProcessPool as exc:
-            self._pool = None
+            self._pool, self.worker_pids = None, frozenset()
             raise RuntimeError(_BROKEN_POOL_HINT) from exc
+        self.worker_pids = frozenset(answered)
 
     def measure(self, keys: np.ndarray) -> MeasuredPairs:
         """Measure the (sorted, unique) pair keys."""
@@ -345,7 +368,7 @@ class TransitionMeasurer:
                     worker_seconds += res[4]
                     worker_cpu_seconds += res[5]
             except BrokenProcessPool as exc:
-                self._pool = None
+                self._pool, self.worker_pids = None, frozenset()
                 raise RuntimeError(_BROKEN_POOL_HINT) from exc
         out_keys, out_delta, out_flags, out_sub = [], [], [], []
         for s, d, settled, after, flags, substeps in results:
@@ -361,7 +384,7 @@ class TransitionMeasurer:
         """Shut the pool down and free the in-process robot. Idempotent."""
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+            self._pool, self.worker_pids = None, frozenset()
         if self._robot is not None:
             self._robot.close()
             self._robot = None
