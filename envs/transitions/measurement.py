@@ -338,7 +338,7 @@ class TransitionMeasurer:
                 futures = [pool.submit(_worker_ping, _PING_HOLD_S) for _ in range(self.workers)]
                 answered.update(f.result() for f in futures)
         except BrokenProcessPool as exc:
-            self._pool, self.worker_pids = None, frozenset()
+            self._forget_pool()
             raise RuntimeError(_BROKEN_POOL_HINT) from exc
         self.worker_pids = frozenset(answered)
 
@@ -368,7 +368,7 @@ class TransitionMeasurer:
                     worker_seconds += res[4]
                     worker_cpu_seconds += res[5]
             except BrokenProcessPool as exc:
-                self._pool, self.worker_pids = None, frozenset()
+                self._forget_pool()
                 raise RuntimeError(_BROKEN_POOL_HINT) from exc
         out_keys, out_delta, out_flags, out_sub = [], [], [], []
         for s, d, settled, after, flags, substeps in results:
@@ -384,10 +384,14 @@ class TransitionMeasurer:
         """Shut the pool down and free the in-process robot. Idempotent."""
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool, self.worker_pids = None, frozenset()
+            self._forget_pool()
         if self._robot is not None:
             self._robot.close()
             self._robot = None
+
+    def _forget_pool(self) -> None:
+        # a broken or shut pool: the next call makes a new one, whose workers start() has not seen
+        self._pool, self.worker_pids = None, frozenset()
 
     def _local_robot(self) -> LeggedRobot:
         if self._robot is None:
