@@ -59,6 +59,7 @@ class LeggedRobotEnv(EnvBase, TaskHolder):
         device: torch.device | str | None = None,
         gui: bool = False,
         render_mode: str | None = None,
+        heading_frame: str = "world",
     ):
         self.options = make_options(max_steps, start_posture)
         self.robot_config = robot_config or RobotConfig()
@@ -68,7 +69,8 @@ class LeggedRobotEnv(EnvBase, TaskHolder):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         super().__init__(device=device or "cpu", batch_size=torch.Size([]))
         self.render_mode = render_mode
-        self.robot = LeggedRobot(self.robot_config, gui=gui)
+        self.robot = LeggedRobot(self.robot_config, gui=gui, heading_frame=heading_frame)
+        self.heading_frame = heading_frame
         self._start = torch.tensor(self.options.start_posture, dtype=torch.int64)
         build_specs(self)
         self._state: dict[str, torch.Tensor] = {}

@@ -189,12 +189,51 @@ class StepInfo:
     fallen: bool
 
 
-class LeggedRobot:
-    """One robot in its own PyBullet client (``BulletClient``), headless unless ``gui=True``."""
+HEADING_FRAMES = ("world", "body")
+"""Where the simulated robot faces between posture steps (:class:`LeggedRobot` ``heading_frame``)."""
 
-    def __init__(self, config: RobotConfig | None = None, *, gui: bool = False):
+
+def _compose2(pose, delta) -> tuple[float, float, float]:
+    """Planar ``pose`` moved by the ``delta`` given in its frame (float64 math, as ``envs.frames.compose``)."""
+    x, y, yaw = pose
+    dx, dy, dyaw = delta
+    c, s = math.cos(yaw), math.sin(yaw)
+    return (x + c * dx - s * dy, y + s * dx + c * dy, math.atan2(math.sin(yaw + dyaw), math.cos(yaw + dyaw)))
+
+
+def _inverse2(pose) -> tuple[float, float, float]:
+    x, y, yaw = pose
+    c, s = math.cos(yaw), math.sin(yaw)
+    return (-(c * x + s * y), s * x - c * y, -yaw)
+
+
+class LeggedRobot:
+    """One robot in its own PyBullet client (``BulletClient``), headless unless ``gui=True``.
+
+    ``heading_frame`` [ours]: PyBullet's contact friction is not rotation invariant (its two friction
+    directions per contact are the world's x and y, solved apart: :mod:`envs.transitions.heading`), so the
+    same steps walk differently facing 0 and 45 deg, and a straight gait veers toward the nearest world
+    axis. ``"world"`` (the default) simulates the robot where it is. ``"body"`` uses the plane's symmetry
+    instead: every reset settles facing +x at the origin and after every posture step the simulated body
+    is turned back to face +x about its centre (velocities turned with it; joints are relative and stay),
+    while :meth:`pose` and :class:`StepInfo` report the pose in the world the robot walks, composed from
+    the simulated motion. Every step then happens facing where a measured pair is measured, and the
+    robot's world heading no longer changes what its steps do::
+
+        world frame   sim faces 0, 2.1, 4.2, ... deg (a spin)   friction axes turn against the body
+        body frame    sim faces 0 -> 2.1 | 0 -> 2.1 | ...        the same friction every step
+
+    The body frame changes no single step measured from a settle (the measured pairs are identical);
+    it changes episodes of more than one step, so every result that uses it must name it.
+    """
+
+    def __init__(self, config: RobotConfig | None = None, *, gui: bool = False, heading_frame: str = "world"):
         if _p is None:  # pragma: no cover
             raise ImportError("pybullet is required for the physics robot") from _IMPORT_ERROR
+        if heading_frame not in HEADING_FRAMES:
+            raise ValueError(f"heading_frame must be one of {HEADING_FRAMES}, got {heading_frame!r}")
+        self.heading_frame = heading_frame
+        self._frame = (0.0, 0.0, 0.0)  # body frame: the world pose of the simulation's origin
         self.config = config or RobotConfig()
         self.config.validate()
         mode = _p.GUI if gui else _p.DIRECT
@@ -302,6 +341,9 @@ class LeggedRobot:
         ``settle_substeps`` physics steps under position control."""
         c, cfg = self.client, self.config
         x, y, yaw = pose
+        if self.heading_frame == "body":  # settle canonically at the origin; the world pose is the frame's
+            self._frame = (float(x), float(y), float(yaw))
+            x, y, yaw = 0.0, 0.0, 0.0
         targets = joint_targets(genes, cfg).reshape(-1)
         # Restoring the world as it was built (no contact yet), with the last episode's contact points
         # cleared first (see _restore), makes a reset canonical: its outcome depends on (genes, pose)
@@ -352,7 +394,29 @@ class LeggedRobot:
             n += 1
             if n >= cfg.min_substeps and (n - cfg.min_substeps) % cfg.rest_check_every == 0 and self._at_rest(targets):
                 break
-        return StepInfo(before, self.pose(), n, self.belly_contact(), self.fallen())
+        info = StepInfo(before, self.pose(), n, self.belly_contact(), self.fallen())
+        if self.heading_frame == "body":
+            self._face_forward()
+        return info
+
+    def _face_forward(self) -> None:
+        """Body frame: turn the simulated body about its centre to face +x (base velocities turned with it)
+        and move the frame so that :meth:`pose` is unchanged."""
+        c = self.client
+        pos, orn = c.getBasePositionAndOrientation(self.body)
+        lin, ang = c.getBaseVelocity(self.body)
+        sim = self._sim_pose()
+        world = _compose2(self._frame, sim)
+        yaw = sim[2]
+        cy, sy = math.cos(-yaw), math.sin(-yaw)
+        _, turned = c.multiplyTransforms([0, 0, 0], c.getQuaternionFromEuler([0, 0, -yaw]), [0, 0, 0], orn)
+
+        def turn(v):
+            return [cy * v[0] - sy * v[1], sy * v[0] + cy * v[1], v[2]]
+
+        c.resetBasePositionAndOrientation(self.body, pos, turned)
+        c.resetBaseVelocity(self.body, turn(lin), turn(ang))
+        self._frame = _compose2(world, _inverse2(self._sim_pose()))
 
     def _at_rest(self, targets: np.ndarray) -> bool:
         cfg = self.config
@@ -369,7 +433,11 @@ class LeggedRobot:
         return self._genes.copy()
 
     def pose(self) -> tuple[float, float, float]:
-        """Planar pose of the body centre: (x, y, yaw) in the world frame."""
+        """Planar pose of the body centre: (x, y, yaw) in the world frame (the body frame's world: see the class)."""
+        sim = self._sim_pose()
+        return sim if self.heading_frame == "world" else _compose2(self._frame, sim)
+
+    def _sim_pose(self) -> tuple[float, float, float]:
         pos, orn = self.client.getBasePositionAndOrientation(self.body)
         return (pos[0], pos[1], _quat_to_yaw(orn))
 
@@ -397,7 +465,10 @@ class LeggedRobot:
         return self.client.saveState()
 
     def restore_state(self, state_id: int, genes) -> None:
-        """Restore a saved state. Motor commands are not part of a PyBullet state: re-command ``genes``."""
+        """Restore a saved state. Motor commands are not part of a PyBullet state: re-command ``genes``. A
+        state is the simulation's: in the body frame the restored robot's world is the simulation's (the
+        saved states here are settles at the origin, :meth:`settled_state`)."""
+        self._frame = (0.0, 0.0, 0.0)
         self._restore(state_id)
         self._genes = np.asarray(genes, dtype=np.int64).copy()
         self._command(self._genes)
@@ -424,7 +495,7 @@ class LeggedRobot:
     def render(self, width: int = 320, height: int = 240, target_xy: tuple[float, float] | None = None) -> np.ndarray:
         """An HxWx3 uint8 frame from TinyRenderer (works headless), camera following the body."""
         c = self.client
-        x, y, yaw = self.pose()
+        x, y, yaw = self._sim_pose()  # the camera follows the simulated body (in the body frame it faces +x)
         view = c.computeViewMatrixFromYawPitchRoll(
             cameraTargetPosition=[x, y, 0.05], distance=1.2, yaw=math.degrees(yaw) - 90 + 35,
             pitch=-35, roll=0, upAxisIndex=2,

@@ -67,6 +67,16 @@ turn), for every model and controller group, with each episode's physics and mod
     python recipes/fidelity.py --trade-off --variants "default;substeps=30;substeps=45;global_cfm=8e-3"
     python recipes/fidelity.py --held-out --workers 2 --json docs/results/fidelity-held-out.json
 
+``--history`` walks the named gaits by *order-k physics* (:mod:`envs.transitions.history`: each step after a
+settle ``k`` postures back, ``--history-orders``; and settled where full physics faced,
+``--history-heading-orders``), beside full physics: how much history and world heading a model needs to walk
+what physics walks. ``--heading`` walks the named gaits in full physics from settles facing several world
+headings and measures ``--heading-pairs`` random pairs facing each (:mod:`envs.transitions.heading`): PyBullet's
+friction is not rotation invariant.
+
+    python recipes/fidelity.py --history --json docs/results/learned_model/history.json
+    python recipes/fidelity.py --heading --json docs/results/learned_model/heading.json
+
 ``--held-out`` measures, in a cache of its own (``--held-out-cache-dir``, which no run trains on), the
 ``n x n`` tables of ``--held-out-populations`` random populations (generation-1-like; seed
 ``--held-out-seed``) in physics, and reports each model's error on those pairs of unseen postures, its
@@ -79,10 +89,11 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from envs.robot import RobotConfig
+from envs.robot import HEADING_FRAMES, RobotConfig
 from envs.transitions.fidelity_report import CANONICAL_GAITS, format_report
 from envs.transitions.fidelity_trade_off import DEFAULT_VARIANTS, format_trade_off, parse_variants, trade_off
 from envs.transitions.held_out import HELD_OUT_SEED
+from envs.transitions.history import HEADING_ORDERS, HISTORY_ORDERS
 from envs.transitions.models import check_model_kind, make_transition_model
 from qdsega_torch.evaluation.fidelity import fidelity_report
 from qdsega_torch.evaluation.on_policy_report import ON_POLICY_DEFAULTS, format_on_policy, on_policy_report
@@ -134,7 +145,8 @@ class Args:
     gait_models: str = "physics,quasi-static,learned"
     """Gaits: the transition models (comma-separated names) walked beside full physics."""
     oracle_episodes: int = ON_POLICY_DEFAULTS["oracle_episodes"]
-    """On-policy: oracle episodes on the moving target in physics (sides left, right, ..., seeded start yaws; 0 = none)."""
+    """On-policy and heading: oracle episodes on the moving target in physics (sides left, right, ..., seeded start
+    yaws; 0 = none); with ``--heading`` each step's pair is measured facing +x and facing where the robot faced."""
     held_out: bool = False
     """Instead of the fidelity report: the models' error on held-out pairs of random postures, measured in
     physics in ``--held-out-cache-dir``."""
@@ -146,6 +158,21 @@ class Args:
     """Held-out: where the held-out pairs are measured and kept (apart from any run's cache)."""
     held_out_models: str = "quasi-static,learned"
     """Held-out: the models compared (comma-separated names; the quasi-static one is always included)."""
+    history: bool = False
+    """Instead of the fidelity report: the named gaits walked ``--steps`` steps by order-k physics (each step
+    after a settle k postures back) beside full physics (``envs.transitions.history``)."""
+    history_orders: str = ",".join(str(k) for k in HISTORY_ORDERS)
+    """History: the orders k walked settled facing +x (comma-separated ints >= 1; 1 = the measured pair)."""
+    history_heading_orders: str = ",".join(str(k) for k in HEADING_ORDERS)
+    """History: the orders k walked settled facing where full physics faced (comma-separated; empty = none)."""
+    heading_frame: str = "world"
+    """History: the physics robot's heading frame (``envs.robot.HEADING_FRAMES``): ``world`` (PyBullet as it is) or
+    ``body`` (turned back to face +x after every step, so its world heading changes nothing)."""
+    heading: bool = False
+    """Instead of the fidelity report: the named gaits in full physics from settles facing several world
+    headings, and random pairs measured facing each (``envs.transitions.heading``)."""
+    heading_pairs: int = 400
+    """Heading: random pairs of random postures measured facing each of ``PAIR_HEADINGS_DEG``."""
 
     def validate(self) -> "Args":
         if self.steps < 1:
@@ -154,8 +181,13 @@ class Args:
             raise ValueError(f"--random-walks must be >= 0, got {self.random_walks}")
         if self.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {self.workers}")
-        if self.on_policy + self.trade_off + self.gaits + self.held_out > 1:
-            raise ValueError("choose one of --on-policy, --trade-off, --gaits and --held-out")
+        if self.on_policy + self.trade_off + self.gaits + self.held_out + self.history + self.heading > 1:
+            raise ValueError("choose one of --on-policy, --trade-off, --gaits, --held-out, --history and --heading")
+        self.orders(), self.heading_orders()
+        if self.heading_frame not in HEADING_FRAMES:
+            raise ValueError(f"--heading-frame must be one of {HEADING_FRAMES}, got {self.heading_frame!r}")
+        if self.heading_pairs < 1:
+            raise ValueError(f"--heading-pairs must be >= 1, got {self.heading_pairs}")
         if self.held_out_populations < 1:
             raise ValueError(f"--held-out-populations must be >= 1, got {self.held_out_populations}")
         for kind in self.held_out_kinds():
@@ -173,6 +205,22 @@ class Args:
         if self.oracle_episodes < 0:
             raise ValueError(f"--oracle-episodes must be >= 0, got {self.oracle_episodes}")
         return self
+
+    @staticmethod
+    def _ints(text: str, option: str) -> list[int]:
+        try:
+            values = [int(k) for k in text.split(",") if k.strip()]
+        except ValueError:
+            raise ValueError(f"--{option} must be comma-separated ints >= 1, got {text!r}") from None
+        if any(k < 1 for k in values):
+            raise ValueError(f"--{option} must be comma-separated ints >= 1, got {text!r}")
+        return values
+
+    def orders(self) -> list[int]:
+        return self._ints(self.history_orders, "history-orders")
+
+    def heading_orders(self) -> list[int]:
+        return self._ints(self.history_heading_orders, "history-heading-orders")
 
     def held_out_kinds(self) -> list[str]:
         kinds = [k.strip() for k in self.held_out_models.split(",") if k.strip()]
@@ -238,6 +286,51 @@ def main(argv=None) -> dict:
             for model in models.values():
                 model.close()
         print(format_held_out(out))
+    elif args.history or args.heading:
+        from envs.gaits import GAITS
+        from envs.robot import LeggedRobot
+
+        robot = LeggedRobot(RobotConfig(), heading_frame=args.heading_frame if args.history else "world")
+        log = lambda s: print(s, file=sys.stderr)  # noqa: E731
+        try:
+            if args.history:
+                from envs.transitions.history import format_history_walks, history_walks
+
+                table = history_walks(robot, list(GAITS), steps=args.steps, orders=args.orders(),
+                                      heading_orders=args.heading_orders(), log=log)
+                out = {"steps": args.steps, "heading_frame": args.heading_frame, "orders": args.orders(),
+                       "heading_orders": args.heading_orders(), "gaits": table}
+                print(format_history_walks(table, steps=args.steps))
+            else:
+                from envs.transitions.heading import (
+                    format_heading_walks, format_pair_heading_errors, heading_walks, pair_heading_errors, random_pairs,
+                )
+                from qdsega_torch.evaluation.heading_turns import format_oracle_turns, oracle_turns
+
+                body = LeggedRobot(RobotConfig(), heading_frame="body")
+                try:
+                    walks = {frame: heading_walks(r, list(GAITS), steps=args.steps)
+                             for frame, r in (("world", robot), ("body", body))}
+                    log("heading: gaits walked in both frames")
+                    src, dst = random_pairs(args.heading_pairs, seed=args.seed)
+                    pairs = pair_heading_errors(robot, src, dst)
+                    log("heading: pairs measured")
+                    out = {"steps": args.steps, "gaits": walks, "pairs": pairs, "seed": args.seed}
+                    text = "\n\n".join([format_heading_walks(walks["world"], steps=args.steps),
+                                          format_heading_walks(walks["body"], steps=args.steps),
+                                          format_pair_heading_errors(pairs)])
+                    if args.oracle_episodes:
+                        out["oracle_turns"] = {
+                            "world": oracle_turns(robot, episodes=args.oracle_episodes, seed=args.seed, log=log),
+                            "body": oracle_turns(body, episodes=args.oracle_episodes, seed=args.seed,
+                                                 models=["pair", "order 2"], log=log)}
+                        text += "".join("\n\n" + format_oracle_turns(r) for r in out["oracle_turns"].values())
+                finally:
+                    body.close()
+                print(text)
+        finally:
+            robot.close()
+        out["robot_config"] = RobotConfig().to_dict()
     elif args.trade_off:
         variants = parse_variants(args.variants)
         print(f"trade-off: {len(variants)} variants x {len(CANONICAL_GAITS)} gaits x {args.steps} steps",

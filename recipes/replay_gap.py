@@ -14,6 +14,13 @@ The run's folder must hold its ``checkpoint.pt`` (``recipes/fixed_target.py`` wr
 ``docs/results`` folders do not carry it); the weights must be the model the run trained on (default: the
 shipped ones; a run on other weights is refused by digest). Writes ``--json`` (default
 ``<run>/replay_gap.json``).
+
+``--heading-frames`` instead replays every final controller in full physics in both of the robot's heading
+frames (``envs.robot.LeggedRobot``: ``world``, PyBullet as it is, which must repeat the run's recorded replay,
+and ``body``, turned back to face +x after every step so that the world heading changes nothing;
+``qdsega_torch.evaluation.replay_gap.heading_frame_replays``) and writes ``<run>/heading_replay.json``:
+
+    python recipes/replay_gap.py --run out/fixed_target-learned-exact-paper-100x200 --heading-frames
 """
 
 from __future__ import annotations
@@ -21,7 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from envs.transitions.measured_model import PostureTransitionModel
-from qdsega_torch.evaluation.replay_gap import fixed_target_replay_gap
+from qdsega_torch.evaluation.replay_gap import fixed_target_replay_gap, heading_frame_replays
 from qdsega_torch.runs.finished_run import FinishedRunArgs, output_path, read_finished_run, trained_model
 from qdsega_torch.runs.recipe_run import atomic_write_json, parse_dataclass_args
 
@@ -32,11 +39,19 @@ class Args(FinishedRunArgs):
 
     workers: int = 2
     """Processes measuring pairs in PyBullet."""
+    heading_frames: bool = False
+    """Instead of the replay gap: every final controller replayed in full physics in both heading frames."""
 
 
 def main(argv: list[str] | None = None) -> dict:
     args = parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0])
     results, state = read_finished_run(args.run, recipe="fixed_target.py")
+    if args.heading_frames:
+        report = heading_frame_replays(results, state, run=str(args.run), log=print)
+        out = output_path(args, "heading_replay.json")
+        atomic_write_json(out, report)
+        print(f"wrote {out}")
+        return report
     model = trained_model(args.weights)
     with PostureTransitionModel(workers=args.workers, cache_dir=args.cache_dir or None) as truth:
         report = fixed_target_replay_gap(results, state, model=model, truth=truth, run=str(args.run))

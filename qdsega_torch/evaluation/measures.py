@@ -284,17 +284,29 @@ def physics_gains(population: torch.Tensor, q_table: torch.Tensor) -> list[float
     """Each experiment's greedy controller (``population [B, n, 12]``, ``q_table [B, n, n]``)
     replayed in full physics on the fixed target from its start individual: the gain
     ``d(0) - d(end)`` per experiment, rounded to 4 decimals (Fig. 2's physics replay)."""
+    return physics_replays(population, q_table)["gain"]
+
+
+def physics_replays(population: torch.Tensor, q_table: torch.Tensor, *, heading_frame: str = "world") -> dict:
+    """:func:`physics_gains` with the robot's ``heading_frame`` (:class:`envs.robot.LeggedRobot`'s) and each
+    episode's final heading: ``{"gain": [B], "heading_deg": [B]}`` (the body's yaw at the end, in the world
+    the robot walks, unwrapped over the steps; 4 decimals)."""
     from envs import LeggedRobotEnv
+    from envs.frames import wrap_angle
 
     from envs.posture import start_individual
     from .policy import qtable_policy
 
-    env = LeggedRobotEnv(target="fixed", reward="progress")
+    env = LeggedRobotEnv(target="fixed", reward="progress", heading_frame=heading_frame)
     starts = start_individual(population, torch.zeros(12, dtype=torch.int64))
-    gains = []
-    for b in range(population.shape[0]):
-        td = rollout_physics(env, qtable_policy(population[b], q_table[b]), population[b][starts[b]], 1)
-        d0, d1 = float(td[0]["target_distance"]), float(td[-1]["next", "target_distance"])
-        gains.append(round(d0 - d1, 4))
-    env.close()
-    return gains
+    gains, headings = [], []
+    try:
+        for b in range(population.shape[0]):
+            td = rollout_physics(env, qtable_policy(population[b], q_table[b]), population[b][starts[b]], 1)
+            d0, d1 = float(td[0]["target_distance"]), float(td[-1]["next", "target_distance"])
+            gains.append(round(d0 - d1, 4))
+            yaw = td["next", "pose"][..., 2] - td["pose"][..., 2]
+            headings.append(round(math.degrees(float(wrap_angle(yaw.to(torch.float64)).sum())), 4))
+    finally:
+        env.close()
+    return {"gain": gains, "heading_deg": headings}

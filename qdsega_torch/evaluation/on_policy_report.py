@@ -69,12 +69,14 @@ class PhysicsRollouts:
 
     REWARDS = {"fixed": "progress", "moving": "adjusted"}
 
-    def __init__(self):
+    def __init__(self, *, heading_frame: str = "world"):
         self.envs: dict[str, LeggedRobotEnv] = {}
+        self.heading_frame = heading_frame  # envs.robot.LeggedRobot's: "world" (PyBullet as it is) or "body"
 
     def __call__(self, policy, start_genes: torch.Tensor, *, target: str, side: int, start_yaw_deg: float = 0.0):
         if target not in self.envs:
-            self.envs[target] = LeggedRobotEnv(target=target, reward=self.REWARDS[target])
+            self.envs[target] = LeggedRobotEnv(target=target, reward=self.REWARDS[target],
+                                               heading_frame=self.heading_frame)
         return rollout_physics(self.envs[target], policy, start_genes, side, start_yaw_deg=start_yaw_deg)
 
     def close(self) -> None:

@@ -41,7 +41,8 @@ from ..active_measurement import ActiveConfig, ActiveMeasurement, greedy_paths
 from ..learning.qlearning import greedy_trial
 from ..qdsega import QDSEGAConfig
 
-__all__ = ["PairExactGains", "pair_exact_gains", "replay_factors", "check_run_model", "fixed_target_replay_gap"]
+__all__ = ["PairExactGains", "pair_exact_gains", "replay_factors", "check_run_model", "fixed_target_replay_gap",
+           "heading_frame_replays"]
 
 TABLE_KEYS = ("delta", "stuck", "fallen")
 
@@ -178,3 +179,46 @@ def _median(values) -> float | None:
     """The median of the values that are not None (None if none are)."""
     kept = [x for x in values if x is not None]
     return statistics.median(kept) if kept else None
+
+
+def heading_frame_replays(results: dict, state: dict, *, run: str = "", log=None) -> dict:
+    """Every final controller of a finished fixed-target run replayed in full physics in both heading frames
+    (:class:`envs.robot.LeggedRobot`'s ``heading_frame``): PyBullet as it is (``world``, which must repeat the
+    run's recorded ``final_physics_gain``) and turned back to face +x after every step (``body``, where the
+    world heading changes nothing). Per method: both replays' gains and final headings, the replay ratios
+    against the recorded model gains, and body minus world paired over experiments (bootstrap interval,
+    paired permutation test). ``ValueError`` if the world replay does not repeat the run's."""
+    from ..stats.resampling import bootstrap_ci, paired_permutation_test
+    from .measures import physics_replays
+
+    out = {"run": run, "methods": {}}
+    for method, progress in state["configs"].items():
+        population, q_table = progress["qdsega"]["population"], progress["qdsega"]["q_table"]
+        recorded = results["methods"][method]["final_physics_gain"]
+        world = physics_replays(population, q_table)
+        if not torch.allclose(torch.tensor(world["gain"], dtype=torch.float64), torch.tensor(recorded, dtype=torch.float64),
+                              atol=2e-4):
+            raise ValueError(f"{run or 'the run'}: the {method} controllers' world-frame replay differs from the run's "
+                             "final_physics_gain: not the state the run ended with")
+        body = physics_replays(population, q_table, heading_frame="body")
+        model_gain = results["methods"][method]["final_model_gain"]
+        ratios = {frame: floored_ratios(r["gain"], model_gain) for frame, r in (("world", world), ("body", body))}
+        diff = [b - w for b, w in zip(body["gain"], world["gain"])]
+
+        def summary(values):
+            kept = [v for v in values if v is not None]
+            return {"mean": sum(kept) / len(kept), "lowest": min(kept), "below_0_75": sum(v < 0.75 for v in kept),
+                    "n": len(kept)}
+
+        out["methods"][method] = {
+            "experiments": len(model_gain), "model_gain": model_gain, "world": world, "body": body,
+            "replay_ratio": {frame: {"per_experiment": r, **summary(r)} for frame, r in ratios.items()},
+            "body_minus_world_gain": {**bootstrap_ci(diff), "test": paired_permutation_test(body["gain"], world["gain"])},
+            "world_heading_abs_mean_deg": sum(abs(h) for h in world["heading_deg"]) / len(model_gain),
+        }
+        if log is not None:
+            m = out["methods"][method]
+            log(f"heading replay: {method}: replay ratio world {m['replay_ratio']['world']['mean']:.3f} (lowest "
+                f"{m['replay_ratio']['world']['lowest']:.2f}), body {m['replay_ratio']['body']['mean']:.3f} (lowest "
+                f"{m['replay_ratio']['body']['lowest']:.2f})")
+    return out
