@@ -88,7 +88,7 @@ def test_shared_postures_counts_the_test_postures_seen_in_training():
 
 
 def test_the_recipes_refuse_bad_held_out_options_by_name():
-    for argv, words in ((["--held-out", "--gaits"], "choose one of --on-policy, --trade-off, --gaits and --held-out"),
+    for argv, words in ((["--held-out", "--gaits"], "choose one of --on-policy, --trade-off, --gaits, --held-out, --history and --heading"),
                         (["--held-out", "--held-out-populations", "0"], "--held-out-populations must be >= 1"),
                         (["--held-out", "--held-out-models", "physics"], "physics model's own measurements"),
                         (["--held-out", "--held-out-models", "nope"], "nope")):

@@ -94,6 +94,24 @@ def test_fidelity_reports_both_models_per_gait(tmp_path):
 
 
 @pytest.mark.slow
+def test_fidelity_history_and_heading_write_their_reports(tmp_path):
+    history = tmp_path / "history.json"
+    proc = run("fidelity.py", "--history", "--steps", "2", "--history-orders", "1,2", "--history-heading-orders", "1",
+               "--json", history)
+    report = json.loads(history.read_text())
+    assert report["heading_frame"] == "world" and report["orders"] == [1, 2] and report["heading_orders"] == [1]
+    assert set(report["gaits"]["fastest"]) == {"order 1", "order 2", "order 1 at heading", "full physics"}
+    assert report["gaits"]["fastest"]["order 2"] == report["gaits"]["fastest"]["full physics"]  # 2 steps: all of it
+    assert "| fastest |" in proc.stdout
+    heading = tmp_path / "heading.json"
+    proc = run("fidelity.py", "--heading", "--steps", "1", "--heading-pairs", "1", "--oracle-episodes", "0",
+               "--json", heading)
+    report = json.loads(heading.read_text())
+    assert set(report["gaits"]) == {"world", "body"} and report["pairs"]["pairs"] == 1
+    assert "oracle_turns" not in report and "| 45 |" in proc.stdout
+
+
+@pytest.mark.slow
 def test_calibrate_quasi_static_prints_and_writes_the_fit(tmp_path):
     from envs.transitions.quasi_static import QuasiStaticConfig
 

@@ -42,7 +42,8 @@ MODELS = {"pair": (1, False), "pair at heading": (1, True), "order 2": (2, False
 
 
 LABELS = {"pair": "pairs facing +x (the measured model)", "pair at heading": "pairs facing where the robot faced",
-          "order 2": "each after its previous step, facing +x", "order 2 at heading": "each after its previous step, facing where the robot faced"}
+          "order 2": "each after its previous step, facing +x",
+          "order 2 at heading": "each after its previous step, facing where the robot faced"}
 
 
 def turn_ratio(physics_yaw, model_yaw) -> float | None:
@@ -132,8 +133,9 @@ def format_oracle_turns(report: dict) -> str:
     """:func:`oracle_turns`' report as Markdown: per model of :data:`LABELS`, the net yaw over
     episodes and the ratios."""
     eps = report["episodes"]
-    lines = [f"| the oracle's steps ({report['heading_frame']} frame), measured as | episodes | net yaw per episode, physics / the pairs (mean absolute, deg) "
-             "| net yaw ratio | per-step turn ratio | forward ratio |", "|---|---|---|---|---|---|"]
+    lines = [f"| the oracle's steps ({report['heading_frame']} frame), measured as | episodes | net yaw per episode, "
+             "physics / the pairs (mean absolute, deg) | net yaw ratio | per-step turn ratio | forward ratio |",
+             "|---|---|---|---|---|---|"]
     phys = sum(abs(r["yaw_physics_deg"]) for r in eps) / len(eps)
 
     def cell(value):
