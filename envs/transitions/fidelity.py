@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "POSITION_TARGET_PCT", "HEADING_TARGET_DEG", "default_denominator", "sequence_metrics", "check_sequence",
-    "physics_rollout", "model_rollout", "pair_agreement", "cached_pairs", "WALKED_GAITS", "walk_summary",
+    "physics_rollout", "model_rollout", "composed_poses", "pair_agreement", "cached_pairs", "WALKED_GAITS", "walk_summary",
     "gait_walks", "format_gait_walks",
 ]
 
@@ -136,14 +136,14 @@ def check_sequence(seq) -> torch.Tensor:
     return seq
 
 
-def physics_rollout(robot: LeggedRobot, sequence, start) -> dict:
-    """Reset ``robot`` once at ``start`` and step through ``sequence`` without resets.
+def physics_rollout(robot: LeggedRobot, sequence, start, *, pose=(0.0, 0.0, 0.0)) -> dict:
+    """Reset ``robot`` once at ``start`` (at world ``pose``, x y yaw) and step through ``sequence`` without resets.
 
     Returns ``poses`` ``[N + 1, 3]`` float64 numpy (row 0 the settled start), ``belly`` ``[N]`` bool
     (belly contact or fallen after the step) and ``step_seconds`` / ``step_cpu_seconds`` (the
     ``step_posture`` calls only).
     """
-    robot.reset(np.asarray(start, dtype=np.int64))
+    robot.reset(np.asarray(start, dtype=np.int64), pose=tuple(float(v) for v in pose))
     poses = [robot.pose()]
     belly = []
     wall = cpu = 0.0
@@ -167,12 +167,19 @@ def model_rollout(model: TransitionModel, sequence, start, start_pose) -> dict:
     start = torch.as_tensor(np.asarray(start), dtype=torch.int64).reshape(1, NUM_LEGS)
     out = model(torch.cat([start, seq[:-1]], dim=0), seq)
     deltas = out["delta"].to(torch.float64)
+    return {"poses": composed_poses(deltas, start_pose), "deltas": deltas.numpy(),
+            "stuck": out["stuck"].numpy().astype(bool)}
+
+
+def composed_poses(deltas, start_pose) -> np.ndarray:
+    """World poses ``[N + 1, 3]`` float64 numpy of body-frame ``deltas`` ``[N, 3]`` composed one after the
+    other from ``start_pose`` (row 0)."""
     pose = torch.as_tensor(np.asarray(start_pose, dtype=np.float64))
     poses = [pose]
-    for d in deltas:
+    for d in torch.as_tensor(np.asarray(deltas, dtype=np.float64)):
         pose = compose(pose, d)
         poses.append(pose)
-    return {"poses": torch.stack(poses).numpy(), "deltas": deltas.numpy(), "stuck": out["stuck"].numpy().astype(bool)}
+    return torch.stack(poses).numpy()
 
 
 # =============================================================================== per-pair agreement

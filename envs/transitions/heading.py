@@ -37,7 +37,7 @@ import torch
 
 from ..posture import NUM_GENE_VALUES, NUM_LEGS
 from ..robot import LeggedRobot
-from .fidelity import walk_summary
+from .fidelity import physics_rollout, walk_summary
 from .history import motion_after
 
 __all__ = ["HEADINGS_DEG", "PAIR_HEADINGS_DEG", "heading_walks", "pair_motion", "pair_heading_errors", "random_pairs",
@@ -72,15 +72,9 @@ def heading_walks(robot: LeggedRobot, gaits: Sequence[str], *, steps: int = 100,
     start = np.zeros(NUM_LEGS, dtype=np.int64)
     out = {}
     for gait in gaits:
-        seq = gait_sequence(gait, steps).numpy()
-        row = {}
-        for h in headings:
-            robot.reset(start, pose=(0.0, 0.0, math.radians(h)))
-            poses = [robot.pose()]
-            for genes in seq:
-                poses.append(robot.step_posture(genes).pose_after)
-            row[f"{h:g}"] = walk_summary(np.asarray(poses, dtype=np.float64))
-        out[gait] = row
+        seq = gait_sequence(gait, steps)
+        out[gait] = {f"{h:g}": walk_summary(physics_rollout(robot, seq, start, pose=(0.0, 0.0, math.radians(h)))
+                                            ["poses"]) for h in headings}
     return out
 
 

@@ -39,10 +39,10 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from ..frames import compose, relative
+from ..frames import relative
 from ..posture import NUM_LEGS
 from ..robot import LeggedRobot
-from .fidelity import check_sequence, walk_summary
+from .fidelity import check_sequence, composed_poses, walk_summary
 
 __all__ = ["motion_after", "order_k_motions", "history_walks", "format_history_walks", "HISTORY_ORDERS", "HEADING_ORDERS"]
 
@@ -110,12 +110,7 @@ def order_k_motions(robot: LeggedRobot, sequence, start, order: int, *, headings
 
 
 def _walk(motions: np.ndarray) -> dict:
-    pose = torch.zeros(3, dtype=torch.float64)
-    poses = [pose]
-    for delta in torch.as_tensor(motions):
-        pose = compose(pose, delta)
-        poses.append(pose)
-    return walk_summary(torch.stack(poses).numpy())
+    return walk_summary(composed_poses(motions, np.zeros(3)))
 
 
 def history_walks(robot: LeggedRobot, gaits: Sequence[str], *, steps: int = 100,
