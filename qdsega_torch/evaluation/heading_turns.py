@@ -2,8 +2,8 @@
 
 The moving-target controllers lose most of the turn their model promised (``run_turns``: net yaw ratio
 0.14-0.40). A pair model is measured from a settle facing +x; PyBullet's friction depends on the world
-heading (:mod:`envs.transitions.heading`), and the moving target draws the robot toward 45 deg, the
-heading where it differs most. Here the oracle reference (the best follower of the moving target
+heading (:mod:`envs.transitions.heading`), and the moving target turns the robot through 45 deg, the
+heading where it differs most, and beyond. Here the oracle reference (the best follower of the moving target
 there is) walks physics episodes, and each of its steps is set beside the same pair measured twice::
 
     physics episode --steps--> (src, dst, motion in context, world yaw before the step)
@@ -27,15 +27,15 @@ import torch
 from envs.posture import NUM_LEGS
 from envs.robot import LeggedRobot
 from envs.task import default_task
-from envs.transitions.history import motion_after
+from envs.transitions.history import order_k_motions
 from envs.transitions.on_policy import steps_from_rollout
 
 from .measures import evaluation_episodes
-from .on_policy_report import ORACLE_GROUP, PhysicsRollouts
+from .on_policy_report import ORACLE_GROUP, PhysicsRollouts, turn_ratio
 from .references import reference_policy
 from .run_turns import net_yaw_ratio
 
-__all__ = ["MODELS", "LABELS", "turn_ratio", "oracle_turns", "format_oracle_turns"]
+__all__ = ["MODELS", "LABELS", "oracle_turns", "format_oracle_turns"]
 
 MODELS = {"pair": (1, False), "pair at heading": (1, True), "order 2": (2, False), "order 2 at heading": (2, True)}
 """The measurements each physics step is set beside: name -> (order of history, settled at the world heading)."""
@@ -46,14 +46,6 @@ LABELS = {"pair": "pairs facing +x (the measured model)", "pair at heading": "pa
           "order 2 at heading": "each after its previous step, facing where the robot faced"}
 
 
-def turn_ratio(physics_yaw, model_yaw) -> float | None:
-    """Per step: the physics yaw in the direction of the model's, summed, over the model's summed |yaw|
-    (``None`` under 1 deg in all); ``run_turns``' per-step turn ratio."""
-    physics_yaw, model_yaw = np.asarray(physics_yaw, dtype=np.float64), np.asarray(model_yaw, dtype=np.float64)
-    promised = float(np.abs(model_yaw).sum())
-    return round(float((physics_yaw * np.sign(model_yaw)).sum()) / promised, 4) if promised > math.radians(1.0) else None
-
-
 def oracle_turns(robot: LeggedRobot, *, episodes: int, seed: int, rollout=None, models: Sequence[str] | None = None,
                  log: Callable[[str], None] | None = None) -> dict:
     """``episodes`` oracle episodes on the moving target in full physics (sides and start yaws of
@@ -61,16 +53,14 @@ def oracle_turns(robot: LeggedRobot, *, episodes: int, seed: int, rollout=None, 
     model of :data:`MODELS` has it: from a settle in its source (order 1) or in the posture before (order 2),
     facing +x or facing the world yaw the robot had there.
 
-    Returns ``{"episodes": [{"side", "start_yaw_deg", "steps", "max_abs_heading_deg", "yaw_physics_deg",
-    "forward_physics_m", and per model of :data:`MODELS` "yaw_<model>_deg" and "forward_<model>_m" (spaces as
-    underscores)}], "net_yaw_ratio": {model: ratio}, "turn_ratio": {model: ratio},
-    "forward_ratio": {model: ratio}}`` (ratios: physics over the model; ``None`` where undefined).
+    Returns ``{"heading_frame", "models", "episodes": [{"side", "start_yaw_deg", "steps", "max_abs_heading_deg",
+    "yaw_physics_deg", "forward_physics_m", and per model "yaw_<model>_deg" and "forward_<model>_m" (spaces as
+    underscores)}], "net_yaw_ratio": {model: ratio}, "turn_ratio": {model: ratio}, "forward_ratio": {model:
+    ratio}}`` (ratios: physics over the model; ``None`` where undefined).
     ``rollout`` (optional): as :class:`~.on_policy_report.PhysicsRollouts` (made and closed here by default, in
     ``robot``'s heading frame: the physics episodes and the pairs are then the same physics). ``models``
     (optional): names of :data:`MODELS` to measure (default all; in the body frame the rows "at heading" repeat
     the others: every step is simulated facing +x).
-
-    Returns ``{"heading_frame", "models", "episodes": [...], "net_yaw_ratio", "turn_ratio", "forward_ratio"}``.
     """
     models = list(MODELS) if models is None else list(models)
     unknown = [m for m in models if m not in MODELS]
@@ -90,14 +80,10 @@ def oracle_turns(robot: LeggedRobot, *, episodes: int, seed: int, rollout=None, 
             yaw = td["pose"][:, 2].to(torch.float64).reshape(-1).numpy()
             src, dst = steps["src"].numpy(), steps["dst"].numpy()
             physics = steps["delta"].numpy()
-            postures = np.concatenate([src[:1], dst])  # p_0 (the start) .. p_T
-            measured = {}
-            for name in models:
-                order, at_heading = MODELS[name]
-                firsts = [max(0, t + 1 - order) for t in range(len(src))]
-                measured[name] = np.stack([motion_after(robot, postures[j: t + 1], postures[t + 1],
-                                                      float(yaw[j]) if at_heading else 0.0)
-                                         for t, j in enumerate(firsts)])
+            # the world yaw of every posture of the episode, its last (after the last step) included
+            headings = np.append(yaw, float(td["next", "pose"][-1, 2]))
+            measured = {name: order_k_motions(robot, dst, src[0], order, headings=headings if at_heading else None)
+                        for name, (order, at_heading) in ((m, MODELS[m]) for m in models)}
             row = {"side": ep.side, "start_yaw_deg": ep.start_yaw_deg, "steps": int(len(src)),
                    "max_abs_heading_deg": round(math.degrees(float(np.abs(yaw).max())), 2),
                    "yaw_physics_deg": round(math.degrees(float(physics[:, 2].sum())), 3),

@@ -114,10 +114,16 @@ def context_table(rows: Sequence[dict]) -> dict[str, dict]:
     for ctx, row in table.items():
         sel = [r for r in rows if ctx in r["contexts"]]
         row["yaw_bias_deg"] = round(math.degrees(sum(r["physics"][2] - r["model"][2] for r in sel) / len(sel)), 3)
-        promised = sum(abs(r["model"][2]) for r in sel)
-        made = sum(r["physics"][2] * (1.0 if r["model"][2] >= 0 else -1.0) for r in sel)
-        row["turn_ratio"] = round(made / promised, 4) if promised > math.radians(1.0) else None
+        row["turn_ratio"] = turn_ratio([r["physics"][2] for r in sel], [r["model"][2] for r in sel])
     return table
+
+
+def turn_ratio(physics_yaw: Sequence[float], model_yaw: Sequence[float]) -> float | None:
+    """Over steps (yaws in rad): the yaw physics made in the direction the model turns, summed, over the
+    model's summed |yaw|; ``None`` where the model turns under 1 deg in all."""
+    promised = sum(abs(m) for m in model_yaw)
+    made = sum(p * (1.0 if m >= 0 else -1.0) for p, m in zip(physics_yaw, model_yaw))
+    return round(made / promised, 4) if promised > math.radians(1.0) else None
 
 
 def episode_totals(rows: Sequence[dict]) -> dict:
