@@ -14,25 +14,38 @@ measurement where the run was exact)::
 
 Below 1, physics turns the body less than the model promised: the controller's heading, and with it
 where it sees the target, drifts from what it learned on (:func:`~.on_policy_report.context_table`).
+
+``heading_frame`` is :class:`envs.robot.LeggedRobot`'s: ``"world"`` (PyBullet as it is, whose friction depends
+on where the body faces) or ``"body"`` [ours] (the body turned back to face +x after every step).
+:func:`frame_comparison` sets the same controllers' two reports side by side, paired by episode (the same
+experiment, side and start: only the physics differs)::
+
+    world report ┐
+                 ├─> per configuration: each frame's ratios, and body minus world net yaw ratio
+    body report  ┘    (a bootstrap interval over episodes, a paired permutation test)
 """
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from envs import LeggedRobotEnv
 from envs.posture import start_individual
+from envs.robot import HEADING_FRAMES
 from envs.task import TaskConfig
 from envs.transitions.active import PairSource
 from envs.transitions.on_policy import steps_from_rollout, step_errors
 
 from ..active_measurement import ActiveConfig, ActiveMeasurement
 from ..qdsega import QDSEGAConfig
+from ..stats.resampling import cluster_bootstrap_ci, paired_label_permutation_test, rounded
+from ..stats.verdict import verdict
 from .measures import rollout_physics
 from .on_policy_report import context_table, episode_totals
 from .policy import qtable_policy
 
-__all__ = ["net_yaw_ratio", "run_turns"]
+__all__ = ["net_yaw_ratio", "run_turns", "frame_comparison"]
 
 
 def net_yaw_ratio(episodes: list[dict]) -> float | None:
@@ -45,12 +58,16 @@ def net_yaw_ratio(episodes: list[dict]) -> float | None:
     return round(made / promised, 4) if promised > 1.0 else None
 
 
-def run_turns(results: dict, state: dict, *, model, truth=None, run: str = "", log=None) -> dict:
+def run_turns(results: dict, state: dict, *, model, truth=None, run: str = "", log=None,
+              heading_frame: str = "world") -> dict:
     """The turn table of every configuration of a finished moving-target run (``results``: its
     ``results.json``; ``state``: its checkpoint's). ``model``: the model it trained on (its digest must be
     the run's); ``truth``: the physics model a run with active measurement measured with (its pairs come back
-    from it: cache hits). Returns ``{"run", "model", "configs": {name: {"table": context_table,
-    "episodes": [episode_totals + "experiment", "side"], "turn_ratio": all steps', "net_yaw_ratio"}}}``."""
+    from it: cache hits); ``heading_frame``: the physics episodes' (module docstring). Returns ``{"run", "model",
+    "heading_frame", "configs": {name: {"table": context_table, "episodes": [episode_totals + "experiment",
+    "side"], "turn_ratio": all steps', "net_yaw_ratio"}}}``."""
+    if heading_frame not in HEADING_FRAMES:
+        raise ValueError(f"heading_frame must be one of {HEADING_FRAMES}, got {heading_frame!r}")
     ran_on = results["run"]["transitions"].get("digest")
     if model.digest != ran_on:
         raise ValueError(f"{run or 'the run'} ran on model {ran_on}, this model is {model.digest}: pass the weights "
@@ -60,7 +77,8 @@ def run_turns(results: dict, state: dict, *, model, truth=None, run: str = "", l
     config = results["config"]
     task = TaskConfig(**config["task"])
     envs: dict[str, LeggedRobotEnv] = {}
-    out = {"run": run, "model": {"kind": model.kind, "digest": model.digest}, "configs": {}}
+    out = {"run": run, "model": {"kind": model.kind, "digest": model.digest}, "heading_frame": heading_frame,
+           "configs": {}}
     try:
         for name, progress in state["configs"].items():
             qdsega = QDSEGAConfig.from_dict(config["qdsega"][name])
@@ -76,7 +94,8 @@ def run_turns(results: dict, state: dict, *, model, truth=None, run: str = "", l
             sides = qdsega.experiment_sides(ids)
             starts = start_individual(population, torch.tensor(qdsega.start_posture, dtype=torch.int64))
             if qdsega.reward not in envs:
-                envs[qdsega.reward] = LeggedRobotEnv(target="moving", reward=qdsega.reward, task_config=task)
+                envs[qdsega.reward] = LeggedRobotEnv(target="moving", reward=qdsega.reward, task_config=task,
+                                                     heading_frame=heading_frame)
             env = envs[qdsega.reward]
             episodes, rows = [], []
             for b in range(population.shape[0]):
@@ -97,4 +116,46 @@ def run_turns(results: dict, state: dict, *, model, truth=None, run: str = "", l
     finally:
         for env in envs.values():
             env.close()
+    return out
+
+
+def _ratios(r: dict) -> dict:
+    return {"net_yaw_ratio": r["net_yaw_ratio"], "turn_ratio": r["turn_ratio"],
+            "forward_ratio": r["table"]["all"]["forward_ratio"]}
+
+
+def frame_comparison(world: dict, body: dict, *, seed: int = 0) -> dict:
+    """The same run's :func:`run_turns` reports in the two heading frames side by side (module docstring).
+
+    Returns ``{"model", "configs": {name: {"episodes": int, "world": ratios, "body": ratios,
+    "net_yaw_ratio_difference": {"difference", "ci", "p_value", "verdict"}}}}``, ratios ``{"net_yaw_ratio",
+    "turn_ratio", "forward_ratio"}``; the difference is body minus world, its interval a percentile bootstrap
+    over episodes (each episode's two frames travel together), its test the paired label permutation."""
+    frames = (world.get("heading_frame", "world"), body.get("heading_frame"))
+    if frames != ("world", "body"):
+        raise ValueError(f"frame_comparison needs a world-frame and a body-frame report, got {frames}")
+    if world["model"] != body["model"] or list(world["configs"]) != list(body["configs"]):
+        raise ValueError("the two reports are not of the same run (model or configurations differ)")
+    out = {"model": world["model"], "configs": {}}
+    for name, w in world["configs"].items():
+        b = body["configs"][name]
+        keys = [(e["experiment"], e["side"]) for e in w["episodes"]]
+        if keys != [(e["experiment"], e["side"]) for e in b["episodes"]]:
+            raise ValueError(f"{name}: the two reports' episodes differ (experiment and side, in order)")
+        eps = w["episodes"] + b["episodes"]  # row code i < n: world episode i; n + i: its body-frame twin
+        made = np.array([e["yaw_physics_deg"] * (1.0 if e["yaw_model_deg"] >= 0 else -1.0) for e in eps])
+        promised = np.array([abs(e["yaw_model_deg"]) for e in eps])
+        n = len(keys)
+
+        def ratio(rows: np.ndarray) -> np.ndarray:  # net_yaw_ratio over the episodes of each row
+            return made[rows].sum(-1) / np.maximum(promised[rows].sum(-1), 1e-12)
+
+        diff = None
+        if w["net_yaw_ratio"] is not None and b["net_yaw_ratio"] is not None:
+            d = float(ratio(np.arange(n, 2 * n)[None])[0] - ratio(np.arange(n)[None])[0])
+            ci = cluster_bootstrap_ci(lambda idx: ratio(idx + n) - ratio(idx), n, seed=seed)
+            test = paired_label_permutation_test(lambda u, v: ratio(v) - ratio(u), n, seed=seed)
+            diff = {"difference": rounded(d), "ci": ci, "p_value": test["p_value"],
+                    "verdict": verdict(d, ci, test["p_value"])}
+        out["configs"][name] = {"episodes": n, "world": _ratios(w), "body": _ratios(b), "net_yaw_ratio_difference": diff}
     return out

@@ -16,6 +16,7 @@ episodes) is :func:`~qdsega_torch.stats.verdict.against_reference`.
 
 from __future__ import annotations
 
+from ...evaluation.run_turns import frame_comparison
 from ...paper import METHODS, TABLE_REWARDS
 from ...stats.correction import correction_summary
 from ...stats.moving_target_tables import (
@@ -383,6 +384,29 @@ def turns_table(report: dict) -> str:
                      f"{num(r['turn_ratio'])} | {num(r['table']['all']['forward_ratio'])} |")
     return "\n".join(lines) + (f"\n\nModel `{report['model']['digest']}`; one physics episode per experiment and "
                                 "side (start yaw 0), every step beside the training model's motion for the same pair.")
+
+
+def turns_frames_table(world: dict, body: dict) -> str:
+    """The same run's final controllers walked in the two heading frames (``recipes/controller_turns.py`` and
+    ``--heading-frame body``; :func:`qdsega_torch.evaluation.run_turns.frame_comparison`, paired by episode): per
+    configuration each frame's net yaw, per-step turn and forward ratios, and body minus world net yaw ratio."""
+    cmp = frame_comparison(world, body)
+    lines = ["| configuration | episodes | net yaw ratio, world / body | body minus world, paired | per-step turn ratio, "
+             "world / body | forward ratio, world / body |", "|---|---|---|---|---|---|"]
+
+    def pair(c, key):
+        return " / ".join("n/a" if c[f][key] is None else f"{c[f][key]:.2f}" for f in ("world", "body"))
+
+    for name, c in cmp["configs"].items():
+        d = c["net_yaw_ratio_difference"]
+        diff = ("n/a" if d is None else
+                f"{signed_ci(d['difference'], d['ci'])} (paired permutation p = {d['p_value']:.2g}, {c['episodes']} episodes), "
+                f"{d['verdict']}")
+        lines.append(f"| {name} | {c['episodes']} | {pair(c, 'net_yaw_ratio')} | {diff} | {pair(c, 'turn_ratio')} | "
+                     f"{pair(c, 'forward_ratio')} |")
+    return "\n".join(lines) + (f"\n\nModel `{cmp['model']['digest']}`; one physics episode per experiment and side (start "
+                                "yaw 0) in each frame, every step beside the training model's motion for the same pair; "
+                                "intervals: 95 % percentile bootstrap over episodes.")
 
 
 fragment("moving_target-reproduce-refit-16x100-turns",
