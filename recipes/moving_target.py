@@ -58,9 +58,8 @@ from qdsega_torch.runs.run_config import RunConfig
 from qdsega_torch.runs.configuration import RunContext, open_models, train_configuration
 from qdsega_torch.stats.correction import correction_summary
 from qdsega_torch.stats.moving_target_tables import (
-    load_posture_optimum_searches, posture_optimum_record, results_markdown,
+    load_posture_optimum_searches, posture_optimum_record, results_markdown, run_statistics,
 )
-from qdsega_torch.stats.tables import tables_summary
 
 REPO = Path(__file__).resolve().parents[1]
 """The repository: its ``docs/results`` holds the posture-only optimum's searches (the tables' last row)."""
@@ -276,18 +275,9 @@ def main(argv: list[str] | None = None) -> dict:
         extension = state["results"][EXTENSION]
         extension["gain_curve"] = [h["gain_mean"] for h in state["configs"][EXTENSION]["history"]]
         results["extension"] = {EXTENSION: extension}
-    if all("per_episode" in configs[m][c] for m in METHODS for c in TABLE_REWARDS):  # only when every configuration kept them
-        results["statistics"] = {where: tables_summary({m: {c: configs[m][c]["per_episode"][where] for c in TABLE_REWARDS}
-                                                        for m in METHODS}, paper=PAPER_TABLES, seed=config.seed,
-                                                       references={n: r if where == "physics" else r["model"]
-                                                                   for n, r in state["references"].items()})
-                                 for where in ("physics", "model")}
-        if "extension" in results:  # target-aware minus posture-only, same seeds: paired by experiment
-            results["statistics"]["extension"] = {
-                where: tables_summary({"proposed": {"with_adjustment": configs["proposed"]["with_adjustment"][
-                    "per_episode"][where], "target_aware": results["extension"][EXTENSION]["per_episode"][where]}},
-                    baseline="with_adjustment", treatment="target_aware", seed=config.seed)
-                for where in ("physics", "model")}
+    statistics = run_statistics(configs, state["references"], results.get("extension"), seed=config.seed)
+    if statistics is not None:  # only when every configuration kept its per-episode record
+        results["statistics"] = statistics
     # the upper bound of the posture-only state on this path, searched once in physics (committed beside the code)
     results["posture_optimum"] = posture_optimum_record(results["config"], load_posture_optimum_searches(REPO))
     table = results_markdown(results, episode_yaw_deg=EPISODE_YAW_DEG)

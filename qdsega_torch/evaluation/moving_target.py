@@ -7,6 +7,9 @@
 - :func:`evaluate_reference_controllers`: the stationary, straight, random and oracle controllers
   (:mod:`qdsega_torch.evaluation.references`) on the same target, episodes and sides, summarised
   the same way.
+- :func:`reevaluate_run`: a finished run's final controllers and the references evaluated again, in another
+  heading frame of the physics (``results.json``'s shape, its statistics recomputed): Tables 1-2 as the same
+  controllers give them where PyBullet's friction does not depend on the world heading.
 
 Logging the result (TensorBoard, figures, GIF) is run plumbing:
 :func:`qdsega_torch.runs.tensorboard.log_evaluation`.
@@ -20,17 +23,19 @@ from dataclasses import dataclass, field
 import torch
 
 from envs import LeggedRobotEnv, PostureModelEnv
-from envs.posture import NUM_LEGS
-from envs.task import TaskConfig
-
+from envs.posture import NUM_LEGS, start_individual
+from envs.robot import HEADING_FRAMES
+from envs.task import TaskConfig, experiment_side
 from envs.transitions.corrected import CorrectedModel
 
-from envs.posture import start_individual
+from ..paper import METHODS
+from ..qdsega import QDSEGAConfig
+from ..stats.moving_target_tables import EXTENSION, run_statistics
 from .measures import EPISODE_YAW_DEG, LABELS, episode_record, evaluate_controller, evaluation_episodes, summarize
 from .references import REFERENCES, evaluate_references
 
 __all__ = ["ConfigurationEvaluation", "model_minus_physics", "evaluate_configuration",
-           "evaluate_reference_controllers"]
+           "evaluate_reference_controllers", "reevaluate_run"]
 
 
 @dataclass
@@ -63,7 +68,7 @@ def _model_env_factory(model, *, reward: str, task_config: TaskConfig, device: s
 def evaluate_configuration(population: torch.Tensor, q_table: torch.Tensor, *, model, reward: str,
                            task_config: TaskConfig, episodes: int, seed: int = 0, yaw_deg: float = EPISODE_YAW_DEG,
                            device: str = "cpu", video: bool = False, bar=None, name: str = "",
-                           sides: Sequence[int] | None = None) -> ConfigurationEvaluation:
+                           sides: Sequence[int] | None = None, heading_frame: str = "world") -> ConfigurationEvaluation:
     """Evaluate every experiment's final greedy controller on the moving target, in physics and on ``model``.
 
     Args:
@@ -83,9 +88,11 @@ def evaluate_configuration(population: torch.Tensor, q_table: torch.Tensor, *, m
         video: record experiment 0's first physics episode as RGB frames.
         bar: a tqdm-like progress bar (``set_description``, ``update(1)`` per experiment), or None.
         name: the configuration's name, for the bar.
+        heading_frame: the physics env's (:class:`envs.robot.LeggedRobot`'s): ``"world"``, PyBullet as it is, or
+            ``"body"`` [ours], the body turned back to face +x after every step.
     """
     starts = start_individual(population, torch.zeros(NUM_LEGS, dtype=torch.int64))
-    physics_env = LeggedRobotEnv(target="moving", reward=reward, task_config=task_config)
+    physics_env = LeggedRobotEnv(target="moving", reward=reward, task_config=task_config, heading_frame=heading_frame)
     experiments = population.shape[0]
     if sides is not None:
         sides = [int(s) for s in sides]
@@ -123,16 +130,18 @@ def evaluate_configuration(population: torch.Tensor, q_table: torch.Tensor, *, m
 
 
 def evaluate_reference_controllers(*, model, task_config: TaskConfig, episodes: int, seed: int = 0,
-                                   yaw_deg: float = EPISODE_YAW_DEG, device: str = "cpu", bar=None) -> dict:
+                                   yaw_deg: float = EPISODE_YAW_DEG, device: str = "cpu", bar=None,
+                                   heading_frame: str = "world") -> dict:
     """The reference controllers (stationary, straight, random, oracle) on the moving target, with
     experiment 0's episodes of :func:`evaluate_configuration` (the same ``seed`` and ``yaw_deg``), in
     physics and on ``model``: ``{name: summary}``, each summary shaped like
     :attr:`ConfigurationEvaluation.result` (physics at the top, ``"model"``, ``"model_minus_physics"``;
     no per-episode record). The measures do not depend on the reward; the envs compute the adjusted
-    one. ``seed`` also seeds the random controller."""
+    one. ``seed`` also seeds the random controller; ``heading_frame``: the physics env's, as in
+    :func:`evaluate_configuration`."""
     if isinstance(model, CorrectedModel):  # the references learn nothing: the model as measured
         model = model.base
-    physics_env = LeggedRobotEnv(target="moving", reward="adjusted", task_config=task_config)
+    physics_env = LeggedRobotEnv(target="moving", reward="adjusted", task_config=task_config, heading_frame=heading_frame)
     model_env = _model_env_factory(model, reward="adjusted", task_config=task_config, device=device)
     if bar is not None:
         bar.set_description(f"evaluate the reference controllers ({', '.join(REFERENCES)})")
@@ -145,3 +154,64 @@ def evaluate_reference_controllers(*, model, task_config: TaskConfig, episodes: 
     for r in references.values():
         r["model_minus_physics"] = model_minus_physics(r)
     return references
+
+
+def reevaluate_run(results: dict, state: dict, *, model, heading_frame: str, bar=None) -> dict:
+    """A finished ``recipes/moving_target.py`` run (``results``: its ``results.json``; ``state``: its checkpoint's)
+    evaluated again: every configuration's final controllers and the reference controllers, on the same episodes
+    and sides, in physics with ``heading_frame`` and on ``model`` (the model it trained on: its digest must be
+    the run's). Returns ``results`` with ``configs``, ``references``, ``extension`` and ``statistics`` measured
+    anew and ``"heading_frame"`` set; the training record (gain curves, final model gains) is kept.
+
+    Only runs whose controllers are what their checkpoint holds: a run with the in-context correction or active
+    measurement is refused (their final controllers or models are not in the checkpoint alone)."""
+    if heading_frame not in HEADING_FRAMES:
+        raise ValueError(f"heading_frame must be one of {HEADING_FRAMES}, got {heading_frame!r}")
+    ran_on = results["run"]["transitions"].get("digest")
+    if model.digest != ran_on:
+        raise ValueError(f"the run ran on model {ran_on}, this model is {model.digest}: pass the weights it ran on")
+    if "configs" not in results or "references" not in results:
+        raise ValueError("not a moving-target run's results.json")
+    config = results["config"]
+    names = [n for n in state["configs"]]
+    for name in names:
+        if state["configs"][name].get("active") is not None or "correction" in _result_of(results, name):
+            raise ValueError(f"{name}: a run with active measurement or the in-context correction cannot be evaluated "
+                             "again from its checkpoint")
+    task = TaskConfig(**config["task"])
+    out = {**results, "heading_frame": heading_frame, "configs": {m: dict(results["configs"][m]) for m in METHODS}}
+    for name in names:
+        qdsega = QDSEGAConfig.from_dict(config["qdsega"][name])
+        progress = state["configs"][name]["qdsega"]
+        evaluation = evaluate_configuration(
+            progress["population"], progress["q_table"], model=model, reward=qdsega.reward, task_config=task,
+            episodes=config["episodes"], seed=config["seed"], bar=bar, name=name,
+            sides=_run_sides(config), heading_frame=heading_frame)
+        kept = {k: v for k, v in _result_of(results, name).items() if k in ("gain_curve", "final_model_gain_mean")}
+        fresh = {**evaluation.result, **kept}
+        if name == EXTENSION:
+            out["extension"] = {EXTENSION: fresh}
+        else:
+            method, column = name.split("/")
+            out["configs"][method][column] = fresh
+    out["references"] = evaluate_reference_controllers(model=model, task_config=task, episodes=config["episodes"],
+                                                       seed=config["seed"], bar=bar, heading_frame=heading_frame)
+    statistics = run_statistics(out["configs"], out["references"], out.get("extension"), seed=config["seed"])
+    if statistics is not None:
+        out["statistics"] = statistics
+    return out
+
+
+def _result_of(results: dict, name: str) -> dict:
+    if name == EXTENSION:
+        return results.get("extension", {}).get(EXTENSION, {})
+    method, column = name.split("/")
+    return results["configs"][method][column]
+
+
+def _run_sides(config: dict) -> list[int] | None:
+    """The sides the recipe evaluated every configuration on (its ``experiment_sides``; the target-aware one too,
+    though it trains per trial, so that all meet the same episodes), or None (per trial: alternating)."""
+    if config.get("target_side") != "per-experiment":
+        return None
+    return [experiment_side(b) for b in range(config["experiments"])]

@@ -26,7 +26,7 @@ from pathlib import Path
 from ..paper import METHODS, PAPER_TABLES, TABLE_REWARDS
 from ..qdsega import SEED_GAITS
 from .correction import correction_line
-from .tables import format_statistics
+from .tables import format_statistics, tables_summary
 
 __all__ = ["reference_rows", "reference_sentence", "PATH_KEYS", "same_path", "find_posture_optimum",
            "EXTENSION", "configurations", "posture_optimum_row", "format_tables", "format_extension",
@@ -242,3 +242,23 @@ def results_markdown(results: dict, *searches: dict, episode_yaw_deg: float) -> 
         if "extension" in statistics:
             text += "\n" + format_extension_statistics(statistics["extension"]["physics"])
     return text
+
+
+def run_statistics(configs: dict, references: dict, extension: dict | None = None, *, seed: int) -> dict | None:
+    """A moving-target run's ``results["statistics"]``: Tables 1-2's paired statistics (:func:`tables_summary`) in
+    physics and on the model, from ``configs[method][column]["per_episode"]`` and the reference controllers'
+    summaries, and with ``extension`` (``{EXTENSION: result}``) the target-aware state minus the posture-only one
+    (paired by experiment). ``None`` where a configuration kept no per-episode record."""
+    if not all("per_episode" in configs[m][c] for m in METHODS for c in TABLE_REWARDS):
+        return None
+    out = {where: tables_summary({m: {c: configs[m][c]["per_episode"][where] for c in TABLE_REWARDS} for m in METHODS},
+                                 paper=PAPER_TABLES, seed=seed,
+                                 references={n: r if where == "physics" else r["model"] for n, r in references.items()})
+           for where in ("physics", "model")}
+    if extension is not None:
+        out["extension"] = {
+            where: tables_summary({"proposed": {"with_adjustment": configs["proposed"]["with_adjustment"]["per_episode"][
+                where], "target_aware": extension[EXTENSION]["per_episode"][where]}},
+                baseline="with_adjustment", treatment="target_aware", seed=seed)
+            for where in ("physics", "model")}
+    return out
