@@ -10,7 +10,8 @@ evaluation, a check) and on the model they trained on, and recomputes the run's 
     python recipes/heading_frame_tables.py --run out/moving_target-reproduce-16x100
 
 The run's folder must hold its ``checkpoint.pt`` (the committed ``docs/results`` folders do not carry it); the
-weights must be the model the run trained on (default: the shipped ones). Runs with active measurement or the
+learned model's weights must be those the run trained on (default: the shipped ones; another run's model is
+made by its kind). Runs with active measurement or the
 in-context correction are refused. Writes ``--json`` (default ``<run>/results-<frame>.json``, the shape of
 ``results.json``) and the tables beside it (``.md``).
 """
@@ -21,6 +22,7 @@ import time
 from dataclasses import dataclass
 
 from envs.robot import HEADING_FRAMES
+from envs.transitions.models import make_transition_model
 from qdsega_torch.evaluation.measures import EPISODE_YAW_DEG
 from qdsega_torch.evaluation.moving_target import reevaluate_run
 from qdsega_torch.runs.finished_run import FinishedRunArgs, output_path, read_finished_run, trained_model
@@ -41,7 +43,9 @@ def main(argv: list[str] | None = None) -> dict:
     if args.heading_frame not in HEADING_FRAMES:
         raise SystemExit(f"--heading-frame must be one of {HEADING_FRAMES}, got {args.heading_frame!r}")
     results, state = read_finished_run(args.run, recipe="moving_target.py")
-    model = trained_model(args.weights)
+    kind = results.get("model")  # the model the run trained on, measured again for the model-side columns
+    model = (trained_model(args.weights) if kind == "learned" else
+             make_transition_model(kind, cache_dir=args.cache_dir or None, workers=args.workers))
     t0 = time.time()
 
     class Log:  # the evaluation's progress, one line per experiment
@@ -51,7 +55,10 @@ def main(argv: list[str] | None = None) -> dict:
         def update(self, _):
             pass
 
-    report = reevaluate_run(results, state, model=model, heading_frame=args.heading_frame, bar=Log())
+    try:
+        report = reevaluate_run(results, state, model=model, heading_frame=args.heading_frame, bar=Log())
+    finally:
+        model.close()
     report["reevaluation"] = {"heading_frame": args.heading_frame, "elapsed_s": round(time.time() - t0, 1),
                               "of": str(args.run)}
     out = output_path(args, f"results-{args.heading_frame}.json")
