@@ -64,6 +64,10 @@ def main(argv: list[str] | None = None) -> dict:
     out = output_path(args, f"results-{args.heading_frame}.json")
     atomic_write_json(out, report)
     table = results_markdown(report, episode_yaw_deg=EPISODE_YAW_DEG)
+    if args.heading_frame != "world":
+        table = (f"Physics in the {args.heading_frame} heading frame [ours] (`envs.robot.LeggedRobot(heading_frame="
+                 f"\"{args.heading_frame}\")`): the same controllers, episodes and sides as the run's `results.json`, "
+                 "evaluated again; the posture-only optimum, searched in the world frame, is left out.\n\n" + table)
     atomic_write_text(out.with_suffix(".md"), table + "\n")
     print(table)
     print(f"wrote {out} and {out.with_suffix('.md')}")

@@ -180,6 +180,8 @@ def reevaluate_run(results: dict, state: dict, *, model, heading_frame: str, bar
                              "again from its checkpoint")
     task = TaskConfig(**config["task"])
     out = {**results, "heading_frame": heading_frame, "configs": {m: dict(results["configs"][m]) for m in METHODS}}
+    if heading_frame != "world":  # the posture-only optimum was searched in the world frame: not this physics
+        out["posture_optimum"] = None
     for name in names:
         qdsega = QDSEGAConfig.from_dict(config["qdsega"][name])
         progress = state["configs"][name]["qdsega"]

@@ -409,6 +409,37 @@ def turns_frames_table(world: dict, body: dict) -> str:
                                 "intervals: 95 % percentile bootstrap over episodes.")
 
 
+def frames_tables(world: dict, body: dict) -> str:
+    """Tables 1-2's verdicts for the same controllers in the two heading frames of the physics (``results.json``
+    and ``recipes/heading_frame_tables.py``'s ``results-body.json``): per method, Ahead with minus without the
+    adjustment (paired over experiments) on the training model and in physics in each frame, and the adjusted
+    controllers' Ahead and max gain in the three places; then the reference controllers in both frames."""
+    if body.get("heading_frame") != "body" or world.get("heading_frame", "world") != "world":
+        raise ValueError("frames_tables needs a run's results.json and its body-frame re-evaluation")
+    where = {"model": (world, "model"), "physics, world": (world, "physics"), "physics, body": (body, "physics")}
+    lines = [f"| method | Ahead with minus without the adjustment: on the {world['model']} model / in physics, world "
+             "frame / in physics, body frame | adjusted Ahead %, model / world / body | adjusted max gain, model / "
+             "world / body |", "|---|---|---|---|"]
+    for method in METHODS:
+        cells, ahead, gain = [], [], []
+        for results, side in where.values():
+            stats = results["statistics"][side]
+            d = stats["differences"][method]["with_adjustment"]["ahead"]
+            p = d["paired_test"]["p_value"]
+            cells.append(f"{signed_ci(d['estimate'], d['ci'], '+.1f')} (p = {p:.2g}, {verdict(d['estimate'], d['ci'], p)})")
+            row = stats["configs"][method]["with_adjustment"]
+            ahead.append(f"{row['ahead']['estimate']:.1f}")
+            gain.append(f"{row['max_gain']['estimate']:.2f}")
+        lines.append(f"| {method} | {' / '.join(cells)} | {' / '.join(ahead)} | {' / '.join(gain)} |")
+    refs = ", ".join(f"{name} {world['references'][name]['ahead']:.1f} / {body['references'][name]['ahead']:.1f} % "
+                     f"(max gain {world['references'][name]['max_gain']:.2f} / {body['references'][name]['max_gain']:.2f})"
+                     for name in ("stationary", "straight", "oracle"))
+    n = world["config"]["experiments"]
+    return "\n".join(lines) + (f"\n\nReference controllers in physics, Ahead world / body: {refs}. {n} experiments, "
+                               "paired by experiment; 95 % percentile bootstrap intervals; the same controllers, episodes "
+                               "and sides in both frames.")
+
+
 fragment("moving_target-reproduce-refit-16x100-turns",
          "docs/results/moving_target-reproduce-refit-16x100/turns.json")(turns_table)
 fragment("moving_target-reproduce-closed-16x100-turns",
