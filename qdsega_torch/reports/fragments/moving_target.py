@@ -442,5 +442,11 @@ def frames_tables(world: dict, body: dict) -> str:
 
 fragment("moving_target-reproduce-refit-16x100-turns",
          "docs/results/moving_target-reproduce-refit-16x100/turns.json")(turns_table)
+fragment("moving_target-reproduce-refit-16x100-turns-frames",
+         "docs/results/moving_target-reproduce-refit-16x100/turns.json",
+         "docs/results/moving_target-reproduce-refit-16x100/turns-body.json")(turns_frames_table)
+fragment("moving_target-reproduce-refit-16x100-frames",
+         "docs/results/moving_target-reproduce-refit-16x100/results.json",
+         "docs/results/moving_target-reproduce-refit-16x100/results-body.json")(frames_tables)
 fragment("moving_target-reproduce-closed-16x100-turns",
          "docs/results/moving_target-reproduce-closed-16x100/turns.json")(turns_table)
