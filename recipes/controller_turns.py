@@ -25,10 +25,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from envs.robot import HEADING_FRAMES
 from envs.transitions.measured_model import PostureTransitionModel
 from qdsega_torch.evaluation.run_turns import frame_comparison, run_turns
-from qdsega_torch.runs.finished_run import FinishedRunArgs, output_path, read_finished_run, trained_model
+from qdsega_torch.runs.finished_run import (
+    FinishedRunArgs, check_heading_frame, output_path, read_finished_run, trained_model,
+)
 from qdsega_torch.runs.recipe_run import atomic_write_json, parse_dataclass_args
 
 
@@ -43,8 +44,7 @@ class Args(FinishedRunArgs):
 
 def main(argv: list[str] | None = None) -> dict:
     args = parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0])
-    if args.heading_frame not in HEADING_FRAMES:
-        raise SystemExit(f"--heading-frame must be one of {HEADING_FRAMES}, got {args.heading_frame!r}")
+    check_heading_frame(args.heading_frame)
     results, state = read_finished_run(args.run, recipe="moving_target.py")
     model = trained_model(args.weights)
     t0 = time.time()

@@ -21,11 +21,12 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from envs.robot import HEADING_FRAMES
 from envs.transitions.models import make_transition_model
 from qdsega_torch.evaluation.measures import EPISODE_YAW_DEG
 from qdsega_torch.evaluation.moving_target import reevaluate_run
-from qdsega_torch.runs.finished_run import FinishedRunArgs, output_path, read_finished_run, trained_model
+from qdsega_torch.runs.finished_run import (
+    FinishedRunArgs, check_heading_frame, output_path, read_finished_run, trained_model,
+)
 from qdsega_torch.runs.recipe_run import atomic_write_json, atomic_write_text, parse_dataclass_args
 from qdsega_torch.stats.moving_target_tables import results_markdown
 
@@ -40,8 +41,7 @@ class Args(FinishedRunArgs):
 
 def main(argv: list[str] | None = None) -> dict:
     args = parse_dataclass_args(Args, argv, description=__doc__.split("\n\n")[0])
-    if args.heading_frame not in HEADING_FRAMES:
-        raise SystemExit(f"--heading-frame must be one of {HEADING_FRAMES}, got {args.heading_frame!r}")
+    check_heading_frame(args.heading_frame)
     results, state = read_finished_run(args.run, recipe="moving_target.py")
     kind = results.get("model")  # the model the run trained on, measured again for the model-side columns
     model = (trained_model(args.weights) if kind == "learned" else

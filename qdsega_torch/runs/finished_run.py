@@ -1,11 +1,14 @@
 """What the recipes that study a finished run share: its options, and its folder read back.
 
-``recipes/replay_gap.py``, ``recipes/close_controllers.py`` and ``recipes/controller_turns.py`` each take a
-finished run's folder (its ``results.json`` and ``checkpoint.pt``), the learned model's weights it trained on,
+``recipes/replay_gap.py``, ``recipes/close_controllers.py``, ``recipes/controller_turns.py`` and
+``recipes/heading_frame_tables.py`` each take a finished run's folder (its ``results.json`` and ``checkpoint.pt``), the learned model's weights it trained on,
 the physics cache, and write one JSON file::
 
     FinishedRunArgs (run, weights, cache_dir, workers, json)  --+--> read_finished_run(run, recipe) -> (results, state)
                                                                 +--> trained_model(weights) -> the learned model
+
+The two that walk physics episodes again choose its heading frame (``--heading-frame``, checked by
+:func:`check_heading_frame`).
 """
 
 from __future__ import annotations
@@ -14,10 +17,12 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from envs.robot import HEADING_FRAMES
+
 from .checkpoint import load_checkpoint
 from .run_args import DEFAULT_CACHE_DIR
 
-__all__ = ["FinishedRunArgs", "read_finished_run", "trained_model", "output_path"]
+__all__ = ["FinishedRunArgs", "read_finished_run", "trained_model", "output_path", "check_heading_frame"]
 
 
 @dataclass
@@ -58,3 +63,10 @@ def trained_model(weights: str | None):
 def output_path(args: FinishedRunArgs, name: str) -> Path:
     """``args.json``, or ``<run>/<name>``."""
     return Path(args.json) if args.json else Path(args.run) / name
+
+
+def check_heading_frame(value: str) -> str:
+    """``value`` if it names one of :data:`envs.robot.HEADING_FRAMES`, else ``SystemExit`` naming them."""
+    if value not in HEADING_FRAMES:
+        raise SystemExit(f"--heading-frame must be one of {HEADING_FRAMES}, got {value!r}")
+    return value
