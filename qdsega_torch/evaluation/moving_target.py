@@ -173,7 +173,7 @@ def reevaluate_run(results: dict, state: dict, *, model, heading_frame: str, bar
     if "configs" not in results or "references" not in results:
         raise ValueError("not a moving-target run's results.json")
     config = results["config"]
-    names = [n for n in state["configs"]]
+    names = list(state["configs"])
     for name in names:
         if state["configs"][name].get("active") is not None or "correction" in _result_of(results, name):
             raise ValueError(f"{name}: a run with active measurement or the in-context correction cannot be evaluated "
