@@ -448,5 +448,11 @@ fragment("moving_target-reproduce-refit-16x100-turns-frames",
 fragment("moving_target-reproduce-refit-16x100-frames",
          "docs/results/moving_target-reproduce-refit-16x100/results.json",
          "docs/results/moving_target-reproduce-refit-16x100/results-body.json")(frames_tables)
+fragment("moving_target-reproduce-refit-32x100-turns-frames",  # the same command at 32 experiments
+         "docs/results/moving_target-reproduce-refit-32x100/turns.json",
+         "docs/results/moving_target-reproduce-refit-32x100/turns-body.json")(turns_frames_table)
+fragment("moving_target-reproduce-refit-32x100-frames",
+         "docs/results/moving_target-reproduce-refit-32x100/results.json",
+         "docs/results/moving_target-reproduce-refit-32x100/results-body.json")(frames_tables)
 fragment("moving_target-reproduce-closed-16x100-turns",
          "docs/results/moving_target-reproduce-closed-16x100/turns.json")(turns_table)
