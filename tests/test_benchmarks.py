@@ -41,13 +41,18 @@ def test_the_baseline_runs_every_step_and_refuses_what_it_cannot_run():
 
 
 def test_the_models_section_times_both_computed_models_and_refuses_an_empty_workload():
+    import envs.transitions.learned as learned
     from benchmarks.models import run
 
+    passes = learned._CHUNK_PAIRS
     out = run(experiments=1, n=4, repeats=1)
     assert out["pairs_per_call"] == 16
     assert out["quasi_static_pairs_per_s"] > 0 and out["learned_pairs_per_s"] > 0
     assert out["learned_over_quasi_static"] == pytest.approx(
         out["learned_pairs_per_s"] / out["quasi_static_pairs_per_s"], rel=1e-3, abs=1e-4)
+    assert out["learned_passes_speedup"] == pytest.approx(
+        out["learned_pairs_per_s"] / out["learned_one_pass_pairs_per_s"], rel=1e-3, abs=1e-3)
+    assert learned._CHUNK_PAIRS == passes  # the one-pass setting is put back after its timing
     with pytest.raises(ValueError, match="experiments >= 1"):
         run(experiments=0)
 

@@ -163,6 +163,25 @@ def test_the_model_satisfies_the_protocol_and_its_table_is_its_pairs(trained):
     assert stats["pairs"] > 0 and stats["training"]["hidden"] == SMALL.hidden
 
 
+def test_population_tables_come_out_the_same_in_cache_sized_passes(monkeypatch):
+    """``table()`` runs in passes of ``_CHUNK_PAIRS`` pairs, sized for speed; on the shapes the recipes
+    use (B populations of 50) the shipped model gives the same bits as in one pass, so the committed
+    learned-model runs repeat. (A matrix product's rounding may depend on its row count, so a pass of a
+    few odd rows can differ in the last bit: that is why the shapes are checked, not assumed.)"""
+    import envs.transitions.learned as learned
+
+    model = LearnedTransitionModel.default()
+    g = torch.Generator().manual_seed(5)
+    for batch in (1, 3, 16):
+        population = torch.randint(0, 4, (batch, 50, 12), generator=g)
+        table = model.table(population)
+        with monkeypatch.context() as patch:
+            patch.setattr(learned, "_CHUNK_PAIRS", 1 << 20)
+            one_pass = model.table(population)
+        for key in ("delta", "stuck", "fallen", "belly_contact"):
+            assert torch.equal(table[key], one_pass[key]), (batch, key)
+
+
 def test_uncertainty_is_the_members_spread(trained):
     src, dst = random_pairs(1, 6, seed=2)
     u = trained.uncertainty(src, dst)

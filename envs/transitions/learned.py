@@ -85,7 +85,12 @@ _NOT_DIGESTED = ("train_seconds", "torch")
 """Metadata that says how the training went, not what the model is: left out of the digest, so the
 same seed and data give the same digest."""
 _QS_INPUTS = 4  # quasi-static dx, dy, dyaw (standardised) and belly contact
-_CHUNK_PAIRS = 32768  # pairs per forward pass of a large query (bounds the memory of table())
+_CHUNK_PAIRS = 1024
+"""Pairs per forward pass of a large query. Small enough that a member's activations ([1024, hidden],
+1 MB at 256 hidden units) stay in cache between the layers: 2.1x the pairs/s of 32,768-pair passes on
+a 2-core AVX2 host (``recipes/benchmark.py --only models``). On the tables the recipes make (B x 50 x 50
+pairs) the bits are those of one pass, checked by ``tests/test_learned_model.py`` (a matrix product's
+rounding can depend on its row count, so a pass of a few odd rows may differ in the last bit)."""
 
 
 def default_weights_path(config: RobotConfig) -> Path:
@@ -164,16 +169,18 @@ class PairEnsemble(torch.nn.Module):
         offset = (torch.arange(m, device=codes.device) * (NUM_LEGS * CODES_PER_LEG)).view(m, 1, 1)
         table = self.embed.reshape(m * NUM_LEGS * CODES_PER_LEG, self.hidden)
         h = torch.nn.functional.embedding_bag((codes + offset).reshape(m * n, NUM_LEGS), table, mode="sum")
-        h = h.view(m, n, self.hidden) + self.bias0
+        # in place where autograd allows it (no input of a later backward is overwritten): a pass over
+        # the activations less per operation, the same values
+        h = h.view(m, n, self.hidden).add_(self.bias0)
         if self.extra_weight is not None:
             if extra is None:
                 raise ValueError(f"this ensemble takes {self.extra} extra inputs per pair; none were given")
             if extra.ndim == 2:
                 extra = extra.unsqueeze(0).expand(m, -1, -1)
             h = h + torch.bmm(extra, self.extra_weight)
-        h = torch.relu(h)
+        h = h.relu_()
         for weight, bias in zip(self.weights, self.biases):
-            h = torch.relu(torch.baddbmm(bias, h, weight))
+            h = torch.baddbmm(bias, h, weight).relu_()
         return torch.baddbmm(self.head_bias, h, self.head)
 
 

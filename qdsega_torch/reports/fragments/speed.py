@@ -1,9 +1,10 @@
 """Generated blocks: the README's speed tables, from the committed benchmark runs.
 
 Sources: ``docs/bench-2core.json`` (``python recipes/benchmark.py --json``: physics, ``ParallelEnv``,
-transition measurement, ``PostureModelEnv``) and ``docs/bench-qlearning-2core.json`` (``--only
-qlearning,models``: the library's Q-learning kernel against the plain baseline kernel, same run, and
-the computed transition models' table speed where the file has it).
+transition measurement, ``PostureModelEnv``), ``docs/bench-qlearning-2core.json`` (``--only
+qlearning,models``: the library's Q-learning kernel against the plain baseline kernel, same run) and
+``docs/bench-models-2core.json`` (``--only models``: the computed transition models' table speed, the
+learned model beside itself in the passes it used before).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from .robot import field
 
 BENCH = "docs/bench-2core.json"
 BENCH_QLEARNING = "docs/bench-qlearning-2core.json"
+BENCH_MODELS = "docs/bench-models-2core.json"
 
 QLEARNING_COLUMNS = ("B=1,n=50", "B=64,n=50", "B=1024,n=50", "B=64,n=20", "B=64,n=100")
 """The grid cells of ``benchmarks.qlearning`` the README shows, in its order."""
@@ -41,8 +43,8 @@ def _cell_label(cell: str) -> str:
     return ", ".join(f"{k} = {int(v):,}" for k, v in parts.items())
 
 
-@fragment("speed-sections", BENCH, BENCH_QLEARNING)
-def speed_sections(bench: dict, qlearning: dict) -> str:
+@fragment("speed-sections", BENCH, BENCH_QLEARNING, BENCH_MODELS)
+def speed_sections(bench: dict, qlearning: dict, models_run: dict) -> str:
     """README: one row per benchmark section of the quiet 2-core run."""
     env = field(bench, "env", source=BENCH)
     tr = field(bench, "transitions", source=BENCH)
@@ -64,13 +66,14 @@ def speed_sections(bench: dict, qlearning: dict) -> str:
         (f"Q-learning (agent-steps/s, {threads} threads, machine otherwise idle; `--only qlearning`)",
          "see the table below"),
     ]
-    models = qlearning.get("models")  # the computed models' tables, measured in the same quiet run
-    if models is not None:
-        rows.append((f"computed models' tables (pairs/s, `model.table()` on {field(models, 'experiments', source=BENCH_QLEARNING)} "
-                     f"populations of n = {field(models, 'n', source=BENCH_QLEARNING)}; `--only models`)",
-                     f"quasi-static {_sig(field(models, 'quasi_static_pairs_per_s', source=BENCH_QLEARNING))}; learned "
-                     f"{_sig(field(models, 'learned_pairs_per_s', source=BENCH_QLEARNING))} "
-                     f"({field(models, 'learned_over_quasi_static', source=BENCH_QLEARNING):.3f}x the quasi-static model's)"))
+    models = field(models_run, "models", source=BENCH_MODELS)  # the computed models' tables, one quiet run
+    rows.append((f"computed models' tables (pairs/s, `model.table()` on {field(models, 'experiments', source=BENCH_MODELS)} "
+                 f"populations of n = {field(models, 'n', source=BENCH_MODELS)}; `--only models`)",
+                 f"quasi-static {_sig(field(models, 'quasi_static_pairs_per_s', source=BENCH_MODELS))}; learned "
+                 f"{_sig(field(models, 'learned_pairs_per_s', source=BENCH_MODELS))} "
+                 f"({field(models, 'learned_over_quasi_static', source=BENCH_MODELS):.3f}x the quasi-static model's; "
+                 f"{field(models, 'learned_passes_speedup', source=BENCH_MODELS):.2f}x itself in "
+                 f"{field(models, 'one_pass_pairs', source=BENCH_MODELS):,}-pair passes, the pass size it used before; same run)"))
     return "\n".join(["| section | figure |", "|---|---|"] + [f"| {a} | {b} |" for a, b in rows])
 
 
