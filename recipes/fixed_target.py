@@ -52,7 +52,7 @@ from qdsega_torch.paper import METHODS, PAPER_GENERATIONS, THRESHOLD
 from qdsega_torch.runs import tensorboard as tb
 from qdsega_torch.runs.checkpoint import save_checkpoint
 from qdsega_torch.runs.options import active_options, check_run_options, preset_values, qdsega_config, run_cost
-from qdsega_torch.runs.configuration import RunContext, open_models, train_configuration
+from qdsega_torch.runs.configuration import RunContext, open_models, train_configuration, worker_count
 from qdsega_torch.runs.recipe_run import atomic_write_json, host_info, open_checkpointed_run, parse_dataclass_args
 from qdsega_torch.runs.run_args import QDSEGARunArgs
 from qdsega_torch.runs.run_config import RunConfig
@@ -116,14 +116,14 @@ def replay_in_physics(method: str, config: RunConfig, final: dict, trained, args
     _, correction = correct_trained(
         config.qdsega[method], final, trained, experiments=config.experiments, seed=config.seed,
         rounds=args.correction_rounds, backend=args.qlearning_backend, device=args.device,
-        log=lambda msg: bar.set_description(f"{method}: {msg}"))
+        workers=worker_count(args.workers), log=lambda msg: bar.set_description(f"{method}: {msg}"))
     record = correction.to_dict()
     result = {"physics_gain": record["selection_gain"][0], "correction": record}
     if args.correction_control:  # the same rounds and choice, the model never corrected
         _, control = correct_trained(
             config.qdsega[method], final, trained, experiments=config.experiments, seed=config.seed,
             rounds=args.correction_rounds, backend=args.qlearning_backend, device=args.device, observe=False,
-            log=lambda msg: bar.set_description(f"{method} (control): {msg}"))
+            workers=worker_count(args.workers), log=lambda msg: bar.set_description(f"{method} (control): {msg}"))
         result["correction_control"] = control.to_dict()
     return result
 

@@ -55,7 +55,7 @@ from qdsega_torch.runs.recipe_run import (
 )
 from qdsega_torch.runs.run_args import EXTENSION, QDSEGARunArgs, table_configs
 from qdsega_torch.runs.run_config import RunConfig
-from qdsega_torch.runs.configuration import RunContext, open_models, train_configuration
+from qdsega_torch.runs.configuration import RunContext, open_models, train_configuration, worker_count
 from qdsega_torch.stats.correction import correction_summary
 from qdsega_torch.stats.moving_target_tables import (
     load_posture_optimum_searches, posture_optimum_record, results_markdown, run_statistics,
@@ -171,7 +171,7 @@ def evaluate_configuration(name: str, progress: dict, config: RunConfig, model, 
         runner, corrected = correct_trained(
             cfg, progress["qdsega"], model, experiments=config.experiments, seed=config.seed,
             rounds=args.correction_rounds, task_config=config.task, backend=args.qlearning_backend, device=args.device,
-            log=lambda msg: bar.set_description(f"{name}: {msg}"))
+            workers=worker_count(args.workers), log=lambda msg: bar.set_description(f"{name}: {msg}"))
         population, q_table, model = runner.population.cpu(), runner.q_table.cpu(), runner.model
         correction = corrected.to_dict()
     evaluation = moving_target.evaluate_configuration(

@@ -159,7 +159,7 @@ def _start_method() -> str:
     return "forkserver" if "forkserver" in _mp.get_all_start_methods() else "spawn"
 
 
-def _pool_context():
+def pool_context():
     if _start_method() == "forkserver":
         ctx = _mp.get_context("forkserver")
         # workers fork from a server that already imported this module (torch, pybullet): fast start
@@ -404,7 +404,7 @@ class TransitionMeasurer:
             if where is not None:
                 raise RuntimeError(_guard_message(*where, self.workers))
             self._pool = _cf.ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=_pool_context(),
+                max_workers=self.workers, mp_context=pool_context(),
                 initializer=_worker_init,
                 initargs=(self.config, os.getpid(), process_start_time(os.getpid())),
             )

@@ -46,6 +46,7 @@ from envs import LeggedRobotEnv
 from envs.transitions.corrected import CorrectedModel
 from envs.transitions.on_policy import steps_from_rollout
 
+from .episode_pool import PhysicsEpisodes
 from .measures import EPISODE_YAW_DEG, evaluation_episodes, rollout_physics
 from .policy import qtable_policy
 
@@ -138,7 +139,7 @@ def physics_episode(env: LeggedRobotEnv, population: torch.Tensor, q_table: torc
 
 
 def correct_in_physics(runner, *, rounds: int, weight: float = 1.0, report: int = REPORT_EPISODES, seed: int = 0,
-                       observe: bool = True, episode: EpisodeRunner | None = None,
+                       observe: bool = True, episode: EpisodeRunner | None = None, workers: int = 1,
                        log: Callable[[str], None] | None = None) -> CorrectionResult:
     """Run the correction of the module docstring on a trained ``runner`` (a ``QDSEGA`` after its last
     generation) for ``rounds`` rounds, with ``report`` report episodes per experiment and round drawn
@@ -148,8 +149,9 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0, report: int 
     ``observe = False`` is the *choose-only control*: the same rounds of Q-learning, episodes and choice,
     but the model never observes a step (it stays the model trained on), so what the control's kept
     round gains is what choosing among ``rounds + 1`` relearned controllers in physics gives by itself.
-    ``episode`` runs one greedy episode (default: full physics, :func:`physics_episode`; tests pass a
-    known truth)."""
+    ``episode`` runs one greedy episode (default: full physics, :func:`physics_episode`, in ``workers``
+    processes with :class:`~.episode_pool.PhysicsEpisodes`, the same bits for any ``workers``; tests pass a
+    known truth, run in this process)."""
     for name, value, low in (("rounds", rounds, 0), ("report", report, 1)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
@@ -164,10 +166,12 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0, report: int 
     fixed_sides = getattr(runner, "sides", None)
     sides = [(1,) if runner.config.target == "fixed" else (1, -1) if fixed_sides is None else (int(fixed_sides[b]),)
              for b in range(B)]
-    env = None
     if episode is None:
-        env = LeggedRobotEnv(task=runner.task, robot_config=base.config, max_steps=runner.config.qlearning.steps)
-        episode = lambda pop, q, start, side, yaw: physics_episode(env, pop, q, start, side, yaw)  # noqa: E731
+        pool = PhysicsEpisodes(runner.task, base.config, max_steps=runner.config.qlearning.steps, workers=workers)
+        run_episodes = pool.run
+    else:
+        pool = None
+        run_episodes = lambda jobs: [episode(*job) for job in jobs]  # noqa: E731
     reports = [report_episodes(report, seed=seed, experiment=b, side=None if fixed_sides is None else int(fixed_sides[b]))
                for b in range(B)]
     population = runner.population.cpu()
@@ -181,19 +185,25 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0, report: int 
             starts = runner.start_index().cpu()
             q = runner.q_table.cpu()
             gains_s, gains_r, round_eps = [], [], []
+            # every experiment's selection episodes (one per side), then its report episodes, all in one batch
+            jobs = []
             for b in range(B):
-                args = (population[b], q[b], int(starts[b]))
+                controller = (population[b], q[b], int(starts[b]))
+                jobs += [controller + (side, 0.0) for side in sides[b]]
+                jobs += [controller + (ep.side, ep.start_yaw_deg) for ep in reports[b]]
+            results = iter(run_episodes(jobs))
+            for b in range(B):
                 g_b, eps_b = [], []
-                for side in sides[b]:
-                    g, steps = episode(*args, side, 0.0)
+                for _side in sides[b]:
+                    g, steps = next(results)
                     g_b.append(g)
                     eps_b.append(steps)
                     steps_taken += int(steps["src"].shape[0])
                 gains_s.append(sum(g_b) / len(g_b))
                 round_eps.append(eps_b)
                 g_r = []
-                for ep in reports[b]:  # measured, never observed: they neither correct nor choose
-                    g, steps = episode(*args, ep.side, ep.start_yaw_deg)
+                for _ep in reports[b]:  # measured, never observed: they neither correct nor choose
+                    g, steps = next(results)
                     g_r.append(g)
                     report_steps += int(steps["src"].shape[0])
                 gains_r.append(sum(g_r) / len(g_r))
@@ -211,8 +221,8 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0, report: int 
             log(f"correction round {r}/{rounds}: model gain {float(gain_m.mean()):.2f}, physics gain "
                 f"{sum(gains_s) / B:.2f} (selection) / {sum(gains_r) / B:.2f} (report)")
     finally:
-        if env is not None:
-            env.close()
+        if pool is not None:
+            pool.close()
     selection = torch.stack(selection_gain)
     kept = selection.shape[0] - 1 - selection.flip(0).argmax(0)  # the last maximum: its model has seen the most
     runner.q_table = torch.stack([kept_q[int(kept[b])][b] for b in range(B)]).to(runner.q_table)
@@ -226,14 +236,15 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0, report: int 
 
 def correct_trained(config, state: dict, model, *, experiments: int, seed: int, rounds: int,
                     task_config=None, backend: str = "auto", device: str = "cpu", observe: bool = True,
-                    log: Callable[[str], None] | None = None):
+                    workers: int = 1, log: Callable[[str], None] | None = None):
     """:func:`correct_in_physics` on a trained configuration: ``config`` (its ``QDSEGAConfig``) and
     ``state`` (its runner's ``state_dict()`` after the last generation) on ``model``, the run's
     ``experiments`` and ``seed`` (``observe = False``: the choose-only control). Returns ``(runner,
-    CorrectionResult)``; ``runner.q_table`` holds the kept controllers and ``runner.model`` the corrected model."""
+    CorrectionResult)``; ``runner.q_table`` holds the kept controllers and ``runner.model`` the corrected model.
+    ``workers``: processes for the physics episodes (the same results for any number)."""
     from ..qdsega import QDSEGA
 
     runner = QDSEGA(config, model, experiments=experiments, seed=seed,
                     task_config=task_config, backend=backend, device=device)
     runner.load_state_dict(state)
-    return runner, correct_in_physics(runner, rounds=rounds, seed=seed, observe=observe, log=log)
+    return runner, correct_in_physics(runner, rounds=rounds, seed=seed, observe=observe, workers=workers, log=log)

@@ -118,12 +118,17 @@ class ActiveTraining:
     truth: TransitionModel  # physics
 
 
+def worker_count(workers: int | None) -> int:
+    """``--workers`` as a number of processes: as given, or (``None``) the machine's cores."""
+    return workers or os.cpu_count() or 1
+
+
 def open_models(run: RunContext, kind: str, *, workers: int | None, cache_dir: str | None,
                 active: ActiveConfig | None = None) -> tuple[object, ActiveTraining | None]:
     """The run's training model (``--model kind``; ``workers`` measuring processes, default every core)
     and, with ``active`` (``--active-*``), what active measurement needs:
     the physics model on the same cache as the truth. Both are owned by ``run`` (closed when it ends)."""
-    workers = workers or os.cpu_count() or 1
+    workers = worker_count(workers)
     model = run.own(make_transition_model(kind, workers=workers, cache_dir=cache_dir or None))
     if active is None:
         return model, None
@@ -177,4 +182,4 @@ def train_configuration(config: QDSEGAConfig, model, *, name: str, experiments: 
     return runner.model
 
 
-__all__ = ["BACKENDS", "RunContext", "ActiveTraining", "open_models", "train_configuration"]
+__all__ = ["BACKENDS", "RunContext", "ActiveTraining", "worker_count", "open_models", "train_configuration"]

@@ -69,7 +69,8 @@ class QDSEGARunArgs(StudyArgs):
     device: str = "cpu"
     """Where populations and Q-tables live (``cpu`` or ``cuda``); transitions are measured on CPUs."""
     workers: int | None = None
-    """Processes measuring transitions in PyBullet (default: the machine's cores; --model physics only)."""
+    """Processes measuring transitions in PyBullet (--model physics, active measurement) and running the in-context
+    correction's physics episodes (default: the machine's cores; the results are the same for any number)."""
     cache_dir: str | None = DEFAULT_CACHE_DIR
     """Persistent transition cache shared by runs with the same robot settings ('' to disable; --model physics, and
     the pairs active measurement measures)."""
