@@ -97,3 +97,22 @@ def test_the_measured_pairs_report_judges_closed_and_corrected_replays_apart(mea
         c["kept_report_gain"] = list(c["kept_model_gain"])
     tail = fig2_measured_paper(corrected, walks).split("The replay against issue 25's aim")[1]
     assert tail.count("**not met**") == 2 and tail.count("**met**") == 2
+
+
+def test_the_one_machine_report_judges_the_replays_and_the_wall_time(measured_run):
+    """The report of the paper's protocol on the shipped model with the correction (its layout: the measured
+    run's, less active measurement and closure): as trained and corrected judged apart, and the command's wall
+    time against issue 25's 2 hours."""
+    from qdsega_torch.reports.fragments.learned import fig2_unmeasured_paper
+
+    results, walks = measured_run
+    timed = copy.deepcopy(results)
+    timed["run"]["elapsed_s"] = 7100.0
+    timed["run"]["transitions"].update(compute_seconds=1500.0, hits=100_000_000, computed_pairs_per_s=66_667.0)
+    text = fig2_unmeasured_paper(timed, walks)
+    assert "Threshold 36.64 (95 % of the physics-measured model's" in text
+    assert "as trained" in text and "corrected in context" in text
+    assert "took 118 min on this 2-core machine, within issue 25's 2 hours" in text
+    assert "tables 25 min of it (100,000,000 pairs at 66,667 pairs/s)" in text
+    timed["run"]["elapsed_s"] = 7300.0
+    assert "beyond issue 25's 2 hours" in fig2_unmeasured_paper(timed, walks)

@@ -530,6 +530,63 @@ FIG2_LEARNED_EXACT_PAPER = "docs/results/fixed_target-learned-exact-paper-100x20
 in ``docs/algorithm.md``; reported against the gaits of the model it ran on (``GAITS``)."""
 
 
+def _paper_thresholds(results: dict, walks: dict) -> list[str]:
+    """The paper-protocol runs' threshold paragraphs, as pre-registered in ``docs/algorithm.md``: 38 (the paper's),
+    95 % of the learned model's and of the physics-measured model's fastest-gait gain (from ``walks``, the gaits
+    of the run's own model), and, where neither mean curve reaches 38, a sentence saying so beside the ceilings."""
+    import torch
+
+    from ...stats.fig2 import fig2_summary
+    from .fixed_target import METHODS, require
+
+    ceilings = {name: model_ceiling_threshold(results, walks, model=column)
+                for name, column in (("the learned model's", "learned"), ("the physics-measured model's", "physics"))}
+    curves = {m: torch.tensor(require(results, f"methods.{m}.gain_curves"), dtype=torch.float64) for m in METHODS}
+    out = [_threshold_words(require(results, "fig2"), require(results, "fig2.threshold"), "the paper's")]
+    for name, (ceiling, threshold) in ceilings.items():
+        out.append(_threshold_words(fig2_summary(curves, threshold=threshold), threshold,
+                                    f"{100 * MODEL_CEILING_SHARE:.0f} % of {name} fastest-gait gain, "
+                                    f"{ceiling:.2f}, fixed before the run"))
+    if not any(require(results, f"fig2.methods.{m}.mean_curve_first_above") for m in METHODS):
+        out.append(f"Neither method's mean curve reaches 38 in {require(results, 'config.generations')} "
+                   "generations; the ceilings are " + " and ".join(f"{c:.2f} ({n})" for n, (c, _) in ceilings.items())
+                   + ".")
+    return out
+
+
+WALL_TIME_AIM_S = 2 * 3600
+"""Issue 25's time for the paper's protocol on one machine: 2 hours on 2 cores, physics measurement included."""
+
+
+def fig2_unmeasured_paper(results: dict, walks: dict) -> str:
+    """Fig. 2 at the paper's protocol on the shipped learned model with the in-context correction and nothing
+    measured for the model, reported as pre-registered in ``docs/algorithm.md`` ("... on the shipped learned
+    model, on one machine"): the three thresholds, the crossover on the model and in physics, the climb, the
+    replay as trained and corrected against issue 25's aim, and the command's wall time against its 2 hours
+    (``run.elapsed_s``, which covers one sitting: the run must not have been resumed)."""
+    from .fixed_target import METHODS, require
+
+    ratios = _replay_ratios(results)
+    replay = []
+    for m in METHODS:
+        c = require(results, f"methods.{m}.correction")
+        corrected = [p / q for p, q in zip(c["kept_report_gain"], c["kept_model_gain"])]
+        replay.append(f"{m}: as trained {_aim_words(ratios[m])}; corrected in context ({c['summary']['rounds']} "
+                      f"rounds, report episodes) {_aim_words(corrected)}")
+    run = require(results, "run")
+    elapsed, cpus = require(run, "elapsed_s"), require(run, "host.cpus")
+    tables = require(run, "transitions")
+    steps = sum(require(results, f"methods.{m}.correction.physics_steps") for m in METHODS)
+    timing = (f"The whole command took {elapsed / 60:.0f} min on this {cpus}-core machine, "
+              f"{'within' if elapsed <= WALL_TIME_AIM_S else 'beyond'} issue 25's {WALL_TIME_AIM_S // 3600} hours: "
+              f"the learned model's tables {tables['compute_seconds'] / 60:.0f} min of it ({tables['hits']:,} pairs "
+              f"at {tables['computed_pairs_per_s']:,.0f} pairs/s); the correction's {steps:,} physics steps and the "
+              "Q-learning the rest.")
+    return "\n\n".join([_fig2_learned(results), _physics_crossover_words(results), *_paper_thresholds(results, walks),
+                        f"The replay against issue 25's aim (per-experiment ratio mean at least {REPLAY_AIM_MEAN:g}, "
+                        f"none below {REPLAY_AIM_LOWEST:g}): " + "; ".join(replay) + ".", timing])
+
+
 @fragment("fig2-learned-exact-paper", FIG2_LEARNED_EXACT_PAPER, GAITS)
 def fig2_measured_paper(results: dict, walks: dict) -> str:
     """Fig. 2 at the paper's protocol on the learned model with its measured pairs (``--active-exact
@@ -543,14 +600,7 @@ def fig2_measured_paper(results: dict, walks: dict) -> str:
     from ...stats.fig2 import fig2_summary
     from .fixed_target import METHODS, require
 
-    ceilings = {name: model_ceiling_threshold(results, walks, model=column)
-                for name, column in (("the learned model's", "learned"), ("the physics-measured model's", "physics"))}
-    curves = {m: torch.tensor(require(results, f"methods.{m}.gain_curves"), dtype=torch.float64) for m in METHODS}
-    thresholds = [_threshold_words(require(results, "fig2"), require(results, "fig2.threshold"), "the paper's")]
-    for name, (ceiling, threshold) in ceilings.items():
-        thresholds.append(_threshold_words(fig2_summary(curves, threshold=threshold), threshold,
-                                           f"{100 * MODEL_CEILING_SHARE:.0f} % of {name} fastest-gait gain, "
-                                           f"{ceiling:.2f}, fixed before the run"))
+    thresholds = _paper_thresholds(results, walks)
     ratios = _replay_ratios(results)
     measured, replay = [], []
     for m in METHODS:
@@ -565,10 +615,6 @@ def fig2_measured_paper(results: dict, walks: dict) -> str:
         replay.append(f"{m}: closed {_aim_words(ratios[m])}; closed and corrected in context "
                       f"({c['summary']['rounds']} rounds, report episodes) {_aim_words(corrected)}")
     paragraphs = [_fig2_learned(results), _physics_crossover_words(results), *thresholds]
-    if not any(require(results, f"fig2.methods.{m}.mean_curve_first_above") for m in METHODS):
-        paragraphs.append(f"Neither method's mean curve reaches 38 in {require(results, 'config.generations')} "
-                          "generations; the ceilings are "
-                          + " and ".join(f"{c:.2f} ({n})" for n, (c, _) in ceilings.items()) + ".")
     paragraphs += ["Physics pairs (cache misses) and the closure: " + "; ".join(measured) + ".",
                    f"The replay against issue 25's aim (per-experiment ratio mean at least {REPLAY_AIM_MEAN:g}, none "
                    f"below {REPLAY_AIM_LOWEST:g}): " + "; ".join(replay) + "."]
