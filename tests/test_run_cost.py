@@ -59,3 +59,16 @@ def test_run_cost_of_the_paper_preset_agrees_with_the_docs_derivation():
     quoted = float(re.search(r"about ([\d,]+) core-hours of measurement",
                              render_fragment("physics-protocol-cost", ROOT))[1].replace(",", ""))
     assert cost["measure_core_hours"] == pytest.approx(quoted, rel=0.05)
+
+
+def test_a_learned_run_costs_its_tables_at_the_rate_measured_now():
+    import dataclasses
+
+    config = dataclasses.replace(_paper_physics_config(), model="learned", experiments=2, generations=3)
+    cost = run_cost(config, configurations=2, target="fixed", reward="progress", episodes=1)
+    pairs = 2 * 2 * 3 * 50 * 50  # every generation's table, per configuration and experiment
+    assert cost["measured_model_pairs_per_s"] > 0
+    assert cost["model_table_hours"] == pytest.approx(pairs / cost["measured_model_pairs_per_s"] / 3600, abs=0.006)
+    assert "measure_core_hours" not in cost  # the learned model measures nothing
+    physics = run_cost(_paper_physics_config(), configurations=2, target="fixed", reward="progress", episodes=1)
+    assert "model_table_hours" not in physics

@@ -164,6 +164,26 @@ generations) = 76 experiment-generations = 2,182 pairs, / 50^2 = 0.873 (generati
 average, as the fragment derives it)."""
 
 
+def _learned_table_rate(n: int, *, experiments: int) -> float:
+    """Pairs per second of the shipped learned model's tables of ``experiments`` random populations of ``n`` on
+    this machine now (the best of two calls after a warm-up; about a second at n = 50)."""
+    import time
+
+    import torch
+
+    from envs.transitions.learned import LearnedTransitionModel
+
+    populations = torch.randint(0, 4, (experiments, n, 12), generator=torch.Generator().manual_seed(0))
+    with LearnedTransitionModel.default() as model:
+        model.table(populations[:1])
+        best = float("inf")
+        for _ in range(2):
+            t0 = time.perf_counter()
+            model.table(populations)
+            best = min(best, time.perf_counter() - t0)
+    return experiments * n * n / best
+
+
 def run_cost(config: "RunConfig", *, configurations: int, target: str, reward: str, episodes: int = 0) -> dict:
     """What a run will cost, printed before it starts: Q-learning hours from the rate *measured
     now* on this machine (``qlearning.measure_rate``, half a second, at this run's n and up to 64
@@ -182,7 +202,8 @@ def run_cost(config: "RunConfig", *, configurations: int, target: str, reward: s
     generation (1 fixed, 2 moving) + budget), plus the closure's rounds' greedy steps, as if none were
     cached, at ``PAIRS_PER_CORE_S``; and the
     refits' pair-epochs (a refit trains on at most twice the round's pairs, each with its mirror). The
-    refits' time is not estimated (not measured yet)."""
+    refits' time is not estimated (not measured yet). With ``--model learned``, the hours of its tables
+    (every generation's ``n^2`` pairs per experiment, at the rate measured now)."""
     from ..learning.qlearning import measure_rate
 
     n, g, e = config.population, config.generations, config.experiments
@@ -193,6 +214,10 @@ def run_cost(config: "RunConfig", *, configurations: int, target: str, reward: s
     if config.model == "physics":
         pairs = e * (1 + configurations * (g - 1)) * NEW_PAIRS_PER_GENERATION * n * n
         out["measure_core_hours"] = round(pairs / PAIRS_PER_CORE_S / 3600, 1)
+    if config.model == "learned":  # every generation's tables computed afresh, at the rate measured now
+        pairs_per_s = _learned_table_rate(n, experiments=min(e, 16))
+        out["measured_model_pairs_per_s"] = round(pairs_per_s)
+        out["model_table_hours"] = round(configurations * e * g * n * n / pairs_per_s / 3600, 2)
     active = config.active
     if active:  # at most: every visited step is new, plus the budget, per experiment and measuring generation
         paths = 1 if target == "fixed" else 2  # the moving target's greedy trials: left and right
