@@ -13,6 +13,8 @@ Sections (JSON keys):
   model_env    "1", "64", "1024": PostureModelEnv robot-steps/s at B robots (cached transitions)
   models       quasi_static_pairs_per_s, learned_pairs_per_s, learned_over_quasi_static: the computed models'
                table speed, model.table() on 16 random populations of n = 50 (nothing cached)
+  episodes     here_episodes_per_s, workers2_episodes_per_s, workers2_speedup, same_results: greedy physics
+               episodes (the correction's) in this process and on 2 worker processes (PhysicsEpisodes)
   qlearning    agent-steps/s, the library's kernel beside the plain baseline kernel (ratio), B = 1, 64, 1024
                (n = 50) and n = 20, 100 (B = 64), both targets and rewards; the reference; compile_s
   host         (always) the CPU, its vector extensions (AVX2, FMA, AVX-512), cores and load at the start
@@ -36,7 +38,7 @@ if (ROOT / "benchmarks" / "__init__.py").is_file() and str(ROOT) not in sys.path
     sys.path.insert(0, str(ROOT))  # benchmarks/ lives in the checkout only (pyproject's packages leave it out)
 
 SECTIONS = {"env": "benchmarks.env", "transitions": "benchmarks.transitions", "model_env": "benchmarks.model_env",
-            "models": "benchmarks.models", "qlearning": "benchmarks.qlearning"}
+            "models": "benchmarks.models", "qlearning": "benchmarks.qlearning", "episodes": "benchmarks.episodes"}
 
 
 def main(argv=None) -> dict:

@@ -75,3 +75,15 @@ def test_every_benchmark_run_records_its_host():
 
     with pytest.raises(SystemExit):  # an unknown section is refused before any work, host or not
         benchmark.main(["--only", "nope"])
+
+
+def test_the_episodes_section_times_both_ways_and_checks_they_agree():
+    from benchmarks.episodes import run
+
+    out = run(experiments=2, steps=3, repeats=1)
+    assert out["episodes_per_call"] == 2 and out["same_results"] is True
+    assert out["here_physics_steps"] == out["workers2_physics_steps"] > 0
+    assert out["workers2_speedup"] == pytest.approx(
+        out["workers2_episodes_per_s"] / out["here_episodes_per_s"], rel=1e-2, abs=1e-2)
+    with pytest.raises(ValueError, match="experiments, steps and repeats must be >= 1"):
+        run(steps=0)
