@@ -587,6 +587,12 @@ def fig2_unmeasured_paper(results: dict, walks: dict) -> str:
                         f"none below {REPLAY_AIM_LOWEST:g}): " + "; ".join(replay) + ".", timing])
 
 
+FIG2_LEARNED_REFIT_PAPER = "docs/results/fixed_target-learned-refit-paper-100x200/results.json"
+"""The paper's protocol on the shipped model with the correction, nothing measured for the model, timed on 2 cores;
+its analysis pre-registered in ``docs/algorithm.md``."""
+fragment("fig2-learned-refit-paper", FIG2_LEARNED_REFIT_PAPER, GAITS)(fig2_unmeasured_paper)
+
+
 @fragment("fig2-learned-exact-paper", FIG2_LEARNED_EXACT_PAPER, GAITS)
 def fig2_measured_paper(results: dict, walks: dict) -> str:
     """Fig. 2 at the paper's protocol on the learned model with its measured pairs (``--active-exact
