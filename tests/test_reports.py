@@ -41,7 +41,8 @@ def test_an_edited_copy_of_a_document_is_caught(tmp_path):
         pytest.skip("the README has no generated block yet")
     (tmp_path / "docs").mkdir()
     shutil.copytree(ROOT / "docs" / "results", tmp_path / "docs" / "results")
-    for name in ("bench-2core.json", "bench-qlearning-2core.json", "bench-models-2core.json"):
+    for name in ("bench-2core.json", "bench-qlearning-2core.json", "bench-models-2core.json",
+                 "bench-episodes-2core.json"):
         if (ROOT / "docs" / name).exists():
             shutil.copy(ROOT / "docs" / name, tmp_path / "docs" / name)
     copy = tmp_path / "README.md"

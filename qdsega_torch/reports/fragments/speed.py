@@ -4,7 +4,8 @@ Sources: ``docs/bench-2core.json`` (``python recipes/benchmark.py --json``: phys
 transition measurement, ``PostureModelEnv``), ``docs/bench-qlearning-2core.json`` (``--only
 qlearning,models``: the library's Q-learning kernel against the plain baseline kernel, same run) and
 ``docs/bench-models-2core.json`` (``--only models``: the computed transition models' table speed, the
-learned model beside itself in the passes it used before).
+learned model beside itself in the passes it used before) and ``docs/bench-episodes-2core.json`` (``--only
+episodes``: the correction's physics episodes in one process and on 2 workers).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from .robot import field
 BENCH = "docs/bench-2core.json"
 BENCH_QLEARNING = "docs/bench-qlearning-2core.json"
 BENCH_MODELS = "docs/bench-models-2core.json"
+BENCH_EPISODES = "docs/bench-episodes-2core.json"
 
 QLEARNING_COLUMNS = ("B=1,n=50", "B=64,n=50", "B=1024,n=50", "B=64,n=20", "B=64,n=100")
 """The grid cells of ``benchmarks.qlearning`` the README shows, in its order."""
@@ -43,8 +45,8 @@ def _cell_label(cell: str) -> str:
     return ", ".join(f"{k} = {int(v):,}" for k, v in parts.items())
 
 
-@fragment("speed-sections", BENCH, BENCH_QLEARNING, BENCH_MODELS)
-def speed_sections(bench: dict, qlearning: dict, models_run: dict) -> str:
+@fragment("speed-sections", BENCH, BENCH_QLEARNING, BENCH_MODELS, BENCH_EPISODES)
+def speed_sections(bench: dict, qlearning: dict, models_run: dict, episodes_run: dict) -> str:
     """README: one row per benchmark section of the quiet 2-core run."""
     env = field(bench, "env", source=BENCH)
     tr = field(bench, "transitions", source=BENCH)
@@ -74,6 +76,13 @@ def speed_sections(bench: dict, qlearning: dict, models_run: dict) -> str:
                  f"({field(models, 'learned_over_quasi_static', source=BENCH_MODELS):.3f}x the quasi-static model's; "
                  f"{field(models, 'learned_passes_speedup', source=BENCH_MODELS):.2f}x itself in "
                  f"{field(models, 'one_pass_pairs', source=BENCH_MODELS):,}-pair passes, the pass size it used before; same run)"))
+    ep = field(episodes_run, "episodes", source=BENCH_EPISODES)  # the correction's physics episodes
+    rows.append((f"greedy physics episodes (episodes/s, {field(ep, 'episodes_per_call', source=BENCH_EPISODES)} of at "
+                 f"most {field(ep, 'steps', source=BENCH_EPISODES)} steps a call; `--only episodes`)",
+                 f"{field(ep, 'here_episodes_per_s', source=BENCH_EPISODES):.2f} in one process; "
+                 f"{field(ep, 'workers2_episodes_per_s', source=BENCH_EPISODES):.2f} on 2 worker processes "
+                 f"({field(ep, 'workers2_speedup', source=BENCH_EPISODES):.2f}x, same run; the same gains: "
+                 f"{'yes' if field(ep, 'same_results', source=BENCH_EPISODES) else 'no'})"))
     return "\n".join(["| section | figure |", "|---|---|"] + [f"| {a} | {b} |" for a, b in rows])
 
 
