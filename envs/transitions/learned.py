@@ -87,8 +87,8 @@ same seed and data give the same digest."""
 _QS_INPUTS = 4  # quasi-static dx, dy, dyaw (standardised) and belly contact
 _CHUNK_PAIRS = 1024
 """Pairs per forward pass of a large query. Small enough that a member's activations ([1024, hidden],
-1 MB at 256 hidden units) stay in cache between the layers: 2.1x the pairs/s of 32,768-pair passes on
-a 2-core AVX2 host (``recipes/benchmark.py --only models``). On the tables the recipes make (B x 50 x 50
+1 MB at 256 hidden units) stay in cache between the layers: 1.4x the pairs/s of 32,768-pair passes on
+a 2-core AVX2 host, in one run (``recipes/benchmark.py --only models``). On the tables the recipes make (B x 50 x 50
 pairs) the bits are those of one pass, checked by ``tests/test_learned_model.py`` (a matrix product's
 rounding can depend on its row count, so a pass of a few odd rows may differ in the last bit)."""
 
