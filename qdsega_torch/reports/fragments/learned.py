@@ -591,6 +591,8 @@ FIG2_LEARNED_REFIT_PAPER = "docs/results/fixed_target-learned-refit-paper-100x20
 """The paper's protocol on the shipped model with the correction, nothing measured for the model, timed on 2 cores;
 its analysis pre-registered in ``docs/algorithm.md``."""
 fragment("fig2-learned-refit-paper", FIG2_LEARNED_REFIT_PAPER, GAITS)(fig2_unmeasured_paper)
+REPLAY_GAP_REFIT_PAPER = "docs/results/fixed_target-learned-refit-paper-100x200/replay_gap.json"
+fragment("fig2-learned-refit-paper-replay-gap", REPLAY_GAP_REFIT_PAPER)(replay_gap_table)
 
 
 @fragment("fig2-learned-exact-paper", FIG2_LEARNED_EXACT_PAPER, GAITS)
