@@ -603,9 +603,6 @@ def fig2_measured_paper(results: dict, walks: dict) -> str:
     model's fastest-gait gain), the crossover on the model and in physics, the climb, the replay of the closed and
     of the closed and corrected controllers against issue 25's aim, the closure, and the physics pairs with their
     measuring time."""
-    import torch
-
-    from ...stats.fig2 import fig2_summary
     from .fixed_target import METHODS, require
 
     thresholds = _paper_thresholds(results, walks)
