@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import contextlib
 import os
-import time
 
 import torch
 
 
 def run(experiments: int = 16, n: int = 50, repeats: int = 3, seed: int = 0) -> dict:
     from envs.transitions.learned import LearnedTransitionModel
+    from envs.transitions.protocol import best_table_seconds
     from envs.transitions.quasi_static import QuasiStaticModel
 
     if experiments < 1 or n < 2 or repeats < 1:
@@ -35,13 +35,13 @@ def run(experiments: int = 16, n: int = 50, repeats: int = 3, seed: int = 0) -> 
                  "threads": torch.get_num_threads(),
                  "load_avg": os.getloadavg()[0] if hasattr(os, "getloadavg") else None}
     with QuasiStaticModel() as model:
-        out["quasi_static_pairs_per_s"] = round(pairs / _best_seconds(model, populations, repeats))
+        out["quasi_static_pairs_per_s"] = round(pairs / best_table_seconds(model, populations, repeats=repeats))
     with LearnedTransitionModel.default() as model:
         best = {"learned": float("inf"), "learned_one_pass": float("inf")}
         for _ in range(repeats):  # alternated, so that a noisy spell hits both settings
-            best["learned"] = min(best["learned"], _best_seconds(model, populations, 1))
+            best["learned"] = min(best["learned"], best_table_seconds(model, populations, repeats=1))
             with _passes_of(ONE_PASS_PAIRS):
-                best["learned_one_pass"] = min(best["learned_one_pass"], _best_seconds(model, populations, 1))
+                best["learned_one_pass"] = min(best["learned_one_pass"], best_table_seconds(model, populations, repeats=1))
     for key, seconds in best.items():
         out[f"{key}_pairs_per_s"] = round(pairs / seconds)
     out["learned_over_quasi_static"] = round(out["learned_pairs_per_s"] / out["quasi_static_pairs_per_s"], 4)
@@ -51,17 +51,6 @@ def run(experiments: int = 16, n: int = 50, repeats: int = 3, seed: int = 0) -> 
 
 ONE_PASS_PAIRS = 32768
 """The learned model's pass size before the cache-sized passes (the comparison's other setting)."""
-
-
-def _best_seconds(model, populations: torch.Tensor, repeats: int) -> float:
-    """The best of ``repeats`` timed ``model.table(populations)`` calls after one untimed warm-up call."""
-    model.table(populations[:1])  # warm up: first-call allocations, lazy imports
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        model.table(populations)
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 @contextlib.contextmanager

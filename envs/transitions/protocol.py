@@ -121,4 +121,21 @@ class ComputedModel:
         raise NotImplementedError
 
 
-__all__ = ["TransitionModel", "ComputedModel"]
+def best_table_seconds(model, populations, *, repeats: int) -> float:
+    """The best wall time (s) of ``repeats`` timed ``model.table(populations)`` calls, after one untimed
+    warm-up call on the first population (first-call allocations, lazy imports): the table speed that
+    ``recipes/benchmark.py --only models`` reports and a learned run's cost estimate uses."""
+    import time
+
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1, got {repeats}")
+    model.table(populations[:1])
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        model.table(populations)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+__all__ = ["TransitionModel", "ComputedModel", "best_table_seconds"]

@@ -167,21 +167,14 @@ average, as the fragment derives it)."""
 def _learned_table_rate(n: int, *, experiments: int) -> float:
     """Pairs per second of the shipped learned model's tables of ``experiments`` random populations of ``n`` on
     this machine now (the best of two calls after a warm-up; about a second at n = 50)."""
-    import time
-
     import torch
 
     from envs.transitions.learned import LearnedTransitionModel
+    from envs.transitions.protocol import best_table_seconds
 
     populations = torch.randint(0, 4, (experiments, n, 12), generator=torch.Generator().manual_seed(0))
     with LearnedTransitionModel.default() as model:
-        model.table(populations[:1])
-        best = float("inf")
-        for _ in range(2):
-            t0 = time.perf_counter()
-            model.table(populations)
-            best = min(best, time.perf_counter() - t0)
-    return experiments * n * n / best
+        return experiments * n * n / best_table_seconds(model, populations, repeats=2)
 
 
 def run_cost(config: "RunConfig", *, configurations: int, target: str, reward: str, episodes: int = 0) -> dict:
