@@ -42,13 +42,10 @@ from dataclasses import dataclass, field
 
 import torch
 
-from envs import LeggedRobotEnv
 from envs.transitions.corrected import CorrectedModel
-from envs.transitions.on_policy import steps_from_rollout
 
-from .episode_pool import PhysicsEpisodes
-from .measures import EPISODE_YAW_DEG, evaluation_episodes, rollout_physics
-from .policy import qtable_policy
+from .episode_pool import PhysicsEpisodes, physics_episode
+from .measures import EPISODE_YAW_DEG, evaluation_episodes
 
 __all__ = ["REPORT_EPISODES", "CorrectionResult", "report_episodes", "physics_episode", "correct_in_physics",
            "correct_trained"]
@@ -125,17 +122,6 @@ class CorrectionResult:
 
 EpisodeRunner = Callable[[torch.Tensor, torch.Tensor, int, int, float], "tuple[float, dict]"]
 """``(population [n, 12], q_table [n, n], start, side, start_yaw_deg) -> (gain, steps)``: one greedy episode."""
-
-
-def physics_episode(env: LeggedRobotEnv, population: torch.Tensor, q_table: torch.Tensor, start: int,
-                    side: int, start_yaw_deg: float = 0.0) -> tuple[float, dict]:
-    """One greedy episode of a controller in ``env`` (its task) from individual ``start``, the robot turned
-    by ``start_yaw_deg``: (gain ``d(0) - d(end)`` in paper units, its steps)."""
-    config = env.task.config
-    td = rollout_physics(env, qtable_policy(population, q_table, task=config), population[start], side,
-                         start_yaw_deg=start_yaw_deg)
-    gain = float(td[0]["target_distance"]) - float(td[-1]["next", "target_distance"])
-    return gain, steps_from_rollout(td, reach_radius=config.reach_radius)
 
 
 def correct_in_physics(runner, *, rounds: int, weight: float = 1.0, report: int = REPORT_EPISODES, seed: int = 0,

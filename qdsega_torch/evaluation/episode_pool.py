@@ -1,7 +1,7 @@
 """Greedy physics episodes on every core [ours]: the in-context correction's and the final replays' physics.
 
 A greedy episode is one controller (``population [n, 12]``, ``q_table [n, n]``) walked in full physics from
-its start individual, to a side, the robot turned by a start yaw (:func:`~.correction.physics_episode`).
+its start individual, to a side, the robot turned by a start yaw (:func:`physics_episode`).
 Episodes are independent, and each starts from the env's canonical reset (``envs.robot.LeggedRobot.reset``:
 its outcome depends on the posture and pose alone), so they can run in any process and any order::
 
@@ -29,16 +29,29 @@ from envs import LeggedRobotEnv
 from envs.robot import RobotConfig
 from envs.transitions.lifeline import arm_worker, process_start_time
 from envs.transitions.measurement import pool_context, unguarded_main_line
+from envs.transitions.on_policy import steps_from_rollout
 
-__all__ = ["EpisodeJob", "PhysicsEpisodes"]
+from .measures import rollout_physics
+from .policy import qtable_policy
+
+__all__ = ["EpisodeJob", "physics_episode", "PhysicsEpisodes"]
 
 EpisodeJob = tuple  # (population [n, 12] int64, q_table [n, n], start: int, side: int, start_yaw_deg: float)
-"""One greedy episode to run: the arguments of :func:`~.correction.physics_episode` after its env."""
+"""One greedy episode to run: the arguments of :func:`physics_episode` after its env."""
+
+
+def physics_episode(env: LeggedRobotEnv, population: torch.Tensor, q_table: torch.Tensor, start: int,
+                    side: int, start_yaw_deg: float = 0.0) -> tuple[float, dict]:
+    """One greedy episode of a controller in ``env`` (its task) from individual ``start``, the robot turned
+    by ``start_yaw_deg``: (gain ``d(0) - d(end)`` in paper units, its steps)."""
+    config = env.task.config
+    td = rollout_physics(env, qtable_policy(population, q_table, task=config), population[start], side,
+                         start_yaw_deg=start_yaw_deg)
+    gain = float(td[0]["target_distance"]) - float(td[-1]["next", "target_distance"])
+    return gain, steps_from_rollout(td, reach_radius=config.reach_radius)
 
 
 def _run_episode(env: LeggedRobotEnv, job: EpisodeJob) -> tuple[float, dict]:
-    from .correction import physics_episode  # the correction imports this module
-
     population, q_table, start, side, yaw = job
     return physics_episode(env, population, q_table, int(start), int(side), float(yaw))
 
