@@ -19,6 +19,14 @@ observations each, by ``experiment`` index), so independent experiments stay ind
 :meth:`CorrectedModel.for_experiment` is the model one experiment's controller sees (for the model
 env).
 
+An experiment may also have a base of its own (:meth:`CorrectedModel.set_base`): the in-context
+correction's refit (``refit_epochs``, :mod:`qdsega_torch.evaluation.correction`) fits the learned model
+further to one experiment's observed steps (:meth:`Observations.steps`), so that what physics did on
+the pairs it took also moves the pairs next to them, which the GA's population is full of::
+
+    model_b(src, dst) = observed mean            observed pairs of experiment b (weight 1)
+                      = base_b(src, dst)         other pairs (base_b: experiment b's own base, or the shared one)
+
 It satisfies what the users of a transition model need (``__call__``, ``table``, ``config``, ``kind``,
 ``hits`` / ``misses``; anything else is the base model's), and its ``kind`` says it is corrected:
 ``"<base kind>+corrected"``.
@@ -46,6 +54,7 @@ class Observations:
         self._count: dict[int, int] = {}
         self._stuck: dict[int, int] = {}
         self._fallen: dict[int, int] = {}
+        self._steps: list[tuple[torch.Tensor, ...]] = []  # every step as added, in order (for a refit)
 
     def __len__(self) -> int:
         return len(self._count)
@@ -64,6 +73,7 @@ class Observations:
                              f"{src.shape[0]}, {dst.shape[0]}, {delta.shape[0]}, {stuck.shape[0]}, {fallen.shape[0]}")
         if not bool(torch.isfinite(delta).all()):
             raise ValueError("delta must be finite")
+        self._steps.append((src.clone(), dst.clone(), delta.clone(), stuck.clone(), fallen.clone()))
         keys = (posture_index(src) * NUM_POSTURES + posture_index(dst)).tolist()
         for key, d, s, f in zip(keys, delta.numpy(), stuck.tolist(), fallen.tolist()):
             self._sum[key] = self._sum.get(key, 0.0) + d
@@ -73,6 +83,22 @@ class Observations:
 
     def keys(self) -> np.ndarray:
         return np.fromiter(self._count, dtype=np.int64, count=len(self._count))
+
+    @property
+    def step_count(self) -> int:
+        """Steps added in all (a pair taken twice counts twice)."""
+        return sum(int(part[0].shape[0]) for part in self._steps)
+
+    def steps(self) -> dict[str, torch.Tensor]:
+        """Every step added, in order, each visit of a pair once: ``src``, ``dst`` ``[N, 12]`` int64,
+        ``delta`` ``[N, 3]`` float64, ``stuck``, ``fallen`` ``[N]`` bool (what a refit learns from: a pair
+        the controller took 25 times weighs 25 times)."""
+        if not self._steps:
+            return {"src": torch.zeros(0, NUM_LEGS, dtype=torch.int64), "dst": torch.zeros(0, NUM_LEGS, dtype=torch.int64),
+                    "delta": torch.zeros(0, 3, dtype=torch.float64), "stuck": torch.zeros(0, dtype=torch.bool),
+                    "fallen": torch.zeros(0, dtype=torch.bool)}
+        names = ("src", "dst", "delta", "stuck", "fallen")
+        return {name: torch.cat([part[i] for part in self._steps]) for i, name in enumerate(names)}
 
     def mean(self, key: int) -> tuple[np.ndarray, bool, bool]:
         """(mean motion, stuck by majority, fallen by majority) of an observed pair."""
@@ -127,7 +153,7 @@ class CorrectedModel:
     """
 
     def __init__(self, base, *, experiments: int, weight: float = 1.0, _only: int | None = None,
-                 _observations: Sequence[Observations] | None = None):
+                 _observations: Sequence[Observations] | None = None, _bases: dict | None = None):
         if isinstance(experiments, bool) or not isinstance(experiments, int) or experiments < 1:
             raise ValueError(f"experiments must be an int >= 1, got {experiments!r}")
         if not 0.0 < float(weight) <= 1.0:
@@ -137,6 +163,8 @@ class CorrectedModel:
         self.observations = list(_observations) if _observations is not None else [
             Observations() for _ in range(experiments)]
         self._only = _only
+        self.bases = _bases if _bases is not None else {}
+        """Experiment index -> that experiment's own base (:meth:`set_base`); the others use :attr:`base`."""
         self.corrected_entries = 0
 
     # ---------------------------------------------------------------- what a model provides
@@ -150,24 +178,41 @@ class CorrectedModel:
 
     @property
     def hits(self) -> int:
-        return self.base.hits
+        return self.base.hits + sum(m.hits for m in self.bases.values())
 
     @property
     def misses(self) -> int:
-        return self.base.misses
+        return self.base.misses + sum(m.misses for m in self.bases.values())
 
     def __getattr__(self, name):  # prefetch, flush, stats, digest, ...: the base model's
-        if name in ("base", "observations", "weight", "_only", "corrected_entries"):
+        if name in ("base", "bases", "observations", "weight", "_only", "corrected_entries"):
             raise AttributeError(name)
         return getattr(self.base, name)
+
+    def set_base(self, b: int, model) -> None:
+        """Experiment ``b``'s pairs come from ``model`` from now on (its observed pairs stay corrected):
+        a model of the same robot as :attr:`base` (``ValueError`` otherwise)."""
+        self._check_experiment(b)
+        if model.config != self.base.config:
+            raise ValueError(f"experiment {b}'s base must model the robot the shared base models")
+        self.bases[b] = model
+
+    def base_of(self, b: int):
+        """The model experiment ``b``'s unobserved pairs come from: its own (:meth:`set_base`) or :attr:`base`."""
+        self._check_experiment(b)
+        return self.bases.get(b, self.base)
+
+    def _check_experiment(self, b: int) -> None:
+        if isinstance(b, bool) or not isinstance(b, int) or not 0 <= b < len(self.observations):
+            raise ValueError(f"experiment must be an int in 0..{len(self.observations) - 1}, got {b!r}")
 
     def __call__(self, src: torch.Tensor, dst: torch.Tensor) -> TensorDict:
         """The base model's transitions for ``src[i] -> dst[i]``, corrected by the observations of the
         experiment of :meth:`for_experiment` (a model for all experiments has no one to apply here:
         use ``table`` or ``for_experiment``)."""
-        out = self.base(src, dst)
         if self._only is None:
-            return out
+            return self.base(src, dst)
+        out = self.base_of(self._only)(src, dst)
         out, done = _corrected(out, [(self.observations[self._only], _keys(src, dst))], self.weight)
         self.corrected_entries += done
         return out
@@ -176,7 +221,15 @@ class CorrectedModel:
         """All pairs of ``population`` ``[B, n, 12]`` (row b corrected by experiment b's observations), or
         ``[n, 12]`` for the model of :meth:`for_experiment`."""
         genes = validate_genes(population, what="population")
-        out = self.base.table(genes)
+        if self._only is not None:
+            out = self.base_of(self._only).table(genes)
+        elif self.bases and genes.ndim == 3 and genes.shape[0] == len(self.observations):
+            # experiments with a base of their own: a table per experiment (the others keep the shared base's)
+            rows = [self.base_of(b).table(genes[b]) for b in range(genes.shape[0])]
+            out = TensorDict({k: torch.stack([row[k] for row in rows]) for k in _FIELDS},
+                             batch_size=(genes.shape[0], *rows[0].batch_size), device=rows[0].device)
+        else:
+            out = self.base.table(genes)
         n = genes.shape[-2]
         src = genes.unsqueeze(-2).expand(*genes.shape[:-1], n, NUM_LEGS)
         dst = genes.unsqueeze(-3).expand(*genes.shape[:-2], n, n, NUM_LEGS)
@@ -194,10 +247,9 @@ class CorrectedModel:
     def for_experiment(self, b: int) -> "CorrectedModel":
         """The model experiment ``b``'s controller sees: the base corrected by ``b``'s observations only
         (it shares them: observations added later show through)."""
-        if not 0 <= b < len(self.observations):
-            raise ValueError(f"experiment must be in 0..{len(self.observations) - 1}, got {b}")
+        self._check_experiment(b)
         return CorrectedModel(self.base, experiments=len(self.observations), weight=self.weight, _only=b,
-                              _observations=self.observations)
+                              _observations=self.observations, _bases=self.bases)
 
     def __repr__(self) -> str:
         sizes = [len(o) for o in self.observations]

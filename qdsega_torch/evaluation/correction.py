@@ -13,6 +13,16 @@ The correction closes that gap on the path the controller actually walks::
     kept:     per experiment, the round whose controller gained most on the *selection* episodes
     reported: every round's gain on the *report* episodes, the kept round's among them
 
+With ``refit_epochs = E > 0`` [ours] each round also fits the learned model further to each experiment's
+observed steps (:func:`envs.transitions.learned_training.refit_model`, ``E`` epochs from the trained
+weights, one model per experiment: :meth:`~envs.transitions.CorrectedModel.set_base`), so the correction
+reaches the pairs *next to* those the controller took: a final population is full of near-copies
+(nearest neighbour 2-3 genes away), and a controller whose path was corrected tends to move to a copy's
+path that the model over-credits by as much (``docs/algorithm.md`` section 11)::
+
+    round r > 0:  base_b = refit(trained model, experiment b's observed steps so far, E epochs)
+                  model_b = base_b, with the observed pairs replaced as above
+
 Two sets of episodes, so that what is reported is not what was selected on [ours]: the *selection*
 episodes are the training task's own (the fixed target, or the moving target to each side, or with
 ``target_side="per-experiment"`` to the experiment's own side only, from the start posture, facing it); they correct the model and choose the round. The *report* episodes start
@@ -43,16 +53,24 @@ from dataclasses import dataclass, field
 import torch
 
 from envs.transitions.corrected import CorrectedModel
+from envs.transitions.learned import LearnedTransitionModel
+from envs.transitions.learned_training import MeasuredPairs, refit_model
 
 from .episode_pool import PhysicsEpisodes, physics_episode
 from .measures import EPISODE_YAW_DEG, evaluation_episodes
 
 __all__ = ["REPORT_EPISODES", "CorrectionResult", "report_episodes", "physics_episode", "correct_in_physics",
-           "correct_trained"]
+           "correct_trained", "refit_seed"]
 
 
 REPORT_EPISODES = 2
 """Report episodes per experiment and round (sides left, right; a start yaw each) [ours]."""
+
+
+def refit_seed(seed: int, *, experiment: int, round_: int) -> int:
+    """The batch-order seed of experiment ``experiment``'s refit before round ``round_`` (one of its own, so
+    that experiments stay independent and a round's refit is not the last one's)."""
+    return int(seed) * 1_000_000 + 1_000 * int(experiment) + int(round_)
 
 
 def report_episodes(count: int, *, seed: int, experiment: int, side: int | None = None) -> list:
@@ -86,6 +104,8 @@ class CorrectionResult:
     """Of those, the report episodes' steps."""
     elapsed_s: float
     """Wall time (s)."""
+    refit_epochs: int = 0
+    """Epochs of each round's refit of the learned model to an experiment's observed steps (0: none)."""
     episodes: list = field(default_factory=list, repr=False)
     """Per round, per experiment, the selection episodes' steps (:func:`envs.transitions.on_policy.steps_from_rollout`)."""
 
@@ -111,7 +131,8 @@ class CorrectionResult:
         """JSON-able, everything but the episodes and the wall time (a run's results reproduce bit for bit;
         the time belongs in its ``"run"`` entry)."""
         r4 = lambda t: [round(float(v), 4) for v in t]  # noqa: E731
-        return {"model_gain": [r4(row) for row in self.model_gain],
+        refit = {"refit_epochs": self.refit_epochs} if self.refit_epochs else {}  # absent: the plain correction
+        return {**refit, "model_gain": [r4(row) for row in self.model_gain],
                 "selection_gain": [r4(row) for row in self.selection_gain],
                 "report_gain": [r4(row) for row in self.report_gain],
                 "kept_round": self.kept_round.tolist(), "observed_pairs": self.observed_pairs.tolist(),
@@ -126,7 +147,7 @@ EpisodeRunner = Callable[[torch.Tensor, torch.Tensor, int, int, float], "tuple[f
 
 def correct_in_physics(runner, *, rounds: int, weight: float = 1.0, report: int = REPORT_EPISODES, seed: int = 0,
                        observe: bool = True, episode: EpisodeRunner | None = None, workers: int = 1,
-                       log: Callable[[str], None] | None = None) -> CorrectionResult:
+                       refit_epochs: int = 0, log: Callable[[str], None] | None = None) -> CorrectionResult:
     """Run the correction of the module docstring on a trained ``runner`` (a ``QDSEGA`` after its last
     generation) for ``rounds`` rounds, with ``report`` report episodes per experiment and round drawn
     from ``seed`` (:func:`report_episodes`). On return ``runner.q_table`` holds each experiment's kept
@@ -137,14 +158,18 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0, report: int 
     round gains is what choosing among ``rounds + 1`` relearned controllers in physics gives by itself.
     ``episode`` runs one greedy episode (default: full physics, :func:`physics_episode`, in ``workers``
     processes with :class:`~.episode_pool.PhysicsEpisodes`, the same bits for any ``workers``; tests pass a
-    known truth, run in this process)."""
-    for name, value, low in (("rounds", rounds, 0), ("report", report, 1)):
+    known truth, run in this process). ``refit_epochs > 0``: the refit of the module docstring (a learned
+    model's runner only; seeds :func:`refit_seed`)."""
+    for name, value, low in (("rounds", rounds, 0), ("report", report, 1), ("refit_epochs", refit_epochs, 0)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
     log = log or (lambda _msg: None)
     t0 = time.perf_counter()
     B = runner.experiments
     base = runner.model.base if isinstance(runner.model, CorrectedModel) else runner.model
+    if refit_epochs and not isinstance(base, LearnedTransitionModel):
+        raise ValueError(f"refit_epochs > 0 refits a learned model; this runner's model is "
+                         f"{getattr(base, 'kind', type(base).__name__)!r} (use refit_epochs=0)")
     model = CorrectedModel(base, experiments=B, weight=weight)
     runner.model = model
     # the selection episodes' sides per experiment: the fixed target's one, the moving target to each side, or
@@ -166,6 +191,8 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0, report: int 
     try:
         for r in range(rounds + 1):
             if r > 0:
+                if refit_epochs:
+                    _refit(model, base, epochs=refit_epochs, seed=seed, round_=r)
                 runner.step(evolve=False)  # one more generation of Q-learning on the corrected tables
             gain_m, _ = runner.evaluate_greedy(runner.transition_tables())
             starts = runner.start_index().cpu()
@@ -216,21 +243,36 @@ def correct_in_physics(runner, *, rounds: int, weight: float = 1.0, report: int 
         model_gain=torch.stack(model_gain), selection_gain=selection, report_gain=torch.stack(report_gain),
         kept_round=kept, observed_pairs=torch.tensor(observed, dtype=torch.int64),
         physics_steps=steps_taken + report_steps, report_steps=report_steps,
-        elapsed_s=time.perf_counter() - t0, episodes=episodes,
+        elapsed_s=time.perf_counter() - t0, refit_epochs=refit_epochs, episodes=episodes,
     )
+
+
+def _refit(model: CorrectedModel, base: LearnedTransitionModel, *, epochs: int, seed: int, round_: int) -> None:
+    """Every experiment with observed steps gets ``base`` refit to them as its own base (from ``base`` each
+    time, so a round's model is the trained one fitted to all that experiment's steps so far)."""
+    for b, obs in enumerate(model.observations):
+        steps = obs.steps()
+        if not steps["src"].shape[0]:
+            continue
+        pairs = MeasuredPairs(steps["src"], steps["dst"], steps["delta"], steps["stuck"] & ~steps["fallen"],
+                              steps["fallen"])
+        model.set_base(b, refit_model(base, pairs, epochs=epochs,
+                                      seed=refit_seed(seed, experiment=b, round_=round_)))
 
 
 def correct_trained(config, state: dict, model, *, experiments: int, seed: int, rounds: int,
                     task_config=None, backend: str = "auto", device: str = "cpu", observe: bool = True,
-                    workers: int = 1, log: Callable[[str], None] | None = None):
+                    workers: int = 1, refit_epochs: int = 0, log: Callable[[str], None] | None = None):
     """:func:`correct_in_physics` on a trained configuration: ``config`` (its ``QDSEGAConfig``) and
     ``state`` (its runner's ``state_dict()`` after the last generation) on ``model``, the run's
     ``experiments`` and ``seed`` (``observe = False``: the choose-only control). Returns ``(runner,
     CorrectionResult)``; ``runner.q_table`` holds the kept controllers and ``runner.model`` the corrected model.
-    ``workers``: processes for the physics episodes (the same results for any number)."""
+    ``workers``: processes for the physics episodes (the same results for any number); ``refit_epochs``: the
+    refit of :func:`correct_in_physics`."""
     from ..qdsega import QDSEGA
 
     runner = QDSEGA(config, model, experiments=experiments, seed=seed,
                     task_config=task_config, backend=backend, device=device)
     runner.load_state_dict(state)
-    return runner, correct_in_physics(runner, rounds=rounds, seed=seed, observe=observe, workers=workers, log=log)
+    return runner, correct_in_physics(runner, rounds=rounds, seed=seed, observe=observe, workers=workers,
+                                      refit_epochs=refit_epochs, log=log)

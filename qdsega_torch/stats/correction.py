@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from .resampling import mean_ci, paired_permutation_test, rounded
 
-__all__ = ["correction_summary", "correction_line"]
+__all__ = ["correction_summary", "correction_line", "compare_corrections"]
 
 
 def _ratios(physics: list[float], model: list[float]) -> tuple[list[float], int]:
@@ -103,3 +103,32 @@ def correction_line(summary: dict) -> str:
 def _lowest(ratio: float | None) -> str:
     """The lowest per-experiment ratio, or why there is none (no experiment's model gain was positive)."""
     return "lowest ratio n/a (no positive model gain)" if ratio is None else f"lowest ratio {ratio:.3g}"
+
+
+def _kept_ratios(record: dict) -> list[float | None]:
+    return [p / m if m > 0 else None for p, m in zip(record["kept_report_gain"], record["kept_model_gain"])]
+
+
+def compare_corrections(after: dict, before: dict, *, seed: int = 0, lowest: float = 0.75) -> dict:
+    """Two corrections of the same controllers (the same experiments, rounds, episodes and choice rule;
+    ``to_dict`` records), paired by experiment: per correction the kept controllers' replay ratio
+    (report gain / model gain; experiments with a model gain <= 0 left out), its lowest and how many are
+    below ``lowest``, and their physics gain; then ``after`` minus ``before`` in physics gain and in ratio
+    (the experiments with both ratios), each with its paired permutation test::
+
+        {"aim_lowest", "before": {...}, "after": {"ratio", "lowest", "below", "physics_gain"},
+         "physics_change": mean_ci + test, "ratio_change": mean_ci + test}"""
+    if len(after["kept_report_gain"]) != len(before["kept_report_gain"]):
+        raise ValueError(f"the two corrections have {len(after['kept_report_gain'])} and "
+                         f"{len(before['kept_report_gain'])} experiments: not the same controllers")
+
+    def side(record: dict) -> dict:
+        ratios = [r for r in _kept_ratios(record) if r is not None]
+        return {"ratio": mean_ci(ratios), "lowest": rounded(min(ratios)) if ratios else None,
+                "below": sum(r < lowest for r in ratios), "physics_gain": mean_ci(record["kept_report_gain"])}
+
+    pairs = [(a, b) for a, b in zip(_kept_ratios(after), _kept_ratios(before)) if a is not None and b is not None]
+    return {"aim_lowest": lowest, "before": side(before), "after": side(after),
+            "physics_change": _change(after["kept_report_gain"], before["kept_report_gain"], seed=seed,
+                                      episodes="report"),
+            "ratio_change": _change([a for a, _ in pairs], [b for _, b in pairs], seed=seed, episodes="report")}
