@@ -41,7 +41,8 @@ number of rounds fixed in advance, with no choice at all.
 
 Every round costs, per experiment, one selection episode per correction side and ``report`` report
 episodes (about 100 steps each, 2-3 s on one core), and one generation of Q-learning; nothing new is
-measured for the model.
+measured for the model. The refit adds one refit per experiment and round (about 1 s for 300 steps, 20
+epochs, on this 2-core machine) and a table per experiment.
 """
 
 from __future__ import annotations
