@@ -103,6 +103,7 @@ def effective_config(args: Args) -> RunConfig:
         qdsega={method: qdsega_config(args, values, crossover=crossover, target="fixed", reward="progress")
                 for method, crossover in METHODS.items()},
         correction_rounds=args.correction_rounds, correction_control=args.correction_control,
+        correction_refit_epochs=args.correction_refit_epochs,
         active=active_options(args))
 
 
@@ -116,7 +117,8 @@ def replay_in_physics(method: str, config: RunConfig, final: dict, trained, args
     _, correction = correct_trained(
         config.qdsega[method], final, trained, experiments=config.experiments, seed=config.seed,
         rounds=args.correction_rounds, backend=args.qlearning_backend, device=args.device,
-        workers=worker_count(args.workers), log=lambda msg: bar.set_description(f"{method}: {msg}"))
+        workers=worker_count(args.workers), refit_epochs=args.correction_refit_epochs,
+        log=lambda msg: bar.set_description(f"{method}: {msg}"))
     record = correction.to_dict()
     result = {"physics_gain": record["selection_gain"][0], "correction": record}
     if args.correction_control:  # the same rounds and choice, the model never corrected

@@ -130,8 +130,8 @@ def effective_config(args: Args) -> RunConfig:
     return RunConfig(
         target="moving", preset=args.preset, model=args.model, **values, seed=args.seed,
         target_side=args.target_side, qdsega=table_configs(args, values, target_aware=args.target_aware),
-        task=default_task("moving"), correction_rounds=args.correction_rounds, start_yaw_deg=EPISODE_YAW_DEG,
-        active=active)
+        task=default_task("moving"), correction_rounds=args.correction_rounds,
+        correction_refit_epochs=args.correction_refit_epochs, start_yaw_deg=EPISODE_YAW_DEG, active=active)
 
 
 def experiment_sides(config: RunConfig) -> list[int] | None:
@@ -171,7 +171,8 @@ def evaluate_configuration(name: str, progress: dict, config: RunConfig, model, 
         runner, corrected = correct_trained(
             cfg, progress["qdsega"], model, experiments=config.experiments, seed=config.seed,
             rounds=args.correction_rounds, task_config=config.task, backend=args.qlearning_backend, device=args.device,
-            workers=worker_count(args.workers), log=lambda msg: bar.set_description(f"{name}: {msg}"))
+            workers=worker_count(args.workers), refit_epochs=args.correction_refit_epochs,
+            log=lambda msg: bar.set_description(f"{name}: {msg}"))
         population, q_table, model = runner.population.cpu(), runner.q_table.cpu(), runner.model
         correction = corrected.to_dict()
     evaluation = moving_target.evaluate_configuration(

@@ -182,3 +182,24 @@ def test_the_report_judges_both_corrections_against_the_aim_and_leaves_out_the_s
     report["methods"]["proposed"]["correction"] = {**refit["proposed"], "model_gain": [[29.0] * B]}
     with pytest.raises(ValueError, match="not the same controllers"):
         correction_refit_table(report, {"methods": {m: {"correction": plain[m]} for m in plain}})
+
+
+@pytest.mark.parametrize("recipe_name", ["fixed_target", "moving_target"])
+def test_the_training_recipes_take_the_refit_into_their_config_and_leave_it_out_when_off(recipe_name):
+    from recipe_helpers import load_recipe
+
+    from qdsega_torch.runs.run_config import RunConfig
+
+    recipe = load_recipe(recipe_name)
+    tiny = ["--preset", "smoke", "--model", "learned", "--correction-rounds", "2"]
+    on = recipe.effective_config(recipe.parse_args([*tiny, "--correction-refit-epochs", "5"]))
+    assert on.correction_refit_epochs == 5 and on.to_dict()["correction"]["refit_epochs"] == 5
+    assert RunConfig.from_dict(on.to_dict()).correction_refit_epochs == 5
+    off = recipe.effective_config(recipe.parse_args(tiny)).to_dict()
+    assert "refit_epochs" not in off["correction"]  # runs saved before the option read as they did
+    assert RunConfig.from_dict(off).correction_refit_epochs == 0
+    with pytest.raises(ValueError, match="needs --model learned and --correction-rounds >= 1"):
+        recipe.effective_config(recipe.parse_args(["--preset", "smoke", "--model", "quasi-static",
+                                                   "--correction-refit-epochs", "5"]))
+    with pytest.raises(ValueError, match="--correction-refit-epochs must be an int >= 0"):
+        recipe.effective_config(recipe.parse_args([*tiny, "--correction-refit-epochs", "-1"]))

@@ -89,6 +89,13 @@ def check_run_options(args) -> None:
     rounds = getattr(args, "correction_rounds", 0)
     if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
         raise ValueError(f"--correction-rounds must be an int >= 0 (0: no correction), got {rounds!r}")
+    refit = getattr(args, "correction_refit_epochs", 0)
+    if isinstance(refit, bool) or not isinstance(refit, int) or refit < 0:
+        raise ValueError(f"--correction-refit-epochs must be an int >= 0 (0: off), got {refit!r}")
+    if refit and (args.model != "learned" or not rounds):
+        raise ValueError("--correction-refit-epochs refits the learned model in the correction: it needs "
+                         f"--model learned and --correction-rounds >= 1 (got --model {args.model}, "
+                         f"--correction-rounds {rounds})")
 
 
 def active_options(args) -> "ActiveConfig | None":

@@ -101,6 +101,11 @@ class QDSEGARunArgs(StudyArgs):
     the steps it took and relearns for one generation; the round whose controller gains most in physics
     is kept. 0: off (the controllers as trained). Default: the preset's, 1 for ``smoke`` (it checks that
     the correction runs), 3 for every other."""
+    correction_refit_epochs: int = 0
+    """[ours] The correction with a refit (``--model learned`` only; docs/algorithm.md, "The correction with a
+    refit"): before each round, each experiment's learned model is the trained one refit for this many
+    epochs to the steps that experiment's controllers took in physics, so the correction also reaches the
+    postures next to those taken. 0: off (the default; results unchanged)."""
     active_every: int = 0
     """[ours] Active measurement (``--model learned`` only; docs/algorithm.md, "Active measurement"): after
     every ``G``-th generation, measure in physics the pairs the new greedy controllers visit and

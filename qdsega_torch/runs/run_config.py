@@ -61,6 +61,9 @@ class RunConfig:
     """Rounds of the in-context correction (0: off)."""
     correction_control: bool = False
     """``fixed``: also the correction's choose-only control."""
+    correction_refit_epochs: int = 0
+    """Epochs of the correction's refit of the learned model to each experiment's observed steps (0: off;
+    ``qdsega_torch.evaluation.correction``)."""
     threshold: float | None = None
     """``fixed``: the gain Fig. 2 counts generations to (``paper.THRESHOLD``)."""
     episodes: int | None = None
@@ -94,12 +97,14 @@ class RunConfig:
         qdsega = {name: cfg.to_dict() for name, cfg in self.qdsega.items()}
         common = {"robot": self.robot.to_dict(), "task": dataclasses.asdict(self.task),
                   "calibration": self.task.calibration}
+        refit = {"refit_epochs": self.correction_refit_epochs} if self.correction_refit_epochs else {}  # off: absent
         if self.target == "fixed":
             data = {**head, "threshold": self.threshold, "qdsega": qdsega, **common,
-                    "correction": {"rounds": self.correction_rounds, "control": self.correction_control}}
+                    "correction": {"rounds": self.correction_rounds, "control": self.correction_control, **refit}}
         else:
             side = {"target_side": self.target_side} if self.target_side != "per-trial" else {}
-            data = {**head, **side, "qdsega": qdsega, **common, "correction": {"rounds": self.correction_rounds},
+            data = {**head, **side, "qdsega": qdsega, **common,
+                    "correction": {"rounds": self.correction_rounds, **refit},
                     "evaluation": {"episodes": self.episodes, "start_yaw_deg": self.start_yaw_deg}}
         if self.active is not None:
             data["active"] = self.active.to_dict()
@@ -123,7 +128,8 @@ class RunConfig:
             seed=data["seed"], qdsega={name: QDSEGAConfig.from_dict(c) for name, c in data["qdsega"].items()},
             task=TaskConfig(**data["task"]), robot=RobotConfig(**data["robot"]),
             correction_rounds=data["correction"]["rounds"],
-            correction_control=data["correction"].get("control", False), threshold=data.get("threshold"),
+            correction_control=data["correction"].get("control", False),
+            correction_refit_epochs=data["correction"].get("refit_epochs", 0), threshold=data.get("threshold"),
             episodes=data["evaluation"]["episodes"] if moving else None,
             start_yaw_deg=data["evaluation"]["start_yaw_deg"] if moving else None,
             target_side=data.get("target_side", "per-trial"),
