@@ -124,7 +124,7 @@ def compare_corrections(after: dict, before: dict, *, seed: int = 0, lowest: flo
 
     def side(record: dict) -> dict:
         ratios = [r for r in _kept_ratios(record) if r is not None]
-        return {"ratio": mean_ci(ratios), "lowest": rounded(min(ratios)) if ratios else None,
+        return {"ratio": mean_ci(ratios), "lowest": min(ratios) if ratios else None,
                 "below": sum(r < lowest for r in ratios), "physics_gain": mean_ci(record["kept_report_gain"])}
 
     pairs = [(a, b) for a, b in zip(_kept_ratios(after), _kept_ratios(before)) if a is not None and b is not None]

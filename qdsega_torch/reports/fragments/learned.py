@@ -639,64 +639,55 @@ def correction_refit_table(report: dict, results: dict) -> str:
     """The correction with a refit beside the run's own correction, on the same final controllers (the same rounds,
     episodes and choice), as pre-registered: per method the kept controllers' replay ratio (mean with its interval,
     lowest, how many below the aim's 0.75) and physics gain, plain and refit; refit minus plain in physics gain and
-    in ratio, paired by experiment; the same on the experiments the refit was not shaped on."""
-    from ...stats.resampling import mean_ci, paired_permutation_test
+    in ratio, paired by experiment (:func:`~qdsega_torch.stats.correction.compare_corrections`); the same on the
+    experiments the refit was not shaped on."""
+    from ...stats.correction import compare_corrections
     from ...stats.verdict import evidence, signed_ci, verdict
-    from .fixed_target import METHODS, _mean, require
-
-    def ratios(record: dict, keep) -> list[float]:
-        return [p / m for b, (p, m) in enumerate(zip(record["kept_report_gain"], record["kept_model_gain"]))
-                if m > 0 and keep(b)]
-
-    def ratio_words(values: list[float]) -> str:
-        ci = mean_ci(values)
-        below = sum(v < REPLAY_AIM_LOWEST for v in values)
-        met = ci["mean"] >= REPLAY_AIM_MEAN and min(values) >= REPLAY_AIM_LOWEST
-        return (f"{signed_ci(ci['mean'], ci['ci95'], '.2f')}, lowest {min(values):.3f}; {below} of {len(values)} "
-                f"below {REPLAY_AIM_LOWEST:g}: **{'met' if met else 'not met'}**")
-
-    def paired_words(after: list[float], before: list[float], fmt: str = "+.2f") -> str:
-        diff, p = mean_ci([a - b for a, b in zip(after, before)]), paired_permutation_test(after, before)["p_value"]
-        return (f"{signed_ci(diff['mean'], diff['ci95'], fmt)} ({evidence(p, len(after))}), "
-                f"{verdict(diff['mean'], diff['ci95'], p)}")
-
-    def both_ratios(refit: dict, plain: dict, keep) -> tuple[list[float], list[float]]:
-        rows = [(p1 / m1, p0 / m0) for b, (p1, m1, p0, m0) in enumerate(zip(
-            refit["kept_report_gain"], refit["kept_model_gain"], plain["kept_report_gain"], plain["kept_model_gain"]))
-            if m1 > 0 and m0 > 0 and keep(b)]
-        return [a for a, _ in rows], [b for _, b in rows]
+    from .fixed_target import METHODS, require
 
     refits = {m: require(report, f"methods.{m}.correction") for m in METHODS}
     plains = {m: require(results, f"methods.{m}.correction") for m in METHODS}
     for m in METHODS:
         if refits[m]["model_gain"][0] != plains[m]["model_gain"][0]:
             raise ValueError(f"{CORRECTION_REFIT_PAPER}: {m}'s round 0 is not the run's: not the same controllers")
-    everyone = lambda b: True  # noqa: E731
+        if any(b >= len(plains[m]["kept_report_gain"]) for b in REFIT_PROTOTYPE_EXPERIMENTS[m]):
+            raise ValueError(f"REFIT_PROTOTYPE_EXPERIMENTS names experiments the run does not have ({m})")
+
+    def untouched(record: dict, m: str) -> dict:
+        keep = [b for b in range(len(record["kept_report_gain"])) if b not in REFIT_PROTOTYPE_EXPERIMENTS[m]]
+        return {k: [record[k][b] for b in keep] for k in ("kept_model_gain", "kept_report_gain")}
+
+    every = {m: compare_corrections(refits[m], plains[m], lowest=REPLAY_AIM_LOWEST) for m in METHODS}
+    rest = {m: compare_corrections(untouched(refits[m], m), untouched(plains[m], m), lowest=REPLAY_AIM_LOWEST)
+            for m in METHODS}
+
+    def ratio_words(side: dict) -> str:
+        ci = side["ratio"]
+        met = ci["mean"] >= REPLAY_AIM_MEAN and side["below"] == 0
+        return (f"{signed_ci(ci['mean'], ci['ci95'], '.2f')}, lowest {side['lowest']:.3f}; {side['below']} of "
+                f"{ci['n']} below {REPLAY_AIM_LOWEST:g}: **{'met' if met else 'not met'}**")
+
+    def paired_words(change: dict, fmt: str = "+.2f") -> str:
+        p = change["test"]["p_value"]
+        return (f"{signed_ci(change['mean'], change['ci95'], fmt)} ({evidence(p, change['n'])}), "
+                f"{verdict(change['mean'], change['ci95'], p)}")
+
     lines = ["| kept controllers (report episodes) | " + " | ".join(METHODS) + " |", "|---|" + "---|" * len(METHODS)]
 
     def row(label, cell):
         lines.append(f"| {label} | " + " | ".join(cell(m) for m in METHODS) + " |")
 
-    row("replay ratio, the run's correction: mean [95% t], lowest; below the aim",
-        lambda m: ratio_words(ratios(plains[m], everyone)))
-    row(f"replay ratio, with the refit ({report['refit_epochs']} epochs a round)",
-        lambda m: ratio_words(ratios(refits[m], everyone)))
+    row("replay ratio, the run's correction: mean [95% t], lowest; below the aim", lambda m: ratio_words(every[m]["before"]))
+    row(f"replay ratio, with the refit ({report['refit_epochs']} epochs a round)", lambda m: ratio_words(every[m]["after"]))
     row("physics gain, the run's correction -> with the refit (mean)",
-        lambda m: f"{_mean(plains[m]['kept_report_gain']):.2f} -> {_mean(refits[m]['kept_report_gain']):.2f}")
-    row("refit minus the run's correction, physics gain (paired)",
-        lambda m: paired_words(refits[m]["kept_report_gain"], plains[m]["kept_report_gain"]))
+        lambda m: f"{every[m]['before']['physics_gain']['mean']:.2f} -> {every[m]['after']['physics_gain']['mean']:.2f}")
+    row("refit minus the run's correction, physics gain (paired)", lambda m: paired_words(every[m]["physics_change"]))
     row("refit minus the run's correction, replay ratio (paired)",
-        lambda m: paired_words(*both_ratios(refits[m], plains[m], everyone), fmt="+.3f"))
-    for m in METHODS:
-        if any(b >= len(plains[m]["kept_report_gain"]) for b in REFIT_PROTOTYPE_EXPERIMENTS[m]):
-            raise ValueError(f"REFIT_PROTOTYPE_EXPERIMENTS names experiments the run does not have ({m})")
-    untouched = {m: (lambda b, m=m: b not in REFIT_PROTOTYPE_EXPERIMENTS[m]) for m in METHODS}
+        lambda m: paired_words(every[m]["ratio_change"], fmt="+.3f"))
     row("without the experiments the refit was shaped on: replay ratio, the run's correction",
-        lambda m: ratio_words(ratios(plains[m], untouched[m])))
-    row("the same, with the refit", lambda m: ratio_words(ratios(refits[m], untouched[m])))
-    row("the same, refit minus the run's correction, physics gain (paired)",
-        lambda m: paired_words(*[[g for b, g in enumerate(r["kept_report_gain"]) if untouched[m](b)]
-                                 for r in (refits[m], plains[m])]))
+        lambda m: ratio_words(rest[m]["before"]))
+    row("the same, with the refit", lambda m: ratio_words(rest[m]["after"]))
+    row("the same, refit minus the run's correction, physics gain (paired)", lambda m: paired_words(rest[m]["physics_change"]))
     minutes = sum(require(report, f"methods.{m}.elapsed_s") for m in METHODS) / 60
     steps = sum(refits[m]["physics_steps"] for m in METHODS)
     return ("\n".join(lines) + f"\n\nModel `{report['model']['digest']}`, {report['rounds']} rounds (the run's), "
