@@ -123,7 +123,7 @@ def compare_corrections(after: dict, before: dict, *, seed: int = 0, lowest: flo
                          f"{len(before['kept_report_gain'])} experiments: not the same controllers")
 
     def side(record: dict) -> dict:
-        ratios = [r for r in _kept_ratios(record) if r is not None]
+        ratios, _ = _ratios(record["kept_report_gain"], record["kept_model_gain"])
         return {"ratio": mean_ci(ratios), "lowest": min(ratios) if ratios else None,
                 "below": sum(r < lowest for r in ratios), "physics_gain": mean_ci(record["kept_report_gain"])}
 
